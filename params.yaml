@@ -1,0 +1,67 @@
+# One section per stage; dvc.yaml tracks the keys one by one, so editing a key reruns only
+# the stages that read it. Every value says why it has that value.
+
+data:
+  source: synthetic  # synthetic: the embedded stereo dataset from `synthesize`; cityscapes: data.root
+  root: data/synthetic  # a Cityscapes root (leftImg8bit/, disparity/, camera/) when source is cityscapes
+  splits: [train, val, test]  # Cityscapes' own split names; metrics use test, early stopping val
+
+synthesize:
+  width: 480  # native resolution of the embedded dataset: 2:1 like Cityscapes' 2048x1024
+  height: 240
+  seed: 0  # every frame's scene derives from it: same seed, same bytes
+  frames: {train: 200, val: 50, test: 50}  # sized so the whole default pipeline runs in ~15 min on 2 cores
+  workers: 2  # rendering processes; output does not depend on it
+  baseline_m: 0.209  # Cityscapes' stereo baseline (the paper's "22 cm" is a rounding)
+  fx_px: 530.16  # Cityscapes' 2262 px focal length scaled to 480 px width
+  max_disparity: 64  # SGBM search range: a multiple of 16 covering the nearest cars (~50 px)
+  block_size: 5  # SGBM window: small enough for thin poles, large enough for texture
+
+prepare:
+  width: 240  # model resolution; the paper's 480x320 profile is in the README
+  height: 160
+  resize: nearest  # nearest | linear (mask-aware); nearest never invents values
+  panels: 3  # RGB | measured | ground-truth PNGs to look at
+
+loop:
+  # k -> the generation its model trains on. Keys are quoted strings: DVC's foreach names the
+  # stages train@1 ... train@5 after them (integer keys make no stages at all).
+  iterations:
+    "1": {prev: 0}
+    "2": {prev: 1}
+    "3": {prev: 2}
+    "4": {prev: 3}
+    "5": {prev: 4}
+  final: 5  # K, the generation the completion network learns; must be the last key above
+
+train:
+  epochs: 8  # val accuracy still rises slowly at 8; more costs ~12 s per epoch per iteration
+  batch_size: 8  # fits 2 CPU cores; BatchNorm is stable from 8
+  lr: 0.001  # Adam's default, as the paper trains with Adam
+  base_width: 16  # channels of the first level; doubles per level
+  depth: 4  # 4 down / 4 up levels, the U-Net of the paper
+  loss: image  # image: MSE over every pixel, 0 = hole included (the paper); masked: valid pixels only
+  target_scale: 32.0  # disparity px / 32 puts targets near [0, 2], where MSE trains well
+  seed: 0  # weights and shuffling; same seed, same model on CPU
+  num_workers: 1  # DataLoader processes reading frames from disk
+  nproc: 1  # > 1 launches torchrun with that many data-parallel processes
+  device: auto  # auto: CUDA when present, else CPU
+
+predict:
+  batch_size: 16  # inference only: larger batches amortise Python overhead
+  workers: 1  # processes sharding predict and fill by frame; output does not depend on it
+
+completion:
+  use_rgb: false  # the paper's completion net sees the disparity map (and its mask) only
+  base_width: 16
+  depth: 4
+  separable: true  # depthwise-separable convs: ~8x fewer FLOPs, the ms/frame target needs it
+  epochs: 10  # input already holds the measured half: it converges faster than the loop model
+  batch_size: 8
+  lr: 0.001
+  seed: 0
+  timing_frames: 20  # test frames timed for ms/frame, completion against predict+fill
+
+evaluate:
+  donor_offset: 1  # hidden-mask protocol: frame i borrows the hole pattern of frame i + offset
+  panel_frame: 0  # index of the test frame drawn for every method

@@ -1,0 +1,277 @@
+"""Cityscapes layout, disparity encoding, camera files and resizing: the one I/O module.
+
+Layout: ``{root}/{kind}/{split}/{city}/{city}_{seq:06d}_{frame:06d}{suffix}``.
+Disparity PNGs are uint16: ``p = 0`` is a hole, otherwise ``d = (p - 1) / 256`` pixels.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from stages.errors import DepthloopError, file_error
+
+SUFFIX = {
+    "leftImg8bit": "_leftImg8bit.png",
+    "rightImg8bit": "_rightImg8bit.png",
+    "disparity": "_disparity.png",
+    "disparity_gt": "_disparity.png",
+    "camera": "_camera.json",
+}
+DISPARITY_SCALE = 256.0  # Cityscapes stores 256 * d + 1 in a uint16
+MAX_CODE = np.iinfo(np.uint16).max
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PNG_IEND = b"IEND\xaeB`\x82"  # the last chunk with its CRC; a truncated file lacks it
+STEM_PATTERN = re.compile(r"^(?P<city>.+)_(?P<seq>\d{6})_(?P<frame>\d{6})$")
+FRAME_INDEX_COLUMNS = ["split", "city", "seq", "frame", "stem"]
+
+
+@dataclass(frozen=True, order=True)
+class Frame:
+    """One stereo frame of a split, identified as Cityscapes names it."""
+
+    split: str
+    city: str
+    seq: int
+    frame: int
+
+    @property
+    def stem(self) -> str:
+        return f"{self.city}_{self.seq:06d}_{self.frame:06d}"
+
+    @classmethod
+    def from_stem(cls, split: str, stem: str) -> Frame:
+        match = STEM_PATTERN.match(stem)
+        if match is None:
+            raise DepthloopError(f"{stem}: not a Cityscapes frame name (city_seq_frame)")
+        return cls(split, match["city"], int(match["seq"]), int(match["frame"]))
+
+
+def frame_path(root: str | Path, kind: str, frame: Frame) -> Path:
+    """Path of one file of a frame: ``root/kind/split/city/stem + suffix``."""
+    return Path(root) / kind / frame.split / frame.city / f"{frame.stem}{SUFFIX[kind]}"
+
+
+@dataclass(frozen=True)
+class Camera:
+    """The rectified rig: baseline in metres, intrinsics in pixels."""
+
+    baseline: float
+    fx: float
+    fy: float
+    u0: float
+    v0: float
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> Camera:
+        """Read a Cityscapes ``*_camera.json``."""
+        try:
+            data = json.loads(Path(path).read_text())
+            intrinsic = data["intrinsic"]
+            return cls(
+                baseline=float(data["extrinsic"]["baseline"]),
+                fx=float(intrinsic["fx"]),
+                fy=float(intrinsic["fy"]),
+                u0=float(intrinsic["u0"]),
+                v0=float(intrinsic["v0"]),
+            )
+        except FileNotFoundError:
+            raise file_error(path, "camera file missing") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
+            raise file_error(path, f"not a JSON camera file ({error})") from None
+        except (KeyError, TypeError, ValueError) as error:
+            raise file_error(
+                path, f"camera JSON lacks extrinsic.baseline / intrinsic.fx,fy,u0,v0 ({error!r})"
+            ) from None
+
+    def to_dict(self) -> dict:
+        """Cityscapes camera JSON content (no pitch/roll/yaw: the rig is level)."""
+        return {
+            "extrinsic": {
+                "baseline": self.baseline,
+                "pitch": 0.0,
+                "roll": 0.0,
+                "yaw": 0.0,
+                "x": 0.0,
+                "y": 0.0,
+                "z": 0.0,
+            },
+            "intrinsic": {"fx": self.fx, "fy": self.fy, "u0": self.u0, "v0": self.v0},
+        }
+
+    def scaled(self, sx: float, sy: float) -> Camera:
+        """The same rig seen through an image resized by ``sx`` (width) and ``sy`` (height)."""
+        return Camera(self.baseline, self.fx * sx, self.fy * sy, self.u0 * sx, self.v0 * sy)
+
+
+def encode_disparity(disparity: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """Encode disparity in pixels as Cityscapes uint16; holes (``~valid``, NaN, d < 0) get 0."""
+    d = np.asarray(disparity, dtype=np.float64)
+    codes = np.rint(np.nan_to_num(d, nan=-1.0) * DISPARITY_SCALE + 1.0)
+    codes = np.clip(codes, 0, MAX_CODE).astype(np.uint16)
+    if valid is not None:
+        codes = np.where(valid, codes, np.uint16(0))
+    return codes
+
+
+def decode_disparity(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Decode Cityscapes uint16 into (disparity px as float32 with 0 at holes, valid mask)."""
+    valid = codes > 0
+    disparity = np.where(valid, (codes.astype(np.float32) - 1.0) / DISPARITY_SCALE, 0.0)
+    return disparity.astype(np.float32), valid
+
+
+def _check_png(path: Path) -> None:
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise file_error(path, "missing") from None
+    except OSError as error:
+        raise file_error(path, f"unreadable ({error.strerror})") from None
+    if not data.startswith(PNG_SIGNATURE):
+        raise file_error(path, "not a PNG file (wrong signature)")
+    if PNG_IEND not in data[-64:]:
+        raise file_error(path, "truncated PNG (no IEND chunk); re-copy or re-download it")
+
+
+def _imread(path: Path) -> np.ndarray:
+    _check_png(path)
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise file_error(path, "PNG could not be decoded; re-copy or re-download it")
+    return image
+
+
+def read_rgb(path: str | Path) -> np.ndarray:
+    """Read an 8-bit colour PNG as RGB uint8 (H, W, 3)."""
+    path = Path(path)
+    image = _imread(path)
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] not in (3, 4):
+        raise file_error(
+            path, f"expected an 8-bit RGB PNG, found {image.dtype} with shape {image.shape}"
+        )
+    return cv2.cvtColor(image[:, :, :3], cv2.COLOR_BGR2RGB)
+
+
+def read_disparity(path: str | Path) -> np.ndarray:
+    """Read a Cityscapes disparity PNG as uint16 codes (H, W)."""
+    path = Path(path)
+    image = _imread(path)
+    if image.dtype != np.uint16 or image.ndim != 2:
+        raise file_error(
+            path,
+            "expected a 16-bit single-channel disparity PNG (Cityscapes encoding p = 256 d + 1), "
+            f"found {image.dtype} with shape {image.shape}",
+        )
+    return image
+
+
+def write_png(path: str | Path, image: np.ndarray) -> None:
+    """Write RGB uint8 (H, W, 3) or uint16 codes (H, W) as PNG, creating folders."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    if not cv2.imwrite(str(path), image):
+        raise file_error(path, "could not be written")
+
+
+def resize_rgb(image: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Resize an RGB image (area averaging when shrinking)."""
+    if image.shape[1] == width and image.shape[0] == height:
+        return image
+    shrinking = width < image.shape[1]
+    interpolation = cv2.INTER_AREA if shrinking else cv2.INTER_LINEAR
+    return cv2.resize(image, (width, height), interpolation=interpolation)
+
+
+def resize_disparity(
+    codes: np.ndarray, width: int, height: int, mode: str = "nearest"
+) -> np.ndarray:
+    """Resize uint16 disparity codes; values scale with the width, holes never blend in.
+
+    ``nearest`` picks one source pixel per output pixel. ``linear`` interpolates the valid
+    values only (normalised by the interpolated mask) and keeps an output pixel valid only
+    where every contributing source pixel was valid.
+    """
+    src_h, src_w = codes.shape
+    scale = width / src_w  # disparity is in pixels of the image width
+    disparity, valid = decode_disparity(codes)
+    if mode == "nearest":
+        resized = cv2.resize(disparity, (width, height), interpolation=cv2.INTER_NEAREST)
+        resized_valid = cv2.resize(
+            valid.astype(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST
+        ).astype(bool)
+    elif mode == "linear":
+        weight = cv2.resize(valid.astype(np.float32), (width, height), cv2.INTER_LINEAR)
+        total = cv2.resize(disparity * valid, (width, height), cv2.INTER_LINEAR)
+        resized = total / np.maximum(weight, np.float32(1e-6))
+        resized_valid = weight > 1.0 - 1e-4  # all neighbours valid: no hole blended in
+    else:
+        raise ValueError(f"resize mode must be 'nearest' or 'linear', got {mode!r}")
+    return encode_disparity(resized * scale, resized_valid)
+
+
+def discover_frames(
+    root: str | Path,
+    splits: list[str],
+    kinds: tuple[str, ...] = ("leftImg8bit", "disparity", "camera"),
+) -> list[Frame]:
+    """List the frames of each split in a Cityscapes root; every frame must have every kind."""
+    root = Path(root)
+    if not (root / "leftImg8bit").is_dir():
+        raise file_error(
+            root,
+            "not a Cityscapes layout (no leftImg8bit/ folder); point data.root at the folder "
+            "holding leftImg8bit/, disparity/ and camera/",
+        )
+    frames: list[Frame] = []
+    for split in splits:
+        split_dir = root / "leftImg8bit" / split
+        lefts = sorted(split_dir.glob(f"*/*{SUFFIX['leftImg8bit']}"))
+        if not lefts:
+            raise file_error(split_dir, f"split '{split}' has no *_leftImg8bit.png images")
+        for left in lefts:
+            frame = Frame.from_stem(split, left.name[: -len(SUFFIX["leftImg8bit"])])
+            if frame.city != left.parent.name:
+                raise file_error(left, f"lies in folder {left.parent.name}, not its city")
+            for kind in kinds:
+                path = frame_path(root, kind, frame)
+                if not path.is_file():
+                    raise file_error(
+                        path,
+                        f"missing; frame {frame.stem} has a left image but no {kind} file "
+                        "(remove the frame or restore the file)",
+                    )
+            frames.append(frame)
+    return frames
+
+
+def write_frame_index(path: str | Path, frames: list[Frame]) -> None:
+    """Write the frame index CSV (split, city, seq, frame, stem)."""
+    rows = [(f.split, f.city, f.seq, f.frame, f.stem) for f in frames]
+    pd.DataFrame(rows, columns=FRAME_INDEX_COLUMNS).to_csv(path, index=False)
+
+
+def read_frame_index(path: str | Path, splits: list[str] | None = None) -> list[Frame]:
+    """Read the frame index CSV, optionally keeping only some splits (in index order)."""
+    try:
+        table = pd.read_csv(path, dtype={"split": str, "city": str})
+    except FileNotFoundError:
+        raise file_error(path, "frame index missing; run the prepare stage first") from None
+    missing = set(FRAME_INDEX_COLUMNS) - set(table.columns)
+    if missing:
+        raise file_error(path, f"frame index lacks columns {sorted(missing)}")
+    frames = [
+        Frame(row.split, row.city, int(row.seq), int(row.frame))
+        for row in table.itertuples(index=False)
+    ]
+    if splits is not None:
+        frames = [frame for frame in frames if frame.split in splits]
+    return frames

@@ -1,0 +1,136 @@
+"""Every metric formula, once: the paper's Eq. 3 and Eq. 4, hole errors and depth metrics.
+
+Disparity arrays are float32 pixels with 0 at holes, as ``cityscapes.decode_disparity`` gives.
+Per-image metrics (Eq. 3, depth metrics) are averaged over images; pixel-pooled metrics
+(Eq. 4, hole errors) are sums over all images divided by sums, as the paper's Eq. 4 is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stages.cityscapes import Camera
+
+MAX_DEPTH_M = 80.0  # depth cap for metrics, the usual driving-benchmark range
+BAD_PIXEL_PX = 1.0  # a hole pixel more than this far off counts as bad (bad-1px)
+DELTA1_RATIO = 1.25  # the standard delta < 1.25 threshold
+
+
+def accuracy(target: np.ndarray, predicted: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """Eq. 3 for one image: ``100 * (1 - sum|P - P^| / sum P)`` over ``mask`` (default: all).
+
+    NaN when the target sums to zero there (nothing to be accurate about).
+    """
+    if mask is None:
+        mask = np.ones(target.shape, dtype=bool)
+    total = float(np.sum(target[mask], dtype=np.float64))
+    if total <= 0.0:
+        return float("nan")
+    error = float(np.sum(np.abs(target[mask] - predicted[mask]), dtype=np.float64))
+    return 100.0 * (1.0 - error / total)
+
+
+def corrected_pixels(invalid_counts: np.ndarray, corrected_counts: np.ndarray) -> float:
+    """Eq. 4: mean corrected pixels per image over mean invalid pixels per image, in %."""
+    invalid = float(np.sum(invalid_counts))
+    return float("nan") if invalid == 0 else 100.0 * float(np.sum(corrected_counts)) / invalid
+
+
+def disparity_to_depth(disparity: np.ndarray, camera: Camera) -> np.ndarray:
+    """Depth ``Z = B * fx / d`` in metres, capped at MAX_DEPTH_M (d <= 0 reads as the cap)."""
+    with np.errstate(divide="ignore"):
+        depth = camera.baseline * camera.fx / np.maximum(disparity.astype(np.float64), 0.0)
+    return np.minimum(depth, MAX_DEPTH_M)
+
+
+def depth_errors(
+    predicted: np.ndarray, reference: np.ndarray, mask: np.ndarray, camera: Camera
+) -> dict[str, float]:
+    """AbsRel, RMSE (m) and delta < 1.25 (%) of one image over ``mask``, via the camera."""
+    if not mask.any():
+        return {"absrel": float("nan"), "rmse_m": float("nan"), "delta1": float("nan")}
+    pred = disparity_to_depth(predicted[mask], camera)
+    ref = disparity_to_depth(reference[mask], camera)
+    ratio = np.maximum(pred / ref, ref / pred)
+    return {
+        "absrel": float(np.mean(np.abs(pred - ref) / ref)),
+        "rmse_m": float(np.sqrt(np.mean((pred - ref) ** 2))),
+        "delta1": 100.0 * float(np.mean(ratio < DELTA1_RATIO)),
+    }
+
+
+@dataclass(frozen=True)
+class FrameInputs:
+    """What scoring one frame needs; disparities in px with 0 at holes."""
+
+    target: np.ndarray  # what the model was trained to reproduce (Eq. 3's P)
+    predicted: np.ndarray  # the network output (Eq. 3's P^)
+    measured: np.ndarray  # generation 0
+    measured_valid: np.ndarray
+    filled: np.ndarray  # the filled map being judged (generation k, or a baseline's fill)
+    filled_valid: np.ndarray
+    camera: Camera
+    ground_truth: np.ndarray | None = None
+    ground_truth_valid: np.ndarray | None = None
+
+
+def score_frame(inputs: FrameInputs) -> dict[str, float]:
+    """Per-frame values that ``summarise`` turns into a metrics table row."""
+    holes = ~inputs.measured_valid
+    row = {
+        "accuracy": accuracy(inputs.target, inputs.predicted),
+        "measured_accuracy": accuracy(inputs.measured, inputs.predicted, inputs.measured_valid),
+        "invalid_pixels": float(holes.sum()),
+        "corrected": float((holes & inputs.filled_valid).sum()),
+        **depth_errors(inputs.predicted, inputs.measured, inputs.measured_valid, inputs.camera),
+    }
+    if inputs.ground_truth is not None:
+        scored = holes & inputs.ground_truth_valid
+        # an unfilled hole keeps disparity 0: it counts as wrong, never as skipped
+        error = np.abs(inputs.filled[scored] - inputs.ground_truth[scored]).astype(np.float64)
+        filled = scored & inputs.filled_valid
+        pred_depth = disparity_to_depth(inputs.filled[filled], inputs.camera)
+        gt_depth = disparity_to_depth(inputs.ground_truth[filled], inputs.camera)
+        row |= {
+            "hole_pixels": float(scored.sum()),
+            "hole_abs_error": float(error.sum()),
+            "hole_bad": float((error > BAD_PIXEL_PX).sum()),
+            "hole_filled": float(filled.sum()),
+            "hole_rel_error": float(np.sum(np.abs(pred_depth - gt_depth) / gt_depth)),
+        }
+    return row
+
+
+def summarise(rows: list[dict[str, float]]) -> dict[str, float]:
+    """Average per-image metrics and pool pixel counts over frames into one table row."""
+    if not rows:
+        raise ValueError("no frames to summarise")
+    columns = {key: np.array([row[key] for row in rows], dtype=np.float64) for key in rows[0]}
+
+    def mean(key: str) -> float:
+        values = columns[key][np.isfinite(columns[key])]
+        return float(values.mean()) if values.size else float("nan")
+
+    def ratio(numerator: str, denominator: str, scale: float = 100.0) -> float:
+        total = columns[denominator].sum()
+        return float("nan") if total == 0 else scale * float(columns[numerator].sum() / total)
+
+    summary = {
+        "accuracy": mean("accuracy"),
+        "corrected_pixels": corrected_pixels(columns["invalid_pixels"], columns["corrected"]),
+        "measured_accuracy": mean("measured_accuracy"),
+        "invalid_pixels_mean": mean("invalid_pixels"),
+        "absrel": mean("absrel"),
+        "rmse_m": mean("rmse_m"),
+        "delta1": mean("delta1"),
+    }
+    if "hole_pixels" in columns:
+        summary |= {
+            "hole_mae_px": ratio("hole_abs_error", "hole_pixels", scale=1.0),
+            "hole_bad1_pct": ratio("hole_bad", "hole_pixels"),
+            "hole_absrel": ratio("hole_rel_error", "hole_filled", scale=1.0),
+            "hole_unfilled_pct": 100.0 - ratio("hole_filled", "hole_pixels"),
+        }
+    return summary
