@@ -1,0 +1,195 @@
+"""Classical hole-filling baselines for disparity maps: nearest, OpenCV inpainting, IP-Basic.
+
+Every ``fill_*`` function takes ``disparity`` (float32, pixels) and ``valid`` (bool, same shape)
+and returns a new float32 array in which measured pixels keep their input value bit-exactly and
+every hole holds a finite disparity >= 0. A frame without any valid pixel has nothing to fill
+from: the functions raise ``ValueError`` rather than invent a value (a 0 written back in the
+Cityscapes encoding would read as a valid, infinitely far measurement).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+DisparityFill = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+# OpenCV inpainting: neighbourhood radius in pixels (OpenCV's documented example value; on the
+# test ramp radius 2..5 changes the hole error by < 0.02 px).
+INPAINT_RADIUS_PX = 3
+# Telea inpainting of float32 input loses precision at unit scale (mean hole error 0.92 px on
+# the test ramp, 0.11 px once scaled); 256 is Cityscapes' own 1/256 px step. NS is unaffected.
+INPAINT_SCALE = 256.0
+
+# IP-Basic kernels (Ku et al. 2018), named by shape and size.
+FULL_KERNEL_5 = np.ones((5, 5), np.uint8)
+FULL_KERNEL_7 = np.ones((7, 7), np.uint8)
+FULL_KERNEL_31 = np.ones((31, 31), np.uint8)
+DIAMOND_KERNEL_5 = np.array(
+    [
+        [0, 0, 1, 0, 0],
+        [0, 1, 1, 1, 0],
+        [1, 1, 1, 1, 1],
+        [0, 1, 1, 1, 0],
+        [0, 0, 1, 0, 0],
+    ],
+    np.uint8,
+)
+# Median blur size; cv2.medianBlur accepts only 3 or 5 for float32 images.
+MEDIAN_KERNEL_SIZE = 5
+# Bilateral blur as in IP-Basic; the colour sigma is in disparity pixels instead of metres.
+BILATERAL_DIAMETER = 5
+BILATERAL_SIGMA_COLOR = 1.5
+BILATERAL_SIGMA_SPACE = 2.0
+# IP-Basic marks empty pixels with 0 in its working image; every filled value is shifted to
+# at least this, so a measured disparity of exactly 0 (Cityscapes p = 1) is not taken for a hole.
+FILLED_OFFSET = 1.0
+
+
+def _check_inputs(disparity: np.ndarray, valid: np.ndarray) -> None:
+    """Raise ValueError unless the inputs are a float32 map, a bool mask, and fillable."""
+    if disparity.dtype != np.float32 or disparity.ndim != 2:
+        raise ValueError(
+            f"disparity must be a 2-D float32 array, got {disparity.ndim}-D {disparity.dtype}; "
+            "decode the PNG with (p - 1) / 256 as float32 first"
+        )
+    if valid.dtype != np.bool_ or valid.shape != disparity.shape:
+        raise ValueError(
+            f"valid must be a bool array of shape {disparity.shape}, "
+            f"got {valid.dtype} of shape {valid.shape}"
+        )
+    if not valid.any():
+        raise ValueError("no valid pixel to fill from: every pixel of the frame is a hole")
+    measured = disparity[valid]
+    if not np.isfinite(measured).all() or (measured < 0).any():
+        raise ValueError("valid disparities must be finite and >= 0; fix the mask or the decoding")
+
+
+def _nearest_filled(image: np.ndarray, filled: np.ndarray) -> np.ndarray:
+    """Copy into every unfilled pixel the value of its nearest filled pixel (Euclidean)."""
+    # distance transform of the holes, keeping for each pixel the index of its nearest filled one
+    rows, cols = ndimage.distance_transform_edt(
+        ~filled, return_distances=False, return_indices=True
+    )
+    return image[rows, cols]
+
+
+def fill_nearest(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Fill each hole with the disparity of its nearest valid pixel (Euclidean distance)."""
+    _check_inputs(disparity, valid)
+    return _nearest_filled(disparity, valid)
+
+
+def _fill_inpaint(disparity: np.ndarray, valid: np.ndarray, flag: int, radius: int) -> np.ndarray:
+    """Fill holes with cv2.inpaint (``flag``) on the disparity scaled by INPAINT_SCALE."""
+    _check_inputs(disparity, valid)
+    # scale up so Telea's float path keeps sub-pixel precision; holes start at 0, not stale values
+    source = np.where(valid, disparity * np.float32(INPAINT_SCALE), np.float32(0))
+    holes = (~valid).astype(np.uint8)
+    # inpaint the holes from their surroundings, back to disparity pixels
+    inpainted = cv2.inpaint(source, holes, radius, flag) / np.float32(INPAINT_SCALE)
+    # Telea extrapolates gradients and can dip below 0 next to zero disparity; disparity is >= 0
+    inpainted = np.maximum(inpainted, np.float32(0))
+    # measured pixels exactly as measured
+    return np.where(valid, disparity, inpainted).astype(np.float32)
+
+
+def fill_inpaint_telea(
+    disparity: np.ndarray, valid: np.ndarray, radius: int = INPAINT_RADIUS_PX
+) -> np.ndarray:
+    """Fill holes by OpenCV's fast-marching inpainting (Telea 2004)."""
+    return _fill_inpaint(disparity, valid, cv2.INPAINT_TELEA, radius)
+
+
+def fill_inpaint_ns(
+    disparity: np.ndarray, valid: np.ndarray, radius: int = INPAINT_RADIUS_PX
+) -> np.ndarray:
+    """Fill holes by OpenCV's Navier-Stokes inpainting (Bertalmio et al. 2001)."""
+    return _fill_inpaint(disparity, valid, cv2.INPAINT_NS, radius)
+
+
+def ip_basic_steps(
+    disparity: np.ndarray, valid: np.ndarray, prefer_background: bool = True
+) -> dict[str, np.ndarray]:
+    """Run IP-Basic's fast depth completion on a disparity map and return every step.
+
+    IP-Basic dilates (max filter) an inverted depth map so that nearer surfaces win. Disparity is
+    already larger for nearer surfaces, so without inversion dilation prefers the foreground, as
+    IP-Basic does for LiDAR (``prefer_background=False``). Stereo holes are mostly occlusions,
+    which belong to the background side of an edge, so by default the disparity is inverted and
+    the farther surface wins (on a 20 px occlusion strip: 3.5 px mean error against 11.2 px
+    without inversion; strips under ~8 px are bridged by the close, whose erosion then favours
+    the foreground). Each topmost filled value is extended up to the image top (sky and
+    the upper parts of facades are where stereo matching fails; a facade has constant disparity
+    up a column, sky's true disparity is near 0 and is overestimated). Holes still empty after
+    the 31x31 fill take their nearest filled value, so every hole is filled.
+
+    Returns float32 images in disparity pixels, NaN where a step has not filled a pixel yet,
+    keyed in pipeline order; ``"filled"`` is the final result, measured pixels restored.
+    """
+    _check_inputs(disparity, valid)
+    far = np.float32(disparity[valid].min())
+    near = np.float32(disparity[valid].max())
+    # working image: > 0 where filled, 0 where empty; inverted when the background should win
+    measured = (near - disparity) if prefer_background else (disparity - far)
+    work = np.where(valid, measured + np.float32(FILLED_OFFSET), np.float32(0))
+
+    def to_disparity(image: np.ndarray) -> np.ndarray:
+        """Undo offset and inversion; NaN where the working image is still empty."""
+        shifted = image - np.float32(FILLED_OFFSET)
+        values = (near - shifted) if prefer_background else (shifted + far)
+        return np.where(image > 0, values, np.float32(np.nan)).astype(np.float32)
+
+    steps: dict[str, np.ndarray] = {}
+    # dilate with a diamond: the larger working value (background by default) spreads 2 px
+    work = cv2.dilate(work, DIAMOND_KERNEL_5)
+    steps["dilated"] = to_disparity(work)
+    # close small gaps between filled regions
+    work = cv2.morphologyEx(work, cv2.MORPH_CLOSE, FULL_KERNEL_5)
+    steps["closed"] = to_disparity(work)
+    # fill small holes from a 7x7 dilation, only where still empty
+    work = np.where(work > 0, work, cv2.dilate(work, FULL_KERNEL_7))
+    steps["small_filled"] = to_disparity(work)
+    # extend each column's topmost filled value up to the top row
+    filled = work > 0
+    top_row = np.argmax(filled, axis=0)
+    top_value = work[top_row, np.arange(work.shape[1])]
+    above_top = np.arange(work.shape[0])[:, None] < top_row[None, :]
+    work = np.where(above_top, top_value[None, :], work)
+    steps["extended"] = to_disparity(work)
+    # fill large holes from a 31x31 dilation, only where still empty
+    work = np.where(work > 0, work, cv2.dilate(work, FULL_KERNEL_31))
+    steps["large_filled"] = to_disparity(work)
+    # fill whatever is left (holes wider than 31 px) with the nearest filled value
+    work = _nearest_filled(work, work > 0)
+    steps["remaining_filled"] = to_disparity(work)
+    # median blur removes the blocky edges the dilations left
+    work = cv2.medianBlur(work, MEDIAN_KERNEL_SIZE)
+    steps["median"] = to_disparity(work)
+    # edge-preserving bilateral blur smooths the surfaces
+    work = cv2.bilateralFilter(
+        work, BILATERAL_DIAMETER, BILATERAL_SIGMA_COLOR, BILATERAL_SIGMA_SPACE
+    )
+    steps["bilateral"] = to_disparity(work)
+    # back to disparity, clipped at 0, with measured pixels exactly as measured
+    completed = np.maximum(steps["bilateral"], np.float32(0))
+    steps["filled"] = np.where(valid, disparity, completed).astype(np.float32)
+    return steps
+
+
+def fill_ip_basic(
+    disparity: np.ndarray, valid: np.ndarray, prefer_background: bool = True
+) -> np.ndarray:
+    """Fill holes by IP-Basic morphological completion; see ``ip_basic_steps``."""
+    return ip_basic_steps(disparity, valid, prefer_background)["filled"]
+
+
+BASELINES: dict[str, DisparityFill] = {
+    "nearest": fill_nearest,
+    "inpaint_telea": fill_inpaint_telea,
+    "inpaint_ns": fill_inpaint_ns,
+    "ip_basic": fill_ip_basic,
+}

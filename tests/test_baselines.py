@@ -1,0 +1,169 @@
+"""Tests for the classical hole-filling baselines, table-driven over BASELINES."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stages.baselines import BASELINES, fill_ip_basic, fill_nearest, ip_basic_steps
+
+METHODS = sorted(BASELINES)
+
+# Mean absolute error on the holes of the planar ramp below, in disparity pixels: measured
+# 0.116 / 0.117 / 0.072 / 0.266 over three seeds, tolerances with ~50 % margin. Filling every
+# hole with the mean measured value scores about 1.2, so each bound rules out a trivial fill.
+RAMP_TOLERANCE_PX = {
+    "nearest": 0.18,
+    "inpaint_telea": 0.18,
+    "inpaint_ns": 0.11,
+    "ip_basic": 0.40,
+}
+
+
+def bits(values: np.ndarray) -> np.ndarray:
+    """View float32 values as their bit patterns, so 0.0 and -0.0 differ."""
+    return values.view(np.uint32)
+
+
+@pytest.fixture
+def ramp() -> tuple[np.ndarray, np.ndarray]:
+    """Return a 48x64 planar disparity ramp with ~40 % random holes and a block hole."""
+    rows, cols = np.mgrid[0:48, 0:64].astype(np.float32)
+    disparity = (10 + 0.05 * cols + 0.1 * rows).astype(np.float32)
+    valid = np.random.default_rng(0).random(disparity.shape) > 0.4
+    valid[10:25, 20:40] = False
+    return disparity, valid
+
+
+@pytest.fixture
+def rough() -> tuple[np.ndarray, np.ndarray]:
+    """Return a 32x32 map of random disparities in [0, 100) with measured zeros, half holes."""
+    # seed 16: Telea inpainting dips below 0 here unless clipped
+    rng = np.random.default_rng(16)
+    disparity = (rng.random((32, 32)) * 100).astype(np.float32)
+    disparity[:, :4] = 0  # measured pixels at zero disparity (Cityscapes p = 1)
+    valid = rng.random(disparity.shape) > 0.5
+    return disparity, valid
+
+
+@pytest.fixture
+def wide_hole() -> tuple[np.ndarray, np.ndarray]:
+    """Return a 40x100 map measured only in its last 8 columns: a hole wider than 31 px."""
+    disparity = np.tile(np.linspace(5, 20, 100, dtype=np.float32), (40, 1))
+    valid = np.zeros(disparity.shape, bool)
+    valid[:, -8:] = True
+    return disparity, valid
+
+
+@pytest.mark.parametrize("frame", ["ramp", "rough", "wide_hole"])
+@pytest.mark.parametrize("method", METHODS)
+def test_fills_every_hole_and_keeps_measured_pixels(method, frame, request):
+    disparity, valid = request.getfixturevalue(frame)
+    filled = BASELINES[method](disparity, valid)
+    assert filled.dtype == np.float32 and filled.shape == disparity.shape
+    assert np.isfinite(filled).all()
+    assert (filled >= 0).all()
+    np.testing.assert_array_equal(bits(filled[valid]), bits(disparity[valid]))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_does_not_mutate_inputs(method, rough):
+    disparity, valid = rough
+    disparity_before, valid_before = disparity.copy(), valid.copy()
+    filled = BASELINES[method](disparity, valid)
+    np.testing.assert_array_equal(bits(disparity), bits(disparity_before))
+    np.testing.assert_array_equal(valid, valid_before)
+    assert not np.shares_memory(filled, disparity)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_recovers_planar_ramp(method, ramp):
+    disparity, valid = ramp
+    filled = BASELINES[method](disparity, valid)
+    error = np.abs(filled - disparity)[~valid].mean()
+    assert error < RAMP_TOLERANCE_PX[method]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_frame_without_holes_comes_back_identical(method, ramp):
+    disparity, _ = ramp
+    filled = BASELINES[method](disparity, np.ones(disparity.shape, bool))
+    np.testing.assert_array_equal(bits(filled), bits(disparity))
+    assert filled is not disparity
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_frame_without_valid_pixel_raises(method, ramp):
+    disparity, _ = ramp
+    with pytest.raises(ValueError, match="no valid pixel"):
+        BASELINES[method](disparity, np.zeros(disparity.shape, bool))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_measured_zero_disparity_is_not_a_hole(method):
+    disparity = np.zeros((16, 16), np.float32)
+    valid = np.ones(disparity.shape, bool)
+    valid[4:12, 4:12] = False
+    filled = BASELINES[method](disparity, valid)
+    np.testing.assert_allclose(filled, 0, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("disparity", "valid", "message"),
+    [
+        (np.ones((4, 4), np.float64), np.ones((4, 4), bool), "float32"),
+        (np.ones((4, 4), np.float32), np.ones((4, 5), bool), "shape"),
+        (np.ones((4, 4), np.float32), np.ones((4, 4), np.uint8), "bool"),
+        (np.full((4, 4), np.nan, np.float32), np.ones((4, 4), bool), "finite"),
+        (np.full((4, 4), -1, np.float32), np.ones((4, 4), bool), ">= 0"),
+    ],
+)
+@pytest.mark.parametrize("method", METHODS)
+def test_rejects_bad_inputs(method, disparity, valid, message):
+    with pytest.raises(ValueError, match=message):
+        BASELINES[method](disparity, valid)
+
+
+def test_nearest_fill_on_hand_built_example():
+    # measured: 1.5 at (0, 0), 2.5 at (1, 2), 3.5 at (3, 1); no hole is equidistant to two
+    disparity = np.zeros((5, 5), np.float32)
+    valid = np.zeros((5, 5), bool)
+    for (row, col), value in {(0, 0): 1.5, (1, 2): 2.5, (3, 1): 3.5}.items():
+        disparity[row, col], valid[row, col] = value, True
+    expected = np.array(
+        [
+            [1.5, 1.5, 2.5, 2.5, 2.5],
+            [1.5, 2.5, 2.5, 2.5, 2.5],
+            [3.5, 3.5, 2.5, 2.5, 2.5],
+            [3.5, 3.5, 3.5, 3.5, 2.5],
+            [3.5, 3.5, 3.5, 3.5, 3.5],
+        ],
+        np.float32,
+    )
+    np.testing.assert_array_equal(fill_nearest(disparity, valid), expected)
+
+
+def test_ip_basic_steps_end_in_fill_ip_basic(ramp):
+    disparity, valid = ramp
+    steps = ip_basic_steps(disparity, valid)
+    assert list(steps)[-1] == "filled"
+    assert all(
+        image.dtype == np.float32 and image.shape == disparity.shape for image in steps.values()
+    )
+    # early steps leave the block hole's centre empty (NaN), the last ones fill everything
+    assert np.isnan(steps["dilated"][17, 30])
+    assert np.isfinite(steps["large_filled"]).all()
+    np.testing.assert_array_equal(bits(steps["filled"]), bits(fill_ip_basic(disparity, valid)))
+
+
+def test_ip_basic_fills_occlusion_from_background():
+    # a 30 px foreground over a 10 px background occludes the 20 px strip on its left
+    disparity = np.full((60, 120), 10, np.float32)
+    disparity[15:45, 60:80] = 30
+    valid = np.ones(disparity.shape, bool)
+    valid[15:45, 40:60] = False
+    background_error = np.abs(fill_ip_basic(disparity, valid) - 10)[~valid].mean()
+    foreground_error = np.abs(fill_ip_basic(disparity, valid, prefer_background=False) - 10)
+    # measured 3.5 px vs 11.2 px
+    assert background_error < 5
+    assert foreground_error[~valid].mean() > 2 * background_error
