@@ -1,0 +1,197 @@
+# synthesize -> prepare -> train@1 -> predict@1 -> fill@1 -> ... -> fill@K -> train_completion -> evaluate
+# Paths live here and reach the code on the command line. Each stage lists the params keys it
+# reads and every project module it imports (tests/test_dvc_yaml.py checks the modules).
+stages:
+  synthesize:
+    cmd: python -m stages.synthesize --out data/synthetic
+    deps:
+      - stages/synthesize.py
+      - stages/synthetic.py
+      - stages/cityscapes.py
+      - stages/outputs.py
+      - stages/errors.py
+      - stages/params.py
+    params:
+      - synthesize
+    outs:
+      - data/synthetic
+
+  prepare:
+    cmd: >-
+      python -m stages.prepare --synthetic data/synthetic --prepared data/prepared
+      --gen0 data/gen_0 --panels metrics/panels/prepare --metrics metrics/prepare.json
+    deps:
+      - data/synthetic
+      - stages/prepare.py
+      - stages/cityscapes.py
+      - stages/metrics.py
+      - stages/panels.py
+      - stages/outputs.py
+      - stages/errors.py
+      - stages/params.py
+    params:
+      - data
+      - prepare
+    outs:
+      - data/prepared
+      - data/gen_0
+      - metrics/panels/prepare:
+          cache: false
+    metrics:
+      - metrics/prepare.json:
+          cache: false
+
+  train:
+    foreach: ${loop.iterations}
+    do:
+      cmd: >-
+        python -m stages.train --k ${key} --prepared data/prepared
+        --target data/gen_${item.prev} --model models/unet_${key}.pt
+        --log metrics/train/iter_${key}.tsv --resume models/resume_${key}.pt
+      deps:
+        - data/prepared
+        - data/gen_${item.prev}
+        - stages/train.py
+        - stages/training.py
+        - stages/dataset.py
+        - stages/distributed.py
+        - stages/unet.py
+        - stages/checkpoint.py
+        - stages/cityscapes.py
+        - stages/metrics.py
+        - stages/outputs.py
+        - stages/errors.py
+        - stages/params.py
+      params:
+        - train
+        - prepare
+      outs:
+        - models/unet_${key}.pt
+      plots:
+        - metrics/train/iter_${key}.tsv:
+            cache: false
+            x: epoch
+
+  predict:
+    foreach: ${loop.iterations}
+    do:
+      cmd: >-
+        python -m stages.predict --k ${key} --model models/unet_${key}.pt
+        --prepared data/prepared --out data/pred_${key}
+      deps:
+        - models/unet_${key}.pt
+        - data/prepared
+        - stages/predict.py
+        - stages/train.py
+        - stages/training.py
+        - stages/dataset.py
+        - stages/distributed.py
+        - stages/sharding.py
+        - stages/unet.py
+        - stages/checkpoint.py
+        - stages/cityscapes.py
+        - stages/metrics.py
+        - stages/outputs.py
+        - stages/errors.py
+        - stages/params.py
+      params:
+        - predict
+        - train.device
+      outs:
+        - data/pred_${key}
+
+  fill:
+    foreach: ${loop.iterations}
+    do:
+      cmd: >-
+        python -m stages.fill --k ${key} --gen0 data/gen_0 --prediction data/pred_${key}
+        --target data/gen_${item.prev} --prepared data/prepared --out data/gen_${key}
+        --metrics metrics/iter_${key}.json --panels metrics/panels/iter_${key}
+      deps:
+        - data/gen_0
+        - data/gen_${item.prev}
+        - data/pred_${key}
+        - data/prepared
+        - stages/fill.py
+        - stages/metrics.py
+        - stages/panels.py
+        - stages/sharding.py
+        - stages/cityscapes.py
+        - stages/outputs.py
+        - stages/errors.py
+        - stages/params.py
+      params:
+        - predict.workers
+        - prepare.panels
+      outs:
+        - data/gen_${key}
+        - metrics/panels/iter_${key}:
+            cache: false
+      metrics:
+        - metrics/iter_${key}.json:
+            cache: false
+
+  train_completion:
+    cmd: >-
+      python -m stages.train_completion --prepared data/prepared --gen0 data/gen_0
+      --target data/gen_${loop.final} --loop-model models/unet_${loop.final}.pt
+      --model models/completion.pt --log metrics/train/completion.tsv
+      --metrics metrics/completion.json --resume models/resume_completion.pt
+    deps:
+      - data/prepared
+      - data/gen_0
+      - data/gen_${loop.final}
+      - models/unet_${loop.final}.pt
+      - stages/train_completion.py
+      - stages/train.py
+      - stages/training.py
+      - stages/predict.py
+      - stages/fill.py
+      - stages/dataset.py
+      - stages/distributed.py
+      - stages/sharding.py
+      - stages/panels.py
+      - stages/unet.py
+      - stages/checkpoint.py
+      - stages/cityscapes.py
+      - stages/metrics.py
+      - stages/outputs.py
+      - stages/errors.py
+      - stages/params.py
+    params:
+      - completion
+      - loop.final
+      - train.target_scale
+      - train.num_workers
+      - train.nproc
+      - train.device
+    outs:
+      - models/completion.pt
+    plots:
+      - metrics/train/completion.tsv:
+          cache: false
+          x: epoch
+    metrics:
+      - metrics/completion.json:
+          cache: false
+
+plots:
+  - figure11_accuracy:
+      x: epoch
+      y:
+        metrics/train/iter_1.tsv: val_accuracy
+        metrics/train/iter_2.tsv: val_accuracy
+        metrics/train/iter_3.tsv: val_accuracy
+        metrics/train/iter_4.tsv: val_accuracy
+        metrics/train/iter_5.tsv: val_accuracy
+      title: "Figure 11a: validation accuracy (Eq. 3) per epoch, one line per iteration"
+  - figure11_loss:
+      x: epoch
+      y:
+        metrics/train/iter_1.tsv: val_loss
+        metrics/train/iter_2.tsv: val_loss
+        metrics/train/iter_3.tsv: val_loss
+        metrics/train/iter_4.tsv: val_loss
+        metrics/train/iter_5.tsv: val_loss
+      title: "Figure 11b: validation loss per epoch, one line per iteration"
+  - metrics/panels

@@ -1,0 +1,104 @@
+"""Network inputs and targets, read from disk one frame at a time (nothing held in memory)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from stages.cityscapes import Frame, decode_disparity, frame_path, read_disparity, read_rgb
+from stages.errors import file_error
+
+RGB_CHANNELS = 3
+COMPLETION_CHANNELS = 2  # disparity / scale, validity mask
+
+
+def rgb_input(rgb: np.ndarray) -> np.ndarray:
+    """RGB uint8 (H, W, 3) -> float32 (3, H, W) in [0, 1]."""
+    return np.ascontiguousarray(rgb.transpose(2, 0, 1), dtype=np.float32) / np.float32(255.0)
+
+
+def completion_input(
+    codes: np.ndarray, target_scale: float, rgb: np.ndarray | None = None
+) -> np.ndarray:
+    """Disparity codes with holes -> float32 (2, H, W): disparity / scale and the mask (+ RGB)."""
+    disparity, valid = decode_disparity(codes)
+    channels = [disparity / np.float32(target_scale), valid.astype(np.float32)]
+    stacked = np.stack(channels)
+    if rgb is not None:
+        stacked = np.concatenate([stacked, rgb_input(rgb)])
+    return stacked
+
+
+def input_channels(model_input: str, use_rgb: bool = False) -> int:
+    """Channel count of a model input kind ('rgb' or 'completion')."""
+    if model_input == "rgb":
+        return RGB_CHANNELS
+    return COMPLETION_CHANNELS + (RGB_CHANNELS if use_rgb else 0)
+
+
+class FrameDataset(Dataset):
+    """Frames of a prepared tree as (input, target / scale, target validity) tensors.
+
+    ``model_input`` is ``rgb`` (the loop's monocular U-Net) or ``completion`` (generation 0
+    and its mask, plus RGB when ``use_rgb``). ``target_root`` holds the generation to learn;
+    without it the dataset yields inputs only (prediction).
+    """
+
+    def __init__(
+        self,
+        frames: list[Frame],
+        prepared_root: str | Path,
+        *,
+        model_input: str,
+        target_scale: float,
+        target_root: str | Path | None = None,
+        measured_root: str | Path | None = None,
+        use_rgb: bool = False,
+    ) -> None:
+        if model_input not in ("rgb", "completion"):
+            raise ValueError(f"model_input must be 'rgb' or 'completion', got {model_input!r}")
+        if model_input == "completion" and measured_root is None:
+            raise ValueError("the completion input needs measured_root (generation 0)")
+        self.frames = list(frames)
+        self.prepared_root = Path(prepared_root)
+        self.model_input = model_input
+        self.target_scale = float(target_scale)
+        self.target_root = None if target_root is None else Path(target_root)
+        self.measured_root = None if measured_root is None else Path(measured_root)
+        self.use_rgb = use_rgb
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def read_input(self, index: int) -> np.ndarray:
+        frame = self.frames[index]
+        needs_rgb = self.model_input == "rgb" or self.use_rgb
+        rgb = read_rgb(frame_path(self.prepared_root, "leftImg8bit", frame)) if needs_rgb else None
+        if self.model_input == "rgb":
+            return rgb_input(rgb)
+        codes = read_disparity(frame_path(self.measured_root, "disparity", frame))
+        if rgb is not None and rgb.shape[:2] != codes.shape:
+            raise file_error(
+                frame_path(self.measured_root, "disparity", frame),
+                f"size {codes.shape[1]}x{codes.shape[0]} does not match its RGB image "
+                f"({rgb.shape[1]}x{rgb.shape[0]})",
+            )
+        return completion_input(codes, self.target_scale, rgb)
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        item = {"x": torch.from_numpy(self.read_input(index)), "index": index}
+        if self.target_root is not None:
+            path = frame_path(self.target_root, "disparity", self.frames[index])
+            disparity, valid = decode_disparity(read_disparity(path))
+            if disparity.shape != tuple(item["x"].shape[1:]):
+                raise file_error(
+                    path,
+                    f"size {disparity.shape[1]}x{disparity.shape[0]} does not match the input "
+                    f"({item['x'].shape[2]}x{item['x'].shape[1]})",
+                )
+            item["y"] = torch.from_numpy(disparity / np.float32(self.target_scale))[None]
+            item["valid"] = torch.from_numpy(valid)[None]
+        return item
