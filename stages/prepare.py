@@ -122,6 +122,7 @@ def prepare(
             write_png(frame_path(prepared_tmp, "leftImg8bit", frame), item.rgb)
             write_png(frame_path(gen0_tmp, "disparity", frame), item.measured)
             camera_path = frame_path(prepared_tmp, "camera", frame)
+            camera_path.parent.mkdir(parents=True, exist_ok=True)
             camera_path.write_text(json.dumps(item.camera.to_dict(), indent=2))
             maps = {"measured": item.measured}
             if item.ground_truth is not None:

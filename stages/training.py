@@ -216,3 +216,16 @@ def write_log(path: Path, log: list[dict]) -> None:
     ]
     with atomic_file(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
+
+
+def read_log(path: Path) -> list[dict]:
+    """Read a log TSV written by ``write_log``."""
+    lines = Path(path).read_text().splitlines()
+    header = lines[0].split("\t")
+    return [
+        {
+            key: int(value) if key == "epoch" else float(value)
+            for key, value in zip(header, line.split("\t"), strict=True)
+        }
+        for line in lines[1:]
+    ]

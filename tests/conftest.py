@@ -59,3 +59,24 @@ def write_tiny_tree(
 def tiny_tree(tmp_path) -> tuple[Path, list[Frame]]:
     root = tmp_path / "cityscapes"
     return root, write_tiny_tree(root, {"train": 4, "val": 2, "test": 2})
+
+
+@pytest.fixture
+def prepared_tree(tiny_tree, tmp_path):
+    """The tiny tree through the prepare stage at 32x16: (prepared, gen_0, metrics)."""
+    from stages.prepare import prepare
+
+    root, _ = tiny_tree
+    prepared, gen0 = tmp_path / "prepared", tmp_path / "gen_0"
+    metrics = prepare(
+        root,
+        prepared,
+        gen0,
+        tmp_path / "panels",
+        splits=["train", "val", "test"],
+        width=32,
+        height=16,
+        resize="nearest",
+        panels=1,
+    )
+    return prepared, gen0, metrics

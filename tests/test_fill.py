@@ -1,0 +1,85 @@
+"""prepare, predict and fill on a tiny tree: Algorithm 1 keeps every measured pixel exact."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from stages.checkpoint import save_checkpoint
+from stages.cityscapes import frame_path, read_disparity, read_frame_index
+from stages.fill import fill, fill_holes
+from stages.predict import predict
+from stages.train import KIND
+from stages.unet import UNet
+
+
+def test_fill_holes_keeps_measured_and_takes_holes_from_prediction():
+    measured = np.array([[0, 5, 0], [7, 0, 65535]], np.uint16)
+    predicted = np.array([[9, 9, 0], [9, 3, 9]], np.uint16)
+    filled = fill_holes(measured, predicted)
+    np.testing.assert_array_equal(filled, [[9, 5, 0], [7, 3, 65535]])
+    assert filled.dtype == np.uint16
+    with pytest.raises(ValueError):
+        fill_holes(measured, predicted[:, :2])
+
+
+def test_prepare_writes_model_resolution_and_stats(prepared_tree):
+    prepared, gen0, metrics = prepared_tree
+    frames = read_frame_index(prepared / "frames.csv")
+    assert metrics["frames"] == {"train": 4, "val": 2, "test": 2}
+    assert 0.4 < metrics["invalid_fraction"] < 0.6  # the fixture hides about half the pixels
+    assert metrics["sgbm_mae_px"] == pytest.approx(0.08, abs=0.03)  # fixture noise sigma 0.1
+    assert read_disparity(frame_path(gen0, "disparity", frames[0])).shape == (16, 32)
+    assert frame_path(prepared, "disparity_gt", frames[0]).exists()
+
+
+def tiny_loop_checkpoint(path, seed=0):
+    torch.manual_seed(seed)
+    args = {"in_channels": 3, "out_channels": 1, "base_width": 4, "depth": 2, "separable": False}
+    model = UNet(**args)
+    with torch.no_grad():
+        model.outc.bias.fill_(0.2)  # predictions around 6 px: most holes get a value
+    save_checkpoint(
+        path, model, kind=KIND, model_args=args, target_scale=32.0, input_size=(32, 16), params={}
+    )
+    return path
+
+
+def test_predict_then_fill_is_algorithm_1(prepared_tree, tmp_path):
+    prepared, gen0, _ = prepared_tree
+    model = tiny_loop_checkpoint(tmp_path / "unet.pt")
+    predict(model, prepared, tmp_path / "pred", batch_size=3, workers=1)
+    metrics = fill(gen0, tmp_path / "pred", gen0, prepared, tmp_path / "gen_1")
+    for frame in read_frame_index(prepared / "frames.csv"):
+        measured = read_disparity(frame_path(gen0, "disparity", frame))
+        predicted = read_disparity(frame_path(tmp_path / "pred", "disparity", frame))
+        filled = read_disparity(frame_path(tmp_path / "gen_1", "disparity", frame))
+        np.testing.assert_array_equal(filled[measured > 0], measured[measured > 0])
+        holes = measured == 0
+        np.testing.assert_array_equal(filled[holes], predicted[holes])
+    assert metrics["frames"] == 2
+    assert 0.0 <= metrics["corrected_pixels"] <= 100.0
+    assert np.isfinite(metrics["hole_mae_px"])
+
+
+def test_sharded_predict_and_fill_match_one_process(prepared_tree, tmp_path):
+    prepared, gen0, _ = prepared_tree
+    model = tiny_loop_checkpoint(tmp_path / "unet.pt")
+    for workers in (1, 2):
+        predict(model, prepared, tmp_path / f"pred{workers}", batch_size=2, workers=workers)
+        fill(
+            gen0,
+            tmp_path / f"pred{workers}",
+            gen0,
+            prepared,
+            tmp_path / f"gen{workers}",
+            workers=workers,
+        )
+    for kind in ("pred", "gen"):
+        one, two = (
+            sorted((tmp_path / f"{kind}1").rglob("*.png")),
+            sorted((tmp_path / f"{kind}2").rglob("*.png")),
+        )
+        assert [p.name for p in one] == [p.name for p in two] and one
+        assert all(a.read_bytes() == b.read_bytes() for a, b in zip(one, two, strict=True))
