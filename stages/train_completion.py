@@ -38,7 +38,7 @@ from stages.params import load_params
 from stages.predict import run_network
 from stages.train import KIND as LOOP_KIND
 from stages.train import fingerprint, train_config
-from stages.training import train_model
+from stages.training import TrainConfig, train_model
 from stages.unet import UNet
 
 KIND = "completion_unet"
@@ -81,25 +81,20 @@ def train_completion_unet(
     target: Path,
     model_path: Path,
     *,
+    config: TrainConfig,
     section: dict,
     params: dict,
     log_path: Path | None = None,
     resume_path: Path | None = None,
-) -> None:
-    """Train generation 0 (+ mask, + RGB) -> ``target`` on train, validate on val, save."""
+) -> list[dict]:
+    """Train generation 0 (+ mask, + RGB) -> ``target`` on train, validate on val, save.
+
+    ``section`` is the completion section of params.yaml (the network's shape and input).
+    """
     frames = read_frame_index(prepared / "frames.csv")
     subsets = [[f for f in frames if f.split == split] for split in ("train", "val")]
     if not all(subsets):
         raise DepthloopError(f"{prepared / 'frames.csv'}: needs train and val frames")
-    config = train_config(
-        section
-        | {
-            "loss": "image",
-            "target_scale": params["train"]["target_scale"],
-            "num_workers": params["train"]["num_workers"],
-            "device": params["train"]["device"],
-        }
-    )
     datasets = [
         FrameDataset(
             subset,
@@ -147,6 +142,7 @@ def train_completion_unet(
         )
         if resume_path is not None:
             resume_path.unlink(missing_ok=True)
+    return log
 
 
 def score_completion(
@@ -194,6 +190,13 @@ def score_completion(
     return metrics
 
 
+def completion_config(params: dict) -> TrainConfig:
+    """The completion network's TrainConfig: its own section, the loop's scale and device."""
+    train = params["train"]
+    shared = {key: train[key] for key in ("target_scale", "num_workers", "device")}
+    return train_config(params["completion"] | shared | {"loss": "image"})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--prepared", type=Path, required=True)
@@ -216,6 +219,7 @@ def main() -> None:
             args.gen0,
             args.target,
             args.model,
+            config=completion_config(params),
             section=section,
             params={"completion": section, "loop": {"final": params["loop"]["final"]}},
             log_path=args.log,
