@@ -1,0 +1,272 @@
+"""evaluate on a tiny tree: every method, both protocols, the JSON table and the panels."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from stages import evaluate as evaluate_stage
+from stages.baselines import BASELINES
+from stages.checkpoint import load_checkpoint, save_checkpoint
+from stages.cityscapes import (
+    Camera,
+    Frame,
+    encode_disparity,
+    frame_path,
+    read_disparity,
+    read_rgb,
+    write_frame_index,
+    write_png,
+)
+from stages.errors import DepthloopError
+from stages.evaluate import (
+    Method,
+    baseline_methods,
+    evaluate,
+    hide_donor_holes,
+    learned_methods,
+    protocol_agreement,
+)
+from stages.fill import fill_holes
+from stages.train import KIND as LOOP_KIND
+from stages.train_completion import KIND as COMPLETION_KIND
+from stages.unet import UNet
+
+WIDTH, HEIGHT = 48, 32
+TEST_FRAMES = 3
+CAMERA = Camera(baseline=0.209, fx=53.0, fy=53.0, u0=24.0, v0=16.0)
+LOOP_OFFSET_PX = 0.3  # the stand-in generation K: ground truth + this on every hole
+METHODS = [*BASELINES, "loop_final", "completion"]
+# Hole MAE of the baselines on the ramp below, in px, ground truth / hidden protocol: nearest
+# 0.100 / 0.108, telea 0.081 / 0.111, ns 0.042 / 0.065, ip_basic 0.188 / 0.173; bounds with
+# ~50 % margin. Filling every hole with the mean measured disparity scores 1.11 px.
+RAMP_TOLERANCE_PX = {"nearest": 0.16, "inpaint_telea": 0.16, "inpaint_ns": 0.10, "ip_basic": 0.28}
+TRIVIAL_FILL_MAE_PX = 0.9
+
+
+def ramp_codes() -> np.ndarray:
+    """Ground truth of every frame: a planar disparity ramp, 2..8.3 px."""
+    rows, cols = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float32)
+    return encode_disparity(2.0 + 0.1 * rows + 0.07 * cols)
+
+
+def write_tree(root: Path, with_ground_truth: bool = True) -> list[Frame]:
+    """Prepared tree and generations under ``root``: same ramp, a different hole mask per frame.
+
+    Measured pixels equal the ground truth, so any error is the fill's. Generation K lies in
+    ``root / "gen_K"``: measured where measured, ground truth + LOOP_OFFSET_PX on the holes.
+    """
+    truth = ramp_codes()
+    frames = []
+    for index in range(TEST_FRAMES):
+        frame = Frame("test", "tinytown", 0, index)
+        rng = np.random.default_rng(index)
+        holes = rng.random((HEIGHT, WIDTH)) < 0.3
+        holes[4 + 6 * index : 12 + 6 * index, 8 + 10 * index : 20 + 10 * index] = True
+        measured = np.where(holes, np.uint16(0), truth)
+        rgb = rng.integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8)
+        write_png(frame_path(root, "leftImg8bit", frame), rgb)
+        write_png(frame_path(root, "disparity", frame), measured)
+        if with_ground_truth:
+            write_png(frame_path(root, "disparity_gt", frame), truth)
+        loop_fill = fill_holes(measured, truth + np.uint16(round(LOOP_OFFSET_PX * 256)))
+        write_png(frame_path(root / "gen_K", "disparity", frame), loop_fill)
+        camera = frame_path(root, "camera", frame)
+        camera.parent.mkdir(parents=True, exist_ok=True)
+        camera.write_text(json.dumps(CAMERA.to_dict()))
+        frames.append(frame)
+    write_frame_index(root / "frames.csv", frames)
+    return frames
+
+
+def tiny_checkpoint(path: Path, kind: str, in_channels: int, separable: bool) -> Path:
+    """A random small U-Net whose outputs sit around 10 px, so every hole gets a value."""
+    torch.manual_seed(0)
+    args = {
+        "in_channels": in_channels,
+        "out_channels": 1,
+        "base_width": 4,
+        "depth": 2,
+        "separable": separable,
+    }
+    model = UNet(**args)
+    with torch.no_grad():
+        model.outc.weight.mul_(0.1)
+        model.outc.bias.fill_(0.3)
+    save_checkpoint(
+        path,
+        model,
+        kind=kind,
+        model_args=args,
+        target_scale=32.0,
+        input_size=(WIDTH, HEIGHT),
+        params={},
+        extra={"use_rgb": False} if kind == COMPLETION_KIND else None,
+    )
+    return path
+
+
+@pytest.fixture
+def tree(tmp_path) -> Path:
+    root = tmp_path / "prepared"
+    write_tree(root)
+    tiny_checkpoint(root / "unet_K.pt", LOOP_KIND, 3, separable=False)
+    tiny_checkpoint(root / "completion.pt", COMPLETION_KIND, 2, separable=True)
+    return root
+
+
+def all_methods(root: Path) -> dict[str, Method]:
+    loop = load_checkpoint(root / "unet_K.pt", LOOP_KIND)
+    completion = load_checkpoint(root / "completion.pt", COMPLETION_KIND)
+    learned = learned_methods(loop, completion, root / "gen_K", torch.device("cpu"))
+    return baseline_methods() | learned
+
+
+def run(root: Path, methods: dict[str, Method], **overrides):
+    options = {"donor_offset": 1, "panel_frame": 0, "timing_frames": 2} | overrides
+    return evaluate(root, root, root / "gen_K", methods, **options)
+
+
+def test_every_method_fills_every_hole_and_keeps_measured_pixels(tree):
+    frame = Frame("test", "tinytown", 0, 2)
+    measured = read_disparity(frame_path(tree, "disparity", frame))
+    rgb = read_rgb(frame_path(tree, "leftImg8bit", frame))
+    methods = all_methods(tree)
+    assert sorted(methods) == sorted(METHODS)
+    assert (measured == 0).sum() > 100  # the frame has holes to fill
+    for name, method in methods.items():
+        filled = method.fill(measured, rgb)
+        assert filled.dtype == np.uint16 and filled.shape == measured.shape, name
+        assert (filled > 0).all(), f"{name} left holes"
+        np.testing.assert_array_equal(filled[measured > 0], measured[measured > 0], err_msg=name)
+
+
+def test_a_method_that_changes_a_measured_pixel_is_refused(tree):
+    def nudge(measured, rgb):
+        """Fill the holes with 500, and move the first measured pixel by one code."""
+        filled = np.where(measured > 0, measured, np.uint16(500))
+        first = np.flatnonzero(measured)[0]
+        filled.flat[first] += np.uint16(1)
+        return filled
+
+    with pytest.raises(DepthloopError, match="changed 1 measured pixels"):
+        run(tree, {"nudge": Method(fill=nudge)})
+
+
+def test_hide_donor_holes_table():
+    measured = np.array([[0, 5, 6], [7, 8, 0]], np.uint16)
+    donor = np.array([[9, 0, 9], [0, 9, 0]], np.uint16)
+    hidden = hide_donor_holes(measured, donor)
+    np.testing.assert_array_equal(hidden, [[0, 0, 6], [0, 8, 0]])
+    assert hidden.dtype == np.uint16
+    with pytest.raises(ValueError, match="differ in size"):
+        hide_donor_holes(measured, donor[:, :2])
+
+
+def test_hidden_protocol_scores_only_the_hidden_pixels(tree):
+    """A fill off by exactly 1.5 px on every hole scores 1.5 px only if no visible pixel counts.
+
+    Counting the pixels the method saw (error 0) would pull the MAE below 1.5 and the bad-1px
+    share below 100 %; counting the frame's own holes (no measurement, read as 0) would push
+    the MAE far above.
+    """
+    truth = ramp_codes()
+    error_codes = np.uint16(1.5 * 256)
+
+    def off_by_1_5(measured, rgb):
+        return np.where(measured > 0, measured, truth + error_codes).astype(np.uint16)
+
+    metrics, _ = run(tree, {"off": Method(fill=off_by_1_5)})
+    row = metrics["off"]
+    assert row["hidden_mae_px"] == pytest.approx(1.5, abs=1e-9)
+    assert row["hidden_bad1_pct"] == pytest.approx(100.0)
+    assert row["hidden_unfilled_pct"] == pytest.approx(0.0)
+    assert row["hole_mae_px"] == pytest.approx(1.5, abs=1e-9)  # ground truth: the same ramp
+    assert 0.0 < metrics["protocol"]["hidden_pct_of_measured"] < 100.0
+
+
+def test_planar_ramp_is_recovered_by_the_baselines(tree):
+    metrics, _ = run(tree, baseline_methods())
+    for name, tolerance in RAMP_TOLERANCE_PX.items():
+        row = metrics[name]
+        assert row["hole_mae_px"] < tolerance, (name, row["hole_mae_px"])
+        assert row["hidden_mae_px"] < tolerance, (name, row["hidden_mae_px"])
+        assert row["hole_unfilled_pct"] == 0.0
+        assert row["measured_accuracy"] == pytest.approx(100.0)  # P^ is the fill: exact there
+    trivial = {"mean": Method(fill=lambda m, rgb: np.where(m > 0, m, np.uint16(m[m > 0].mean())))}
+    assert run(tree, trivial)[0]["mean"]["hole_mae_px"] > TRIVIAL_FILL_MAE_PX
+
+
+def test_loop_final_is_generation_k_as_written(tree):
+    metrics, _ = run(tree, all_methods(tree))
+    # generation K on disk is ground truth + 0.3 px on every hole (quantised to 77 / 256)
+    assert metrics["loop_final"]["hole_mae_px"] == pytest.approx(77 / 256, abs=1e-9)
+    assert metrics["loop_final"]["hole_unfilled_pct"] == 0.0
+    # the hidden protocol runs predict-then-fill on the reduced map: the network, not gen K
+    assert metrics["loop_final"]["hidden_mae_px"] > 1.0
+
+
+def test_without_ground_truth_only_the_hidden_protocol_is_reported(tmp_path):
+    root = tmp_path / "real"
+    write_tree(root, with_ground_truth=False)
+    metrics, panels = run(root, baseline_methods())
+    for name in BASELINES:
+        assert not any(key.startswith("hole_") for key in metrics[name]), name
+        assert np.isfinite(metrics[name]["hidden_mae_px"])
+    assert "spearman_hidden_vs_hole_mae" not in metrics["protocol"]
+    assert panels["nearest"].shape[1] == 3 * WIDTH  # RGB | measured | fill, no ground truth
+
+
+def test_protocol_agreement_ranks_and_ratio():
+    table = {
+        "a": {"hidden_mae_px": 1.0, "hole_mae_px": 2.0},
+        "b": {"hidden_mae_px": 2.0, "hole_mae_px": 3.0},
+        "c": {"hidden_mae_px": 3.0, "hole_mae_px": 12.0},
+    }
+    agreement = protocol_agreement(table)
+    assert agreement["spearman_hidden_vs_hole_mae"] == pytest.approx(1.0)
+    assert agreement["median_hidden_over_hole_mae"] == pytest.approx(0.5)  # 0.5, 0.667, 0.25
+    table["c"]["hole_mae_px"] = 0.5  # now c ranks best on ground truth, worst when hidden
+    assert protocol_agreement(table)["spearman_hidden_vs_hole_mae"] == pytest.approx(-0.5)
+    assert protocol_agreement({"a": {"hidden_mae_px": 1.0}}) == {}
+
+
+@pytest.mark.parametrize(("option", "value"), [("donor_offset", 3), ("panel_frame", 3)])
+def test_bad_evaluate_params_are_refused(tree, option, value):
+    with pytest.raises(DepthloopError, match=f"evaluate.{option}"):
+        run(tree, baseline_methods(), **{option: value})
+
+
+def test_main_writes_one_entry_and_one_panel_per_method(tree, tmp_path, monkeypatch):
+    shutil.copy(Path(__file__).parents[1] / "params.yaml", tmp_path / "params.yaml")
+    monkeypatch.chdir(tmp_path)
+    argv = [
+        "evaluate",
+        *("--prepared", str(tree), "--gen0", str(tree), "--final", str(tree / "gen_K")),
+        *("--loop-model", str(tree / "unet_K.pt")),
+        *("--completion-model", str(tree / "completion.pt")),
+        *("--metrics", "metrics/evaluate.json", "--panels", "metrics/panels/evaluate"),
+    ]
+    monkeypatch.setattr(sys, "argv", argv)
+    evaluate_stage.main()
+    metrics = json.loads((tmp_path / "metrics/evaluate.json").read_text())
+    assert [key for key in metrics if isinstance(metrics[key], dict)] == [*METHODS, "protocol"]
+    for name in METHODS:
+        row = metrics[name]
+        for key in ("hole_mae_px", "hole_bad1_pct", "hole_absrel", "hole_unfilled_pct"):
+            assert isinstance(row[key], float), (name, key)
+        assert isinstance(row["hidden_mae_px"], float) and isinstance(row["hidden_bad1_pct"], float)
+        assert row["ms_per_frame"] > 0
+    assert metrics["frames"] == TEST_FRAMES
+    assert -1.0 <= metrics["protocol"]["spearman_hidden_vs_hole_mae"] <= 1.0
+    assert metrics["protocol"]["median_hidden_over_hole_mae"] > 0
+    panels = sorted(p.name for p in (tmp_path / "metrics/panels/evaluate").iterdir())
+    assert panels == sorted(f"{name}.png" for name in METHODS)
+    image = read_rgb(tmp_path / "metrics/panels/evaluate/completion.png")
+    assert image.shape[1] == 4 * WIDTH  # RGB | measured | fill | ground truth
