@@ -175,6 +175,47 @@ stages:
       - metrics/completion.json:
           cache: false
 
+  evaluate:
+    cmd: >-
+      python -m stages.evaluate --prepared data/prepared --gen0 data/gen_0
+      --final data/gen_${loop.final} --loop-model models/unet_${loop.final}.pt
+      --completion-model models/completion.pt --metrics metrics/evaluate.json
+      --panels metrics/panels/evaluate
+    deps:
+      - data/prepared
+      - data/gen_0
+      - data/gen_${loop.final}
+      - models/unet_${loop.final}.pt
+      - models/completion.pt
+      - stages/evaluate.py
+      - stages/baselines.py
+      - stages/train_completion.py
+      - stages/train.py
+      - stages/training.py
+      - stages/predict.py
+      - stages/fill.py
+      - stages/dataset.py
+      - stages/distributed.py
+      - stages/sharding.py
+      - stages/panels.py
+      - stages/unet.py
+      - stages/checkpoint.py
+      - stages/cityscapes.py
+      - stages/metrics.py
+      - stages/outputs.py
+      - stages/errors.py
+      - stages/params.py
+    params:
+      - evaluate
+      - completion.timing_frames
+      - loop.final
+    outs:
+      - metrics/panels/evaluate:
+          cache: false
+    metrics:
+      - metrics/evaluate.json:
+          cache: false
+
 plots:
   - figure11_accuracy:
       x: epoch

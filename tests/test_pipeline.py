@@ -85,6 +85,9 @@ def test_repro_writes_every_generation_and_table(repro):
         assert 0.0 <= row["corrected_pixels"] <= 100.0
         assert row["hole_mae_px"] > 0.0
     assert rows["metrics/completion.json"]["ms_per_frame"] > 0.0
+    methods = {"nearest", "inpaint_telea", "inpaint_ns", "ip_basic", "loop_final", "completion"}
+    assert methods <= set(rows["metrics/evaluate.json"])
+    assert all(rows["metrics/evaluate.json"][m]["hole_mae_px"] >= 0.0 for m in methods)
     assert (repro / "metrics/train/iter_2.tsv").read_text().startswith("epoch\t")
 
 
