@@ -1,0 +1,458 @@
+"""Time hole filling on CPU at 480x320: the paper's per-pixel loop, the vectorised fill,
+predict+fill and the completion network, in torch eager and ONNX Runtime, in one run.
+
+Weights are random: the time of a forward pass does not depend on them. ``--tradeoff`` times a
+list of completion designs and, given the pipeline's data, trains and scores each one.
+
+    python -m stages.bench [--out bench.json]
+    python -m stages.bench --tradeoff [--prepared data/prepared --gen0 data/gen_0
+        --target data/gen_5 --loop-model models/unet_5.pt --train-epochs 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import os
+import platform
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+import torch
+
+from stages.checkpoint import LoadedModel
+from stages.cityscapes import encode_disparity
+from stages.dataset import completion_input, input_channels, rgb_input
+from stages.errors import DepthloopError, run_stage
+from stages.export import export_onnx, ort_session, run_onnx
+from stages.fill import fill_holes
+from stages.outputs import write_json
+from stages.params import load_params
+from stages.predict import run_network
+from stages.train import KIND as LOOP_KIND
+from stages.train_completion import KIND as COMPLETION_KIND
+from stages.train_completion import (
+    completion_config,
+    median_ms,
+    score_completion,
+    train_completion_unet,
+)
+from stages.unet import UNet
+
+WIDTH, HEIGHT = 480, 320  # the paper's model resolution
+TORCH_THREADS = 2  # the 2-core budget the speed targets are set for
+ORT_THREADS = 2
+RUNS = 20  # timed calls per row; the median is reported
+BATCHES = (1, 8)
+HOLE_FRACTION = 0.575  # Cityscapes' mean share of invalid pixels (SPEC, Appendix A)
+TARGET_SCALE = 32.0  # as params.yaml train.target_scale; with random weights it only scales outputs
+SEED = 0
+COMPLETION_TARGET_MS = 19.0  # the paper's completion time per frame
+PREDICT_FILL_TARGET_MS = 50.0
+ACCURACY_BUDGET = 0.5  # accuracy points a faster design may lose against the base-16 U-Net
+SCORED_KEYS = ("accuracy", "measured_accuracy", "hole_mae_px")  # hole_mae_px: synthetic data only
+# (base_width, depth, separable); the first is the reference the accuracy loss is measured from
+TRADEOFF_DESIGNS = [
+    (16, 4, False),
+    (16, 4, True),
+    (16, 3, False),
+    (16, 3, True),
+    (12, 4, False),
+    (12, 4, True),
+    (12, 3, False),
+    (12, 3, True),
+    (8, 4, False),
+    (8, 4, True),
+    (8, 3, False),
+    (8, 3, True),
+]
+
+
+def fill_loop(measured: np.ndarray, predicted: np.ndarray) -> np.ndarray:
+    """Algorithm 1 as the paper writes it: visit every pixel, take the prediction at holes.
+
+    The reference the vectorised ``stages.fill.fill_holes`` is timed against; nothing else uses it.
+    """
+    height, width = measured.shape
+    filled = measured.copy()
+    for y in range(height):
+        for x in range(width):
+            if measured[y, x] == 0:
+                filled[y, x] = predicted[y, x]
+    return filled
+
+
+def random_frames(count: int, seed: int = SEED) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``count`` (measured codes with holes, RGB) pairs at WIDTH x HEIGHT."""
+    rng = np.random.default_rng(seed)
+    frames = []
+    for _ in range(count):
+        disparity = rng.uniform(1.0, 64.0, (HEIGHT, WIDTH))
+        holes = rng.random((HEIGHT, WIDTH)) < HOLE_FRACTION
+        rgb = rng.integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8)
+        frames.append((encode_disparity(disparity, ~holes), rgb))
+    return frames
+
+
+def random_model(kind: str, model_args: dict, seed: int = SEED) -> LoadedModel:
+    """A random-weight network wrapped as a checkpoint at WIDTH x HEIGHT would load."""
+    torch.manual_seed(seed)
+    return LoadedModel(
+        model=UNet(**model_args).eval(),
+        kind=kind,
+        model_args=dict(model_args),
+        target_scale=TARGET_SCALE,
+        input_size=(WIDTH, HEIGHT),
+        params={},
+    )
+
+
+def parameter_count(loaded: LoadedModel) -> int:
+    return sum(p.numel() for p in loaded.model.parameters())
+
+
+def network_batch(loaded: LoadedModel, frames: list) -> np.ndarray:
+    """The (N, C, H, W) input of the frames: RGB for the loop model, codes + mask otherwise."""
+    if loaded.kind == LOOP_KIND:
+        return np.stack([rgb_input(rgb) for _, rgb in frames])
+    return np.stack([completion_input(measured, loaded.target_scale) for measured, _ in frames])
+
+
+def eager_contiguous(loaded: LoadedModel, batch: np.ndarray) -> np.ndarray:
+    """Eager forward in the default (NCHW contiguous) layout, in disparity pixels."""
+    with torch.inference_mode():
+        out = loaded.model(torch.from_numpy(batch))
+    return out[:, 0].numpy() * np.float32(loaded.target_scale)
+
+
+def filler(loaded: LoadedModel, backend: str, session: ort.InferenceSession | None) -> Callable:
+    """``fn(frames) -> filled codes``: build the input, run the network, Algorithm 1 per frame."""
+    cpu = torch.device("cpu")
+    if backend == "eager channels_last":
+        network = lambda batch: run_network(loaded, torch.from_numpy(batch), cpu)  # noqa: E731
+    elif backend == "eager contiguous":
+        network = lambda batch: eager_contiguous(loaded, batch)  # noqa: E731
+    else:
+        network = lambda batch: run_onnx(session, batch, loaded.target_scale)  # noqa: E731
+
+    def fill_frames(frames: list) -> list[np.ndarray]:
+        predicted = network(network_batch(loaded, frames))
+        return [
+            fill_holes(measured, encode_disparity(disparity))
+            for (measured, _), disparity in zip(frames, predicted, strict=True)
+        ]
+
+    return fill_frames
+
+
+@dataclass
+class Row:
+    method: str
+    backend: str
+    ms_per_frame: dict[int, float]  # batch size -> median ms per frame
+    target_ms: float | None = None
+    params: int | None = None
+
+    def as_dict(self) -> dict:
+        return {
+            "method": self.method,
+            "backend": self.backend,
+            "params": self.params,
+            "ms_per_frame": {f"batch_{b}": ms for b, ms in self.ms_per_frame.items()},
+            "target_ms": self.target_ms,
+        }
+
+
+def time_batches(fn: Callable, frames: list, batches: tuple[int, ...], runs: int) -> dict:
+    """Median ms per frame of ``fn(frames[:b])`` for each batch size ``b``."""
+    return {b: median_ms(fn, [(frames[:b],)], runs_per_input=runs) / b for b in batches}
+
+
+def layout_copy(loaded: LoadedModel, memory_format: torch.memory_format) -> LoadedModel:
+    """A copy of ``loaded`` whose weights are in ``memory_format``."""
+    model = copy.deepcopy(loaded.model).to(memory_format=memory_format)
+    return dataclasses.replace(loaded, model=model)
+
+
+def network_rows(
+    name: str,
+    loaded: LoadedModel,
+    frames: list,
+    workdir: Path,
+    backends: tuple[str, ...],
+    batches: tuple[int, ...],
+    runs: int,
+    target_ms: float | None,
+) -> list[Row]:
+    """One row per backend for a network: build input, forward, fill, per frame."""
+    rows = []
+    for backend in backends:
+        if backend == "onnxruntime":
+            path = workdir / f"{name.replace(' ', '_')}_{len(os.listdir(workdir))}.onnx"
+            export_onnx(loaded, path, WIDTH, HEIGHT)
+            session = ort_session(path, ORT_THREADS)
+            model = loaded
+        else:
+            layout = torch.channels_last if "channels_last" in backend else torch.contiguous_format
+            model, session = layout_copy(loaded, layout), None
+        fn = filler(model, backend, session)
+        rows.append(
+            Row(
+                name,
+                backend,
+                time_batches(fn, frames, batches, runs),
+                target_ms,
+                parameter_count(loaded),
+            )
+        )
+    return rows
+
+
+def designs_from_params() -> tuple[dict, dict]:
+    """model_args of the pipeline's loop and completion networks, from params.yaml."""
+    params = load_params()
+    train, completion = params["train"], params["completion"]
+    loop_args = {
+        "in_channels": input_channels("rgb"),
+        "base_width": train["base_width"],
+        "depth": train["depth"],
+        "separable": False,
+    }
+    completion_args = {
+        "in_channels": input_channels("completion", completion["use_rgb"]),
+        "base_width": completion["base_width"],
+        "depth": completion["depth"],
+        "separable": completion["separable"],
+    }
+    return loop_args, completion_args
+
+
+def benchmark(runs: int = RUNS) -> list[Row]:
+    """Every row of the main table, measured in this one process."""
+    frames = random_frames(max(BATCHES))
+    measured, _ = frames[0]
+    predicted = encode_disparity(np.random.default_rng(SEED + 1).uniform(1, 64, measured.shape))
+    if not np.array_equal(fill_loop(measured, predicted), fill_holes(measured, predicted)):
+        raise AssertionError("fill_loop and fill_holes disagree")  # the reference must be exact
+    rows = [
+        Row(
+            "fill: per-pixel loop (Algorithm 1)",
+            "python",
+            {1: median_ms(fill_loop, [(measured, predicted)], runs)},
+        ),
+        Row(
+            "fill: fill_holes (vectorised)",
+            "numpy",
+            {1: median_ms(fill_holes, [(measured, predicted)], runs)},
+        ),
+    ]
+    loop_args, completion_args = designs_from_params()
+    loop = random_model(LOOP_KIND, loop_args)
+    completion = random_model(COMPLETION_KIND, completion_args)
+    design = design_name(completion_args)
+    with tempfile.TemporaryDirectory() as workdir:
+        rows += network_rows(
+            f"predict+fill: loop U-Net {design_name(loop_args)}",
+            loop,
+            frames,
+            Path(workdir),
+            ("eager channels_last", "onnxruntime"),
+            BATCHES,
+            runs,
+            PREDICT_FILL_TARGET_MS,
+        )
+        rows += network_rows(
+            f"completion U-Net {design}",
+            completion,
+            frames,
+            Path(workdir),
+            ("eager contiguous", "eager channels_last", "onnxruntime"),
+            BATCHES,
+            runs,
+            COMPLETION_TARGET_MS,
+        )
+    return rows
+
+
+def design_name(model_args: dict) -> str:
+    kind = "separable" if model_args["separable"] else "dense"
+    return f"base {model_args['base_width']} depth {model_args['depth']} {kind}"
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    """What ``--tradeoff`` needs to train and score each design as the pipeline does."""
+
+    prepared: Path
+    gen0: Path
+    target: Path
+    loop_model: Path
+    epochs: int
+
+
+def train_and_score(data: TrainingData, model_args: dict, workdir: Path) -> dict:
+    """Train one completion design with the pipeline's code and score it on the test split."""
+    params = load_params()
+    section = params["completion"] | {
+        "base_width": model_args["base_width"],
+        "depth": model_args["depth"],
+        "separable": model_args["separable"],
+        "epochs": data.epochs,
+    }
+    model_path = workdir / f"completion_{len(os.listdir(workdir))}.pt"
+    train_completion_unet(
+        data.prepared,
+        data.gen0,
+        data.target,
+        model_path,
+        config=completion_config(params | {"completion": section}),
+        section=section,
+        params={"completion": section, "train": params["train"]},
+    )
+    # timing_frames=1: the speed that counts is measured at 480x320 by this module
+    metrics = score_completion(
+        data.prepared, data.gen0, data.target, model_path, data.loop_model, timing_frames=1
+    )
+    torch.set_num_threads(TORCH_THREADS)  # training may leave another thread count
+    return {key: metrics[key] for key in SCORED_KEYS if key in metrics}
+
+
+def tradeoff(runs: int = RUNS, data: TrainingData | None = None) -> list[dict]:
+    """Params, ms/frame (batch 1) and, with ``data``, accuracy of each completion design."""
+    frames = random_frames(1)
+    use_rgb = load_params()["completion"]["use_rgb"]
+    results = []
+    with tempfile.TemporaryDirectory() as workdir:
+        for base_width, depth, separable in TRADEOFF_DESIGNS:
+            model_args = {
+                "in_channels": input_channels("completion", use_rgb),
+                "base_width": base_width,
+                "depth": depth,
+                "separable": separable,
+            }
+            loaded = random_model(COMPLETION_KIND, model_args)
+            rows = network_rows(
+                design_name(model_args),
+                loaded,
+                frames,
+                Path(workdir),
+                ("eager channels_last", "onnxruntime"),
+                (1,),
+                runs,
+                COMPLETION_TARGET_MS,
+            )
+            result = {
+                "design": design_name(model_args),
+                "params": parameter_count(loaded),
+                "eager_ms": rows[0].ms_per_frame[1],
+                "ort_ms": rows[1].ms_per_frame[1],
+            }
+            if data is not None:
+                result |= train_and_score(data, model_args, Path(workdir))
+            results.append(result)
+    if data is not None and "accuracy" in results[0]:
+        reference = results[0]["accuracy"]
+        for result in results:
+            result["accuracy_loss"] = reference - result["accuracy"]
+    return results
+
+
+def header(runs: int) -> str:
+    return (
+        f"{WIDTH}x{HEIGHT}, torch {torch.__version__} with {torch.get_num_threads()} threads, "
+        f"onnxruntime {ort.__version__} with {ORT_THREADS} intra-op threads, "
+        f"median of {runs} runs after warm-up, {os.cpu_count()} CPUs ({platform.processor()}); "
+        "random weights (speed does not depend on them); the machine may be shared, so compare "
+        "rows of one run only"
+    )
+
+
+def format_rows(rows: list[Row]) -> str:
+    lines = [
+        f"{'method':<48} {'backend':<20} {'params':>9} "
+        + " ".join(f"{f'batch {b} ms':>11}" for b in BATCHES)
+        + f" {'target':>7}"
+    ]
+    for row in rows:
+        times = " ".join(
+            f"{row.ms_per_frame[b]:>11.2f}" if b in row.ms_per_frame else f"{'-':>11}"
+            for b in BATCHES
+        )
+        params = f"{row.params:>9,}" if row.params is not None else f"{'-':>9}"
+        target = "-" if row.target_ms is None else f"<={row.target_ms:g}"
+        if row.target_ms is not None:
+            target += " ok" if min(row.ms_per_frame.values()) <= row.target_ms else " MISS"
+        lines.append(f"{row.method:<48} {row.backend:<20} {params} {times} {target:>7}")
+    return "\n".join(lines)
+
+
+def format_tradeoff(results: list[dict]) -> str:
+    trained = "accuracy" in results[0]
+    title = f"{'design':<28} {'params':>9} {'eager ms':>9} {'ORT ms':>8}"
+    if trained:
+        title += f" {'accuracy':>9} {'loss':>6} {'measured acc':>12}"
+    lines = [title]
+    for r in results:
+        line = f"{r['design']:<28} {r['params']:>9,} {r['eager_ms']:>9.2f} {r['ort_ms']:>8.2f}"
+        if trained:
+            line += (
+                f" {r['accuracy']:>9.2f} {r['accuracy_loss']:>6.2f}"
+                f" {r.get('measured_accuracy', float('nan')):>12.2f}"
+            )
+        lines.append(line)
+    lines.append(
+        f"target: ORT <= {COMPLETION_TARGET_MS:g} ms/frame"
+        + (f", accuracy loss <= {ACCURACY_BUDGET} vs {results[0]['design']}" if trained else "")
+    )
+    return "\n".join(lines)
+
+
+def training_data(args: argparse.Namespace) -> TrainingData | None:
+    """The trade-off's training inputs when all were given and exist; None for speed only."""
+    paths = [args.prepared, args.gen0, args.target]
+    if any(path is None for path in paths):
+        return None
+    missing = [path for path in paths if not path.exists()]
+    if missing:
+        print(f"bench: {', '.join(map(str, missing))} absent: speed-only trade-off table")
+        return None
+    if args.loop_model is None or not args.loop_model.is_file():
+        raise DepthloopError(
+            f"{args.loop_model}: training the trade-off designs scores them with score_completion, "
+            "which needs the loop model K (--loop-model models/unet_K.pt)"
+        )
+    return TrainingData(args.prepared, args.gen0, args.target, args.loop_model, args.train_epochs)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, help="also write the results as JSON")
+    parser.add_argument("--runs", type=int, default=RUNS, help="timed runs per row")
+    parser.add_argument("--tradeoff", action="store_true", help="time completion designs")
+    parser.add_argument("--prepared", type=Path)
+    parser.add_argument("--gen0", type=Path)
+    parser.add_argument("--target", type=Path, help="generation K the designs learn")
+    parser.add_argument("--loop-model", type=Path, help="loop model K (score_completion)")
+    parser.add_argument("--train-epochs", type=int, default=3)
+    args = parser.parse_args()
+    torch.set_num_threads(TORCH_THREADS)
+    print(header(args.runs))
+    if args.tradeoff:
+        results = tradeoff(args.runs, training_data(args))
+        print(format_tradeoff(results))
+        report = {"tradeoff": results}
+    else:
+        rows = benchmark(args.runs)
+        print(format_rows(rows))
+        report = {"rows": [row.as_dict() for row in rows]}
+    if args.out is not None:
+        write_json(args.out, {"setup": header(args.runs), "runs": args.runs} | report)
+
+
+if __name__ == "__main__":
+    run_stage("bench", main)

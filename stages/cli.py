@@ -1,0 +1,341 @@
+"""The ``depthloop`` command: fill holes, predict disparity and export ONNX, at native resolution.
+
+Inputs are one PNG or a Cityscapes tree (``leftImg8bit/``, ``disparity/``); outputs use the
+Cityscapes uint16 encoding and layout, and appear complete or not at all.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from stages.checkpoint import LoadedModel, load_checkpoint
+from stages.cityscapes import (
+    SUFFIX,
+    discover_frames,
+    encode_disparity,
+    frame_path,
+    read_disparity,
+    read_rgb,
+    resize_disparity,
+    resize_rgb,
+    write_png,
+)
+from stages.dataset import completion_input, rgb_input
+from stages.errors import DepthloopError, file_error, run_stage
+from stages.fill import fill_holes
+from stages.outputs import atomic_dir, atomic_file
+from stages.predict import run_network
+from stages.train import KIND as LOOP_KIND
+from stages.train_completion import KIND as COMPLETION_KIND
+from stages.training import pick_device
+
+PROG = "depthloop"
+DESCRIPTION = "Fill disparity holes, predict disparity and export ONNX, at native resolution."
+RESIZE_MODES = ("nearest", "linear")
+# The prediction is dense: mask-aware linear upsampling gives smooth values at native size and
+# never blends a predicted hole into its neighbours.
+UPSAMPLE_MODE = "linear"
+
+
+def needs_rgb(loaded: LoadedModel) -> bool:
+    """Whether the network reads the RGB image (the loop model, or completion with use_rgb)."""
+    return loaded.kind == LOOP_KIND or bool(loaded.extra.get("use_rgb", False))
+
+
+def network_input(
+    loaded: LoadedModel, codes: np.ndarray | None, rgb: np.ndarray | None, resize: str
+) -> np.ndarray:
+    """The float32 (C, h, w) network input at the checkpoint's input size."""
+    width, height = loaded.input_size
+    small_rgb = None if rgb is None else resize_rgb(rgb, width, height)
+    if loaded.kind == LOOP_KIND:
+        return rgb_input(small_rgb)
+    if codes.shape != (height, width):
+        codes = resize_disparity(codes, width, height, resize)
+    return completion_input(codes, loaded.target_scale, small_rgb if needs_rgb(loaded) else None)
+
+
+def predict_native(
+    loaded: LoadedModel,
+    codes: np.ndarray | None,
+    rgb: np.ndarray | None,
+    device: torch.device,
+    resize: str = "nearest",
+) -> np.ndarray:
+    """The network's disparity as uint16 codes at the input's native size (values rescaled)."""
+    native_h, native_w = codes.shape if codes is not None else rgb.shape[:2]
+    x = torch.from_numpy(network_input(loaded, codes, rgb, resize)[None])
+    predicted = encode_disparity(run_network(loaded, x, device)[0])
+    if predicted.shape == (native_h, native_w):
+        return predicted
+    return resize_disparity(predicted, native_w, native_h, UPSAMPLE_MODE)
+
+
+def fill_native(
+    loaded: LoadedModel,
+    codes: np.ndarray,
+    rgb: np.ndarray | None,
+    device: torch.device,
+    resize: str = "nearest",
+) -> np.ndarray:
+    """Fill the holes of native-size codes; every measured pixel is kept bit-exact."""
+    return fill_holes(codes, predict_native(loaded, codes, rgb, device, resize))
+
+
+@dataclass(frozen=True)
+class Job:
+    """One frame to process: its input files and its output path relative to the output."""
+
+    disparity: Path | None
+    rgb: Path | None
+    output: Path
+
+
+def read_inputs(job: Job) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Read a job's disparity codes and RGB image; their sizes must agree."""
+    codes = None if job.disparity is None else read_disparity(job.disparity)
+    rgb = None if job.rgb is None else read_rgb(job.rgb)
+    if codes is not None and rgb is not None and rgb.shape[:2] != codes.shape:
+        raise file_error(
+            job.disparity,
+            f"size {codes.shape[1]}x{codes.shape[0]} does not match its RGB image {job.rgb} "
+            f"({rgb.shape[1]}x{rgb.shape[0]})",
+        )
+    return codes, rgb
+
+
+def found_splits(root: Path) -> list[str]:
+    """The split folders under ``root/leftImg8bit`` (none if the folder is absent)."""
+    images = root / "leftImg8bit"
+    splits = sorted(p.name for p in images.iterdir() if p.is_dir()) if images.is_dir() else []
+    if images.is_dir() and not splits:
+        raise file_error(images, "holds no split folders (e.g. train/, val/, test/)")
+    return splits
+
+
+def tree_jobs(root: Path, splits: list[str] | None, disparity: bool, rgb: bool) -> list[Job]:
+    """One job per frame of a Cityscapes tree; every frame must have the files it needs."""
+    kinds = ("disparity",) * disparity + ("leftImg8bit",) * rgb
+    splits = splits or found_splits(root)
+    frames = discover_frames(root, splits, kinds)
+    if disparity:
+        # frames are listed by their left images; a disparity map without one would go unfilled
+        listed = {frame_path(root, "disparity", frame) for frame in frames}
+        for split in splits:
+            for path in sorted((root / "disparity" / split).glob(f"*/*{SUFFIX['disparity']}")):
+                if path not in listed:
+                    raise file_error(path, "no left image beside it in leftImg8bit/ (restore it)")
+    return [
+        Job(
+            frame_path(root, "disparity", frame) if disparity else None,
+            frame_path(root, "leftImg8bit", frame) if rgb else None,
+            frame_path(Path(), "disparity", frame),
+        )
+        for frame in frames
+    ]
+
+
+def _inside(path: Path, other: Path) -> bool:
+    return path == other or other in path.parents
+
+
+def check_output(output: Path, inputs: list[Path | None], overwrite: bool, folder: bool) -> None:
+    """Refuse an output that is, holds or lies in an input, or exists without ``overwrite``."""
+    target = output.resolve()
+    for source in filter(None, inputs):
+        resolved = source.resolve()
+        if _inside(target, resolved) or _inside(resolved, target):
+            raise file_error(
+                output, f"is, holds or lies inside the input {source}; write somewhere else"
+            )
+    if output.exists():
+        if not overwrite:
+            raise file_error(output, "exists; pass --overwrite to replace it")
+        if output.is_dir() != folder:
+            found, expected = ("a folder", "a file") if output.is_dir() else ("a file", "a folder")
+            raise file_error(output, f"is {found}, but this input writes {expected}")
+    if not folder and output.suffix.lower() != ".png":
+        raise file_error(output, "output of one frame must be a .png file")
+
+
+def run_jobs(jobs: list[Job], output: Path, fn, description: str, folder: bool) -> None:
+    """Write ``fn(codes, rgb)`` of each job under the ``output`` folder, or of the one job to the
+    ``output`` file, atomically: an error leaves no output."""
+    if not folder:
+        (job,) = jobs
+        with atomic_file(output) as tmp:
+            write_png(tmp, fn(*read_inputs(job)))
+        return
+    with atomic_dir(output) as tmp:
+        for job in tqdm(jobs, desc=description, unit="frame"):
+            write_png(tmp / job.output, fn(*read_inputs(job)))
+
+
+def device_for(name: str) -> torch.device:
+    """The torch device of ``--device`` (auto: CUDA when present)."""
+    if name == "cuda" and not torch.cuda.is_available():
+        raise DepthloopError("--device cuda: no CUDA device is available; use --device cpu")
+    return pick_device(name)
+
+
+def load_network(args: argparse.Namespace) -> LoadedModel:
+    """The completion (``--model``) or loop (``--loop-model``) checkpoint the command names."""
+    if getattr(args, "model", None) is not None:
+        return load_checkpoint(args.model, COMPLETION_KIND)
+    return load_checkpoint(args.loop_model, LOOP_KIND)
+
+
+def fill_command(args: argparse.Namespace) -> str:
+    loaded = load_network(args)
+    rgb_needed = needs_rgb(loaded)
+    checkpoint = args.model or args.loop_model
+    if args.input.is_dir():
+        if args.rgb is not None:
+            raise file_error(args.rgb, "--rgb is for one disparity file; a tree has leftImg8bit/")
+        check_output(args.output, [args.input], args.overwrite, folder=True)
+        jobs = tree_jobs(args.input, args.splits, disparity=True, rgb=rgb_needed)
+    else:
+        if not args.input.is_file():
+            raise file_error(args.input, "missing (expected a disparity PNG or a Cityscapes root)")
+        if rgb_needed and args.rgb is None:
+            raise file_error(
+                args.input, f"{checkpoint} ({loaded.kind}) reads the RGB image; pass --rgb PATH"
+            )
+        rgb = args.rgb if rgb_needed else None
+        check_output(args.output, [args.input, rgb], args.overwrite, folder=False)
+        jobs = [Job(args.input, rgb, Path())]
+    device = device_for(args.device)
+    run_jobs(
+        jobs,
+        args.output,
+        lambda codes, rgb: fill_native(loaded, codes, rgb, device, args.resize),
+        "fill",
+        folder=args.input.is_dir(),
+    )
+    return f"filled {len(jobs)} frame(s) into {args.output}"
+
+
+def predict_command(args: argparse.Namespace) -> str:
+    loaded = load_checkpoint(args.loop_model, LOOP_KIND)
+    if args.input.is_dir():
+        check_output(args.output, [args.input], args.overwrite, folder=True)
+        jobs = tree_jobs(args.input, args.splits, disparity=False, rgb=True)
+    else:
+        if not args.input.is_file():
+            raise file_error(args.input, "missing (expected an RGB PNG or a Cityscapes root)")
+        check_output(args.output, [args.input], args.overwrite, folder=False)
+        jobs = [Job(None, args.input, Path())]
+    device = device_for(args.device)
+    run_jobs(
+        jobs,
+        args.output,
+        lambda _, rgb: predict_native(loaded, None, rgb, device),
+        "predict",
+        folder=args.input.is_dir(),
+    )
+    return f"predicted {len(jobs)} frame(s) into {args.output}"
+
+
+def export_command(args: argparse.Namespace) -> str:
+    # imported here: onnx takes about a second to import, and fill / predict never need it
+    from stages.export import export_onnx, load_exportable
+
+    loaded = load_exportable(args.checkpoint)
+    width = args.width or loaded.input_size[0]
+    height = args.height or loaded.input_size[1]
+    if args.output.resolve() == args.checkpoint.resolve():
+        raise file_error(args.output, "is the checkpoint itself; write somewhere else")
+    if args.output.exists() and not args.overwrite:
+        raise file_error(args.output, "exists; pass --overwrite to replace it")
+    difference = export_onnx(loaded, args.output, width, height)
+    return (
+        f"exported {loaded.kind} at {width}x{height} to {args.output} "
+        f"(onnxruntime vs torch max difference {difference:.2g})"
+    )
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION)
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def common(sub: argparse.ArgumentParser, tree_kind: str) -> None:
+        sub.add_argument(
+            "--splits",
+            nargs="+",
+            help=f"splits of a tree to process (default: every folder in {tree_kind}/)",
+        )
+        sub.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")
+        sub.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+
+    fill = commands.add_parser(
+        "fill",
+        help="fill the holes of disparity maps",
+        description="Fill disparity holes at the input's resolution; measured pixels stay exact.",
+    )
+    fill.add_argument("input", type=Path, metavar="INPUT", help="disparity PNG or Cityscapes root")
+    fill.add_argument(
+        "output",
+        type=Path,
+        metavar="OUTPUT",
+        help=f"PNG for one file; for a tree, a root receiving disparity/.../*{SUFFIX['disparity']}",
+    )
+    network = fill.add_mutually_exclusive_group(required=True)
+    network.add_argument("--model", type=Path, help="completion checkpoint (one network pass)")
+    network.add_argument("--loop-model", type=Path, help="loop checkpoint (predict, then fill)")
+    fill.add_argument("--rgb", type=Path, help="left RGB image of a single INPUT file")
+    fill.add_argument(
+        "--resize",
+        choices=RESIZE_MODES,
+        default="nearest",
+        help="how disparity is shrunk to the model size (nearest, as prepare does by default)",
+    )
+    common(fill, "leftImg8bit")
+    fill.set_defaults(run=fill_command)
+
+    predict = commands.add_parser(
+        "predict",
+        help="predict disparity from RGB",
+        description="Predict disparity from left RGB images, written at their resolution.",
+    )
+    predict.add_argument("input", type=Path, metavar="RGB_INPUT", help="RGB PNG or Cityscapes root")
+    predict.add_argument("output", type=Path, metavar="OUTPUT", help="PNG, or a root for a tree")
+    predict.add_argument("--loop-model", type=Path, required=True, help="loop checkpoint")
+    common(predict, "leftImg8bit")
+    predict.set_defaults(run=predict_command)
+
+    export = commands.add_parser(
+        "export-onnx",
+        help="export a checkpoint to ONNX",
+        description="Export a checkpoint to ONNX at a fixed image size (dynamic batch), "
+        "checked against torch within 1e-4 before it is written.",
+    )
+    export.add_argument("checkpoint", type=Path, metavar="CHECKPOINT")
+    export.add_argument("output", type=Path, metavar="OUTPUT.onnx")
+    export.add_argument("--width", type=_positive, help="default: the checkpoint's input width")
+    export.add_argument("--height", type=_positive, help="default: the checkpoint's input height")
+    export.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")
+    export.set_defaults(run=export_command)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run one ``depthloop`` command; a bad input exits 2 with ``depthloop: error: ...``."""
+    args = build_parser().parse_args(argv)
+    run_stage(PROG, lambda: print(f"{PROG}: {args.run(args)}"))
+
+
+if __name__ == "__main__":
+    main()

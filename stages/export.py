@@ -1,0 +1,127 @@
+"""Export a U-Net checkpoint to ONNX at a fixed image size, checked against torch before use.
+
+The U-Net decides its padding in Python from the input size, so the traced graph holds for the
+exported height and width only; the batch axis stays dynamic. The file carries the checkpoint's
+kind, target scale and sizes as ONNX metadata, so a runtime needs nothing else to use it.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import torch
+
+from stages.checkpoint import LoadedModel, load_checkpoint
+from stages.errors import DepthloopError, file_error
+from stages.outputs import atomic_file
+from stages.train import KIND as LOOP_KIND
+from stages.train_completion import KIND as COMPLETION_KIND
+
+EXPORTABLE_KINDS = (COMPLETION_KIND, LOOP_KIND)
+OPSET = 17  # the TorchScript exporter's well-tested opset; onnxruntime >= 1.14 runs it
+INPUT_NAME = "input"
+OUTPUT_NAME = "output"  # network units: multiply by metadata target_scale for disparity px
+CHECK_ATOL = 1e-4  # largest |onnxruntime - torch| accepted, in network output units
+CHECK_BATCH = 2  # checks the dynamic batch axis as well as the values
+CHECK_SEED = 0
+
+
+def load_exportable(path: str | Path) -> LoadedModel:
+    """Load a completion or loop U-Net checkpoint, whichever ``path`` holds."""
+    errors = []
+    for kind in EXPORTABLE_KINDS:
+        try:
+            return load_checkpoint(path, kind)
+        except DepthloopError as error:
+            errors.append(str(error))
+    if len(set(errors)) == 1:  # missing or unreadable: the same problem whatever the kind
+        raise DepthloopError(errors[0])
+    raise file_error(path, f"not a {' or '.join(map(repr, EXPORTABLE_KINDS))} checkpoint")
+
+
+def metadata(loaded: LoadedModel, width: int, height: int) -> dict[str, str]:
+    """ONNX metadata of an export: what the input means and how to scale the output."""
+    return {
+        "kind": loaded.kind,
+        "target_scale": repr(loaded.target_scale),
+        "input_width": str(width),
+        "input_height": str(height),
+        "trained_width": str(loaded.input_size[0]),
+        "trained_height": str(loaded.input_size[1]),
+        "in_channels": str(loaded.model_args["in_channels"]),
+        "use_rgb": json.dumps(bool(loaded.extra.get("use_rgb", False))),
+        "model_args": json.dumps(loaded.model_args, sort_keys=True),
+    }
+
+
+def read_metadata(path: str | Path) -> dict[str, str]:
+    """The metadata ``export_onnx`` stored in an ONNX file."""
+    model = onnx.load(str(path), load_external_data=False)
+    return {prop.key: prop.value for prop in model.metadata_props}
+
+
+def ort_session(path: str | Path, threads: int | None = None) -> ort.InferenceSession:
+    """A CPU onnxruntime session; ``threads`` sets the intra-op pool (None: runtime default)."""
+    options = ort.SessionOptions()
+    if threads is not None:
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+
+def run_onnx(session: ort.InferenceSession, batch: np.ndarray, target_scale: float) -> np.ndarray:
+    """Network output for a float32 (N, C, H, W) batch, in disparity pixels (N, H, W)."""
+    (out,) = session.run([OUTPUT_NAME], {INPUT_NAME: np.ascontiguousarray(batch, np.float32)})
+    return out[:, 0] * np.float32(target_scale)
+
+
+def _torch_reference(model: torch.nn.Module, batch: np.ndarray) -> np.ndarray:
+    with torch.inference_mode():
+        return model(torch.from_numpy(batch)).numpy()
+
+
+def export_onnx(loaded: LoadedModel, path: str | Path, width: int, height: int) -> float:
+    """Write ``loaded``'s network as ONNX for ``width`` x ``height`` inputs; return the max
+    |onnxruntime - torch| of the check. Nothing is written if the check fails."""
+    if width < 1 or height < 1:
+        raise ValueError(f"export size must be positive, got {width}x{height}")
+    path = Path(path)
+    # a private copy in plain layout: run_network may have made the caller's channels_last
+    model = copy.deepcopy(loaded.model).cpu().to(memory_format=torch.contiguous_format).eval()
+    channels = loaded.model_args["in_channels"]
+    generator = np.random.default_rng(CHECK_SEED)
+    sample = generator.random((CHECK_BATCH, channels, height, width), dtype=np.float32)
+    with atomic_file(path) as tmp:
+        with warnings.catch_warnings():
+            # the fixed-size trace is intended (see the module docstring); say nothing about it
+            warnings.simplefilter("ignore", torch.jit.TracerWarning)
+            warnings.simplefilter("ignore", DeprecationWarning)
+            torch.onnx.export(
+                model,
+                (torch.from_numpy(sample[:1]),),
+                str(tmp),
+                dynamo=False,
+                opset_version=OPSET,
+                input_names=[INPUT_NAME],
+                output_names=[OUTPUT_NAME],
+                dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
+            )
+        graph = onnx.load(str(tmp))
+        onnx.helper.set_model_props(graph, metadata(loaded, width, height))
+        onnx.checker.check_model(graph)
+        onnx.save(graph, str(tmp))
+        ort_out = ort_session(tmp).run([OUTPUT_NAME], {INPUT_NAME: sample})[0]
+        difference = float(np.abs(ort_out - _torch_reference(model, sample)).max())
+        if not difference <= CHECK_ATOL:
+            raise file_error(
+                path,
+                f"not written: onnxruntime differs from torch by {difference:.3g} "
+                f"(> {CHECK_ATOL}) at {width}x{height}",
+            )
+    return difference

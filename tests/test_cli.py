@@ -1,0 +1,255 @@
+"""``depthloop fill`` / ``predict`` on a tiny tree at twice the model size, and its bad inputs."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import TINY_CAMERA, tiny_frame_arrays
+
+from stages.checkpoint import save_checkpoint
+from stages.cityscapes import Frame, encode_disparity, frame_path, read_disparity, write_png
+from stages.cli import main
+from stages.train import KIND as LOOP_KIND
+from stages.train_completion import KIND as COMPLETION_KIND
+from stages.unet import UNet
+
+NATIVE_W, NATIVE_H = 64, 32  # twice the model size: resizing both ways is exercised
+MODEL_SIZE = (32, 16)
+TARGET_SCALE = 32.0
+CONSTANT = 0.25  # network output of the constant models: 8 px at 32 wide, 16 px at 64 wide
+FRAMES = [Frame("test", "lindau", 0, 0), Frame("val", "ulm", 3, 7)]
+
+
+def tiny_checkpoint(path: Path, kind: str, in_channels: int, constant: float | None = None):
+    """A random tiny U-Net checkpoint; ``constant`` makes its output that value everywhere."""
+    torch.manual_seed(0)
+    args = {"in_channels": in_channels, "out_channels": 1, "base_width": 4, "depth": 2}
+    args["separable"] = False
+    model = UNet(**args).eval()
+    with torch.no_grad():
+        model.outc.bias.fill_(0.2)  # about 6 px: most holes get a positive prediction
+        if constant is not None:
+            model.outc.weight.zero_()
+            model.outc.bias.fill_(constant)
+    save_checkpoint(
+        path,
+        model,
+        kind=kind,
+        model_args=args,
+        target_scale=TARGET_SCALE,
+        input_size=MODEL_SIZE,
+        params={},
+        extra={"use_rgb": False} if kind == COMPLETION_KIND else {},
+    )
+    return path
+
+
+@pytest.fixture
+def tree(tmp_path) -> Path:
+    """Two 64x32 frames (about half holes) with RGB and camera files."""
+    root = tmp_path / "cityscapes"
+    for seed, frame in enumerate(FRAMES):
+        rgb, measured, _ = tiny_frame_arrays(seed, NATIVE_W, NATIVE_H)
+        write_png(frame_path(root, "leftImg8bit", frame), rgb)
+        write_png(frame_path(root, "disparity", frame), measured)
+        camera = frame_path(root, "camera", frame)
+        camera.parent.mkdir(parents=True, exist_ok=True)
+        camera.write_text(json.dumps(TINY_CAMERA.to_dict()))
+    return root
+
+
+@pytest.fixture
+def models(tmp_path) -> dict[str, Path]:
+    folder = tmp_path / "models"
+    return {
+        "completion": tiny_checkpoint(folder / "completion.pt", COMPLETION_KIND, 2),
+        "constant": tiny_checkpoint(folder / "constant.pt", COMPLETION_KIND, 2, CONSTANT),
+        "loop": tiny_checkpoint(folder / "unet.pt", LOOP_KIND, 3),
+        "loop_constant": tiny_checkpoint(folder / "unet_c.pt", LOOP_KIND, 3, CONSTANT),
+    }
+
+
+def run(argv: list[str]) -> int:
+    """``main(argv)``'s exit code (0 when it returns)."""
+    try:
+        main([str(arg) for arg in argv])
+    except SystemExit as exit_:
+        return exit_.code
+    return 0
+
+
+def disparity(root: Path, frame: Frame) -> Path:
+    return frame_path(root, "disparity", frame)
+
+
+def test_fill_tree_keeps_measured_pixels_and_fills_every_hole(tree, models, tmp_path):
+    out = tmp_path / "filled"
+    assert run(["fill", tree, out, "--model", models["constant"]]) == 0
+    # 8 px at the model's 32 px width is 16 px at the native 64 px width
+    expected_hole = encode_disparity(np.float32(CONSTANT * TARGET_SCALE * NATIVE_W / MODEL_SIZE[0]))
+    for frame in FRAMES:
+        measured = read_disparity(disparity(tree, frame))
+        filled = read_disparity(disparity(out, frame))
+        assert filled.dtype == np.uint16 and filled.shape == (NATIVE_H, NATIVE_W)
+        valid = measured > 0
+        assert 0.3 < (~valid).mean() < 0.7
+        np.testing.assert_array_equal(filled[valid], measured[valid])
+        assert np.all(filled[~valid] == expected_hole)
+    assert sorted(p.name for p in out.iterdir()) == ["disparity"]
+
+
+def test_fill_single_file_equals_tree_and_keeps_measured(tree, models, tmp_path):
+    assert run(["fill", tree, tmp_path / "tree_out", "--model", models["completion"]]) == 0
+    frame = FRAMES[1]
+    single = tmp_path / "one" / "filled.png"
+    assert run(["fill", disparity(tree, frame), single, "--model", models["completion"]]) == 0
+    filled = read_disparity(single)
+    np.testing.assert_array_equal(filled, read_disparity(disparity(tmp_path / "tree_out", frame)))
+    measured = read_disparity(disparity(tree, frame))
+    np.testing.assert_array_equal(filled[measured > 0], measured[measured > 0])
+    holes = measured == 0
+    assert (filled[holes] > 0).mean() > 0.5  # the random net with bias 0.2 covers most holes
+    assert np.all(filled[filled != measured] > 0)  # only holes change, and only to a value
+
+
+def test_fill_with_loop_model_reads_rgb(tree, models, tmp_path):
+    frame = FRAMES[0]
+    out = tmp_path / "filled.png"
+    rgb = frame_path(tree, "leftImg8bit", frame)
+    argv = ["fill", disparity(tree, frame), out, "--loop-model", models["loop_constant"]]
+    assert run([*argv, "--rgb", rgb]) == 0
+    measured = read_disparity(disparity(tree, frame))
+    filled = read_disparity(out)
+    np.testing.assert_array_equal(filled[measured > 0], measured[measured > 0])
+    assert np.all(filled[measured == 0] == encode_disparity(np.float32(16.0)))
+
+
+def test_predict_writes_native_resolution_tree(tree, models, tmp_path):
+    only_val = tmp_path / "pred_val"
+    assert run(["predict", tree, only_val, "--loop-model", models["loop"], "--splits", "val"]) == 0
+    assert not disparity(only_val, FRAMES[0]).exists() and disparity(only_val, FRAMES[1]).exists()
+    out = tmp_path / "pred"
+    assert run(["predict", tree, out, "--loop-model", models["loop_constant"]]) == 0
+    for frame in FRAMES:
+        predicted = read_disparity(disparity(out, frame))
+        assert predicted.shape == (NATIVE_H, NATIVE_W)
+        assert np.all(predicted == encode_disparity(np.float32(16.0)))
+
+
+def test_overwrite_is_needed_and_replaces(tree, models, tmp_path, capsys):
+    out = tmp_path / "filled"
+    assert run(["fill", tree, out, "--model", models["constant"]]) == 0
+    (out / "stale.txt").write_text("old")
+    assert run(["fill", tree, out, "--model", models["constant"]]) == 2
+    assert f"depthloop: error: {out}: exists; pass --overwrite" in capsys.readouterr().err
+    assert run(["fill", tree, out, "--model", models["constant"], "--overwrite"]) == 0
+    assert not (out / "stale.txt").exists()
+
+
+def _truncate(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[:-40])
+
+
+def _not_png(path: Path) -> None:
+    path.write_text("not an image")
+
+
+def _garbled(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    data[40:-40] = bytes(len(data) - 80)  # PNG signature and end kept, image data zeroed
+    path.write_bytes(bytes(data))
+
+
+def _eight_bit(path: Path) -> None:
+    write_png(path, np.zeros((NATIVE_H, NATIVE_W, 3), np.uint8))
+
+
+# case -> (file to damage, damage, problem in the message, network flag, model, with --rgb);
+# the RGB passed with --rgb is half the disparity's size, so it only passes when unread.
+COMPLETION = ("--model", "completion")
+LOOP = ("--loop-model", "loop")
+BAD_INPUTS = {
+    "missing input": ("input", Path.unlink, "missing", *COMPLETION, False),
+    "undecodable png": ("input", _garbled, "could not be decoded", *COMPLETION, False),
+    "not a png": ("input", _not_png, "not a PNG file", *COMPLETION, False),
+    "truncated png": ("input", _truncate, "truncated PNG", *COMPLETION, False),
+    "8-bit disparity": ("input", _eight_bit, "expected a 16-bit", *COMPLETION, False),
+    "missing rgb": ("input", None, "reads the RGB image; pass --rgb", *LOOP, False),
+    "size mismatch": ("input", None, "does not match its RGB image", *LOOP, True),
+    "missing checkpoint": ("model", Path.unlink, "checkpoint missing", *COMPLETION, False),
+    "not a checkpoint": ("model", _not_png, "not a loadable", *COMPLETION, False),
+    "wrong kind": ("model", None, "expected 'completion_unet'", "--model", "loop", False),
+}
+
+
+@pytest.mark.parametrize("case", BAD_INPUTS)
+def test_bad_input_exits_2_naming_the_file_and_writes_nothing(tree, models, tmp_path, capsys, case):
+    damaged, damage, problem, flag, network, with_rgb = BAD_INPUTS[case]
+    files = {"input": tmp_path / "in_disparity.png", "model": tmp_path / "in_model.pt"}
+    shutil.copy(disparity(tree, FRAMES[0]), files["input"])
+    shutil.copy(models[network], files["model"])
+    if damage is not None:
+        damage(files[damaged])
+    small_rgb = tmp_path / "in_rgb.png"
+    write_png(small_rgb, np.zeros((NATIVE_H // 2, NATIVE_W // 2, 3), np.uint8))
+    out_dir = tmp_path / "out"
+    argv = ["fill", files["input"], out_dir / "filled.png", flag, files["model"]]
+    code = run(argv + (["--rgb", small_rgb] if with_rgb else []))
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith(f"depthloop: error: {files[damaged]}: "), err
+    assert problem in err
+    assert "Traceback" not in err
+    assert not out_dir.exists() or list(out_dir.iterdir()) == []
+
+
+def test_bad_frame_in_tree_leaves_no_output(tree, models, tmp_path, capsys):
+    broken = disparity(tree, FRAMES[1])  # the last frame: the first one is written before it fails
+    _truncate(broken)
+    assert run(["fill", tree, tmp_path / "filled", "--model", models["completion"]]) == 2
+    last_line = capsys.readouterr().err.splitlines()[-1]  # after the progress bar
+    assert last_line.startswith(f"depthloop: error: {broken}: truncated PNG")
+    assert list(tmp_path.glob("*filled*")) == []
+
+
+def test_tree_disparity_without_left_image_is_an_error(tree, models, tmp_path, capsys):
+    orphan = disparity(tree, Frame("test", "lindau", 0, 1))
+    write_png(orphan, np.ones((NATIVE_H, NATIVE_W), np.uint16))
+    assert run(["fill", tree, tmp_path / "filled", "--model", models["completion"]]) == 2
+    assert capsys.readouterr().err.startswith(f"depthloop: error: {orphan}: no left image")
+    assert not (tmp_path / "filled").exists()
+
+
+@pytest.mark.parametrize("where", ["same", "inside", "holds"])
+def test_output_overlapping_input_is_refused(tree, models, where, capsys):
+    out = {"same": tree, "inside": tree / "filled", "holds": tree.parent}[where]
+    assert run(["fill", tree, out, "--model", models["completion"], "--overwrite"]) == 2
+    assert "is, holds or lies inside the input" in capsys.readouterr().err
+    assert not (tree / "filled").exists()
+    assert read_disparity(disparity(tree, FRAMES[0])).shape == (NATIVE_H, NATIVE_W)
+
+
+def test_installed_script_reports_error_and_exit_code(tree, tmp_path):
+    script = Path(sys.executable).with_name("depthloop")
+    if not script.exists():
+        pytest.skip(f"{script} is not installed (pip install -e .)")
+    missing = tmp_path / "nowhere.pt"
+    result = subprocess.run(
+        [script, "fill", tree, tmp_path / "out", "--model", missing],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    assert (
+        result.stderr
+        == f"depthloop: error: {missing}: checkpoint missing; run its train stage first\n"
+    )
+    assert not (tmp_path / "out").exists()
