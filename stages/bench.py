@@ -362,11 +362,16 @@ def tradeoff(runs: int = RUNS, data: TrainingData | None = None) -> list[dict]:
     return results
 
 
+def load_average() -> str:
+    """The 1-minute load average over the CPU count: above 1 means others shared the cores."""
+    return f"load {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+
+
 def header(runs: int) -> str:
     return (
         f"{WIDTH}x{HEIGHT}, torch {torch.__version__} with {torch.get_num_threads()} threads, "
         f"onnxruntime {ort.__version__} with {ORT_THREADS} intra-op threads, "
-        f"median of {runs} runs after warm-up, {os.cpu_count()} CPUs ({platform.processor()}); "
+        f"median of {runs} runs after warm-up, {platform.machine()} at start {load_average()}; "
         "random weights (speed does not depend on them); the machine may be shared, so compare "
         "rows of one run only"
     )
@@ -441,7 +446,8 @@ def main() -> None:
     parser.add_argument("--train-epochs", type=int, default=3)
     args = parser.parse_args()
     torch.set_num_threads(TORCH_THREADS)
-    print(header(args.runs))
+    setup = header(args.runs)
+    print(setup)
     if args.tradeoff:
         results = tradeoff(args.runs, training_data(args))
         print(format_tradeoff(results))
@@ -450,8 +456,9 @@ def main() -> None:
         rows = benchmark(args.runs)
         print(format_rows(rows))
         report = {"rows": [row.as_dict() for row in rows]}
+    print(f"at end: {load_average()}")
     if args.out is not None:
-        write_json(args.out, {"setup": header(args.runs), "runs": args.runs} | report)
+        write_json(args.out, {"setup": setup, "end": load_average(), "runs": args.runs} | report)
 
 
 if __name__ == "__main__":
