@@ -38,7 +38,7 @@ train:
   epochs: 8  # val accuracy still rises slowly at 8; more costs ~12 s per epoch per iteration
   batch_size: 8  # fits 2 CPU cores; BatchNorm is stable from 8
   lr: 0.001  # Adam's default, as the paper trains with Adam
-  base_width: 16  # channels of the first level; doubles per level
+  base_width: 8  # channels of the first level, doubling per level; 16 costs 2.5x the time on CPU
   depth: 4  # 4 down / 4 up levels, the U-Net of the paper
   loss: image  # image: MSE over every pixel, 0 = hole included (the paper); masked: valid pixels only
   target_scale: 32.0  # disparity px / 32 puts targets near [0, 2], where MSE trains well

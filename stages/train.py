@@ -34,45 +34,36 @@ def fingerprint(paths: list[Path]) -> str:
     return digest.hexdigest()
 
 
-def train_disparity_unet(
+def train_unet(
     prepared: Path,
     target: Path,
     model_path: Path,
     *,
+    kind: str,
+    model_args: dict,
+    dataset_args: dict,
     config: TrainConfig,
-    base_width: int,
-    depth: int,
     params: dict,
+    extra: dict | None = None,
     log_path: Path | None = None,
     resume_path: Path | None = None,
     description: str = "train",
 ) -> list[dict]:
-    """Train RGB -> ``target`` generation on the train split, validate on val, save the model."""
+    """Train a UNet(**model_args) to reproduce ``target`` on the train split, validate on val,
+    and save it as a ``kind`` checkpoint; ``dataset_args`` say what the network reads."""
     frames = read_frame_index(prepared / "frames.csv")
-    train_frames = [f for f in frames if f.split == "train"]
-    val_frames = [f for f in frames if f.split == "val"]
-    if not train_frames or not val_frames:
+    subsets = [[f for f in frames if f.split == split] for split in ("train", "val")]
+    if not all(subsets):
         raise DepthloopError(f"{prepared / 'frames.csv'}: needs train and val frames")
     datasets = [
         FrameDataset(
-            subset,
-            prepared,
-            model_input="rgb",
-            target_scale=config.target_scale,
-            target_root=target,
+            subset, prepared, target_scale=config.target_scale, target_root=target, **dataset_args
         )
-        for subset in (train_frames, val_frames)
+        for subset in subsets
     ]
-    model_args = {
-        "in_channels": input_channels("rgb"),
-        "out_channels": 1,
-        "base_width": base_width,
-        "depth": depth,
-        "separable": False,
-    }
     torch.manual_seed(config.seed)
     model = UNet(**model_args)
-    targets = [frame_path(target, "disparity", f) for f in train_frames + val_frames]
+    targets = [frame_path(target, "disparity", f) for f in subsets[0] + subsets[1]]
     log = train_model(
         model,
         *datasets,
@@ -88,16 +79,52 @@ def train_disparity_unet(
         save_checkpoint(
             model_path,
             model,
-            kind=KIND,
+            kind=kind,
             model_args=model_args,
             target_scale=config.target_scale,
             input_size=(int(width), int(height)),
             params=params,
-            extra={"final_val_accuracy": log[-1]["val_accuracy"]},
+            extra=(extra or {}) | {"final_val_accuracy": log[-1]["val_accuracy"]},
         )
         if resume_path is not None:
             resume_path.unlink(missing_ok=True)
     return log
+
+
+def train_disparity_unet(
+    prepared: Path,
+    target: Path,
+    model_path: Path,
+    *,
+    config: TrainConfig,
+    base_width: int,
+    depth: int,
+    params: dict,
+    log_path: Path | None = None,
+    resume_path: Path | None = None,
+    description: str = "train",
+) -> list[dict]:
+    """Train left RGB -> ``target`` generation (the loop's monocular U-Net) and save it."""
+    model_args = {
+        "in_channels": input_channels("rgb"),
+        "out_channels": 1,
+        "base_width": base_width,
+        "depth": depth,
+        "separable": False,
+    }
+    return train_unet(
+        prepared,
+        target,
+        model_path,
+        kind=KIND,
+        model_args=model_args,
+        dataset_args={"model_input": "rgb"},
+        config=config,
+        params=params,
+        log_path=log_path,
+        resume_path=resume_path,
+        description=description,
+    )
 
 
 def train_config(section: dict) -> TrainConfig:

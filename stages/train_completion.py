@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stages.checkpoint import LoadedModel, load_checkpoint, save_checkpoint
+from stages.checkpoint import LoadedModel, load_checkpoint
 from stages.cityscapes import (
     Frame,
     encode_disparity,
@@ -23,23 +23,22 @@ from stages.cityscapes import (
     read_frame_index,
     read_rgb,
 )
-from stages.dataset import FrameDataset, completion_input, input_channels, rgb_input
+from stages.dataset import completion_input, input_channels, rgb_input
 from stages.distributed import (
     init_process_group,
     is_main_process,
     relaunch_under_torchrun,
     shutdown,
 )
-from stages.errors import DepthloopError, run_stage
+from stages.errors import run_stage
 from stages.fill import SCORED_SPLIT, fill_holes, score_inputs
 from stages.metrics import score_frame, summarise
 from stages.outputs import write_json
 from stages.params import load_params
 from stages.predict import run_network
 from stages.train import KIND as LOOP_KIND
-from stages.train import fingerprint, train_config
-from stages.training import TrainConfig, train_model
-from stages.unet import UNet
+from stages.train import train_config, train_unet
+from stages.training import TrainConfig
 
 KIND = "completion_unet"
 WARMUP_RUNS = 3  # untimed calls before timing: first calls allocate and pick kernels
@@ -91,22 +90,6 @@ def train_completion_unet(
 
     ``section`` is the completion section of params.yaml (the network's shape and input).
     """
-    frames = read_frame_index(prepared / "frames.csv")
-    subsets = [[f for f in frames if f.split == split] for split in ("train", "val")]
-    if not all(subsets):
-        raise DepthloopError(f"{prepared / 'frames.csv'}: needs train and val frames")
-    datasets = [
-        FrameDataset(
-            subset,
-            prepared,
-            model_input="completion",
-            target_scale=config.target_scale,
-            target_root=target,
-            measured_root=gen0,
-            use_rgb=section["use_rgb"],
-        )
-        for subset in subsets
-    ]
     model_args = {
         "in_channels": input_channels("completion", section["use_rgb"]),
         "out_channels": 1,
@@ -114,35 +97,25 @@ def train_completion_unet(
         "depth": section["depth"],
         "separable": section["separable"],
     }
-    torch.manual_seed(config.seed)
-    model = UNet(**model_args)
-    all_frames = subsets[0] + subsets[1]
-    targets = [frame_path(target, "disparity", f) for f in all_frames]
-    log = train_model(
-        model,
-        *datasets,
-        config,
+    dataset_args = {
+        "model_input": "completion",
+        "measured_root": gen0,
+        "use_rgb": section["use_rgb"],
+    }
+    return train_unet(
+        prepared,
+        target,
+        model_path,
+        kind=KIND,
         model_args=model_args,
+        dataset_args=dataset_args,
+        config=config,
+        params=params,
+        extra={"use_rgb": section["use_rgb"]},
         log_path=log_path,
         resume_path=resume_path,
-        data_fingerprint=fingerprint(targets),
         description="train_completion",
     )
-    if is_main_process():
-        height, width = datasets[0][0]["x"].shape[1:]
-        save_checkpoint(
-            model_path,
-            model,
-            kind=KIND,
-            model_args=model_args,
-            target_scale=config.target_scale,
-            input_size=(int(width), int(height)),
-            params=params,
-            extra={"use_rgb": section["use_rgb"], "final_val_accuracy": log[-1]["val_accuracy"]},
-        )
-        if resume_path is not None:
-            resume_path.unlink(missing_ok=True)
-    return log
 
 
 def score_completion(

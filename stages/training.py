@@ -144,7 +144,11 @@ def train_model(
         train_set, num_replicas=world, rank=rank, shuffle=True, seed=config.seed, drop_last=False
     )
     val_sampler = DistributedSampler(val_set, num_replicas=world, rank=rank, shuffle=False)
-    loader_args = {"num_workers": config.num_workers, "pin_memory": use_cuda}
+    loader_args = {
+        "num_workers": config.num_workers,
+        "pin_memory": use_cuda,
+        "persistent_workers": config.num_workers > 0,  # no re-fork per epoch
+    }
     loader = DataLoader(train_set, config.batch_size // world, sampler=sampler, **loader_args)
     val_loader = DataLoader(val_set, config.batch_size // world, sampler=val_sampler, **loader_args)
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=use_cuda)
