@@ -19,7 +19,10 @@ def relaunch_under_torchrun(module: str, nproc: int) -> None:
     torchrun = shutil.which("torchrun")
     if torchrun is None:
         raise DepthloopError("train.nproc > 1 needs torchrun on PATH (activate the venv)")
-    args = [torchrun, "--standalone", f"--nproc-per-node={nproc}", "-m", module, *sys.argv[1:]]
+    # "--" ends torchrun's own options: without it torchrun's parser reads the stage's
+    # options too and rejects e.g. --log as an ambiguous prefix of its --log-dir
+    args = [torchrun, "--standalone", f"--nproc-per-node={nproc}", "-m", "--", module]
+    args += sys.argv[1:]
     sys.stdout.flush()
     os.execv(torchrun, args)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import glob
 import json
 import math
 import os
@@ -12,6 +13,16 @@ from collections.abc import Iterator
 from pathlib import Path
 
 TMP_PREFIX = ".tmp-"
+TMP_RANDOM = "?" * 8  # the random part tempfile.mkdtemp / mkstemp put in a name
+
+
+def _remove_stale(path: Path, pattern: str, is_dir: bool) -> None:
+    """Delete temporaries of ``path`` that a killed run left behind (SIGKILL skips cleanup)."""
+    for stale in path.parent.glob(pattern):
+        if is_dir and stale.is_dir():
+            shutil.rmtree(stale)
+        elif not is_dir and stale.is_file():
+            stale.unlink()
 
 
 @contextlib.contextmanager
@@ -19,6 +30,7 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     """Yield a temporary sibling folder; on success it replaces ``path`` in one rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale(path, f"{TMP_PREFIX}{glob.escape(path.name)}.{TMP_RANDOM}", is_dir=True)
     tmp = Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{path.name}.", dir=path.parent))
     try:
         yield tmp
@@ -35,6 +47,8 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    stem, suffix = glob.escape(path.stem), glob.escape(path.suffix)
+    _remove_stale(path, f"{TMP_PREFIX}{stem}.{TMP_RANDOM}{suffix}", is_dir=False)
     fd, name = tempfile.mkstemp(
         prefix=f"{TMP_PREFIX}{path.stem}.", suffix=path.suffix, dir=path.parent
     )

@@ -1,0 +1,50 @@
+"""DVC remotes share the cache: push from one clone, pull into a fresh one, nothing to rerun."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import pytest
+from test_pipeline import SHRUNK, run, shrunk_project
+
+pytestmark = pytest.mark.slow
+
+ONE_ITERATION = SHRUNK | {"loop": {"iterations": {"1": {"prev": 0}}, "final": 1}}
+
+
+def file_hashes(project: Path) -> dict[str, str]:
+    """sha256 of every file under data/ and models/, by path relative to ``project``."""
+    return {
+        str(path.relative_to(project)): hashlib.sha256(path.read_bytes()).hexdigest()
+        for folder in ("data", "models")
+        for path in sorted((project / folder).rglob("*"))
+        if path.is_file()
+    }
+
+
+def test_push_then_pull_into_a_fresh_clone(tmp_path):
+    project = shrunk_project(tmp_path / "origin", ONE_ITERATION)
+    run(["dvc", "repro"], project)
+    run(["dvc", "remote", "add", "-d", "local", str(tmp_path / "remote")], project)
+    run(["dvc", "push"], project)
+    run(["git", "config", "user.email", "ci@depthloop.invalid"], project)
+    run(["git", "config", "user.name", "depthloop CI"], project)
+    run(["git", "add", "-A"], project)  # this test's own repository: everything is meant
+    run(["git", "commit", "-q", "-m", "shrunk pipeline"], project)
+    in_git = set(run(["git", "ls-files"], project).stdout.split())
+    assert {"dvc.lock", "metrics/iter_1.json", "metrics/prepare.json"} <= in_git  # cache: false
+    assert not any(name.startswith(("data/gen_", "models/unet")) for name in in_git)  # in DVC
+
+    clone = tmp_path / "clone"
+    run(["git", "clone", "-q", str(project), str(clone)], tmp_path)
+    assert not (clone / "data" / "gen_1").exists()  # the data is not in git
+    run(["dvc", "pull"], clone)
+    origin_files = file_hashes(project)
+    assert {"models/unet_1.pt", "models/completion.pt"} <= set(origin_files)
+    assert any(name.startswith("data/gen_1/") for name in origin_files)
+    assert file_hashes(clone) == origin_files
+    status = run(["dvc", "status"], clone).stdout
+    assert "Data and pipelines are up to date." in status, status
+    assert "Running stage" not in run(["dvc", "repro"], clone).stdout
+    assert "in sync" in run(["dvc", "status", "--cloud"], clone).stdout
