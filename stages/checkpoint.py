@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,6 +10,7 @@ from typing import Any
 import torch
 
 from stages.errors import file_error
+from stages.outputs import atomic_file
 from stages.unet import UNet
 
 REQUIRED_KEYS = ("kind", "model_args", "target_scale", "input_size", "params", "state_dict")
@@ -78,7 +77,7 @@ def save_checkpoint(
     params: dict[str, Any],
     extra: dict[str, Any] | None = None,
 ) -> None:
-    """Write ``model`` and what rebuilds it to ``path`` atomically (temp file + os.replace)."""
+    """Write ``model`` and what rebuilds it to ``path`` atomically (``outputs.atomic_file``)."""
     path = Path(path)
     if not kind:
         raise ValueError("kind must be a non-empty string, e.g. 'disparity_unet'")
@@ -102,18 +101,8 @@ def save_checkpoint(
     for key in ("model_args", "params", "extra"):
         _check_plain(checkpoint[key], key)
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # Temp file in the same directory so os.replace is an atomic rename on the same filesystem.
-    handle, temp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "wb") as file:
-            torch.save(checkpoint, file)
-            file.flush()
-            os.fsync(file.fileno())
-        os.replace(temp_name, path)
-    except BaseException:
-        Path(temp_name).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as tmp:
+        torch.save(checkpoint, tmp)
 
 
 def load_checkpoint(

@@ -158,8 +158,8 @@ def test_failed_save_keeps_the_existing_file(
     save(path, trained_model)
     before = path.read_bytes()
 
-    def failing_save(obj: object, file) -> None:
-        file.write(b"partial")
+    def failing_save(obj: object, file: Path) -> None:
+        Path(file).write_bytes(b"partial")
         raise OSError("disk full")
 
     monkeypatch.setattr(checkpoint_module.torch, "save", failing_save)
