@@ -53,6 +53,9 @@ predict:
 
 completion:
   use_rgb: false  # the paper's completion net sees the disparity map (and its mask) only
+  # generation_k: the paper's target (generation K, holes hold the loop's predictions);
+  # hidden_measurements: self-supervised, learns measured pixels hidden under real hole shapes
+  target: generation_k
   base_width: 16
   depth: 4
   separable: true  # depthwise-separable convs: ~8x fewer FLOPs, the ms/frame target needs it

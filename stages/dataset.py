@@ -32,6 +32,13 @@ def completion_input(
     return stacked
 
 
+def hide_donor_holes(measured: np.ndarray, donor: np.ndarray) -> np.ndarray:
+    """Measured codes with every pixel that is a hole in ``donor`` turned into a hole too."""
+    if measured.shape != donor.shape:
+        raise ValueError(f"measured {measured.shape} and donor {donor.shape} differ in size")
+    return np.where(donor > 0, measured, np.uint16(0)).astype(np.uint16)
+
+
 def input_channels(model_input: str, use_rgb: bool = False) -> int:
     """Channel count of a model input kind ('rgb' or 'completion')."""
     if model_input == "rgb":
@@ -45,6 +52,10 @@ class FrameDataset(Dataset):
     ``model_input`` is ``rgb`` (the loop's monocular U-Net) or ``completion`` (generation 0
     and its mask, plus RGB when ``use_rgb``). ``target_root`` holds the generation to learn;
     without it the dataset yields inputs only (prediction).
+
+    With ``hide_offset`` > 0 (self-supervised completion), frame i's measured map also loses
+    the pixels that are holes in frame i + hide_offset (a real hole shape), and ``valid``
+    marks exactly those hidden pixels: the loss learns measurements the input did not see.
     """
 
     def __init__(
@@ -57,6 +68,7 @@ class FrameDataset(Dataset):
         target_root: str | Path | None = None,
         measured_root: str | Path | None = None,
         use_rgb: bool = False,
+        hide_offset: int = 0,
     ) -> None:
         if model_input not in ("rgb", "completion"):
             raise ValueError(f"model_input must be 'rgb' or 'completion', got {model_input!r}")
@@ -69,27 +81,41 @@ class FrameDataset(Dataset):
         self.target_root = None if target_root is None else Path(target_root)
         self.measured_root = None if measured_root is None else Path(measured_root)
         self.use_rgb = use_rgb
+        self.hide_offset = hide_offset
 
     def __len__(self) -> int:
         return len(self.frames)
 
-    def read_input(self, index: int) -> np.ndarray:
+    def measured_codes(self, index: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Generation 0 of a frame as the network sees it, and the pixels hidden from it."""
+        codes = read_disparity(frame_path(self.measured_root, "disparity", self.frames[index]))
+        if not self.hide_offset:
+            return codes, None
+        donor = self.frames[(index + self.hide_offset) % len(self.frames)]
+        reduced = hide_donor_holes(
+            codes, read_disparity(frame_path(self.measured_root, "disparity", donor))
+        )
+        return reduced, (codes > 0) & (reduced == 0)
+
+    def read_input(self, index: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Network input of a frame, and the measured pixels hidden from it (or None)."""
         frame = self.frames[index]
         needs_rgb = self.model_input == "rgb" or self.use_rgb
         rgb = read_rgb(frame_path(self.prepared_root, "leftImg8bit", frame)) if needs_rgb else None
         if self.model_input == "rgb":
-            return rgb_input(rgb)
-        codes = read_disparity(frame_path(self.measured_root, "disparity", frame))
+            return rgb_input(rgb), None
+        codes, hidden = self.measured_codes(index)
         if rgb is not None and rgb.shape[:2] != codes.shape:
             raise file_error(
                 frame_path(self.measured_root, "disparity", frame),
                 f"size {codes.shape[1]}x{codes.shape[0]} does not match its RGB image "
                 f"({rgb.shape[1]}x{rgb.shape[0]})",
             )
-        return completion_input(codes, self.target_scale, rgb)
+        return completion_input(codes, self.target_scale, rgb), hidden
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
-        item = {"x": torch.from_numpy(self.read_input(index)), "index": index}
+        x, hidden = self.read_input(index)
+        item = {"x": torch.from_numpy(x), "index": index}
         if self.target_root is not None:
             path = frame_path(self.target_root, "disparity", self.frames[index])
             disparity, valid = decode_disparity(read_disparity(path))
@@ -100,5 +126,6 @@ class FrameDataset(Dataset):
                     f"({item['x'].shape[2]}x{item['x'].shape[1]})",
                 )
             item["y"] = torch.from_numpy(disparity / np.float32(self.target_scale))[None]
-            item["valid"] = torch.from_numpy(valid)[None]
+            loss_mask = valid if hidden is None else hidden
+            item["valid"] = torch.from_numpy(loss_mask)[None]
         return item

@@ -42,7 +42,7 @@ from stages.cityscapes import (
     read_rgb,
     write_png,
 )
-from stages.dataset import completion_input, rgb_input
+from stages.dataset import completion_input, hide_donor_holes, rgb_input
 from stages.errors import DepthloopError, file_error, run_stage
 from stages.fill import SCORED_SPLIT, score_inputs
 from stages.metrics import FrameInputs, score_frame, summarise
@@ -121,13 +121,6 @@ def learned_methods(
             output=completion_output,
         ),
     }
-
-
-def hide_donor_holes(measured: np.ndarray, donor: np.ndarray) -> np.ndarray:
-    """Measured codes with every pixel that is a hole in ``donor`` turned into a hole too."""
-    if measured.shape != donor.shape:
-        raise ValueError(f"measured {measured.shape} and donor {donor.shape} differ in size")
-    return np.where(donor > 0, measured, np.uint16(0)).astype(np.uint16)
 
 
 def check_measured_kept(name: str, frame: Frame, measured: np.ndarray, filled: np.ndarray) -> None:

@@ -86,6 +86,7 @@ SCHEMA: dict[str, dict[str, Callable]] = {
     "predict": {"batch_size": POSITIVE_INT, "workers": POSITIVE_INT},
     "completion": {
         "use_rgb": BOOL,
+        "target": _choice("generation_k", "hidden_measurements"),
         "base_width": POSITIVE_INT,
         "depth": POSITIVE_INT,
         "separable": BOOL,

@@ -41,6 +41,8 @@ from stages.train import train_config, train_unet
 from stages.training import TrainConfig
 
 KIND = "completion_unet"
+HIDDEN_TARGET = "hidden_measurements"  # completion.target: learn measured pixels hidden from it
+HIDE_OFFSET = 1  # a training frame borrows the hole shape of the next training frame
 WARMUP_RUNS = 3  # untimed calls before timing: first calls allocate and pick kernels
 
 
@@ -97,14 +99,16 @@ def train_completion_unet(
         "depth": section["depth"],
         "separable": section["separable"],
     }
+    self_supervised = section["target"] == HIDDEN_TARGET
     dataset_args = {
         "model_input": "completion",
         "measured_root": gen0,
         "use_rgb": section["use_rgb"],
+        "hide_offset": HIDE_OFFSET if self_supervised else 0,
     }
     return train_unet(
         prepared,
-        target,
+        gen0 if self_supervised else target,
         model_path,
         kind=KIND,
         model_args=model_args,
@@ -167,7 +171,9 @@ def completion_config(params: dict) -> TrainConfig:
     """The completion network's TrainConfig: its own section, the loop's scale and device."""
     train = params["train"]
     shared = {key: train[key] for key in ("target_scale", "num_workers", "device")}
-    return train_config(params["completion"] | shared | {"loss": "image"})
+    # the paper's image loss on generation K; the self-supervised target scores hidden pixels only
+    loss = "masked" if params["completion"]["target"] == HIDDEN_TARGET else "image"
+    return train_config(params["completion"] | shared | {"loss": loss})
 
 
 def main() -> None:
