@@ -1,0 +1,157 @@
+"""Print the metrics files as the paper's Table 2 and the comparison tables, in Markdown.
+
+``dvc metrics show`` lists every key of every file in one wide table; this prints the same
+numbers in the shape of the paper's tables: ``python -m stages.report [--metrics metrics]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from stages.errors import file_error, run_stage
+
+PAPER_TABLE_2 = {
+    1: (82.78, 58.3),
+    2: (88.16, 65.8),
+    3: (89.11, 70.5),
+    4: (89.83, 72.5),
+    5: (90.19, 73.3),
+}
+PAPER_COMPLETION_ACCURACY = 96.44
+LOOP_COLUMNS = [
+    ("accuracy", "accuracy (Eq. 3)"),
+    ("corrected_pixels", "corrected px % (Eq. 4)"),
+    ("measured_accuracy", "measured_accuracy"),
+    ("hole_mae_px", "hole MAE px"),
+    ("hole_bad1_pct", "hole bad-1px %"),
+    ("hole_unfilled_pct", "unfilled %"),
+    ("absrel", "AbsRel"),
+    ("rmse_m", "RMSE m"),
+    ("delta1", "delta1 %"),
+]
+METHOD_COLUMNS = [
+    ("hole_mae_px", "hole MAE px"),
+    ("hole_bad1_pct", "hole bad-1px %"),
+    ("hole_absrel", "hole AbsRel"),
+    ("hole_unfilled_pct", "unfilled %"),
+    ("hidden_mae_px", "hidden MAE px"),
+    ("hidden_bad1_pct", "hidden bad-1px %"),
+    ("ms_per_frame", "ms/frame"),
+]
+
+
+def _read(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise file_error(path, "missing; run dvc repro (or dvc pull) first") from None
+    except json.JSONDecodeError as error:
+        raise file_error(path, f"not JSON ({error})") from None
+
+
+def _cell(value) -> str:
+    return "-" if value is None else f"{value:.2f}" if isinstance(value, float) else str(value)
+
+
+def markdown(header: list[str], rows: list[list]) -> str:
+    """A Markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_cell(value) for value in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def loop_table(metrics: Path) -> str:
+    """Table 2 (one row per iteration) with the paper's numbers beside ours."""
+    paths = sorted(metrics.glob("iter_*.json"), key=lambda p: int(p.stem.split("_")[1]))
+    rows = []
+    for path in paths:
+        row = _read(path)
+        paper = PAPER_TABLE_2.get(row["k"], (None, None))
+        values = [row.get(key) for key, _ in LOOP_COLUMNS]
+        rows.append([row["k"], values[0], paper[0], values[1], paper[1], *values[2:]])
+    names = [name for _, name in LOOP_COLUMNS]
+    header = ["k", names[0], "paper", names[1], "paper", *names[2:]]
+    return markdown(header, rows)
+
+
+def method_table(evaluate: dict) -> str:
+    """Every hole-filling method on the same test holes."""
+    methods = [
+        name
+        for name, value in evaluate.items()
+        if isinstance(value, dict) and "hidden_mae_px" in value
+    ]
+    rows = [[name, *[evaluate[name].get(key) for key, _ in METHOD_COLUMNS]] for name in methods]
+    return markdown(["method", *[name for _, name in METHOD_COLUMNS]], rows)
+
+
+def report(metrics: Path) -> str:
+    """All tables as one Markdown text."""
+    prepare = _read(metrics / "prepare.json")
+    completion = _read(metrics / "completion.json")
+    evaluate = _read(metrics / "evaluate.json")
+    protocol = evaluate.get("protocol", {})
+    frames = " / ".join(f"{count} {split}" for split, count in prepare["frames"].items())
+    parts = [
+        f"Data: {frames} frames, {100 * prepare['invalid_fraction']:.1f} % invalid "
+        f"pixels ({prepare['invalid_pixels_mean']:.0f} per native map)"
+        + (
+            f"; SGBM error on its valid pixels {prepare['sgbm_mae_px']:.3f} px MAE, "
+            f"{prepare['sgbm_bad1_pct']:.1f} % bad-1px"
+            if "sgbm_mae_px" in prepare
+            else ""
+        ),
+        "",
+        "Loop (Table 2; test split):",
+        "",
+        loop_table(metrics),
+        "",
+        "Completion network (test split):",
+        "",
+        markdown(
+            [
+                "accuracy vs gen K",
+                "paper",
+                "measured_accuracy",
+                "hole MAE px",
+                "corrected px %",
+                "ms/frame",
+                "predict+fill ms/frame",
+            ],
+            [
+                [
+                    completion["accuracy"],
+                    PAPER_COMPLETION_ACCURACY,
+                    completion["measured_accuracy"],
+                    completion.get("hole_mae_px"),
+                    completion["corrected_pixels"],
+                    completion["ms_per_frame"],
+                    completion["predict_fill_ms_per_frame"],
+                ]
+            ],
+        ),
+        "",
+        "Every method on the same test holes (evaluate):",
+        "",
+        method_table(evaluate),
+    ]
+    if "spearman_hidden_vs_hole_mae" in protocol:
+        parts += [
+            "",
+            f"Hidden-measurement protocol vs ground truth: Spearman rank correlation "
+            f"{protocol['spearman_hidden_vs_hole_mae']:.2f} over the methods; hidden MAE is "
+            f"{protocol['median_hidden_over_hole_mae']:.2f}x the true hole MAE (median).",
+        ]
+    return "\n".join(parts)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--metrics", type=Path, default=Path("metrics"))
+    print(report(parser.parse_args().metrics))
+
+
+if __name__ == "__main__":
+    run_stage("report", main)
