@@ -62,9 +62,17 @@ stages:
         - stages/outputs.py
         - stages/errors.py
         - stages/params.py
-      params:
-        - train
-        - prepare
+      params:  # key by key: train.num_workers changes no result, so it reruns nothing
+        - train.epochs
+        - train.batch_size
+        - train.lr
+        - train.base_width
+        - train.depth
+        - train.loss
+        - train.target_scale
+        - train.seed
+        - train.nproc
+        - train.device
       outs:
         - models/unet_${key}.pt
       plots:

@@ -162,7 +162,7 @@ def main() -> None:
             config=train_config(section),
             base_width=section["base_width"],
             depth=section["depth"],
-            params={"train": section, "prepare": params["prepare"], "k": args.k},
+            params={"train": section, "k": args.k},
             log_path=args.log,
             resume_path=args.resume,
             description=f"train@{args.k}",
