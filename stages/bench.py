@@ -55,6 +55,7 @@ SEED = 0
 COMPLETION_TARGET_MS = 19.0  # the paper's completion time per frame
 PREDICT_FILL_TARGET_MS = 50.0
 ACCURACY_BUDGET = 0.5  # accuracy points a faster design may lose against the base-16 U-Net
+PAPER_LOOP = {"in_channels": 3, "base_width": 16, "depth": 4, "separable": False}
 SCORED_KEYS = ("accuracy", "measured_accuracy", "hole_mae_px")  # hole_mae_px: synthetic data only
 # (base_width, depth, separable); the first is the reference the accuracy loss is measured from
 TRADEOFF_DESIGNS = [
@@ -252,20 +253,22 @@ def benchmark(runs: int = RUNS) -> list[Row]:
         ),
     ]
     loop_args, completion_args = designs_from_params()
-    loop = random_model(LOOP_KIND, loop_args)
+    # the pipeline's loop model, and the paper's base-16 one when params.yaml picks another
+    loop_designs = [loop_args] + [PAPER_LOOP] * (loop_args != PAPER_LOOP)
     completion = random_model(COMPLETION_KIND, completion_args)
     design = design_name(completion_args)
     with tempfile.TemporaryDirectory() as workdir:
-        rows += network_rows(
-            f"predict+fill: loop U-Net {design_name(loop_args)}",
-            loop,
-            frames,
-            Path(workdir),
-            ("eager channels_last", "onnxruntime"),
-            BATCHES,
-            runs,
-            PREDICT_FILL_TARGET_MS,
-        )
+        for args in loop_designs:
+            rows += network_rows(
+                f"predict+fill: loop U-Net {design_name(args)}",
+                random_model(LOOP_KIND, args),
+                frames,
+                Path(workdir),
+                ("eager channels_last", "onnxruntime"),
+                BATCHES,
+                runs,
+                PREDICT_FILL_TARGET_MS,
+            )
         rows += network_rows(
             f"completion U-Net {design}",
             completion,
