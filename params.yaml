@@ -56,7 +56,7 @@ completion:
   # generation_k: the paper's target (generation K, holes hold the loop's predictions);
   # hidden_measurements: self-supervised, learns measured pixels hidden under real hole shapes
   target: generation_k
-  base_width: 8  # with separable convs: faster than predict+fill (python -m stages.bench --tradeoff)
+  base_width: 16  # base 8 runs ~20 % faster but loses ~10 accuracy points (README, Speed)
   depth: 4
   separable: true  # depthwise-separable convs: ~8x fewer FLOPs, the ms/frame target needs it
   epochs: 10  # input already holds the measured half: it converges faster than the loop model
