@@ -101,8 +101,10 @@ def save_checkpoint(
     for key in ("model_args", "params", "extra"):
         _check_plain(checkpoint[key], key)
 
-    with atomic_file(path) as tmp:
-        torch.save(checkpoint, tmp)
+    # through a file object: torch.save(obj, path) names the archive after the (random)
+    # temporary file, and the bytes would differ from run to run
+    with atomic_file(path) as tmp, open(tmp, "wb") as file:
+        torch.save(checkpoint, file)
 
 
 def load_checkpoint(

@@ -151,6 +151,12 @@ def test_save_leaves_only_the_checkpoint(tmp_path: Path, trained_model: UNet) ->
     assert load_checkpoint(path, "completion_unet").target_scale == 32.0
 
 
+def test_same_model_saves_the_same_bytes(tmp_path: Path, trained_model: UNet) -> None:
+    save(tmp_path / "a.pt", trained_model)
+    save(tmp_path / "b.pt", trained_model)
+    assert (tmp_path / "a.pt").read_bytes() == (tmp_path / "b.pt").read_bytes()
+
+
 def test_failed_save_keeps_the_existing_file(
     tmp_path: Path, trained_model: UNet, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -158,8 +164,8 @@ def test_failed_save_keeps_the_existing_file(
     save(path, trained_model)
     before = path.read_bytes()
 
-    def failing_save(obj: object, file: Path) -> None:
-        Path(file).write_bytes(b"partial")
+    def failing_save(obj: object, file) -> None:
+        file.write(b"partial")
         raise OSError("disk full")
 
     monkeypatch.setattr(checkpoint_module.torch, "save", failing_save)
