@@ -14,11 +14,14 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
+import functools
 import os
 import platform
+import statistics
 import tempfile
+import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +40,8 @@ from stages.predict import run_network
 from stages.train import KIND as LOOP_KIND
 from stages.train_completion import KIND as COMPLETION_KIND
 from stages.train_completion import (
+    WARMUP_RUNS,
     completion_config,
-    median_ms,
     score_completion,
     train_completion_unet,
 )
@@ -153,11 +156,14 @@ def filler(loaded: LoadedModel, backend: str, session: ort.InferenceSession | No
 
 @dataclass
 class Row:
+    """One table row: batch size -> a call that processes that many frames."""
+
     method: str
     backend: str
-    ms_per_frame: dict[int, float]  # batch size -> median ms per frame
+    calls: dict[int, Callable[[], object]]
     target_ms: float | None = None
     params: int | None = None
+    ms_per_frame: dict[int, float] = field(default_factory=dict)  # filled by ``measure``
 
     def as_dict(self) -> dict:
         return {
@@ -169,9 +175,24 @@ class Row:
         }
 
 
-def time_batches(fn: Callable, frames: list, batches: tuple[int, ...], runs: int) -> dict:
-    """Median ms per frame of ``fn(frames[:b])`` for each batch size ``b``."""
-    return {b: median_ms(fn, [(frames[:b],)], runs_per_input=runs) / b for b in batches}
+def measure(rows: list[Row], runs: int) -> None:
+    """Set each row's median ms per frame over ``runs`` calls per batch size, after warm-up.
+
+    The calls go round-robin over all rows, so load from other processes on shared cores
+    slows every row alike instead of whichever row happened to run at the time.
+    """
+    cases = [(row, batch, call) for row in rows for batch, call in row.calls.items()]
+    for _, _, call in cases:
+        for _ in range(WARMUP_RUNS):
+            call()
+    times: list[list[float]] = [[] for _ in cases]
+    for _ in range(runs):
+        for case_times, (_, _, call) in zip(times, cases, strict=True):
+            start = time.perf_counter()
+            call()
+            case_times.append((time.perf_counter() - start) * 1000.0)
+    for case_times, (row, batch, _) in zip(times, cases, strict=True):
+        row.ms_per_frame[batch] = statistics.median(case_times) / batch
 
 
 def layout_copy(loaded: LoadedModel, memory_format: torch.memory_format) -> LoadedModel:
@@ -187,7 +208,6 @@ def network_rows(
     workdir: Path,
     backends: tuple[str, ...],
     batches: tuple[int, ...],
-    runs: int,
     target_ms: float | None,
 ) -> list[Row]:
     """One row per backend for a network: build input, forward, fill, per frame."""
@@ -202,15 +222,8 @@ def network_rows(
             layout = torch.channels_last if "channels_last" in backend else torch.contiguous_format
             model, session = layout_copy(loaded, layout), None
         fn = filler(model, backend, session)
-        rows.append(
-            Row(
-                name,
-                backend,
-                time_batches(fn, frames, batches, runs),
-                target_ms,
-                parameter_count(loaded),
-            )
-        )
+        calls = {batch: functools.partial(fn, frames[:batch]) for batch in batches}
+        rows.append(Row(name, backend, calls, target_ms, parameter_count(loaded)))
     return rows
 
 
@@ -244,12 +257,12 @@ def benchmark(runs: int = RUNS) -> list[Row]:
         Row(
             "fill: per-pixel loop (Algorithm 1)",
             "python",
-            {1: median_ms(fill_loop, [(measured, predicted)], runs)},
+            {1: functools.partial(fill_loop, measured, predicted)},
         ),
         Row(
             "fill: fill_holes (vectorised)",
             "numpy",
-            {1: median_ms(fill_holes, [(measured, predicted)], runs)},
+            {1: functools.partial(fill_holes, measured, predicted)},
         ),
     ]
     loop_args, completion_args = designs_from_params()
@@ -266,7 +279,6 @@ def benchmark(runs: int = RUNS) -> list[Row]:
                 Path(workdir),
                 ("eager channels_last", "onnxruntime"),
                 BATCHES,
-                runs,
                 PREDICT_FILL_TARGET_MS,
             )
         rows += network_rows(
@@ -276,9 +288,9 @@ def benchmark(runs: int = RUNS) -> list[Row]:
             Path(workdir),
             ("eager contiguous", "eager channels_last", "onnxruntime"),
             BATCHES,
-            runs,
             COMPLETION_TARGET_MS,
         )
+        measure(rows, runs)
     return rows
 
 
@@ -326,39 +338,47 @@ def train_and_score(data: TrainingData, model_args: dict, workdir: Path) -> dict
 
 
 def tradeoff(runs: int = RUNS, data: TrainingData | None = None) -> list[dict]:
-    """Params, ms/frame (batch 1) and, with ``data``, accuracy of each completion design."""
+    """Params, ms/frame (batch 1) and, with ``data``, accuracy of each completion design.
+
+    All designs are timed together first (round-robin), then each is trained and scored.
+    """
     frames = random_frames(1)
     use_rgb = load_params()["completion"]["use_rgb"]
+    designs = [
+        {
+            "in_channels": input_channels("completion", use_rgb),
+            "base_width": base_width,
+            "depth": depth,
+            "separable": separable,
+        }
+        for base_width, depth, separable in TRADEOFF_DESIGNS
+    ]
     results = []
     with tempfile.TemporaryDirectory() as workdir:
-        for base_width, depth, separable in TRADEOFF_DESIGNS:
-            model_args = {
-                "in_channels": input_channels("completion", use_rgb),
-                "base_width": base_width,
-                "depth": depth,
-                "separable": separable,
-            }
-            loaded = random_model(COMPLETION_KIND, model_args)
-            rows = network_rows(
+        rows = [
+            network_rows(
                 design_name(model_args),
-                loaded,
+                random_model(COMPLETION_KIND, model_args),
                 frames,
                 Path(workdir),
                 ("eager channels_last", "onnxruntime"),
                 (1,),
-                runs,
                 COMPLETION_TARGET_MS,
             )
+            for model_args in designs
+        ]
+        measure([row for pair in rows for row in pair], runs)
+        for model_args, (eager, onnx_row) in zip(designs, rows, strict=True):
             result = {
                 "design": design_name(model_args),
-                "params": parameter_count(loaded),
-                "eager_ms": rows[0].ms_per_frame[1],
-                "ort_ms": rows[1].ms_per_frame[1],
+                "params": eager.params,
+                "eager_ms": eager.ms_per_frame[1],
+                "ort_ms": onnx_row.ms_per_frame[1],
             }
             if data is not None:
                 result |= train_and_score(data, model_args, Path(workdir))
             results.append(result)
-    if data is not None and "accuracy" in results[0]:
+    if data is not None:
         reference = results[0]["accuracy"]
         for result in results:
             result["accuracy_loss"] = reference - result["accuracy"]
@@ -384,7 +404,7 @@ def format_rows(rows: list[Row]) -> str:
     lines = [
         f"{'method':<48} {'backend':<20} {'params':>9} "
         + " ".join(f"{f'batch {b} ms':>11}" for b in BATCHES)
-        + f" {'target':>7}"
+        + f" {'target':>10}"
     ]
     for row in rows:
         times = " ".join(
@@ -394,8 +414,9 @@ def format_rows(rows: list[Row]) -> str:
         params = f"{row.params:>9,}" if row.params is not None else f"{'-':>9}"
         target = "-" if row.target_ms is None else f"<={row.target_ms:g}"
         if row.target_ms is not None:
-            target += " ok" if min(row.ms_per_frame.values()) <= row.target_ms else " MISS"
-        lines.append(f"{row.method:<48} {row.backend:<20} {params} {times} {target:>7}")
+            met = [b for b, ms in row.ms_per_frame.items() if ms <= row.target_ms]
+            target += " ok" if 1 in met else f" b{met[0]} ok" if met else " MISS"
+        lines.append(f"{row.method:<48} {row.backend:<20} {params} {times} {target:>10}")
     return "\n".join(lines)
 
 
