@@ -163,7 +163,8 @@ class Row:
     calls: dict[int, Callable[[], object]]
     target_ms: float | None = None
     params: int | None = None
-    ms_per_frame: dict[int, float] = field(default_factory=dict)  # filled by ``measure``
+    ms_per_frame: dict[int, float] = field(default_factory=dict)  # median, set by ``measure``
+    min_ms_per_frame: dict[int, float] = field(default_factory=dict)  # fastest run
 
     def as_dict(self) -> dict:
         return {
@@ -171,15 +172,18 @@ class Row:
             "backend": self.backend,
             "params": self.params,
             "ms_per_frame": {f"batch_{b}": ms for b, ms in self.ms_per_frame.items()},
+            "min_ms_per_frame": {f"batch_{b}": ms for b, ms in self.min_ms_per_frame.items()},
             "target_ms": self.target_ms,
         }
 
 
 def measure(rows: list[Row], runs: int) -> None:
-    """Set each row's median ms per frame over ``runs`` calls per batch size, after warm-up.
+    """Set each row's median (and fastest) ms per frame over ``runs`` calls per batch size,
+    after warm-up.
 
     The calls go round-robin over all rows, so load from other processes on shared cores
-    slows every row alike instead of whichever row happened to run at the time.
+    slows every row alike instead of whichever row happened to run at the time; the fastest
+    run is what the row costs when it had the cores to itself.
     """
     cases = [(row, batch, call) for row in rows for batch, call in row.calls.items()]
     for _, _, call in cases:
@@ -193,6 +197,7 @@ def measure(rows: list[Row], runs: int) -> None:
             case_times.append((time.perf_counter() - start) * 1000.0)
     for case_times, (row, batch, _) in zip(times, cases, strict=True):
         row.ms_per_frame[batch] = statistics.median(case_times) / batch
+        row.min_ms_per_frame[batch] = min(case_times) / batch
 
 
 def layout_copy(loaded: LoadedModel, memory_format: torch.memory_format) -> LoadedModel:
@@ -374,6 +379,8 @@ def tradeoff(runs: int = RUNS, data: TrainingData | None = None) -> list[dict]:
                 "params": eager.params,
                 "eager_ms": eager.ms_per_frame[1],
                 "ort_ms": onnx_row.ms_per_frame[1],
+                "eager_min_ms": eager.min_ms_per_frame[1],
+                "ort_min_ms": onnx_row.min_ms_per_frame[1],
             }
             if data is not None:
                 result |= train_and_score(data, model_args, Path(workdir))
@@ -401,14 +408,17 @@ def header(runs: int) -> str:
 
 
 def format_rows(rows: list[Row]) -> str:
+    """The main table: median ms per frame (fastest run in brackets) per batch size."""
     lines = [
         f"{'method':<48} {'backend':<20} {'params':>9} "
-        + " ".join(f"{f'batch {b} ms':>11}" for b in BATCHES)
+        + " ".join(f"{f'batch {b} ms (min)':>18}" for b in BATCHES)
         + f" {'target':>10}"
     ]
     for row in rows:
         times = " ".join(
-            f"{row.ms_per_frame[b]:>11.2f}" if b in row.ms_per_frame else f"{'-':>11}"
+            f"{f'{row.ms_per_frame[b]:.1f} ({row.min_ms_per_frame[b]:.1f})':>18}"
+            if b in row.ms_per_frame
+            else f"{'-':>18}"
             for b in BATCHES
         )
         params = f"{row.params:>9,}" if row.params is not None else f"{'-':>9}"
@@ -421,17 +431,21 @@ def format_rows(rows: list[Row]) -> str:
 
 
 def format_tradeoff(results: list[dict]) -> str:
+    """The trade-off table: median ms per frame at batch 1 (fastest run in brackets)."""
     trained = "accuracy" in results[0]
-    title = f"{'design':<28} {'params':>9} {'eager ms':>9} {'ORT ms':>8}"
+    title = f"{'design':<28} {'params':>9} {'eager ms (min)':>16} {'ORT ms (min)':>16}"
     if trained:
-        title += f" {'accuracy':>9} {'loss':>6} {'measured acc':>12}"
+        title += f" {'accuracy':>9} {'loss':>6} {'measured acc':>12} {'hole MAE px':>11}"
     lines = [title]
     for r in results:
-        line = f"{r['design']:<28} {r['params']:>9,} {r['eager_ms']:>9.2f} {r['ort_ms']:>8.2f}"
+        eager = f"{r['eager_ms']:.1f} ({r['eager_min_ms']:.1f})"
+        ort_ms = f"{r['ort_ms']:.1f} ({r['ort_min_ms']:.1f})"
+        line = f"{r['design']:<28} {r['params']:>9,} {eager:>16} {ort_ms:>16}"
         if trained:
             line += (
                 f" {r['accuracy']:>9.2f} {r['accuracy_loss']:>6.2f}"
                 f" {r.get('measured_accuracy', float('nan')):>12.2f}"
+                f" {r.get('hole_mae_px', float('nan')):>11.2f}"
             )
         lines.append(line)
     lines.append(
