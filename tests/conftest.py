@@ -15,6 +15,27 @@ TINY_WIDTH, TINY_HEIGHT = 48, 32
 TINY_CAMERA = Camera(baseline=0.209, fx=53.0, fy=53.0, u0=24.0, v0=16.0)
 
 
+def save_tiny_checkpoint(
+    path: Path, model, kind: str, model_args: dict, input_size: tuple, target_scale: float
+) -> Path:
+    """Save a test model as the stages do (completion checkpoints without RGB)."""
+    from stages.checkpoint import save_checkpoint
+    from stages.train_completion import KIND as COMPLETION_KIND
+
+    extra = {"use_rgb": False} if kind == COMPLETION_KIND else {}
+    save_checkpoint(
+        path,
+        model,
+        kind=kind,
+        model_args=model_args,
+        target_scale=target_scale,
+        input_size=input_size,
+        params={},
+        extra=extra,
+    )
+    return path
+
+
 @pytest.fixture(autouse=True)
 def _one_thread():
     torch.set_num_threads(1)

@@ -11,9 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import TINY_CAMERA, tiny_frame_arrays
+from conftest import TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays
 
-from stages.checkpoint import save_checkpoint
 from stages.cityscapes import Frame, encode_disparity, frame_path, read_disparity, write_png
 from stages.cli import main
 from stages.train import KIND as LOOP_KIND
@@ -38,17 +37,7 @@ def tiny_checkpoint(path: Path, kind: str, in_channels: int, constant: float | N
         if constant is not None:
             model.outc.weight.zero_()
             model.outc.bias.fill_(constant)
-    save_checkpoint(
-        path,
-        model,
-        kind=kind,
-        model_args=args,
-        target_scale=TARGET_SCALE,
-        input_size=MODEL_SIZE,
-        params={},
-        extra={"use_rgb": False} if kind == COMPLETION_KIND else {},
-    )
-    return path
+    return save_tiny_checkpoint(path, model, kind, args, MODEL_SIZE, TARGET_SCALE)
 
 
 @pytest.fixture

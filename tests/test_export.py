@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import save_tiny_checkpoint
 
 from stages import export as export_module
 from stages.checkpoint import load_checkpoint, save_checkpoint
@@ -28,17 +29,7 @@ def tiny_checkpoint(path: Path, kind: str, in_channels: int, separable: bool) ->
     model = UNet(**args).train()
     with torch.no_grad():
         model(torch.rand(4, in_channels, 16, 32) * 3.0)  # moves the running stats
-    save_checkpoint(
-        path,
-        model.eval(),
-        kind=kind,
-        model_args=args,
-        target_scale=TARGET_SCALE,
-        input_size=MODEL_SIZE,
-        params={},
-        extra={"use_rgb": False} if kind == COMPLETION_KIND else {},
-    )
-    return path
+    return save_tiny_checkpoint(path, model.eval(), kind, args, MODEL_SIZE, TARGET_SCALE)
 
 
 @pytest.fixture
