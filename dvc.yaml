@@ -6,11 +6,12 @@ stages:
     cmd: python -m stages.synthesize --out data/synthetic
     deps:
       - stages/synthesize.py
-      - stages/synthetic.py
-      - stages/cityscapes.py
-      - stages/outputs.py
-      - stages/errors.py
-      - stages/params.py
+      - depthloop/data/synthetic.py
+      - depthloop/errors.py
+      - depthloop/io/cityscapes.py
+      - depthloop/io/outputs.py
+      - depthloop/params.py
+      - depthloop/pipeline/synthesize.py
     params:
       - synthesize
     outs:
@@ -23,12 +24,13 @@ stages:
     deps:
       - data/synthetic
       - stages/prepare.py
-      - stages/cityscapes.py
-      - stages/metrics.py
-      - stages/panels.py
-      - stages/outputs.py
-      - stages/errors.py
-      - stages/params.py
+      - depthloop/errors.py
+      - depthloop/evaluation/metrics.py
+      - depthloop/io/cityscapes.py
+      - depthloop/io/outputs.py
+      - depthloop/io/panels.py
+      - depthloop/params.py
+      - depthloop/pipeline/prepare.py
     params:
       - data
       - prepare
@@ -52,16 +54,18 @@ stages:
         - data/prepared
         - data/gen_${item.prev}
         - stages/train.py
-        - stages/training.py
-        - stages/dataset.py
-        - stages/distributed.py
-        - stages/unet.py
-        - stages/checkpoint.py
-        - stages/cityscapes.py
-        - stages/metrics.py
-        - stages/outputs.py
-        - stages/errors.py
-        - stages/params.py
+        - depthloop/data/dataset.py
+        - depthloop/errors.py
+        - depthloop/evaluation/metrics.py
+        - depthloop/io/cityscapes.py
+        - depthloop/io/outputs.py
+        - depthloop/network/checkpoint.py
+        - depthloop/network/unet.py
+        - depthloop/params.py
+        - depthloop/pipeline/train.py
+        - depthloop/training/distributed.py
+        - depthloop/training/fit.py
+        - depthloop/training/trainer.py
       params:  # key by key: train.num_workers changes no result, so it reruns nothing
         - train.epochs
         - train.batch_size
@@ -90,18 +94,19 @@ stages:
         - models/unet_${key}.pt
         - data/prepared
         - stages/predict.py
-        - stages/train.py
-        - stages/training.py
-        - stages/dataset.py
-        - stages/distributed.py
-        - stages/sharding.py
-        - stages/unet.py
-        - stages/checkpoint.py
-        - stages/cityscapes.py
-        - stages/metrics.py
-        - stages/outputs.py
-        - stages/errors.py
-        - stages/params.py
+        - depthloop/data/dataset.py
+        - depthloop/errors.py
+        - depthloop/evaluation/metrics.py
+        - depthloop/fill/holes.py
+        - depthloop/fill/inference.py
+        - depthloop/io/cityscapes.py
+        - depthloop/io/outputs.py
+        - depthloop/network/checkpoint.py
+        - depthloop/network/unet.py
+        - depthloop/params.py
+        - depthloop/pipeline/predict.py
+        - depthloop/pipeline/sharding.py
+        - depthloop/training/trainer.py
       params:
         - predict
         - train.device
@@ -121,13 +126,16 @@ stages:
         - data/pred_${key}
         - data/prepared
         - stages/fill.py
-        - stages/metrics.py
-        - stages/panels.py
-        - stages/sharding.py
-        - stages/cityscapes.py
-        - stages/outputs.py
-        - stages/errors.py
-        - stages/params.py
+        - depthloop/errors.py
+        - depthloop/evaluation/metrics.py
+        - depthloop/fill/holes.py
+        - depthloop/io/cityscapes.py
+        - depthloop/io/outputs.py
+        - depthloop/io/panels.py
+        - depthloop/params.py
+        - depthloop/pipeline/fill.py
+        - depthloop/pipeline/scoring.py
+        - depthloop/pipeline/sharding.py
       params:
         - predict.workers
         - prepare.panels
@@ -151,21 +159,22 @@ stages:
       - data/gen_${loop.final}
       - models/unet_${loop.final}.pt
       - stages/train_completion.py
-      - stages/train.py
-      - stages/training.py
-      - stages/predict.py
-      - stages/fill.py
-      - stages/dataset.py
-      - stages/distributed.py
-      - stages/sharding.py
-      - stages/panels.py
-      - stages/unet.py
-      - stages/checkpoint.py
-      - stages/cityscapes.py
-      - stages/metrics.py
-      - stages/outputs.py
-      - stages/errors.py
-      - stages/params.py
+      - depthloop/data/dataset.py
+      - depthloop/errors.py
+      - depthloop/evaluation/metrics.py
+      - depthloop/evaluation/timing.py
+      - depthloop/fill/holes.py
+      - depthloop/fill/inference.py
+      - depthloop/io/cityscapes.py
+      - depthloop/io/outputs.py
+      - depthloop/network/checkpoint.py
+      - depthloop/network/unet.py
+      - depthloop/params.py
+      - depthloop/pipeline/completion.py
+      - depthloop/pipeline/scoring.py
+      - depthloop/training/distributed.py
+      - depthloop/training/fit.py
+      - depthloop/training/trainer.py
     params:
       - completion
       - loop.final
@@ -196,23 +205,21 @@ stages:
       - models/unet_${loop.final}.pt
       - models/completion.pt
       - stages/evaluate.py
-      - stages/baselines.py
-      - stages/train_completion.py
-      - stages/train.py
-      - stages/training.py
-      - stages/predict.py
-      - stages/fill.py
-      - stages/dataset.py
-      - stages/distributed.py
-      - stages/sharding.py
-      - stages/panels.py
-      - stages/unet.py
-      - stages/checkpoint.py
-      - stages/cityscapes.py
-      - stages/metrics.py
-      - stages/outputs.py
-      - stages/errors.py
-      - stages/params.py
+      - depthloop/data/dataset.py
+      - depthloop/errors.py
+      - depthloop/evaluation/metrics.py
+      - depthloop/evaluation/timing.py
+      - depthloop/fill/baselines.py
+      - depthloop/fill/holes.py
+      - depthloop/fill/inference.py
+      - depthloop/io/cityscapes.py
+      - depthloop/io/outputs.py
+      - depthloop/io/panels.py
+      - depthloop/network/checkpoint.py
+      - depthloop/network/unet.py
+      - depthloop/params.py
+      - depthloop/pipeline/evaluate.py
+      - depthloop/pipeline/scoring.py
     params:
       - evaluate
       - completion.timing_frames

@@ -1,170 +1,17 @@
-"""Stage ``synthesize``: render the embedded stereo dataset as a Cityscapes tree.
-
-Each frame is a procedural street scene (``stages.synthetic``): left/right RGB, the disparity
-StereoSGBM measures on the pair (holes are its own failures, plus the ego hood), the exact
-disparity from the geometry (``disparity_gt/``, same encoding) and a camera JSON.
-"""
+"""Stage ``synthesize``: render the embedded stereo dataset as a Cityscapes tree."""
 
 from __future__ import annotations
 
 import argparse
-import json
-import math
-import multiprocessing
-import zlib
-from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
-import numpy as np
-from tqdm import tqdm
-
-from stages.cityscapes import Camera, Frame, encode_disparity, frame_path, write_png
-from stages.errors import DepthloopError, run_stage
-from stages.outputs import atomic_dir
-from stages.params import PARAMS_FILE, load_params
-from stages.synthetic import ego_vehicle_mask, measure_disparity, render_stereo_frame
-
-FRAMES_PER_CITY = 25  # a few cities per split, several frames each
-CITYSCAPES_FRAME_NUMBER = 19  # Cityscapes names its annotated frame ``*_000019``
-BAD_PIXEL_PX = 1.0  # "bad-1px": measured value more than this from the ground truth
-
-
-@dataclass(frozen=True)
-class _Job:
-    """Everything a worker needs to render and write one frame."""
-
-    out_root: Path
-    frame: Frame
-    seed: int
-    width: int
-    height: int
-    camera: Camera
-    max_disparity: int
-    block_size: int
-
-
-def city_name(split: str, index: int) -> str:
-    """Synthetic city name: disjoint between splits, so test streets are never seen in training."""
-    return f"syn{split}{index:02d}"
-
-
-def frame_seed(seed: int, split: str, index: int) -> int:
-    """Scene seed of one frame from the base seed, the split name and the frame's index."""
-    sequence = np.random.SeedSequence([seed, zlib.crc32(split.encode()), index])
-    return int(sequence.generate_state(1, dtype=np.uint32)[0])
-
-
-def _check(width: int, height: int, max_disparity: int, block_size: int) -> None:
-    if max_disparity % 16 or max_disparity <= 0:
-        raise DepthloopError(
-            f"{PARAMS_FILE}: synthesize.max_disparity must be a positive multiple of 16 "
-            f"(StereoSGBM), found {max_disparity}"
-        )
-    if max_disparity >= width:
-        raise DepthloopError(
-            f"{PARAMS_FILE}: synthesize.max_disparity ({max_disparity}) must be smaller than "
-            f"synthesize.width ({width})"
-        )
-    if block_size % 2 == 0 or not 3 <= block_size <= min(width, height) // 4:
-        raise DepthloopError(
-            f"{PARAMS_FILE}: synthesize.block_size must be odd, at least 3 and at most a quarter "
-            f"of the image height, found {block_size}"
-        )
-
-
-def _render(job: _Job) -> dict:
-    """Render, measure and write one frame; return its pixel counts for the summary."""
-    stereo = render_stereo_frame(job.seed, job.width, job.height, job.camera)
-    disparity, valid = measure_disparity(
-        stereo.left, stereo.right, job.max_disparity, job.block_size
-    )
-    valid = valid & ~ego_vehicle_mask(job.width, job.height)  # Cityscapes masks the ego car too
-    root, frame = job.out_root, job.frame
-    write_png(frame_path(root, "leftImg8bit", frame), stereo.left)
-    write_png(frame_path(root, "rightImg8bit", frame), stereo.right)
-    write_png(frame_path(root, "disparity", frame), encode_disparity(disparity, valid))
-    write_png(
-        frame_path(root, "disparity_gt", frame),
-        encode_disparity(stereo.disparity_gt, stereo.gt_valid),
-    )
-    camera_path = frame_path(root, "camera", frame)
-    camera_path.parent.mkdir(parents=True, exist_ok=True)
-    camera_path.write_text(json.dumps(job.camera.to_dict(), indent=2) + "\n")
-    scored = valid & stereo.gt_valid
-    error = np.abs(disparity - stereo.disparity_gt)[scored]
-    return {
-        "pixels": valid.size,
-        "invalid": int((~valid).sum()),
-        "scored": int(scored.sum()),
-        "abs_error": float(error.sum()),
-        "bad": int((error > BAD_PIXEL_PX).sum()),
-    }
-
-
-def _init_worker() -> None:
-    cv2.setNumThreads(1)  # one process per core: no nested OpenCV threads
-
-
-def synthesize(
-    out_root: Path,
-    splits: dict[str, int],
-    width: int,
-    height: int,
-    seed: int,
-    baseline_m: float,
-    fx_px: float,
-    max_disparity: int,
-    block_size: int,
-    workers: int = 1,
-) -> dict:
-    """Write the synthetic Cityscapes tree under ``out_root`` (atomically); return a summary.
-
-    The summary holds ``frames``, ``invalid_fraction`` (mean over frames of measured holes),
-    ``sgbm_mae_px`` and ``sgbm_bad1_fraction`` (measured vs exact disparity where both exist).
-    Output bytes do not depend on ``workers``.
-    """
-    _check(width, height, max_disparity, block_size)
-    camera = Camera(baseline_m, fx_px, fx_px, width / 2, height / 2)
-    with atomic_dir(out_root) as tmp:
-        jobs = [
-            _Job(
-                tmp,
-                Frame(
-                    split,
-                    city_name(split, k // FRAMES_PER_CITY),
-                    k % FRAMES_PER_CITY,
-                    CITYSCAPES_FRAME_NUMBER,
-                ),
-                frame_seed(seed, split, k),
-                width,
-                height,
-                camera,
-                max_disparity,
-                block_size,
-            )
-            for split, count in splits.items()
-            for k in range(count)
-        ]
-        progress = dict(total=len(jobs), desc="synthesize", unit="frame")
-        if workers == 1:
-            counts = [_render(job) for job in tqdm(jobs, **progress)]
-        else:
-            # spawn, not fork: a forked child can deadlock in OpenCV's thread pool
-            context = multiprocessing.get_context("spawn")
-            with context.Pool(workers, initializer=_init_worker) as pool:
-                counts = list(tqdm(pool.imap(_render, jobs), **progress))
-    scored = sum(c["scored"] for c in counts)
-    return {
-        "frames": len(counts),
-        "invalid_fraction": float(np.mean([c["invalid"] / c["pixels"] for c in counts])),
-        "sgbm_mae_px": sum(c["abs_error"] for c in counts) / scored if scored else math.nan,
-        "sgbm_bad1_fraction": sum(c["bad"] for c in counts) / scored if scored else math.nan,
-    }
+from depthloop.errors import run_stage
+from depthloop.params import load_params
+from depthloop.pipeline.synthesize import synthesize
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, required=True, help="root of the Cityscapes tree")
     args = parser.parse_args()
     params = load_params()["synthesize"]

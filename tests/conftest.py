@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from stages.cityscapes import Camera, Frame, encode_disparity, frame_path, write_png
+from depthloop.io.cityscapes import Camera, Frame, encode_disparity, frame_path, write_png
 
 TINY_WIDTH, TINY_HEIGHT = 48, 32
 TINY_CAMERA = Camera(baseline=0.209, fx=53.0, fy=53.0, u0=24.0, v0=16.0)
@@ -19,8 +19,7 @@ def save_tiny_checkpoint(
     path: Path, model, kind: str, model_args: dict, input_size: tuple, target_scale: float
 ) -> Path:
     """Save a test model as the stages do (completion checkpoints without RGB)."""
-    from stages.checkpoint import save_checkpoint
-    from stages.train_completion import KIND as COMPLETION_KIND
+    from depthloop.network.checkpoint import COMPLETION_KIND, save_checkpoint
 
     extra = {"use_rgb": False} if kind == COMPLETION_KIND else {}
     save_checkpoint(
@@ -85,7 +84,7 @@ def tiny_tree(tmp_path) -> tuple[Path, list[Frame]]:
 @pytest.fixture
 def prepared_tree(tiny_tree, tmp_path):
     """The tiny tree through the prepare stage at 32x16: (prepared, gen_0, metrics)."""
-    from stages.prepare import prepare
+    from depthloop.pipeline.prepare import prepare
 
     root, _ = tiny_tree
     prepared, gen0 = tmp_path / "prepared", tmp_path / "gen_0"

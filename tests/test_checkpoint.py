@@ -9,10 +9,10 @@ import pytest
 import torch
 from torch import nn
 
-from stages import checkpoint as checkpoint_module
-from stages.checkpoint import build_model, load_checkpoint, save_checkpoint
-from stages.errors import DepthloopError
-from stages.unet import UNet
+from depthloop.errors import DepthloopError
+from depthloop.network import checkpoint as checkpoint_module
+from depthloop.network.checkpoint import build_model, load_checkpoint, save_checkpoint
+from depthloop.network.unet import UNet
 
 torch.set_num_threads(1)
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages.cityscapes import (
+from depthloop.errors import DepthloopError
+from depthloop.io.cityscapes import (
     Camera,
     Frame,
     decode_disparity,
@@ -19,7 +20,6 @@ from stages.cityscapes import (
     write_frame_index,
     write_png,
 )
-from stages.errors import DepthloopError
 
 
 @pytest.mark.parametrize(

@@ -13,11 +13,10 @@ import pytest
 import torch
 from conftest import TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays
 
-from stages.cityscapes import Frame, encode_disparity, frame_path, read_disparity, write_png
-from stages.cli import main
-from stages.train import KIND as LOOP_KIND
-from stages.train_completion import KIND as COMPLETION_KIND
-from stages.unet import UNet
+from depthloop.cli import main
+from depthloop.io.cityscapes import Frame, encode_disparity, frame_path, read_disparity, write_png
+from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
+from depthloop.network.unet import UNet
 
 NATIVE_W, NATIVE_H = 64, 32  # twice the model size: resizing both ways is exercised
 MODEL_SIZE = (32, 16)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages.cityscapes import frame_path, read_disparity, read_frame_index
-from stages.dataset import FrameDataset, hide_donor_holes
+from depthloop.data.dataset import FrameDataset, hide_donor_holes
+from depthloop.io.cityscapes import frame_path, read_disparity, read_frame_index
 
 
 def test_hide_donor_holes_table():

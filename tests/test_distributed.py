@@ -9,9 +9,9 @@ import torch
 from conftest import write_tiny_tree
 from test_pipeline import ROOT, SHRUNK, run, shrunk_project
 
-from stages.checkpoint import load_checkpoint
-from stages.prepare import prepare
-from stages.train import KIND
+from depthloop.network.checkpoint import LOOP_KIND as KIND
+from depthloop.network.checkpoint import load_checkpoint
+from depthloop.pipeline.prepare import prepare
 
 GLOBAL_BATCH = 4  # 2 frames per rank with 2 ranks
 TRAIN_FRAMES = 8  # a multiple of the global batch: DistributedSampler pads nothing
@@ -34,11 +34,11 @@ DRIVER = textwrap.dedent(
     import torch
     from torch import nn
 
-    from stages.cityscapes import read_frame_index
-    from stages.dataset import FrameDataset
-    from stages.distributed import init_process_group, is_main_process, shutdown
-    from stages.training import TrainConfig, train_model
-    from stages.unet import UNet
+    from depthloop.io.cityscapes import read_frame_index
+    from depthloop.data.dataset import FrameDataset
+    from depthloop.training.distributed import init_process_group, is_main_process, shutdown
+    from depthloop.training.trainer import TrainConfig, train_model
+    from depthloop.network.unet import UNet
 
     prepared, target, out = map(Path, sys.argv[1:4])
     epochs, batch, lr = int(sys.argv[4]), int(sys.argv[5]), float(sys.argv[6])

@@ -8,25 +8,85 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+PROJECT_PACKAGES = ("stages", "depthloop")
+
+
+def module_path(module: str) -> str:
+    """``depthloop.io.cityscapes`` -> ``depthloop/io/cityscapes.py`` (a package: its __init__)."""
+    path = module.replace(".", "/")
+    return f"{path}/__init__.py" if (ROOT / path).is_dir() else f"{path}.py"
+
+
+def _is_project(module: str | None) -> bool:
+    return bool(module) and module.split(".")[0] in PROJECT_PACKAGES
 
 
 def project_imports(module: str, seen: set[str] | None = None) -> set[str]:
-    """``stages/*.py`` files that ``stages.<module>`` imports, directly or not (itself included)."""
+    """Module files of this project that ``module`` imports, directly or not (itself included).
+
+    Package ``__init__.py`` files are left out: they import nothing (checked below).
+    """
     seen = set() if seen is None else seen
-    path = f"stages/{module}.py"
+    path = module_path(module)
     if path in seen:
         return seen
     seen.add(path)
     for node in ast.walk(ast.parse((ROOT / path).read_text())):
-        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("stages."):
-            project_imports(node.module.split(".", 1)[1], seen)
-    return seen
+        if isinstance(node, ast.ImportFrom) and _is_project(node.module):
+            project_imports(node.module, seen)
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if _is_project(alias.name):
+                    project_imports(alias.name, seen)
+    return {p for p in seen if not p.endswith("__init__.py") or p == path}
+
+
+def stage_entries() -> dict[str, tuple[str, list[str]]]:
+    """Stage name -> (entry module, deps) for every stage of dvc.yaml."""
+    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+    entries = {}
+    for name, stage in stages.items():
+        stage = stage.get("do", stage)
+        entry = stage["cmd"].split("python -m ", 1)[1].split()[0]
+        entries[name] = (entry, stage["deps"])
+    return entries
 
 
 def test_every_stage_depends_on_the_modules_it_imports():
-    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
-    for name, stage in stages.items():
-        stage = stage.get("do", stage)
-        entry = stage["cmd"].split("python -m stages.", 1)[1].split()[0]
-        missing = project_imports(entry) - set(stage["deps"])
+    for name, (entry, deps) in stage_entries().items():
+        missing = project_imports(entry) - set(deps)
         assert not missing, f"stage {name} imports {sorted(missing)} but does not list them in deps"
+
+
+def test_stage_deps_list_no_module_the_stage_does_not_import():
+    for name, (entry, deps) in stage_entries().items():
+        modules = {dep for dep in deps if dep.endswith(".py")}
+        extra = modules - project_imports(entry)
+        assert not extra, f"stage {name} lists {sorted(extra)} in deps but never imports them"
+
+
+def test_stages_run_one_depthloop_entry_each_and_import_no_other_stage():
+    for path in sorted((ROOT / "stages").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                assert node.module.split(".")[0] != "stages", f"{path.name} imports {node.module}"
+
+
+def test_the_library_never_imports_the_stages():
+    for path in sorted((ROOT / "depthloop").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [node.module] if isinstance(node, ast.ImportFrom) else []
+            names += [alias.name for alias in node.names] if isinstance(node, ast.Import) else []
+            for name in filter(None, names):
+                assert name.split(".")[0] != "stages", f"{path} imports {name}"
+
+
+def test_package_inits_import_no_project_module_eagerly():
+    # an eager import in an __init__ would make every stage depend on the modules it pulls in
+    for path in sorted((ROOT / "depthloop").rglob("__init__.py")):
+        tree = ast.parse(path.read_text())
+        for node in tree.body:
+            if isinstance(node, ast.ImportFrom):
+                assert not _is_project(node.module), f"{path} imports {node.module} at load time"
+            if isinstance(node, ast.Import):
+                assert not any(_is_project(a.name) for a in node.names), f"{path} imports eagerly"

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import torch
 
-from stages import evaluate as evaluate_stage
-from stages.baselines import BASELINES
-from stages.checkpoint import load_checkpoint, save_checkpoint
-from stages.cityscapes import (
+from depthloop.errors import DepthloopError
+from depthloop.fill.baselines import BASELINES
+from depthloop.fill.holes import fill_holes
+from depthloop.io.cityscapes import (
     Camera,
     Frame,
     encode_disparity,
@@ -24,8 +24,14 @@ from stages.cityscapes import (
     write_frame_index,
     write_png,
 )
-from stages.errors import DepthloopError
-from stages.evaluate import (
+from depthloop.network.checkpoint import (
+    COMPLETION_KIND,
+    LOOP_KIND,
+    load_checkpoint,
+    save_checkpoint,
+)
+from depthloop.network.unet import UNet
+from depthloop.pipeline.evaluate import (
     Method,
     baseline_methods,
     evaluate,
@@ -33,10 +39,7 @@ from stages.evaluate import (
     learned_methods,
     protocol_agreement,
 )
-from stages.fill import fill_holes
-from stages.train import KIND as LOOP_KIND
-from stages.train_completion import KIND as COMPLETION_KIND
-from stages.unet import UNet
+from stages import evaluate as evaluate_stage
 
 WIDTH, HEIGHT = 48, 32
 TEST_FRAMES = 3

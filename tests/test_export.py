@@ -9,13 +9,16 @@ import pytest
 import torch
 from conftest import save_tiny_checkpoint
 
-from stages import export as export_module
-from stages.checkpoint import load_checkpoint, save_checkpoint
-from stages.cli import main
-from stages.export import export_onnx, ort_session, read_metadata, run_onnx
-from stages.train import KIND as LOOP_KIND
-from stages.train_completion import KIND as COMPLETION_KIND
-from stages.unet import UNet
+from depthloop.cli import main
+from depthloop.network import export as export_module
+from depthloop.network.checkpoint import (
+    COMPLETION_KIND,
+    LOOP_KIND,
+    load_checkpoint,
+    save_checkpoint,
+)
+from depthloop.network.export import export_onnx, ort_session, read_metadata, run_onnx
+from depthloop.network.unet import UNet
 
 MODEL_SIZE = (32, 16)  # (width, height)
 TARGET_SCALE = 32.0

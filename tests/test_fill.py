@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 import torch
 
-from stages.checkpoint import save_checkpoint
-from stages.cityscapes import frame_path, read_disparity, read_frame_index
-from stages.fill import fill, fill_holes
-from stages.predict import predict
-from stages.train import KIND
-from stages.unet import UNet
+from depthloop.fill.holes import fill_holes
+from depthloop.io.cityscapes import frame_path, read_disparity, read_frame_index
+from depthloop.network.checkpoint import LOOP_KIND as KIND
+from depthloop.network.checkpoint import save_checkpoint
+from depthloop.network.unet import UNet
+from depthloop.pipeline.fill import fill_generation as fill
+from depthloop.pipeline.predict import predict_generation as predict
 
 
 def test_fill_holes_keeps_measured_and_takes_holes_from_prediction():

@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from stages.cityscapes import Camera
-from stages.metrics import (
+from depthloop.evaluation.metrics import (
     MAX_DEPTH_M,
     FrameInputs,
     accuracy,
@@ -18,6 +17,7 @@ from stages.metrics import (
     score_frame,
     summarise,
 )
+from depthloop.io.cityscapes import Camera
 
 CAMERA = Camera(baseline=0.2, fx=100.0, fy=100.0, u0=0.0, v0=0.0)  # B * fx = 20 m px
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from stages.errors import DepthloopError
-from stages.params import load_params, validate
+from depthloop.errors import DepthloopError
+from depthloop.params import load_params, validate
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -37,9 +37,10 @@ def shrunk_project(destination: Path, overrides: dict = SHRUNK) -> Path:
     destination.mkdir(parents=True, exist_ok=True)
     for name in ("dvc.yaml", "params.yaml", ".dvcignore", "pyproject.toml"):
         shutil.copy(ROOT / name, destination / name)
-    shutil.copytree(
-        ROOT / "stages", destination / "stages", ignore=shutil.ignore_patterns("__pycache__")
-    )
+    for package in ("stages", "depthloop"):
+        shutil.copytree(
+            ROOT / package, destination / package, ignore=shutil.ignore_patterns("__pycache__")
+        )
     params = yaml.safe_load((destination / "params.yaml").read_text())
     for section, values in overrides.items():
         params[section] |= values

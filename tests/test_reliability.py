@@ -24,8 +24,8 @@ import yaml
 from conftest import write_tiny_tree
 from test_pipeline import ROOT, SHRUNK, run, shrunk_project
 
-from stages.cityscapes import Frame, frame_path, write_png
-from stages.outputs import TMP_PREFIX, atomic_dir, atomic_file
+from depthloop.io.cityscapes import Frame, frame_path, write_png
+from depthloop.io.outputs import TMP_PREFIX, atomic_dir, atomic_file
 
 BAD_TREE_COUNTS = {"train": 2, "val": 1, "test": 1}
 LAST_FRAME = Frame("test", "city2", 0, 0)  # read last: earlier frames are half-written by then

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from stages.errors import DepthloopError
-from stages.report import report
+from depthloop.errors import DepthloopError
+from depthloop.evaluation.report import report
 
 
 def test_report_tables(tmp_path):

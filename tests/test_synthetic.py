@@ -8,9 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
-from stages.cityscapes import Camera, decode_disparity, read_disparity, read_rgb
-from stages.synthesize import synthesize
-from stages.synthetic import ego_vehicle_mask, measure_disparity, render_stereo_frame
+from depthloop.data.synthetic import ego_vehicle_mask, measure_disparity, render_stereo_frame
+from depthloop.io.cityscapes import Camera, decode_disparity, read_disparity, read_rgb
+from depthloop.pipeline.synthesize import synthesize
 
 TINY = (96, 48)
 MODERATE = (320, 160)  # large enough for SGBM's windows to behave as at full size

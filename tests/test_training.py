@@ -5,9 +5,10 @@ from __future__ import annotations
 import pytest
 import torch
 
-from stages.checkpoint import load_checkpoint
-from stages.train import KIND, train_disparity_unet
-from stages.training import TrainConfig, loss_fn, read_log
+from depthloop.network.checkpoint import LOOP_KIND as KIND
+from depthloop.network.checkpoint import load_checkpoint
+from depthloop.pipeline.train import train_disparity_unet
+from depthloop.training.trainer import TrainConfig, loss_fn, read_log
 
 
 def config(epochs, loss="image", lr=0.01):
@@ -58,7 +59,7 @@ def test_resume_after_interruption_is_bit_identical(prepared_tree, tmp_path, mon
 
     resume = tmp_path / "resume.pt"
     # an interrupted run: 2 epochs done, resume file left behind, no model written
-    import stages.train as train_module
+    import depthloop.training.fit as train_module
 
     monkeypatch.setattr(train_module, "save_checkpoint", interrupted)
     with pytest.raises(KeyboardInterrupt):
@@ -79,7 +80,7 @@ def test_resume_after_interruption_is_bit_identical(prepared_tree, tmp_path, mon
 def test_resume_file_of_other_settings_is_ignored(prepared_tree, tmp_path, monkeypatch):
     prepared, gen0, _ = prepared_tree
     common = {"base_width": 4, "depth": 2, "params": {}}
-    import stages.train as train_module
+    import depthloop.training.fit as train_module
 
     resume = tmp_path / "resume.pt"
     monkeypatch.setattr(train_module, "save_checkpoint", interrupted)

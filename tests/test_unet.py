@@ -8,7 +8,7 @@ import pytest
 import torch
 from torch import nn
 
-from stages.unet import ConvBlock, DoubleConv, Down, OutConv, UNet, Up
+from depthloop.network.unet import ConvBlock, DoubleConv, Down, OutConv, UNet, Up
 
 torch.set_num_threads(1)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from stages.cityscapes import decode_disparity
+from depthloop.io.cityscapes import decode_disparity
 
 LABEL_HEIGHT = 18  # px strip above each tile for its name
 HOLE_COLOUR = (0, 0, 0)  # holes are black, as in the paper's figures

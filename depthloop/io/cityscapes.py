@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from stages.errors import DepthloopError, file_error
+from depthloop.errors import DepthloopError, file_error
 
 SUFFIX = {
     "leftImg8bit": "_leftImg8bit.png",

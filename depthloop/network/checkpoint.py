@@ -9,9 +9,13 @@ from typing import Any
 
 import torch
 
-from stages.errors import file_error
-from stages.outputs import atomic_file
-from stages.unet import UNet
+from depthloop.errors import file_error
+from depthloop.io.outputs import atomic_file
+from depthloop.network.unet import UNet
+
+# What a checkpoint holds; load_checkpoint refuses a file of another kind.
+LOOP_KIND = "disparity_unet"  # the loop's monocular U-Net: left RGB -> disparity
+COMPLETION_KIND = "completion_unet"  # the paper's completion U-Net: map with holes -> filled map
 
 REQUIRED_KEYS = ("kind", "model_args", "target_scale", "input_size", "params", "state_dict")
 # Types torch.load(weights_only=True) reads back; anything else would make the file unloadable.

@@ -8,8 +8,8 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from stages.cityscapes import Frame, decode_disparity, frame_path, read_disparity, read_rgb
-from stages.errors import file_error
+from depthloop.errors import file_error
+from depthloop.io.cityscapes import Frame, decode_disparity, frame_path, read_disparity, read_rgb
 
 RGB_CHANNELS = 3
 COMPLETION_CHANNELS = 2  # disparity / scale, validity mask

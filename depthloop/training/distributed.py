@@ -9,7 +9,7 @@ import sys
 import torch
 import torch.distributed as dist
 
-from stages.errors import DepthloopError
+from depthloop.errors import DepthloopError
 
 
 def relaunch_under_torchrun(module: str, nproc: int) -> None:

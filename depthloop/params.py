@@ -7,7 +7,7 @@ from pathlib import Path
 
 import yaml
 
-from stages.errors import DepthloopError
+from depthloop.errors import DepthloopError
 
 PARAMS_FILE = "params.yaml"
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stages.cityscapes import Camera
+from depthloop.io.cityscapes import Camera
 
 MAX_DEPTH_M = 80.0  # depth cap for metrics, the usual driving-benchmark range
 BAD_PIXEL_PX = 1.0  # a hole pixel more than this far off counts as bad (bad-1px)

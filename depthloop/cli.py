@@ -14,78 +14,23 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from stages.checkpoint import LoadedModel, load_checkpoint
-from stages.cityscapes import (
+from depthloop.errors import DepthloopError, file_error, run_stage
+from depthloop.fill.inference import fill_native, needs_rgb, predict_native
+from depthloop.io.cityscapes import (
     SUFFIX,
     discover_frames,
-    encode_disparity,
     frame_path,
     read_disparity,
     read_rgb,
-    resize_disparity,
-    resize_rgb,
     write_png,
 )
-from stages.dataset import completion_input, rgb_input
-from stages.errors import DepthloopError, file_error, run_stage
-from stages.fill import fill_holes
-from stages.outputs import atomic_dir, atomic_file
-from stages.predict import run_network
-from stages.train import KIND as LOOP_KIND
-from stages.train_completion import KIND as COMPLETION_KIND
-from stages.training import pick_device
+from depthloop.io.outputs import atomic_dir, atomic_file
+from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, LoadedModel, load_checkpoint
+from depthloop.training.trainer import pick_device
 
 PROG = "depthloop"
 DESCRIPTION = "Fill disparity holes, predict disparity and export ONNX, at native resolution."
 RESIZE_MODES = ("nearest", "linear")
-# The prediction is dense: mask-aware linear upsampling gives smooth values at native size and
-# never blends a predicted hole into its neighbours.
-UPSAMPLE_MODE = "linear"
-
-
-def needs_rgb(loaded: LoadedModel) -> bool:
-    """Whether the network reads the RGB image (the loop model, or completion with use_rgb)."""
-    return loaded.kind == LOOP_KIND or bool(loaded.extra.get("use_rgb", False))
-
-
-def network_input(
-    loaded: LoadedModel, codes: np.ndarray | None, rgb: np.ndarray | None, resize: str
-) -> np.ndarray:
-    """The float32 (C, h, w) network input at the checkpoint's input size."""
-    width, height = loaded.input_size
-    small_rgb = None if rgb is None else resize_rgb(rgb, width, height)
-    if loaded.kind == LOOP_KIND:
-        return rgb_input(small_rgb)
-    if codes.shape != (height, width):
-        codes = resize_disparity(codes, width, height, resize)
-    return completion_input(codes, loaded.target_scale, small_rgb if needs_rgb(loaded) else None)
-
-
-def predict_native(
-    loaded: LoadedModel,
-    codes: np.ndarray | None,
-    rgb: np.ndarray | None,
-    device: torch.device,
-    resize: str = "nearest",
-) -> np.ndarray:
-    """The network's disparity as uint16 codes at the input's native size (values rescaled)."""
-    native_h, native_w = codes.shape if codes is not None else rgb.shape[:2]
-    x = torch.from_numpy(network_input(loaded, codes, rgb, resize)[None])
-    predicted = encode_disparity(run_network(loaded, x, device)[0])
-    if predicted.shape == (native_h, native_w):
-        return predicted
-    return resize_disparity(predicted, native_w, native_h, UPSAMPLE_MODE)
-
-
-def fill_native(
-    loaded: LoadedModel,
-    codes: np.ndarray,
-    rgb: np.ndarray | None,
-    device: torch.device,
-    resize: str = "nearest",
-) -> np.ndarray:
-    """Fill the holes of native-size codes; every measured pixel is kept bit-exact."""
-    return fill_holes(codes, predict_native(loaded, codes, rgb, device, resize))
 
 
 @dataclass(frozen=True)
@@ -244,7 +189,7 @@ def predict_command(args: argparse.Namespace) -> str:
 
 def export_command(args: argparse.Namespace) -> str:
     # imported here: onnx takes about a second to import, and fill / predict never need it
-    from stages.export import export_onnx, load_exportable
+    from depthloop.network.export import export_onnx, load_exportable
 
     loaded = load_exportable(args.checkpoint)
     width = args.width or loaded.input_size[0]

@@ -17,11 +17,9 @@ import onnx
 import onnxruntime as ort
 import torch
 
-from stages.checkpoint import LoadedModel, load_checkpoint
-from stages.errors import DepthloopError, file_error
-from stages.outputs import atomic_file
-from stages.train import KIND as LOOP_KIND
-from stages.train_completion import KIND as COMPLETION_KIND
+from depthloop.errors import DepthloopError, file_error
+from depthloop.io.outputs import atomic_file
+from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, LoadedModel, load_checkpoint
 
 EXPORTABLE_KINDS = (COMPLETION_KIND, LOOP_KIND)
 OPSET = 17  # the TorchScript exporter's well-tested opset; onnxruntime >= 1.14 runs it

@@ -2,7 +2,8 @@
 
 The RGB -> disparity network is ``UNet(in_channels=3)``; the completion network is
 ``UNet(in_channels=2)`` (disparity + validity mask) or ``UNet(in_channels=5)`` (plus RGB), usually
-with ``separable=True``. Only ``nn.Module``s live here; checkpoints are in ``stages.checkpoint``.
+with ``separable=True``. Only ``nn.Module``s live here; checkpoints are in
+``depthloop.network.checkpoint``.
 """
 
 from __future__ import annotations

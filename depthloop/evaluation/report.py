@@ -1,7 +1,8 @@
 """Print the metrics files as the paper's Table 2 and the comparison tables, in Markdown.
 
 ``dvc metrics show`` lists every key of every file in one wide table; this prints the same
-numbers in the shape of the paper's tables: ``python -m stages.report [--metrics metrics]``.
+numbers in the shape of the paper's tables:
+``python -m depthloop.evaluation.report [--metrics metrics]``.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
-from stages.errors import file_error, run_stage
+from depthloop.errors import file_error, run_stage
 
 PAPER_TABLE_2 = {
     1: (82.78, 58.3),

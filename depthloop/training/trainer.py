@@ -21,9 +21,9 @@ from torch.utils.data import DataLoader, Dataset
 from torch.utils.data.distributed import DistributedSampler
 from tqdm import tqdm
 
-from stages.errors import DepthloopError
-from stages.metrics import accuracy
-from stages.outputs import atomic_file
+from depthloop.errors import DepthloopError
+from depthloop.evaluation.metrics import accuracy
+from depthloop.io.outputs import atomic_file
 
 LOG_COLUMNS = ["epoch", "train_loss", "val_loss", "train_accuracy", "val_accuracy"]
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from stages.cityscapes import Camera
+from depthloop.io.cityscapes import Camera
 
 # --- rig and scene layout -------------------------------------------------------------------
 CAMERA_HEIGHT_M = 1.22  # Cityscapes' camera sits behind the windscreen, ~1.2 m above the road

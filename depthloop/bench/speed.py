@@ -4,8 +4,8 @@ predict+fill and the completion network, in torch eager and ONNX Runtime, in one
 Weights are random: the time of a forward pass does not depend on them. ``--tradeoff`` times a
 list of completion designs and, given the pipeline's data, trains and scores each one.
 
-    python -m stages.bench [--out bench.json]
-    python -m stages.bench --tradeoff [--prepared data/prepared --gen0 data/gen_0
+    python -m depthloop.bench.speed [--out bench.json]
+    python -m depthloop.bench.speed --tradeoff [--prepared data/prepared --gen0 data/gen_0
         --target data/gen_5 --loop-model models/unet_5.pt --train-epochs 3]
 """
 
@@ -28,24 +28,22 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from stages.checkpoint import LoadedModel
-from stages.cityscapes import encode_disparity
-from stages.dataset import completion_input, input_channels, rgb_input
-from stages.errors import DepthloopError, run_stage
-from stages.export import export_onnx, ort_session, run_onnx
-from stages.fill import fill_holes
-from stages.outputs import write_json
-from stages.params import load_params
-from stages.predict import run_network
-from stages.train import KIND as LOOP_KIND
-from stages.train_completion import KIND as COMPLETION_KIND
-from stages.train_completion import (
-    WARMUP_RUNS,
+from depthloop.data.dataset import completion_input, input_channels, rgb_input
+from depthloop.errors import DepthloopError, run_stage
+from depthloop.evaluation.timing import WARMUP_RUNS
+from depthloop.fill.holes import fill_holes
+from depthloop.fill.inference import run_network
+from depthloop.io.cityscapes import encode_disparity
+from depthloop.io.outputs import write_json
+from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, LoadedModel
+from depthloop.network.export import export_onnx, ort_session, run_onnx
+from depthloop.network.unet import UNet
+from depthloop.params import load_params
+from depthloop.pipeline.completion import (
     completion_config,
     score_completion,
     train_completion_unet,
 )
-from stages.unet import UNet
 
 WIDTH, HEIGHT = 480, 320  # the paper's model resolution
 TORCH_THREADS = 2  # the 2-core budget the speed targets are set for
@@ -80,7 +78,8 @@ TRADEOFF_DESIGNS = [
 def fill_loop(measured: np.ndarray, predicted: np.ndarray) -> np.ndarray:
     """Algorithm 1 as the paper writes it: visit every pixel, take the prediction at holes.
 
-    The reference the vectorised ``stages.fill.fill_holes`` is timed against; nothing else uses it.
+    The reference the vectorised ``depthloop.fill.holes.fill_holes`` is timed against; nothing
+    else uses it.
     """
     height, width = measured.shape
     filled = measured.copy()

@@ -1,11 +1,11 @@
 """Scale measurements behind the "Beyond one machine" claims; prints its numbers.
 
-``python -m stages.scale_bench memory --frames N``
+``python -m depthloop.bench.scale memory --frames N``
     peak memory of one ``train@k`` epoch (the real stage, as a child process) on a prepared
     tree of N train frames, hard-linked from ``data/prepared`` or, when that does not exist
     yet, from random 240x160 frames. Data streams from disk, so the peak must not grow with N.
 
-``python -m stages.scale_bench small-files --frames N``
+``python -m depthloop.bench.scale small-files --frames N``
     wall time of ``dvc add``, ``dvc status``, ``dvc status`` after one file changed and
     ``dvc commit`` on one generation folder of N distinct 240x160 uint16 disparity PNGs,
     in a temporary git + DVC repository.
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from stages.cityscapes import (
+from depthloop.io.cityscapes import (
     Frame,
     encode_disparity,
     frame_path,
@@ -36,9 +36,9 @@ from stages.cityscapes import (
     write_frame_index,
     write_png,
 )
-from stages.params import PARAMS_FILE
+from depthloop.params import PARAMS_FILE
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # the repository: its params.yaml and stages/
 WIDTH, HEIGHT = 240, 160  # the default model resolution (prepare.width / height)
 POOL_FRAMES = 16  # distinct random frames a synthetic tree cycles through
 VAL_FRAMES = 8  # fixed, so validation costs the same at every N

@@ -1,0 +1,1 @@
+"""depthloop: monocular disparity, iterative hole filling of stereo disparity maps, completion."""

@@ -1,0 +1,1 @@
+"""Speed and scale benchmarks: ``python -m depthloop.bench.speed``, ``depthloop.bench.scale``."""

@@ -1,0 +1,1 @@
+"""Formats and files: the Cityscapes layout and encoding, atomic outputs, image panels."""

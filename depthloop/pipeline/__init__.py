@@ -1,0 +1,1 @@
+"""What each DVC stage does, as functions of paths and plain values (``stages/`` calls them)."""

@@ -1,0 +1,305 @@
+"""``evaluate``: every hole-filling method on the same test holes, scored honestly.
+
+Methods: the classical ``BASELINES``, ``loop_final`` (generation K as ``fill@K`` wrote it, timed
+as predict-then-fill) and ``completion`` (the completion network). Two protocols, both scored by
+``depthloop.evaluation.metrics``:
+
+- ground truth (synthetic data): each method fills the measured map; ``summarise`` of the fill
+  gives the ``hole_*`` errors against ground truth on the holes. Eq. 3's target is generation K
+  (the paper's own, circular target) and its P^ is the method's raw output: the network output
+  for the learned methods, the fill itself for a baseline (whose measured-pixel fields are
+  therefore trivially perfect; compare methods on the ``hole_*`` fields).
+- hidden mask (any data, real Cityscapes included): frame i loses the measured pixels that are
+  holes in frame ``(i + donor_offset) mod n``, each method fills the reduced map, and only those
+  hidden pixels are scored against their measurement (``hidden_*``). On data with ground truth
+  the ``protocol`` entry says how well this ranking agrees with the ground-truth one.
+
+Every fill is checked to keep the measured pixels of its input exact.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.stats import spearmanr
+from tqdm import tqdm
+
+from depthloop.data.dataset import completion_input, hide_donor_holes, rgb_input
+from depthloop.errors import DepthloopError, file_error
+from depthloop.evaluation.metrics import FrameInputs, score_frame, summarise
+from depthloop.evaluation.timing import median_ms
+from depthloop.fill.baselines import BASELINES, DisparityFill
+from depthloop.fill.inference import complete, predict_then_fill, run_network
+from depthloop.io.cityscapes import (
+    Frame,
+    decode_disparity,
+    encode_disparity,
+    frame_path,
+    read_disparity,
+    read_frame_index,
+    read_rgb,
+    write_png,
+)
+from depthloop.io.outputs import atomic_dir
+from depthloop.io.panels import colour_range, panel
+from depthloop.network.checkpoint import LoadedModel
+from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
+
+CodesFn = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (measured codes, RGB) -> codes
+
+# the hidden protocol reports the hole errors of ``summarise`` under these names
+HIDDEN_FIELDS = {
+    "hole_mae_px": "hidden_mae_px",
+    "hole_bad1_pct": "hidden_bad1_pct",
+    "hole_absrel": "hidden_absrel",
+    "hole_unfilled_pct": "hidden_unfilled_pct",
+}
+# how far the hidden protocol can be trusted, from the methods scored by both protocols
+AGREEMENT_FIELDS = ("spearman_hidden_vs_hole_mae", "median_hidden_over_hole_mae")
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    """One way of filling a frame's holes, as ``evaluate`` runs, scores and times it."""
+
+    fill: CodesFn  # timed; the hidden protocol's fill, and the ground-truth one unless stored
+    output: CodesFn | None = None  # raw output, Eq. 3's P^; None: the fill itself
+    stored: Path | None = None  # a generation on disk holding the ground-truth protocol's fill
+
+
+def baseline_codes(fn: DisparityFill) -> CodesFn:
+    """Wrap a float32 baseline as codes -> codes (measured codes round-trip exactly)."""
+
+    def fill(measured: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+        disparity, valid = decode_disparity(measured)
+        return encode_disparity(fn(disparity, valid))
+
+    return fill
+
+
+def baseline_methods() -> dict[str, Method]:
+    """The classical baselines, each judged on its own fill."""
+    return {name: Method(fill=baseline_codes(fn)) for name, fn in BASELINES.items()}
+
+
+def learned_methods(
+    loop: LoadedModel,
+    completion: LoadedModel,
+    final: Path,
+    device: torch.device,
+) -> dict[str, Method]:
+    """``loop_final`` (generation K from ``final``) and ``completion``, on ``device``."""
+    use_rgb = bool(completion.extra.get("use_rgb", False))
+
+    def loop_output(measured: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+        x = rgb_input(rgb)
+        return encode_disparity(run_network(loop, torch.from_numpy(x[None]), device)[0])
+
+    def completion_output(measured: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+        x = completion_input(measured, completion.target_scale, rgb if use_rgb else None)
+        return encode_disparity(run_network(completion, torch.from_numpy(x[None]), device)[0])
+
+    return {
+        "loop_final": Method(
+            fill=lambda measured, rgb: predict_then_fill(loop, measured, rgb, device),
+            output=loop_output,
+            stored=final,
+        ),
+        "completion": Method(
+            fill=lambda measured, rgb: complete(
+                completion, measured, rgb if use_rgb else None, device
+            ),
+            output=completion_output,
+        ),
+    }
+
+
+def check_measured_kept(name: str, frame: Frame, measured: np.ndarray, filled: np.ndarray) -> None:
+    """Raise DepthloopError unless ``filled`` holds every measured pixel of ``measured`` exactly."""
+    if filled.dtype != np.uint16 or filled.shape != measured.shape:
+        raise DepthloopError(
+            f"{frame.stem}: method {name} returned {filled.dtype} {filled.shape}, "
+            f"expected uint16 codes of shape {measured.shape}"
+        )
+    changed = int(np.count_nonzero((measured > 0) & (filled != measured)))
+    if changed:
+        raise DepthloopError(
+            f"{frame.stem}: method {name} changed {changed} measured pixels; "
+            "a fill must keep every measured pixel exactly as measured"
+        )
+
+
+def with_fill(base: FrameInputs, predicted: np.ndarray, filled: np.ndarray) -> FrameInputs:
+    """``base`` judging another method: its raw output and its fill, from codes."""
+    filled_d, filled_valid = decode_disparity(filled)
+    return dataclasses.replace(
+        base, predicted=decode_disparity(predicted)[0], filled=filled_d, filled_valid=filled_valid
+    )
+
+
+def hidden_inputs(base: FrameInputs, reduced: np.ndarray, filled: np.ndarray) -> FrameInputs:
+    """Score a fill of the ``reduced`` map on the hidden pixels only, against their measurement.
+
+    The reduced map is the method's input (its holes: the frame's own and the hidden pixels);
+    the original measurement stands in for ground truth, valid only where measured. The metrics'
+    hole pixels, ``~input_valid & reference_valid``, are then exactly the hidden pixels.
+    """
+    reduced_d, reduced_valid = decode_disparity(reduced)
+    filled_d, filled_valid = decode_disparity(filled)
+    return dataclasses.replace(
+        base,
+        predicted=filled_d,  # Eq. 3 fields of this row are not reported
+        measured=reduced_d,
+        measured_valid=reduced_valid,
+        filled=filled_d,
+        filled_valid=filled_valid,
+        ground_truth=base.measured,
+        ground_truth_valid=base.measured_valid,
+    )
+
+
+def hidden_summary(rows: list[dict[str, float]]) -> dict[str, float]:
+    """The hidden protocol's hole errors of ``summarise``, under ``hidden_*`` names."""
+    summary = summarise(rows)
+    return {hidden: summary[hole] for hole, hidden in HIDDEN_FIELDS.items()}
+
+
+def protocol_agreement(table: dict[str, dict[str, float]]) -> dict[str, float]:
+    """Spearman rank correlation of hidden vs ground-truth hole MAE over methods, median ratio.
+
+    Empty when the methods have no ground-truth scores; NaN with fewer than two finite pairs.
+    """
+    if not all("hole_mae_px" in row for row in table.values()):
+        return {}
+    hidden = np.array([row["hidden_mae_px"] for row in table.values()], np.float64)
+    hole = np.array([row["hole_mae_px"] for row in table.values()], np.float64)
+    usable = np.isfinite(hidden) & np.isfinite(hole) & (hole > 0)
+    if usable.sum() < 2:
+        return dict.fromkeys(AGREEMENT_FIELDS, float("nan"))
+    rho = float(spearmanr(hidden[usable], hole[usable]).statistic)
+    ratio = float(np.median(hidden[usable] / hole[usable]))
+    return dict(zip(AGREEMENT_FIELDS, (rho, ratio), strict=True))
+
+
+def _read_frame(prepared: Path, gen0: Path, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+    """Measured codes and RGB of one frame, checked to match in size and to hold a measurement."""
+    path = frame_path(gen0, "disparity", frame)
+    measured = read_disparity(path)
+    rgb = read_rgb(frame_path(prepared, "leftImg8bit", frame))
+    if rgb.shape[:2] != measured.shape:
+        raise file_error(
+            path,
+            f"size {measured.shape[1]}x{measured.shape[0]} does not match its RGB image "
+            f"({rgb.shape[1]}x{rgb.shape[0]})",
+        )
+    if not (measured > 0).any():
+        raise file_error(path, "has no measured pixel: no method has anything to fill from")
+    return measured, rgb
+
+
+def evaluate(
+    prepared: Path,
+    gen0: Path,
+    final: Path,
+    methods: dict[str, Method],
+    *,
+    donor_offset: int,
+    panel_frame: int,
+    timing_frames: int,
+) -> tuple[dict, dict[str, np.ndarray]]:
+    """Score, time and draw ``methods`` on the test split; return (metrics, panels by method).
+
+    ``final`` is generation K, Eq. 3's target. Metrics hold one entry per method (the
+    ``summarise`` fields of its fill, its ``hidden_*`` scores and ``ms_per_frame``, the median
+    over the first ``timing_frames`` frames of one call each) and a ``protocol`` entry.
+    """
+    frames = read_frame_index(prepared / "frames.csv", [SCORED_SPLIT])
+    count = len(frames)
+    if count < 2:
+        raise file_error(
+            prepared / "frames.csv",
+            f"the hidden-mask protocol needs at least 2 {SCORED_SPLIT} frames, found {count}",
+        )
+    if donor_offset % count == 0:
+        raise DepthloopError(
+            f"evaluate.donor_offset {donor_offset} is a multiple of the {count} {SCORED_SPLIT} "
+            "frames: each frame would borrow its own holes and hide nothing; pick another offset"
+        )
+    if panel_frame >= count:
+        raise DepthloopError(
+            f"evaluate.panel_frame {panel_frame} is past the last of {count} {SCORED_SPLIT} frames"
+        )
+    rows = {name: [] for name in methods}
+    hidden_rows = {name: [] for name in methods}
+    hidden_pixels = measured_pixels = 0
+    timing_inputs, panels = [], {}
+    for index, frame in enumerate(tqdm(frames, desc="evaluate")):
+        measured, rgb = _read_frame(prepared, gen0, frame)
+        donor_frame = frames[(index + donor_offset) % count]
+        donor = read_disparity(frame_path(gen0, "disparity", donor_frame))
+        if donor.shape != measured.shape:
+            raise file_error(
+                frame_path(gen0, "disparity", donor_frame),
+                f"size {donor.shape[1]}x{donor.shape[0]} differs from the frame it lends its "
+                f"holes to ({frame.stem}, {measured.shape[1]}x{measured.shape[0]})",
+            )
+        reduced = hide_donor_holes(measured, donor)
+        if not (reduced > 0).any():
+            raise DepthloopError(
+                f"{frame.stem}: the holes of donor frame {donor_frame.stem} cover every measured "
+                "pixel, nothing is left to fill from; change evaluate.donor_offset"
+            )
+        hidden_pixels += int(np.count_nonzero((measured > 0) & (reduced == 0)))
+        measured_pixels += int(np.count_nonzero(measured > 0))
+        target = read_disparity(frame_path(final, "disparity", frame))
+        base = score_inputs(
+            prepared, frame, target=target, predicted=target, measured=measured, filled=measured
+        )
+        for name, method in methods.items():
+            if method.stored is None:
+                filled = method.fill(measured, rgb)
+            else:
+                filled = read_disparity(frame_path(method.stored, "disparity", frame))
+            check_measured_kept(name, frame, measured, filled)
+            predicted = filled if method.output is None else method.output(measured, rgb)
+            rows[name].append(score_frame(with_fill(base, predicted, filled)))
+            hidden_filled = method.fill(reduced, rgb)
+            check_measured_kept(name, frame, reduced, hidden_filled)
+            hidden_rows[name].append(score_frame(hidden_inputs(base, reduced, hidden_filled)))
+            if index == panel_frame:
+                panels[name] = method_panel(rgb, measured, base, name, filled)
+        if len(timing_inputs) < timing_frames:
+            timing_inputs.append((measured, rgb))
+    table = {
+        name: summarise(rows[name])
+        | hidden_summary(hidden_rows[name])
+        | {"ms_per_frame": median_ms(method.fill, timing_inputs)}
+        for name, method in methods.items()
+    }
+    protocol = {
+        "donor_offset": donor_offset,
+        "hidden_pct_of_measured": 100.0 * hidden_pixels / measured_pixels,
+    } | protocol_agreement(table)
+    metrics = {"frames": count, "timing_frames": len(timing_inputs)} | table
+    return metrics | {"protocol": protocol}, panels
+
+
+def method_panel(
+    rgb: np.ndarray, measured: np.ndarray, base: FrameInputs, name: str, filled: np.ndarray
+) -> np.ndarray:
+    """RGB | measured | the method's fill (| ground truth), coloured by the measured range."""
+    maps = {"measured": measured, name: filled}
+    if base.ground_truth is not None:
+        maps["ground truth"] = encode_disparity(base.ground_truth, base.ground_truth_valid)
+    return panel(rgb, maps, colour_range(measured))
+
+
+def write_panels(panels_dir: Path, panels: dict[str, np.ndarray]) -> None:
+    """Write one ``{method}.png`` per method, all or none."""
+    with atomic_dir(panels_dir) as tmp:
+        for name, image in panels.items():
+            write_png(tmp / f"{name}.png", image)
