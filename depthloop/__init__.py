@@ -1,1 +1,43 @@
-"""depthloop: monocular disparity, iterative hole filling of stereo disparity maps, completion."""
+"""depthloop: monocular disparity, iterative hole filling of stereo disparity maps, completion.
+
+The public API, importable as ``depthloop.<name>`` (each loads its module on first use, so
+importing ``depthloop`` stays cheap and a DVC stage depends only on the modules it runs)::
+
+    import depthloop
+
+    disparity = depthloop.read_disparity("frame_disparity.png")  # uint16 codes, 0 = hole
+    rgb = depthloop.read_rgb("frame_leftImg8bit.png")
+    filled = depthloop.load_filler("models/completion.pt").fill(disparity, rgb)
+    depthloop.write_png("filled_disparity.png", filled.disparity)
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+
+_PUBLIC = {
+    # Cityscapes files: uint16 disparity codes (p = 0 a hole, else d = (p - 1) / 256 px), RGB
+    "read_disparity": "depthloop.io.cityscapes",
+    "read_rgb": "depthloop.io.cityscapes",
+    "write_png": "depthloop.io.cityscapes",
+    "encode_disparity": "depthloop.io.cityscapes",
+    "decode_disparity": "depthloop.io.cityscapes",
+    "Camera": "depthloop.io.cityscapes",
+    # filling holes: any filler checkpoint, at the frame's native resolution
+    "load_filler": "depthloop.fill.filler",
+    "Filler": "depthloop.fill.filler",
+    "FilledFrame": "depthloop.fill.filler",
+    "fill_holes": "depthloop.fill.holes",
+    "DepthloopError": "depthloop.errors",
+}
+__all__ = sorted(_PUBLIC)
+
+
+def __getattr__(name: str):
+    if name not in _PUBLIC:
+        raise AttributeError(f"module 'depthloop' has no attribute {name!r}")
+    return getattr(import_module(_PUBLIC[name]), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

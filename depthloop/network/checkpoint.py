@@ -9,7 +9,7 @@ from typing import Any
 
 import torch
 
-from depthloop.errors import file_error
+from depthloop.errors import DepthloopError, file_error
 from depthloop.io.outputs import atomic_file
 from depthloop.network.unet import UNet
 
@@ -155,3 +155,18 @@ def load_checkpoint(
         params=checkpoint["params"],
         extra=checkpoint.get("extra") or {},
     )
+
+
+def load_any_checkpoint(
+    path: str | Path, kinds: tuple[str, ...], map_location: str | torch.device = "cpu"
+) -> LoadedModel:
+    """Load a checkpoint of whichever of ``kinds`` ``path`` holds."""
+    errors = []
+    for kind in kinds:
+        try:
+            return load_checkpoint(path, kind, map_location)
+        except DepthloopError as error:
+            errors.append(str(error))
+    if len(set(errors)) == 1:  # missing or unreadable: the same problem whatever the kind
+        raise DepthloopError(errors[0])
+    raise file_error(path, f"not a {' or '.join(map(repr, kinds))} checkpoint")

@@ -17,9 +17,14 @@ import onnx
 import onnxruntime as ort
 import torch
 
-from depthloop.errors import DepthloopError, file_error
+from depthloop.errors import file_error
 from depthloop.io.outputs import atomic_file
-from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, LoadedModel, load_checkpoint
+from depthloop.network.checkpoint import (
+    COMPLETION_KIND,
+    LOOP_KIND,
+    LoadedModel,
+    load_any_checkpoint,
+)
 
 EXPORTABLE_KINDS = (COMPLETION_KIND, LOOP_KIND)
 OPSET = 17  # the TorchScript exporter's well-tested opset; onnxruntime >= 1.14 runs it
@@ -32,15 +37,7 @@ CHECK_SEED = 0
 
 def load_exportable(path: str | Path) -> LoadedModel:
     """Load a completion or loop U-Net checkpoint, whichever ``path`` holds."""
-    errors = []
-    for kind in EXPORTABLE_KINDS:
-        try:
-            return load_checkpoint(path, kind)
-        except DepthloopError as error:
-            errors.append(str(error))
-    if len(set(errors)) == 1:  # missing or unreadable: the same problem whatever the kind
-        raise DepthloopError(errors[0])
-    raise file_error(path, f"not a {' or '.join(map(repr, EXPORTABLE_KINDS))} checkpoint")
+    return load_any_checkpoint(path, EXPORTABLE_KINDS)
 
 
 def metadata(loaded: LoadedModel, width: int, height: int) -> dict[str, str]:

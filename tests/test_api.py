@@ -1,0 +1,61 @@
+"""The README's Python API example runs as written, and the public names resolve lazily."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from conftest import save_tiny_checkpoint, tiny_frame_arrays
+
+import depthloop
+from depthloop.network.checkpoint import COMPLETION_KIND
+from depthloop.network.unet import UNet
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def readme_example() -> str:
+    """The first ```python block under the README's ``## Python API`` heading."""
+    section = (ROOT / "README.md").read_text().split("## Python API", 1)[1]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_readme_example_fills_a_frame_as_written(tmp_path, monkeypatch):
+    rgb, measured, _ = tiny_frame_arrays(0, 64, 32)
+    depthloop.write_png(tmp_path / "frame_disparity.png", measured)
+    depthloop.write_png(tmp_path / "frame_leftImg8bit.png", rgb)
+    torch.manual_seed(0)
+    args = {"in_channels": 2, "out_channels": 1, "base_width": 4, "depth": 2, "separable": True}
+    model = UNet(**args).eval()
+    with torch.no_grad():
+        model.outc.bias.fill_(0.2)  # positive predictions: every hole gets a value
+    save_tiny_checkpoint(
+        tmp_path / "models/completion.pt", model, COMPLETION_KIND, args, (32, 16), 32.0
+    )
+    monkeypatch.chdir(tmp_path)
+    exec(compile(readme_example(), "README.md", "exec"), {})
+    filled = depthloop.read_disparity(tmp_path / "frame_filled_disparity.png")
+    assert filled.shape == measured.shape
+    assert np.array_equal(filled[measured > 0], measured[measured > 0])
+    assert (filled[measured == 0] > 0).mean() > 0.9
+
+
+def test_every_public_name_resolves_and_unknown_names_raise():
+    for name in depthloop.__all__:
+        assert getattr(depthloop, name) is not None, name
+    try:
+        depthloop.no_such_function  # noqa: B018
+    except AttributeError as error:
+        assert "no_such_function" in str(error)
+    else:
+        raise AssertionError("an unknown name resolved")
+
+
+def test_importing_depthloop_loads_no_torch():
+    code = "import sys, depthloop; print('torch' in sys.modules, 'cv2' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
