@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -140,3 +142,63 @@ def test_frame_stem_round_trip():
     assert Frame.from_stem("val", frame.stem) == frame
     with pytest.raises(DepthloopError):
         Frame.from_stem("val", "not-a-frame")
+
+
+PNG_ARRAYS = {
+    "codes": np.random.default_rng(0).integers(0, 65536, (31, 47), dtype=np.uint16),
+    "holes": np.where(np.random.default_rng(1).random((16, 16)) < 0.5, 0, 300).astype(np.uint16),
+    "rgb": np.random.default_rng(2).integers(0, 256, (9, 13, 3), dtype=np.uint8),
+    "one_pixel": np.array([[7]], dtype=np.uint16),
+}
+
+
+@pytest.mark.parametrize("name", PNG_ARRAYS)
+def test_png_bytes_equal_what_cv2_imwrite_wrote(tmp_path, name):
+    """write_png goes through cv2.imencode and a Python file: the bytes of the old cv2.imwrite."""
+    import cv2
+
+    image = PNG_ARRAYS[name]
+    reference = tmp_path / "imwrite.png"
+    bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
+    assert cv2.imwrite(str(reference), bgr)
+    write_png(tmp_path / "ours.png", image)
+    assert (tmp_path / "ours.png").read_bytes() == reference.read_bytes()
+    read = read_rgb if image.ndim == 3 else read_disparity
+    np.testing.assert_array_equal(read(tmp_path / "ours.png"), image)
+
+
+def test_png_with_a_name_that_is_not_utf8_round_trips(tmp_path):
+    import os
+
+    path = tmp_path / os.fsdecode(b"bad\xffname.png")
+    codes = PNG_ARRAYS["codes"]
+    write_png(path, codes)
+    np.testing.assert_array_equal(read_disparity(path), codes)
+
+
+@pytest.mark.parametrize(
+    ("section", "key", "value", "problem"),
+    [
+        ("extrinsic", "baseline", 0.0, "extrinsic.baseline must be a finite number > 0"),
+        ("extrinsic", "baseline", -0.2, "extrinsic.baseline must be a finite number > 0"),
+        ("intrinsic", "fx", float("nan"), "intrinsic.fx must be a finite number > 0, found nan"),
+        ("intrinsic", "fy", float("inf"), "intrinsic.fy must be a finite number > 0, found inf"),
+        ("intrinsic", "u0", float("nan"), "intrinsic.u0 must be a finite number, found nan"),
+    ],
+)
+def test_camera_json_with_impossible_values_is_refused(tmp_path, section, key, value, problem):
+    import json
+
+    data = Camera(0.209, 2262.0, 2262.0, 1024.0, 512.0).to_dict()
+    data[section][key] = value
+    path = tmp_path / "x_camera.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(DepthloopError, match=re.escape(f"{path}: {problem}")):
+        Camera.from_json(path)
+
+
+@pytest.mark.parametrize("split", ["/abs/folder", "../up", "a/b", ".", "", "test/"])
+def test_split_must_be_a_folder_name(tiny_tree, split):
+    root, _ = tiny_tree
+    with pytest.raises(DepthloopError, match=f"split {re.escape(repr(split))} is not a folder"):
+        discover_frames(root, [split])

@@ -7,7 +7,9 @@ Disparity PNGs are uint16: ``p = 0`` is a hole, otherwise ``d = (p - 1) / 256`` 
 from __future__ import annotations
 
 import json
+import math
 import re
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +30,10 @@ DISPARITY_SCALE = 256.0  # Cityscapes stores 256 * d + 1 in a uint16
 MAX_CODE = np.iinfo(np.uint16).max
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PNG_IEND = b"IEND\xaeB`\x82"  # the last chunk with its CRC; a truncated file lacks it
+PNG_IHDR = struct.Struct(">I4sII")  # length, b"IHDR", width, height right after the signature
+# A decoded image must fit in memory: 2**27 pixels is 16384 x 8192, 64x a Cityscapes frame.
+MAX_IMAGE_PIXELS = 2**27
+POSITIVE_CAMERA_KEYS = ("extrinsic.baseline", "intrinsic.fx", "intrinsic.fy")
 STEM_PATTERN = re.compile(r"^(?P<city>.+)_(?P<seq>\d{6})_(?P<frame>\d{6})$")
 FRAME_INDEX_COLUMNS = ["split", "city", "seq", "frame", "stem"]
 
@@ -70,17 +76,14 @@ class Camera:
 
     @classmethod
     def from_json(cls, path: str | Path) -> Camera:
-        """Read a Cityscapes ``*_camera.json``."""
+        """Read a Cityscapes ``*_camera.json``; baseline and focal lengths must be finite, > 0."""
         try:
             data = json.loads(Path(path).read_text())
             intrinsic = data["intrinsic"]
-            return cls(
-                baseline=float(data["extrinsic"]["baseline"]),
-                fx=float(intrinsic["fx"]),
-                fy=float(intrinsic["fy"]),
-                u0=float(intrinsic["u0"]),
-                v0=float(intrinsic["v0"]),
-            )
+            values = {
+                "extrinsic.baseline": float(data["extrinsic"]["baseline"]),
+                **{f"intrinsic.{key}": float(intrinsic[key]) for key in ("fx", "fy", "u0", "v0")},
+            }
         except FileNotFoundError:
             raise file_error(path, "camera file missing") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as error:
@@ -89,6 +92,19 @@ class Camera:
             raise file_error(
                 path, f"camera JSON lacks extrinsic.baseline / intrinsic.fx,fy,u0,v0 ({error!r})"
             ) from None
+        for key, value in values.items():
+            # depth is baseline * fx / d: a zero, negative or NaN factor gives garbage depth
+            positive = key in POSITIVE_CAMERA_KEYS
+            if not math.isfinite(value) or (positive and value <= 0):
+                expected = "a finite number > 0" if positive else "a finite number"
+                raise file_error(path, f"{key} must be {expected}, found {value!r}; fix the file")
+        return cls(
+            baseline=values["extrinsic.baseline"],
+            fx=values["intrinsic.fx"],
+            fy=values["intrinsic.fy"],
+            u0=values["intrinsic.u0"],
+            v0=values["intrinsic.v0"],
+        )
 
     def to_dict(self) -> dict:
         """Cityscapes camera JSON content (no pitch/roll/yaw: the rig is level)."""
@@ -127,7 +143,8 @@ def decode_disparity(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return disparity.astype(np.float32), valid
 
 
-def _check_png(path: Path) -> None:
+def _png_bytes(path: Path) -> bytes:
+    """The bytes of a PNG file, checked for signature, end chunk and a size that fits memory."""
     try:
         data = path.read_bytes()
     except FileNotFoundError:
@@ -138,11 +155,26 @@ def _check_png(path: Path) -> None:
         raise file_error(path, "not a PNG file (wrong signature)")
     if PNG_IEND not in data[-64:]:
         raise file_error(path, "truncated PNG (no IEND chunk); re-copy or re-download it")
+    header = data[len(PNG_SIGNATURE) : len(PNG_SIGNATURE) + PNG_IHDR.size]
+    if len(header) < PNG_IHDR.size or PNG_IHDR.unpack(header)[1] != b"IHDR":
+        raise file_error(path, "not a valid PNG (no IHDR header); re-copy or re-download it")
+    _, _, width, height = PNG_IHDR.unpack(header)
+    if width == 0 or height == 0 or width * height > MAX_IMAGE_PIXELS:
+        raise file_error(
+            path,
+            f"PNG header claims {width}x{height} pixels (at most {MAX_IMAGE_PIXELS} are read); "
+            "the file is damaged or not an image of this dataset",
+        )
+    return data
 
 
 def _imread(path: Path) -> np.ndarray:
-    _check_png(path)
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    # decoded from bytes read by Python: no path ever reaches OpenCV (any file name works)
+    data = _png_bytes(path)
+    try:
+        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error:
+        image = None
     if image is None:
         raise file_error(path, "PNG could not be decoded; re-copy or re-download it")
     return image
@@ -172,14 +204,23 @@ def read_disparity(path: str | Path) -> np.ndarray:
     return image
 
 
+def encode_png(image: np.ndarray) -> bytes:
+    """PNG bytes of RGB uint8 (H, W, 3) or uint16 codes (H, W); the bytes cv2.imwrite writes."""
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    ok, buffer = cv2.imencode(".png", image)
+    if not ok:
+        raise ValueError(f"OpenCV could not encode a {image.dtype} {image.shape} image as PNG")
+    return buffer.tobytes()
+
+
 def write_png(path: str | Path, image: np.ndarray) -> None:
     """Write RGB uint8 (H, W, 3) or uint16 codes (H, W) as PNG, creating folders."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if image.ndim == 3:
-        image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
-    if not cv2.imwrite(str(path), image):
-        raise file_error(path, "could not be written")
+    data = encode_png(image)
+    with open(path, "wb") as file:  # Python writes: no path ever reaches OpenCV
+        file.write(data)
 
 
 def resize_rgb(image: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -218,6 +259,27 @@ def resize_disparity(
     return encode_disparity(resized * scale, resized_valid)
 
 
+def check_split_name(root: Path, split: str) -> None:
+    """Refuse a split that is not one folder name: a path would read or write outside the tree."""
+    parts = Path(split).parts if isinstance(split, str) else ()
+    if len(parts) != 1 or parts[0] in (".", "..") or parts[0] != split:
+        raise file_error(
+            root / "leftImg8bit",
+            f"split {split!r} is not a folder name inside it; a split is a name such as "
+            "'train' or 'val', never a path",
+        )
+
+
+def check_utf8_name(path: Path, root: Path) -> None:
+    """Refuse a frame whose names below ``root`` are not UTF-8 (frames.csv and DVC store text)."""
+    try:
+        str(path.relative_to(root)).encode("utf-8")
+    except UnicodeEncodeError:
+        raise file_error(
+            path, "file or folder name is not valid UTF-8; rename it (Cityscapes names are ASCII)"
+        ) from None
+
+
 def discover_frames(
     root: str | Path,
     splits: list[str],
@@ -233,11 +295,13 @@ def discover_frames(
         )
     frames: list[Frame] = []
     for split in splits:
+        check_split_name(root, split)
         split_dir = root / "leftImg8bit" / split
         lefts = sorted(split_dir.glob(f"*/*{SUFFIX['leftImg8bit']}"))
         if not lefts:
             raise file_error(split_dir, f"split '{split}' has no *_leftImg8bit.png images")
         for left in lefts:
+            check_utf8_name(left, root)
             frame = Frame.from_stem(split, left.name[: -len(SUFFIX["leftImg8bit"])])
             if frame.city != left.parent.name:
                 raise file_error(left, f"lies in folder {left.parent.name}, not its city")
