@@ -24,7 +24,7 @@ from depthloop.io.cityscapes import (
     read_rgb,
     write_png,
 )
-from depthloop.io.outputs import atomic_dir, atomic_file
+from depthloop.io.outputs import atomic_dir, atomic_file, check_output
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, LoadedModel, load_checkpoint
 from depthloop.training.trainer import pick_device
 
@@ -86,40 +86,22 @@ def tree_jobs(root: Path, splits: list[str] | None, disparity: bool, rgb: bool) 
     ]
 
 
-def _inside(path: Path, other: Path) -> bool:
-    return path == other or other in path.parents
-
-
-def check_output(output: Path, inputs: list[Path | None], overwrite: bool, folder: bool) -> None:
-    """Refuse an output that is, holds or lies in an input, or exists without ``overwrite``."""
-    target = output.resolve()
-    for source in filter(None, inputs):
-        resolved = source.resolve()
-        if _inside(target, resolved) or _inside(resolved, target):
-            raise file_error(
-                output, f"is, holds or lies inside the input {source}; write somewhere else"
-            )
-    if output.exists():
-        if not overwrite:
-            raise file_error(output, "exists; pass --overwrite to replace it")
-        if output.is_dir() != folder:
-            found, expected = ("a folder", "a file") if output.is_dir() else ("a file", "a folder")
-            raise file_error(output, f"is {found}, but this input writes {expected}")
-    if not folder and output.suffix.lower() != ".png":
-        raise file_error(output, "output of one frame must be a .png file")
-
-
-def run_jobs(jobs: list[Job], output: Path, fn, description: str, folder: bool) -> None:
+def run_jobs(jobs: list[Job], output: Path, fn, description: str, folder: bool, replace: bool):
     """Write ``fn(codes, rgb)`` of each job under the ``output`` folder, or of the one job to the
-    ``output`` file, atomically: an error leaves no output."""
+    ``output`` file, atomically: an error leaves no output. ``replace``: an existing output
+    (for a folder, one depthloop wrote) may be replaced; otherwise the run fails and keeps it."""
     if not folder:
         (job,) = jobs
-        with atomic_file(output) as tmp:
+        with atomic_file(output, replace=replace) as tmp:
             write_png(tmp, fn(*read_inputs(job)))
         return
-    with atomic_dir(output) as tmp:
+    with atomic_dir(output, replace=replace, marker=True) as tmp:
         for job in tqdm(jobs, desc=description, unit="frame"):
             write_png(tmp / job.output, fn(*read_inputs(job)))
+        written = sum(1 for _ in tmp.rglob(f"*{SUFFIX['disparity']}"))
+        if written != len(jobs):  # never report a success that is not on disk
+            missing = len(jobs) - written
+            raise file_error(output, f"{missing} of {len(jobs)} frames were not written; none kept")
 
 
 def device_for(name: str) -> torch.device:
@@ -140,10 +122,18 @@ def fill_command(args: argparse.Namespace) -> str:
     loaded = load_network(args)
     rgb_needed = needs_rgb(loaded)
     checkpoint = args.model or args.loop_model
-    if args.input.is_dir():
+    if args.rgb is not None and not rgb_needed:
+        raise file_error(
+            args.rgb,
+            f"given with --rgb, but {checkpoint} ({loaded.kind} without RGB) does not read RGB; "
+            "drop --rgb",
+        )
+    inputs = [args.input, checkpoint, args.rgb]
+    folder = args.input.is_dir()
+    if folder:
         if args.rgb is not None:
             raise file_error(args.rgb, "--rgb is for one disparity file; a tree has leftImg8bit/")
-        check_output(args.output, [args.input], args.overwrite, folder=True)
+        check_output(args.output, inputs, overwrite=args.overwrite, folder=True)
         jobs = tree_jobs(args.input, args.splits, disparity=True, rgb=rgb_needed)
     else:
         if not args.input.is_file():
@@ -152,29 +142,31 @@ def fill_command(args: argparse.Namespace) -> str:
             raise file_error(
                 args.input, f"{checkpoint} ({loaded.kind}) reads the RGB image; pass --rgb PATH"
             )
-        rgb = args.rgb if rgb_needed else None
-        check_output(args.output, [args.input, rgb], args.overwrite, folder=False)
-        jobs = [Job(args.input, rgb, Path())]
+        check_output(args.output, inputs, overwrite=args.overwrite, folder=False, suffix=".png")
+        jobs = [Job(args.input, args.rgb, Path())]
     device = device_for(args.device)
     run_jobs(
         jobs,
         args.output,
         lambda codes, rgb: fill_native(loaded, codes, rgb, device, args.resize),
         "fill",
-        folder=args.input.is_dir(),
+        folder=folder,
+        replace=args.overwrite,
     )
     return f"filled {len(jobs)} frame(s) into {args.output}"
 
 
 def predict_command(args: argparse.Namespace) -> str:
     loaded = load_checkpoint(args.loop_model, LOOP_KIND)
-    if args.input.is_dir():
-        check_output(args.output, [args.input], args.overwrite, folder=True)
+    inputs = [args.input, args.loop_model]
+    folder = args.input.is_dir()
+    if folder:
+        check_output(args.output, inputs, overwrite=args.overwrite, folder=True)
         jobs = tree_jobs(args.input, args.splits, disparity=False, rgb=True)
     else:
         if not args.input.is_file():
             raise file_error(args.input, "missing (expected an RGB PNG or a Cityscapes root)")
-        check_output(args.output, [args.input], args.overwrite, folder=False)
+        check_output(args.output, inputs, overwrite=args.overwrite, folder=False, suffix=".png")
         jobs = [Job(None, args.input, Path())]
     device = device_for(args.device)
     run_jobs(
@@ -182,7 +174,8 @@ def predict_command(args: argparse.Namespace) -> str:
         args.output,
         lambda _, rgb: predict_native(loaded, None, rgb, device),
         "predict",
-        folder=args.input.is_dir(),
+        folder=folder,
+        replace=args.overwrite,
     )
     return f"predicted {len(jobs)} frame(s) into {args.output}"
 
@@ -196,13 +189,22 @@ def export_command(args: argparse.Namespace) -> str:
     height = args.height or loaded.input_size[1]
     if args.output.resolve() == args.checkpoint.resolve():
         raise file_error(args.output, "is the checkpoint itself; write somewhere else")
-    if args.output.exists() and not args.overwrite:
-        raise file_error(args.output, "exists; pass --overwrite to replace it")
-    difference = export_onnx(loaded, args.output, width, height)
+    if args.output.is_dir():
+        raise file_error(args.output, "is a folder; give the path of the .onnx file to write")
+    check_output(
+        args.output, [args.checkpoint], overwrite=args.overwrite, folder=False, suffix=".onnx"
+    )
+    difference = export_onnx(loaded, args.output, width, height, replace=args.overwrite)
     return (
         f"exported {loaded.kind} at {width}x{height} to {args.output} "
         f"(onnxruntime vs torch max difference {difference:.2g})"
     )
+
+
+def _path(text: str) -> Path:
+    if not text:
+        raise argparse.ArgumentTypeError("empty path (an unset shell variable?)")
+    return Path(text)
 
 
 def _positive(text: str) -> int:
@@ -230,17 +232,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="fill the holes of disparity maps",
         description="Fill disparity holes at the input's resolution; measured pixels stay exact.",
     )
-    fill.add_argument("input", type=Path, metavar="INPUT", help="disparity PNG or Cityscapes root")
+    fill.add_argument("input", type=_path, metavar="INPUT", help="disparity PNG or Cityscapes root")
     fill.add_argument(
         "output",
-        type=Path,
+        type=_path,
         metavar="OUTPUT",
         help=f"PNG for one file; for a tree, a root receiving disparity/.../*{SUFFIX['disparity']}",
     )
     network = fill.add_mutually_exclusive_group(required=True)
-    network.add_argument("--model", type=Path, help="completion checkpoint (one network pass)")
-    network.add_argument("--loop-model", type=Path, help="loop checkpoint (predict, then fill)")
-    fill.add_argument("--rgb", type=Path, help="left RGB image of a single INPUT file")
+    network.add_argument("--model", type=_path, help="completion checkpoint (one network pass)")
+    network.add_argument("--loop-model", type=_path, help="loop checkpoint (predict, then fill)")
+    fill.add_argument("--rgb", type=_path, help="left RGB image of a single INPUT file")
     fill.add_argument(
         "--resize",
         choices=RESIZE_MODES,
@@ -255,9 +257,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="predict disparity from RGB",
         description="Predict disparity from left RGB images, written at their resolution.",
     )
-    predict.add_argument("input", type=Path, metavar="RGB_INPUT", help="RGB PNG or Cityscapes root")
-    predict.add_argument("output", type=Path, metavar="OUTPUT", help="PNG, or a root for a tree")
-    predict.add_argument("--loop-model", type=Path, required=True, help="loop checkpoint")
+    predict.add_argument(
+        "input", type=_path, metavar="RGB_INPUT", help="RGB PNG or Cityscapes root"
+    )
+    predict.add_argument("output", type=_path, metavar="OUTPUT", help="PNG, or a root for a tree")
+    predict.add_argument("--loop-model", type=_path, required=True, help="loop checkpoint")
     common(predict, "leftImg8bit")
     predict.set_defaults(run=predict_command)
 
@@ -267,8 +271,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Export a checkpoint to ONNX at a fixed image size (dynamic batch), "
         "checked against torch within 1e-4 before it is written.",
     )
-    export.add_argument("checkpoint", type=Path, metavar="CHECKPOINT")
-    export.add_argument("output", type=Path, metavar="OUTPUT.onnx")
+    export.add_argument("checkpoint", type=_path, metavar="CHECKPOINT")
+    export.add_argument("output", type=_path, metavar="OUTPUT.onnx")
     export.add_argument("--width", type=_positive, help="default: the checkpoint's input width")
     export.add_argument("--height", type=_positive, help="default: the checkpoint's input height")
     export.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")

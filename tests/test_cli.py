@@ -15,6 +15,7 @@ from conftest import TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays
 
 from depthloop.cli import main
 from depthloop.io.cityscapes import Frame, encode_disparity, frame_path, read_disparity, write_png
+from depthloop.io.outputs import MARKER
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
 
@@ -90,7 +91,7 @@ def test_fill_tree_keeps_measured_pixels_and_fills_every_hole(tree, models, tmp_
         assert 0.3 < (~valid).mean() < 0.7
         np.testing.assert_array_equal(filled[valid], measured[valid])
         assert np.all(filled[~valid] == expected_hole)
-    assert sorted(p.name for p in out.iterdir()) == ["disparity"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "disparity"]
 
 
 def test_fill_single_file_equals_tree_and_keeps_measured(tree, models, tmp_path):

@@ -1,65 +1,327 @@
-"""Atomic outputs: a stage's folder or file appears complete, or not at all."""
+"""Atomic outputs: a folder or file appears complete or not at all, and replaces only what it may.
+
+Every temporary ``.tmp-NAME.XXXXXXXX`` has a lock file beside it (the same name + ``.lock``)
+that its writer holds with ``fcntl.flock`` for as long as it lives. A later write of the same
+output sweeps only temporaries whose lock is free: their writer was killed (SIGKILL skips
+cleanup), so a concurrent run's live temporary is never touched.
+
+``check_output`` is the one place that decides whether an output may be written at all: never
+over an input, the working folder or the code, and with ``--overwrite`` only over a folder that
+holds the ``MARKER`` file the ``depthloop`` command writes into every folder it creates.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
 import glob
 import json
 import math
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
+from depthloop.errors import DepthloopError, file_error
+
 TMP_PREFIX = ".tmp-"
-TMP_RANDOM = "?" * 8  # the random part tempfile.mkdtemp / mkstemp put in a name
+TMP_RANDOM = "?" * 8  # the random part tempfile.mkstemp puts in a name
+LOCK_SUFFIX = ".lock"  # beside each temporary; held by its writer while it is alive
+OLD_SUFFIX = ".old"  # the output being replaced, between the two renames of a commit
+MARKER = ".depthloop-output"  # in every folder the depthloop command writes
+MARKER_TEXT = "written by the depthloop command; its --overwrite may replace this folder\n"
+CREATE_MODE = 0o666  # files and folders get the user's umask like any other
+FOLDER_MODE = 0o777
+
+# errno -> (what went wrong, what to do), for the one-line message of a failed write
+WRITE_ERRORS = {
+    errno.ENOSPC: ("no space left on device", "free some space and re-run"),
+    errno.EDQUOT: ("disk quota exceeded", "free some space and re-run"),
+    errno.EROFS: ("read-only file system", "choose an output on a writable file system"),
+    errno.EACCES: ("permission denied", "choose an output you may write"),
+    errno.EPERM: ("operation not permitted", "choose an output you may write"),
+    errno.ENAMETOOLONG: ("file name too long", "choose a shorter output path"),
+    errno.EFBIG: ("file too large for this file system", "choose another file system"),
+}
 
 
-def _remove_stale(path: Path, pattern: str, is_dir: bool) -> None:
-    """Delete temporaries of ``path`` that a killed run left behind (SIGKILL skips cleanup)."""
+def write_error(path: str | Path, error: OSError) -> DepthloopError:
+    """The error for a failed write of ``path``: the cause in words, and that nothing was kept."""
+    cause, fix = WRITE_ERRORS.get(error.errno, (error.strerror or str(error), "check the path"))
+    return file_error(path, f"could not be written: {cause}; nothing was written ({fix})")
+
+
+def _is_within(path: Path, folder: Path) -> bool:
+    return path == folder or folder in path.parents
+
+
+def protected_folders() -> list[Path]:
+    """Folders no output may be or hold: the working folder, the home folder and this code."""
+    code = Path(__file__).resolve().parents[2]  # the checkout holding the depthloop package
+    return [Path.cwd().resolve(), Path.home().resolve(), code]
+
+
+def check_not_protected(path: Path) -> None:
+    """Refuse an output that is or holds the working folder, the home folder or this code."""
+    target = path.parent.resolve() / path.name  # the path itself, not what a link points to
+    for folder in protected_folders():
+        if _is_within(folder, target):
+            raise file_error(
+                path,
+                f"is or holds {folder} (the working folder, the home folder or the depthloop "
+                "code), which is never replaced; give a new folder as the output",
+            )
+
+
+def holds_marker(path: Path) -> bool:
+    """Whether ``path`` is a real folder the depthloop command wrote (it holds ``MARKER``)."""
+    return path.is_dir() and not path.is_symlink() and (path / MARKER).is_file()
+
+
+def check_output(
+    path: Path,
+    inputs: Iterable[Path | None],
+    *,
+    overwrite: bool,
+    folder: bool,
+    suffix: str | None = None,
+) -> None:
+    """Refuse an output of the depthloop command that would destroy data.
+
+    The output must not be, hold or lie in an input, nor be or hold a protected folder; an
+    existing output needs ``overwrite``, must be of the kind written (folder or file), not a
+    symbolic link, and a folder must hold ``MARKER``. A file output must end in ``suffix``.
+    """
+    check_not_protected(path)
+    target = path.resolve()
+    for source in filter(None, inputs):
+        resolved = source.resolve()
+        if _is_within(target, resolved) or _is_within(resolved, target):
+            raise file_error(
+                path, f"is, holds or lies inside the input {source}; write somewhere else"
+            )
+    if not folder and suffix is not None and path.suffix.lower() != suffix:
+        raise file_error(path, f"output of one frame or model must be a {suffix} file")
+    if not (path.exists() or path.is_symlink()):
+        return
+    if not overwrite:
+        raise file_error(path, "exists; pass --overwrite to replace it")
+    if path.is_symlink():
+        raise file_error(
+            path, f"is a symbolic link to {target}; give that path itself, or remove the link"
+        )
+    if path.is_dir() != folder:
+        found, expected = ("a folder", "a file") if path.is_dir() else ("a file", "a folder")
+        raise file_error(path, f"is {found}, but this command writes {expected}")
+    if folder and not holds_marker(path):
+        raise file_error(
+            path,
+            f"was not written by depthloop (no {MARKER} file in it), so --overwrite does not "
+            "replace it; move or delete it yourself, or choose a new output folder",
+        )
+
+
+def _make_parents(path: Path) -> list[Path]:
+    """Create the missing parent folders of ``path``; return those created, outermost first."""
+    missing = []
+    for parent in [path.parent, *path.parent.parents]:
+        if parent.is_dir():
+            break
+        if parent.exists() or parent.is_symlink():
+            raise file_error(path, f"cannot be created: {parent} is a file, not a folder")
+        missing.append(parent)
+    created = []
+    try:
+        for parent in reversed(missing):
+            parent.mkdir(FOLDER_MODE)
+            created.append(parent)
+    except FileExistsError:
+        pass  # a concurrent run made it
+    except OSError as error:
+        _remove_parents(created)
+        raise write_error(path, error) from None
+    return created
+
+
+def _remove_parents(created: list[Path]) -> None:
+    for parent in reversed(created):
+        with contextlib.suppress(OSError):
+            parent.rmdir()  # only if still empty
+
+
+def _remove(path: Path) -> None:
+    """Remove a temporary (folder, file or link), if it is there."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
+def _temporaries(path: Path, is_dir: bool) -> str:
+    """The glob of ``path``'s temporaries (without the lock suffix)."""
+    if is_dir:
+        return f"{TMP_PREFIX}{glob.escape(path.name)}.{TMP_RANDOM}"
+    return f"{TMP_PREFIX}{glob.escape(path.stem)}.{TMP_RANDOM}{glob.escape(path.suffix)}"
+
+
+def _remove_stale(path: Path, is_dir: bool) -> None:
+    """Delete temporaries of ``path`` whose writer is gone; those of a live writer stay."""
+    pattern = _temporaries(path, is_dir)
+    for lock in path.parent.glob(pattern + LOCK_SUFFIX):
+        try:
+            fd = os.open(lock, os.O_RDWR)
+        except OSError:
+            continue  # its writer just finished
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            continue  # a live writer holds it
+        try:
+            tmp = lock.with_name(lock.name[: -len(LOCK_SUFFIX)])
+            _remove(tmp)
+            _remove(tmp.with_name(tmp.name + OLD_SUFFIX))
+            lock.unlink(missing_ok=True)
+        finally:
+            os.close(fd)
     for stale in path.parent.glob(pattern):
-        if is_dir and stale.is_dir():
-            shutil.rmtree(stale)
-        elif not is_dir and stale.is_file():
-            stale.unlink()
+        # a writer makes its lock before its temporary and removes it after: no lock, no writer
+        if not stale.with_name(stale.name + LOCK_SUFFIX).exists() and stale.is_dir() == is_dir:
+            _remove(stale)
+
+
+def _locked_name(path: Path, is_dir: bool) -> tuple[int, Path]:
+    """A held lock file beside ``path`` and the temporary name it guards (not created yet)."""
+    suffix = "" if is_dir else path.suffix
+    stem = path.name if is_dir else path.stem
+    while True:
+        fd, name = tempfile.mkstemp(
+            prefix=f"{TMP_PREFIX}{stem}.", suffix=suffix + LOCK_SUFFIX, dir=path.parent
+        )
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        try:
+            if os.stat(name).st_ino == os.fstat(fd).st_ino:
+                return fd, Path(name[: -len(LOCK_SUFFIX)])
+        except FileNotFoundError:
+            pass  # a sweep took it between mkstemp and flock: take another
+        os.close(fd)
 
 
 @contextlib.contextmanager
-def atomic_dir(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary sibling folder; on success it replaces ``path`` in one rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _remove_stale(path, f"{TMP_PREFIX}{glob.escape(path.name)}.{TMP_RANDOM}", is_dir=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{path.name}.", dir=path.parent))
+def _temporary(path: Path, is_dir: bool) -> Iterator[Path]:
+    """A fresh locked temporary beside ``path``; removed, with its lock, on the way out.
+
+    Write errors inside the block (a full disk, a read-only file system) become one
+    ``DepthloopError`` naming ``path``, not the temporary.
+    """
+    if path.is_dir() != is_dir and path.exists() and not path.is_symlink():
+        found = "a folder" if path.is_dir() else "a file"
+        raise file_error(path, f"is {found}; give the path of a {'folder' if is_dir else 'file'}")
+    created = _make_parents(path)
+    tmp = None
     try:
+        _remove_stale(path, is_dir)
+        fd, tmp = _locked_name(path, is_dir)
+    except OSError as error:
+        _remove_parents(created)
+        raise write_error(path, error) from None
+    lock = tmp.with_name(tmp.name + LOCK_SUFFIX)
+    ok = False
+    try:
+        if is_dir:
+            tmp.mkdir(FOLDER_MODE)
+        else:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, CREATE_MODE))
         yield tmp
-        if path.exists():
-            shutil.rmtree(path)
-        os.rename(tmp, path)
+        ok = True
+    except OSError as error:
+        inside = str(error.filename or "").startswith(str(tmp))
+        if inside or error.errno in WRITE_ERRORS:
+            raise write_error(path, error) from None
+        raise
     finally:
-        if tmp.exists():
-            shutil.rmtree(tmp)
+        _remove(tmp)
+        _remove(tmp.with_name(tmp.name + OLD_SUFFIX))
+        lock.unlink(missing_ok=True)
+        os.close(fd)
+        if not ok:
+            _remove_parents(created)
 
 
-@contextlib.contextmanager
-def atomic_file(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success it replaces ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    stem, suffix = glob.escape(path.stem), glob.escape(path.suffix)
-    _remove_stale(path, f"{TMP_PREFIX}{stem}.{TMP_RANDOM}{suffix}", is_dir=False)
-    fd, name = tempfile.mkstemp(
-        prefix=f"{TMP_PREFIX}{path.stem}.", suffix=path.suffix, dir=path.parent
+def _appeared(path: Path) -> DepthloopError:
+    return file_error(
+        path,
+        "appeared while this run was writing it (another run at the same time?); it was left as "
+        "it is and this run's result was discarded; pass --overwrite to replace it",
     )
-    os.close(fd)
-    tmp = Path(name)
+
+
+def _commit_dir(tmp: Path, path: Path, replace: bool, marker: bool) -> None:
+    """Rename ``tmp`` to ``path``; an existing ``path`` is replaced only if allowed."""
+    if path.exists() or path.is_symlink():
+        if not replace:
+            raise _appeared(path)
+        check_not_protected(path)
+        if marker and not holds_marker(path):
+            raise file_error(path, f"is no longer a folder depthloop wrote (no {MARKER}); kept")
+        old = tmp.with_name(tmp.name + OLD_SUFFIX)
+        os.rename(path, old)
+        try:
+            os.rename(tmp, path)
+        except OSError:
+            os.rename(old, path)
+            raise
+        _remove(old)
+        return
     try:
-        yield tmp
+        os.rename(tmp, path)
+    except OSError as error:
+        if error.errno in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOTDIR, errno.EISDIR):
+            raise _appeared(path) from None
+        raise
+
+
+def _commit_file(tmp: Path, path: Path, replace: bool) -> None:
+    if replace:
         os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+        return
+    try:
+        os.link(tmp, path)  # fails if ``path`` exists, in one step
+    except FileExistsError:
+        raise _appeared(path) from None
+    except OSError:  # a file system without hard links
+        if path.exists():
+            raise _appeared(path) from None
+        os.replace(tmp, path)
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | Path, *, replace: bool = True, marker: bool = False) -> Iterator[Path]:
+    """Yield a temporary sibling folder; on success it becomes ``path`` in one rename.
+
+    ``replace``: an existing ``path`` (even one that appeared during the run) is replaced;
+    otherwise the run fails and leaves it. ``marker``: write ``MARKER`` into the folder and
+    replace only a folder holding one (the depthloop command's outputs).
+    """
+    path = Path(path)
+    check_not_protected(path)
+    with _temporary(path, is_dir=True) as tmp:
+        yield tmp
+        if marker:
+            (tmp / MARKER).write_text(MARKER_TEXT)
+        _commit_dir(tmp, path, replace, marker)
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | Path, *, replace: bool = True) -> Iterator[Path]:
+    """Yield a temporary path beside ``path`` (an empty file); on success it becomes ``path``."""
+    path = Path(path)
+    with _temporary(path, is_dir=False) as tmp:
+        yield tmp
+        _commit_file(tmp, path, replace)
 
 
 def _strict(value):

@@ -84,9 +84,12 @@ def _torch_reference(model: torch.nn.Module, batch: np.ndarray) -> np.ndarray:
         return model(torch.from_numpy(batch)).numpy()
 
 
-def export_onnx(loaded: LoadedModel, path: str | Path, width: int, height: int) -> float:
+def export_onnx(
+    loaded: LoadedModel, path: str | Path, width: int, height: int, *, replace: bool = True
+) -> float:
     """Write ``loaded``'s network as ONNX for ``width`` x ``height`` inputs; return the max
-    |onnxruntime - torch| of the check. Nothing is written if the check fails."""
+    |onnxruntime - torch| of the check. Nothing is written if the check fails; an existing
+    ``path`` is kept unless ``replace``."""
     if width < 1 or height < 1:
         raise ValueError(f"export size must be positive, got {width}x{height}")
     path = Path(path)
@@ -95,7 +98,7 @@ def export_onnx(loaded: LoadedModel, path: str | Path, width: int, height: int) 
     channels = loaded.model_args["in_channels"]
     generator = np.random.default_rng(CHECK_SEED)
     sample = generator.random((CHECK_BATCH, channels, height, width), dtype=np.float32)
-    with atomic_file(path) as tmp:
+    with atomic_file(path, replace=replace) as tmp:
         with warnings.catch_warnings():
             # the fixed-size trace is intended (see the module docstring); say nothing about it
             warnings.simplefilter("ignore", torch.jit.TracerWarning)
