@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
 import pytest
@@ -193,3 +194,32 @@ def test_target_scale_must_be_positive_and_finite(
 ) -> None:
     with pytest.raises(ValueError, match="target_scale"):
         save(tmp_path / "model.pt", trained_model, target_scale=target_scale)
+
+
+def test_non_finite_weights_are_refused_before_writing(tmp_path: Path, trained_model: UNet) -> None:
+    with torch.no_grad():
+        trained_model.outc.bias.fill_(float("nan"))
+    with pytest.raises(ValueError, match=r"weights \['outc.bias'\] hold NaN or inf; not saved"):
+        save(tmp_path / "model.pt", trained_model)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("change", "problem"),
+    [
+        ({"depth": 40}, "model_args.depth is 40, expected an int in 1..8"),
+        ({"depth": True}, "model_args.depth is True"),
+        ({"width": 3}, "are not the UNet's"),
+    ],
+)
+def test_model_args_out_of_bounds_are_refused_without_building(
+    tmp_path: Path, trained_model: UNet, monkeypatch: pytest.MonkeyPatch, change, problem
+) -> None:
+    path = tmp_path / "model.pt"
+    save(path, trained_model)
+    raw = torch.load(path, weights_only=True)
+    raw["model_args"] = MODEL_ARGS | change
+    torch.save(raw, path)
+    monkeypatch.setattr(checkpoint_module, "build_model", lambda args: pytest.fail("built"))
+    with pytest.raises(DepthloopError, match=re.escape(problem) + ".*must not be trusted"):
+        load_checkpoint(path, "completion_unet")

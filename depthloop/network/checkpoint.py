@@ -20,6 +20,18 @@ COMPLETION_KIND = "completion_unet"  # the paper's completion U-Net: map with ho
 REQUIRED_KEYS = ("kind", "model_args", "target_scale", "input_size", "params", "state_dict")
 # Types torch.load(weights_only=True) reads back; anything else would make the file unloadable.
 PLAIN_TYPES = (str, int, float, bool, type(None), torch.Tensor)
+# What a checkpoint may ask to build, checked before anything is allocated: a crafted file must
+# not exhaust memory. The pipeline's networks are far inside (widest layer 8 * 2**4 = 128).
+MODEL_ARG_BOUNDS = {
+    "in_channels": (1, 16),
+    "out_channels": (1, 16),
+    "base_width": (1, 256),
+    "depth": (1, 8),
+}
+MAX_WIDEST = 2048  # channels of the deepest level, base_width * 2**depth
+MAX_INPUT_SIDE = 16384  # px, either side of input_size
+NOT_TRUSTED = "it is not a depthloop checkpoint and must not be trusted; re-run its train stage"
+DIVERGED = "training diverged; re-run its train stage with a smaller learning rate"
 
 
 @dataclass(frozen=True)
@@ -93,6 +105,10 @@ def save_checkpoint(
     if not (isinstance(width, int) and isinstance(height, int) and width > 0 and height > 0):
         raise ValueError(f"input_size must be (width, height) positive ints, got {input_size!r}")
     _check_model_args(model, model_args)
+    weights = model.state_dict().items()
+    diverged = [n for n, t in weights if t.is_floating_point() and not t.isfinite().all()]
+    if diverged:
+        raise ValueError(f"weights {diverged[:3]} hold NaN or inf; not saved (training diverged)")
     checkpoint = {
         "kind": kind,
         "model_args": dict(model_args),
@@ -111,23 +127,78 @@ def save_checkpoint(
         torch.save(checkpoint, file)
 
 
+def _bounded_int(value: Any, low: int, high: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and low <= value <= high
+
+
+def _check_stored(checkpoint: dict) -> str | None:
+    """What is wrong with a loaded checkpoint's stored values and the fix, or None (no build)."""
+    model_args = checkpoint["model_args"]
+    if not isinstance(model_args, dict) or not set(model_args) <= {*MODEL_ARG_BOUNDS, "separable"}:
+        expected = sorted([*MODEL_ARG_BOUNDS, "separable"])
+        return f"model_args {model_args!r} are not the UNet's {expected}: {NOT_TRUSTED}"
+    for name, (low, high) in MODEL_ARG_BOUNDS.items():
+        if name in model_args and not _bounded_int(model_args[name], low, high):
+            found, expected = model_args[name], f"an int in {low}..{high}"
+            return f"model_args.{name} is {found!r}, expected {expected}: {NOT_TRUSTED}"
+    if not isinstance(model_args.get("separable", False), bool):
+        found = model_args["separable"]
+        return f"model_args.separable is {found!r}, expected true or false: {NOT_TRUSTED}"
+    widest = model_args.get("base_width", 16) * 2 ** model_args.get("depth", 4)
+    if widest > MAX_WIDEST:
+        return (
+            f"model_args ask for {widest} channels at the deepest level (at most {MAX_WIDEST}): "
+            f"{NOT_TRUSTED}"
+        )
+    size = checkpoint["input_size"]
+    if not (
+        isinstance(size, list | tuple)
+        and len(size) == 2
+        and all(_bounded_int(side, 1, MAX_INPUT_SIDE) for side in size)
+    ):
+        expected = f"(width, height) ints in 1..{MAX_INPUT_SIDE}"
+        return f"input_size is {size!r}, expected {expected}: {NOT_TRUSTED}"
+    scale = checkpoint["target_scale"]
+    if not (
+        isinstance(scale, int | float)
+        and not isinstance(scale, bool)
+        and math.isfinite(scale)
+        and scale > 0
+    ):
+        return f"target_scale is {scale!r}, expected a finite number > 0: {DIVERGED}"
+    state = checkpoint["state_dict"]
+    if not isinstance(state, dict) or not all(isinstance(t, torch.Tensor) for t in state.values()):
+        return f"state_dict is not a mapping of names to tensors: {NOT_TRUSTED}"
+    bad = [name for name, t in state.items() if t.is_floating_point() and not t.isfinite().all()]
+    if bad:
+        return f"weights {bad[:3]} hold NaN or inf: {DIVERGED}"
+    return None
+
+
 def load_checkpoint(
     path: str | Path, expected_kind: str, map_location: str | torch.device = "cpu"
 ) -> LoadedModel:
-    """Load a ``save_checkpoint`` file, check its kind and rebuild its model in eval mode."""
+    """Load a ``save_checkpoint`` file, check its kind and rebuild its model in eval mode.
+
+    Every stored value is checked before the network is built, and the weight shapes on the
+    meta device, so a damaged or crafted file is refused without allocating its network.
+    """
     path = Path(path)
     if not path.is_file():
         raise file_error(path, "checkpoint missing; run its train stage first")
     try:
         checkpoint = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as error:
-        problem = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise file_error(path, f"not a loadable weights-only checkpoint: {problem}") from error
+        # torch's own message suggests weights_only=False, which would run the file's code
+        raise file_error(
+            path,
+            f"not a loadable weights-only checkpoint ({type(error).__name__}): {NOT_TRUSTED}",
+        ) from None
     if not isinstance(checkpoint, dict):
         raise file_error(
             path,
-            f"not a loadable weights-only checkpoint: holds a {type(checkpoint).__name__}, "
-            "expected the dict save_checkpoint writes",
+            f"not a loadable weights-only checkpoint: holds a {type(checkpoint).__name__}, not "
+            f"the dict save_checkpoint writes: {NOT_TRUSTED}",
         )
     missing = [key for key in REQUIRED_KEYS if key not in checkpoint]
     if missing:
@@ -136,8 +207,16 @@ def load_checkpoint(
         raise file_error(
             path, f"is a {checkpoint['kind']!r} checkpoint, expected {expected_kind!r}"
         )
+    problem = _check_stored(checkpoint)
+    if problem is not None:
+        raise file_error(path, problem)
     model_args = checkpoint["model_args"]
     try:
+        with torch.device("meta"):
+            shapes = {name: t.shape for name, t in build_model(model_args).state_dict().items()}
+        stored = {name: t.shape for name, t in checkpoint["state_dict"].items()}
+        if shapes != stored:
+            raise ValueError("the stored weights have other names or shapes")
         model = build_model(model_args)
         model.load_state_dict(checkpoint["state_dict"])
     except (TypeError, ValueError, RuntimeError) as error:
