@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from depthloop.errors import DepthloopError
 from depthloop.network.checkpoint import LOOP_KIND as KIND
 from depthloop.network.checkpoint import load_checkpoint
 from depthloop.pipeline.train import train_disparity_unet
@@ -100,3 +101,35 @@ def test_resume_file_of_other_settings_is_ignored(prepared_tree, tmp_path, monke
     )
     fresh = train_disparity_unet(prepared, gen0, tmp_path / "z.pt", config=config(1), **common)
     assert log[0]["train_loss"] == fresh[0]["train_loss"]  # started over, not from lr 0.05
+
+
+def test_non_finite_loss_stops_training_before_anything_is_saved(prepared_tree, tmp_path):
+    """A learning rate so large that the weights overflow: the loss turns inf or NaN."""
+    prepared, gen0, _ = prepared_tree
+    with pytest.raises(DepthloopError, match=r"params\.yaml: train diverged, the loss is"):
+        train_disparity_unet(
+            prepared,
+            gen0,
+            tmp_path / "unet.pt",
+            config=config(3, lr=1e30),
+            base_width=4,
+            depth=2,
+            params={},
+            log_path=tmp_path / "log.tsv",
+        )
+    assert not (tmp_path / "unet.pt").exists()
+
+
+@pytest.mark.parametrize("lr", [float("inf"), float("nan"), 0.0, -1e-3])
+def test_learning_rate_must_be_finite_and_positive(prepared_tree, tmp_path, lr):
+    prepared, gen0, _ = prepared_tree
+    with pytest.raises(DepthloopError, match="learning rate of train must be a finite number"):
+        train_disparity_unet(
+            prepared,
+            gen0,
+            tmp_path / "u.pt",
+            config=config(1, lr=lr),
+            base_width=4,
+            depth=2,
+            params={},
+        )

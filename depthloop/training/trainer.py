@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -24,6 +25,7 @@ from tqdm import tqdm
 from depthloop.errors import DepthloopError
 from depthloop.evaluation.metrics import accuracy
 from depthloop.io.outputs import atomic_file
+from depthloop.params import PARAMS_FILE
 
 LOG_COLUMNS = ["epoch", "train_loss", "val_loss", "train_accuracy", "val_accuracy"]
 
@@ -117,6 +119,11 @@ def train_model(
     After each epoch rank 0 writes the log TSV and, with ``resume_path``, a resume file
     (model, optimiser, epoch, log) that a rerun with the same key continues from.
     """
+    if not (math.isfinite(config.lr) and config.lr > 0):
+        raise DepthloopError(
+            f"{PARAMS_FILE}: the learning rate of {description} must be a finite number > 0, "
+            f"found {config.lr}"
+        )
     rank, world = _world()
     device = pick_device(config.device)
     use_cuda = device.type == "cuda"
@@ -164,17 +171,25 @@ def train_model(
         net.train()
         losses, accuracies = [], []
         bar = tqdm(loader, desc=f"{description} epoch {epoch}/{config.epochs}", disable=rank != 0)
-        for batch in bar:
+        for step, batch in enumerate(bar, 1):
             x, y, valid = to_device(batch)
             with autocast:
                 predicted = net(x)
             loss = loss_fn(config.loss, predicted.float(), y, valid)
+            value = loss.item()
+            if not math.isfinite(value):
+                # a NaN model would be saved and silently fill nothing: stop before any output
+                raise DepthloopError(
+                    f"{PARAMS_FILE}: {description} diverged, the loss is {value} at epoch "
+                    f"{epoch}, batch {step} (lr {config.lr}); nothing was saved; lower the "
+                    "learning rate"
+                )
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
-            losses.append(loss.item())
+            losses.append(value)
             accuracies += batch_accuracies(predicted, y, config.target_scale)
-            bar.set_postfix(loss=f"{loss.item():.4f}")
+            bar.set_postfix(loss=f"{value:.4f}")
         net.eval()
         val_losses, val_accuracies = [], []
         with torch.no_grad(), autocast:
