@@ -2,15 +2,26 @@
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
 EXIT_USER_ERROR = 2  # same code argparse uses for bad usage
+SIGNAL_EXIT_BASE = 128  # a shell reports death by signal N as 128 + N: 130 for Ctrl-C, 143 TERM
 
 
 class DepthloopError(Exception):
     """A problem with the user's input, files or params; the message names the file and the fix."""
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived: unwinds like KeyboardInterrupt, so temporaries are removed."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
 
 
 def file_error(path: str | Path, problem: str) -> DepthloopError:
@@ -18,10 +29,38 @@ def file_error(path: str | Path, problem: str) -> DepthloopError:
     return DepthloopError(f"{path}: {problem}")
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _interrupt(signum: int, _frame) -> None:
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)  # a second Ctrl-C must not cut the cleanup short
+    raise Interrupted(signum)
+
+
 def run_stage(name: str, main: Callable[[], None]) -> None:
-    """Run a stage's ``main``; a DepthloopError prints ``<name>: error: ...`` and exits 2."""
+    """Run a stage's ``main``; a DepthloopError prints ``<name>: error: ...`` and exits 2.
+
+    SIGINT and SIGTERM stop it with one line and exit 130 / 143, after every unfinished
+    output's temporaries are removed (each ``atomic_dir`` / ``atomic_file`` unwinds).
+    """
+    for stream in (sys.stdout, sys.stderr):
+        # a file name that is not UTF-8 prints escaped instead of crashing the message
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = {sig: signal.signal(sig, _interrupt) for sig in STOP_SIGNALS} if main_thread else {}
     try:
         main()
     except DepthloopError as error:
         print(f"{name}: error: {error}", file=sys.stderr)
         raise SystemExit(EXIT_USER_ERROR) from None
+    except Interrupted as interrupt:
+        print(
+            f"{name}: interrupted by {interrupt}; unfinished outputs were removed",
+            file=sys.stderr,
+        )
+        raise SystemExit(SIGNAL_EXIT_BASE + interrupt.signum) from None
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
