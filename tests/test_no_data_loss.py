@@ -1,0 +1,562 @@
+"""No data loss: what a hostile but realistic user does to ``depthloop`` and the stages.
+
+Every case runs the command in its own process and checks what the user sees: the exit code, one
+line naming the file, nothing written and every input byte-identical (a snapshot of the whole
+work folder before and after). The processes are forked from a ``multiprocessing`` forkserver
+that imported depthloop once: a real exit status, real signals, and a crash that cannot take
+pytest down, without two seconds of imports per case.
+"""
+
+from __future__ import annotations
+
+import errno
+import hashlib
+import json
+import multiprocessing
+import os
+import re
+import runpy
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from conftest import TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays, write_tiny_tree
+from test_reliability import base_params, prepare_args
+
+from depthloop.cli import main as cli_main
+from depthloop.io.cityscapes import Frame, frame_path, read_disparity, write_png
+from depthloop.io.outputs import MARKER, TMP_PREFIX, atomic_dir
+from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
+from depthloop.network.unet import UNet
+
+MODEL_SIZE = (32, 16)
+MODEL_ARGS = {"in_channels": 2, "out_channels": 1, "base_width": 4, "depth": 2, "separable": False}
+CASE_TIMEOUT_S = 60
+FORKSERVER = multiprocessing.get_context("forkserver")
+FORKSERVER.set_forkserver_preload(
+    ["depthloop.cli", "depthloop.network.export", "stages.prepare", "test_no_data_loss"]
+)
+
+
+# ------------------------------------------------------------------------------------ harness
+
+
+def _child(argv: list, cwd: str, log: str, stage: str | None, umask: int | None) -> None:
+    """Run in the forked process: ``depthloop ARGV`` or ``python -m stages.STAGE ARGV``."""
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.chdir(cwd)
+    torch.set_num_threads(1)
+    if umask is not None:
+        os.umask(umask)
+    if stage is None:
+        cli_main([os.fsdecode(arg) for arg in argv])
+        return
+    sys.argv = [f"stages/{stage}.py", *map(os.fsdecode, argv)]
+    runpy.run_module(f"stages.{stage}", run_name="__main__")
+
+
+class Run:
+    """One command in its own process; ``wait`` gives its exit status (-N: killed by signal N)."""
+
+    def __init__(self, argv, cwd: Path, logs: Path, stage=None, umask=None) -> None:
+        logs.mkdir(parents=True, exist_ok=True)
+        self.log = logs / f"run{len(list(logs.iterdir()))}.log"
+        args = ([str(a) for a in argv], str(cwd), str(self.log), stage, umask)
+        self.process = FORKSERVER.Process(target=_child, args=args)
+        self.process.start()
+
+    def wait(self) -> int:
+        self.process.join(CASE_TIMEOUT_S)
+        if self.process.exitcode is None:
+            self.process.kill()
+            self.process.join()
+            pytest.fail(f"still running after {CASE_TIMEOUT_S} s:\n{self.output}")
+        return self.process.exitcode
+
+    @property
+    def output(self) -> str:
+        return self.log.read_bytes().decode("utf-8", "replace")
+
+    @property
+    def last_line(self) -> str:
+        lines = [line for line in re.split(r"[\r\n]", self.output) if line.strip()]
+        return lines[-1] if lines else ""
+
+
+def shown(path: Path | str) -> str:
+    """How a path appears in a message (a name that is not UTF-8 prints escaped)."""
+    return str(path).encode("utf-8", "backslashreplace").decode()
+
+
+def snapshot(root: Path) -> dict[str, str]:
+    """sha256 of every file and the set of folders and links under ``root``."""
+    entries = {}
+    for path in sorted(root.rglob("*")):
+        key = shown(path.relative_to(root))
+        if path.is_symlink():
+            entries[key] = f"link -> {os.readlink(path)}"
+        elif path.is_dir():
+            entries[key] = "folder"
+        else:
+            entries[key] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return entries
+
+
+@pytest.fixture
+def work(tmp_path) -> Path:
+    """The user's folder: a tree, checkpoints, notes; every case snapshots it."""
+    root = tmp_path / "work"
+    write_tiny_tree(root / "cityscapes", {"val": 2, "test": 2}, with_right=False)
+    models = root / "models"
+    save(models / "completion.pt", COMPLETION_KIND, MODEL_ARGS)
+    save(models / "completion_rgb.pt", COMPLETION_KIND, MODEL_ARGS | {"in_channels": 5})
+    save(models / "unet.pt", LOOP_KIND, MODEL_ARGS | {"in_channels": 3})
+    (root / "notes.txt").write_text("a user's own notes\n")
+    return root
+
+
+def save(path: Path, kind: str, args: dict) -> Path:
+    torch.manual_seed(0)
+    model = UNet(**args).eval()
+    with torch.no_grad():
+        model.outc.bias.fill_(0.2)  # about 6 px: holes get a positive value
+    save_tiny_checkpoint(path, model, kind, args, MODEL_SIZE, 32.0)
+    if args["in_channels"] == 5:  # completion with RGB: what the stage stores for use_rgb
+        raw = torch.load(path, weights_only=True)
+        raw["extra"]["use_rgb"] = True
+        torch.save(raw, path)
+    return path
+
+
+def tree(work: Path) -> Path:
+    return work / "cityscapes"
+
+
+def model(work: Path, name: str = "completion") -> Path:
+    return work / "models" / f"{name}.pt"
+
+
+def one_disparity(work: Path) -> Path:
+    return frame_path(tree(work), "disparity", Frame("test", "city1", 0, 0))
+
+
+def assert_refused(result: Run, code: int, path, problem: str, prog: str = "depthloop") -> None:
+    assert result.wait() == code, result.output
+    assert "Traceback" not in result.output, result.output
+    assert result.last_line.startswith(f"{prog}: error: {shown(path)}: "), result.last_line
+    assert problem in result.last_line, result.last_line
+
+
+def refuse_case(work, tmp_path, argv, path, problem, cwd=None, code=2):
+    """Run ``depthloop ARGV``: it must fail cleanly and leave ``work`` exactly as it was."""
+    before = snapshot(work)
+    result = Run(argv, cwd or work, tmp_path / "logs")
+    assert_refused(result, code, path, problem)
+    assert snapshot(work) == before
+    return result
+
+
+# ---------------------------------------------------- 1. OUTPUT is the working folder or above
+
+
+def test_empty_output_is_refused_before_anything_runs(work, tmp_path):
+    before = snapshot(work)
+    result = Run(["fill", tree(work), "", "--model", model(work), "--overwrite"], work, tmp_path)
+    assert result.wait() == 2
+    assert "argument OUTPUT: empty path (an unset shell variable?)" in result.last_line
+    assert snapshot(work) == before
+
+
+@pytest.mark.parametrize("command", ["fill", "predict"])
+@pytest.mark.parametrize("where", [".", "cwd", "parent of cwd"])
+def test_output_that_is_or_holds_the_working_folder_is_refused(work, tmp_path, command, where):
+    cwd = work / "scripts"
+    cwd.mkdir()
+    (cwd / "run.sh").write_text("depthloop fill ...\n")
+    output = {".": Path("."), "cwd": cwd, "parent of cwd": work}[where]
+    flag = ["--model", model(work)] if command == "fill" else ["--loop-model", model(work, "unet")]
+    argv = [command, tree(work), output, *flag, "--overwrite"]
+    refuse_case(work, tmp_path, argv, output, "the working folder", cwd=cwd)
+
+
+@pytest.mark.parametrize("what", ["model", "rgb"])
+def test_output_holding_a_model_or_rgb_file_is_refused(work, tmp_path, what):
+    disparity = one_disparity(work)
+    rgb = frame_path(tree(work), "leftImg8bit", Frame("test", "city1", 0, 0))
+    if what == "model":
+        output = work / "models"
+        argv = ["fill", tree(work), output, "--model", model(work), "--overwrite"]
+    else:
+        output = rgb.parent
+        argv = ["fill", disparity, output, "--model", model(work, "completion_rgb")]
+        argv += ["--rgb", rgb, "--overwrite"]
+    refuse_case(work, tmp_path, argv, output, "is, holds or lies inside the input")
+
+
+# ------------------------------------------------- 2. --overwrite replaces only its own output
+
+
+def test_overwrite_refuses_a_folder_depthloop_did_not_write(work, tmp_path):
+    mine = work / "results"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me\n")
+    argv = ["fill", tree(work), mine, "--model", model(work), "--overwrite"]
+    refuse_case(work, tmp_path, argv, mine, f"was not written by depthloop (no {MARKER} file")
+
+
+def test_overwrite_replaces_a_folder_depthloop_wrote(work, tmp_path):
+    out = work / "filled"
+    assert Run(["fill", tree(work), out, "--model", model(work)], work, tmp_path).wait() == 0
+    assert (out / MARKER).is_file()
+    (out / "disparity" / "extra.png").write_bytes(b"old")
+    again = Run(["fill", tree(work), out, "--model", model(work), "--overwrite"], work, tmp_path)
+    assert again.wait() == 0, again.output
+    assert not (out / "disparity" / "extra.png").exists()
+    assert len(list(out.rglob("*_disparity.png"))) == 4
+
+
+# --------------------------------------------------- 3. a split is a name, never a path
+
+
+@pytest.mark.parametrize("command", ["fill", "predict"])
+@pytest.mark.parametrize("split", ["ABSOLUTE", "../cityscapes/leftImg8bit/test", "test/city1"])
+def test_split_that_is_a_path_is_refused(work, tmp_path, command, split):
+    if split == "ABSOLUTE":
+        split = str(tree(work) / "leftImg8bit" / "test")  # fill once wrote into the source tree
+    flag = ["--model", model(work)] if command == "fill" else ["--loop-model", model(work, "unet")]
+    argv = [command, tree(work), work / "out", *flag, "--splits", split]
+    refuse_case(work, tmp_path, argv, tree(work) / "leftImg8bit", f"split {split!r} is not a")
+
+
+# ----------------------------------------------------- 4. two runs on one OUTPUT at once
+
+
+def wait_for_temporary(folder: Path, name: str, run: Run, files: bool) -> Path:
+    """Poll until ``run``'s temporary of ``folder/name`` exists (and holds a PNG if ``files``)."""
+    deadline = time.monotonic() + CASE_TIMEOUT_S
+    while time.monotonic() < deadline and run.process.is_alive():
+        for tmp in folder.glob(f"{TMP_PREFIX}{name}.*"):
+            if tmp.name.endswith(".lock"):
+                continue
+            if not files or any(tmp.rglob("*.png")):
+                return tmp
+        time.sleep(0.001)
+    pytest.fail(f"no temporary of {name} appeared while the run was alive:\n{run.output}")
+
+
+def many_frames(work: Path, count: int) -> Path:
+    root = work / "big"
+    write_tiny_tree(root, {"test": count}, with_right=False, with_ground_truth=False)
+    return root
+
+
+@pytest.mark.parametrize("overwrite", [False, True])
+def test_two_fills_on_one_output_each_complete_or_fail_loudly(work, tmp_path, overwrite):
+    """The first fill is paused mid-write while a second one runs to the end on the same OUTPUT:
+    the second must not sweep the first's live temporary, and the first, resumed, must either
+    finish a complete output or fail with a message; no run reports an incomplete success."""
+    source, out = many_frames(work, 60), work / "filled"
+    argv = ["fill", source, out, "--model", model(work)] + ["--overwrite"] * overwrite
+    first = Run(argv, work, tmp_path / "logs")
+    live = wait_for_temporary(work, "filled", first, files=True)
+    os.kill(first.process.pid, signal.SIGSTOP)
+    try:
+        second = Run(argv, work, tmp_path / "logs")
+        assert second.wait() == 0, second.output
+        assert live.exists(), "the second run swept the first one's live temporary"
+        assert len(list(out.rglob("*_disparity.png"))) == 60
+    finally:
+        os.kill(first.process.pid, signal.SIGCONT)
+    code = first.wait()
+    if overwrite:
+        assert code == 0, first.output
+        assert "filled 60 frame(s)" in first.last_line
+    else:
+        assert code == 2, first.output
+        assert first.last_line.startswith(f"depthloop: error: {out}: appeared while this run")
+    assert len(list(out.rglob("*_disparity.png"))) == 60  # complete, whoever wrote it
+    assert list(work.glob(f"{TMP_PREFIX}*")) == []
+
+
+def test_two_single_file_fills_on_one_output(work, tmp_path):
+    """The same with one big frame: the paused run's temporary file must survive the other."""
+    big = work / "big.png"
+    write_png(big, np.tile(tiny_frame_arrays(0)[1], (32, 32)))  # 1536 x 1024: slow to write
+    out = work / "filled.png"
+    argv = ["fill", big, out, "--model", model(work)]
+    first = Run(argv, work, tmp_path / "logs")
+    live = wait_for_temporary(work, "filled", first, files=False)
+    os.kill(first.process.pid, signal.SIGSTOP)
+    try:
+        second = Run(argv, work, tmp_path / "logs")
+        assert second.wait() == 0, second.output
+        assert live.exists()
+        written = out.read_bytes()
+    finally:
+        os.kill(first.process.pid, signal.SIGCONT)
+    assert first.wait() == 2, first.output
+    assert "appeared while this run was writing it" in first.last_line
+    assert out.read_bytes() == written
+    assert list(work.glob(f"{TMP_PREFIX}*")) == []
+
+
+def test_sweep_keeps_a_live_temporary_and_removes_a_dead_ones(tmp_path):
+    """In one process: flock locks conflict between open files, as between processes."""
+    dead = tmp_path / f"{TMP_PREFIX}gen_1.deadbeef"
+    (dead / "disparity").mkdir(parents=True)
+    with atomic_dir(tmp_path / "gen_1") as live:
+        (live / "a.png").write_bytes(b"a")
+        with atomic_dir(tmp_path / "gen_1") as other:
+            assert live.exists() and not dead.exists()
+            (other / "b.png").write_bytes(b"b")
+        assert live.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gen_1"]
+    assert [p.name for p in (tmp_path / "gen_1").iterdir()] == ["a.png"]  # the last commit
+
+
+# ------------------------------------------------------------ 5. file names that are not UTF-8
+
+BAD_NAME = os.fsdecode(b"bad\xffname")
+
+
+def test_single_file_with_a_non_utf8_name_is_filled(work, tmp_path):
+    source = work / f"{BAD_NAME}.png"
+    source.write_bytes(one_disparity(work).read_bytes())
+    out = work / f"{BAD_NAME}_filled.png"
+    result = Run(["fill", source, out, "--model", model(work)], work, tmp_path)
+    assert result.wait() == 0, result.output
+    measured, filled = read_disparity(source), read_disparity(out)
+    np.testing.assert_array_equal(filled[measured > 0], measured[measured > 0])
+    assert f"into {shown(out)}" in result.last_line
+    assert [p for p in work.iterdir() if p.name.startswith(TMP_PREFIX)] == []
+
+
+def non_utf8_city(root: Path) -> Path:
+    """Rename the test split's city folder to a name that is not UTF-8; return one image."""
+    for kind in ("leftImg8bit", "disparity", "camera", "disparity_gt"):
+        folder = root / kind / "test" / "city1"
+        if folder.exists():
+            for path in folder.iterdir():
+                path.rename(path.with_name(path.name.replace("city1", BAD_NAME)))
+            folder.rename(folder.with_name(BAD_NAME))
+    return sorted((root / "leftImg8bit" / "test" / BAD_NAME).iterdir())[0]
+
+
+def test_tree_with_a_non_utf8_name_is_refused(work, tmp_path):
+    bad = non_utf8_city(tree(work))
+    argv = ["fill", tree(work), work / "out", "--model", model(work)]
+    refuse_case(work, tmp_path, argv, bad, "name is not valid UTF-8; rename it")
+
+
+def run_prepare(work: Path, tmp_path: Path) -> tuple[Run, dict]:
+    """Start the prepare stage on the work tree; return it and the tree's snapshot before."""
+    params = base_params()
+    params["data"] |= {"source": "cityscapes", "root": str(tree(work)), "splits": ["val", "test"]}
+    params["prepare"] |= {"width": 32, "height": 16, "panels": 1}
+    project = work / "project"
+    project.mkdir()
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    before = snapshot(tree(work))
+    return Run(prepare_args(project / "out"), project, tmp_path / "logs", "prepare"), before
+
+
+def test_prepare_refuses_a_non_utf8_name(work, tmp_path):
+    bad = non_utf8_city(tree(work))
+    result, before = run_prepare(work, tmp_path)
+    assert_refused(result, 2, bad, "name is not valid UTF-8", prog="prepare")
+    assert sorted(p.name for p in (work / "project").iterdir()) == ["params.yaml"]
+    assert snapshot(tree(work)) == before
+
+
+# ------------------------------------------------------- 6. tracebacks that became messages
+
+
+def test_output_symlink_with_overwrite_is_refused_before_the_run(work, tmp_path):
+    target = work / "filled"
+    assert Run(["fill", tree(work), target, "--model", model(work)], work, tmp_path).wait() == 0
+    link = work / "link"
+    link.symlink_to(target)
+    argv = ["fill", tree(work), link, "--model", model(work), "--overwrite"]
+    refuse_case(work, tmp_path, argv, link, "is a symbolic link to")
+
+
+def test_output_whose_parent_is_a_file_is_refused(work, tmp_path):
+    output = work / "notes.txt" / "filled"
+    argv = ["fill", tree(work), output, "--model", model(work)]
+    refuse_case(work, tmp_path, argv, output, f"{work / 'notes.txt'} is a file, not a folder")
+
+
+def test_png_header_claiming_a_huge_image_is_refused(work, tmp_path):
+    source = work / "huge.png"
+    data = bytearray(one_disparity(work).read_bytes())
+    data[16:24] = (40000).to_bytes(4, "big") * 2  # IHDR width and height
+    source.write_bytes(bytes(data))
+    argv = ["fill", source, work / "out.png", "--model", model(work)]
+    refuse_case(work, tmp_path, argv, source, "PNG header claims 40000x40000 pixels")
+
+
+@pytest.mark.parametrize("onto", ["folder", "checkpoint"])
+def test_export_onnx_onto_a_folder_or_a_checkpoint_is_refused(work, tmp_path, onto):
+    output = {"folder": work / "models", "checkpoint": model(work, "unet")}[onto]
+    problem = {"folder": "is a folder", "checkpoint": "must be a .onnx file"}[onto]
+    argv = ["export-onnx", model(work), output, "--overwrite"]
+    refuse_case(work, tmp_path, argv, output, problem)
+
+
+def crafted(work: Path, **changes) -> Path:
+    """A copy of the completion checkpoint with stored values replaced."""
+    raw = torch.load(model(work), weights_only=True)
+    for key, value in changes.items():
+        if key == "nan_weights":
+            raw["state_dict"] = {
+                name: t.fill_(float("nan")) if t.is_floating_point() else t
+                for name, t in raw["state_dict"].items()
+            }
+        elif key in MODEL_ARGS:
+            raw["model_args"] = raw["model_args"] | {key: value}
+        else:
+            raw[key] = value
+    path = work / "crafted.pt"
+    torch.save(raw, path)
+    return path
+
+
+CRAFTED = {
+    "input_size_zero": ({"input_size": (0, 0)}, "input_size is (0, 0), expected"),
+    "input_size_text": ({"input_size": ("a", "b")}, "input_size is ('a', 'b'), expected"),
+    "depth_40": ({"depth": 40}, "model_args.depth is 40, expected an int in 1..8"),
+    "huge_width": ({"base_width": 256, "depth": 8}, "channels at the deepest level"),
+    "nan_weights": ({"nan_weights": True}, "hold NaN or inf: training diverged"),
+    "target_scale_zero": ({"target_scale": 0.0}, "target_scale is 0.0, expected a finite"),
+    "target_scale_inf": ({"target_scale": float("inf")}, "target_scale is inf, expected"),
+}
+
+
+@pytest.mark.parametrize("case", CRAFTED)
+def test_crafted_checkpoint_is_refused_before_building(work, tmp_path, case):
+    changes, problem = CRAFTED[case]
+    path = crafted(work, **changes)
+    argv = ["fill", tree(work), work / "out", "--model", path]
+    refuse_case(work, tmp_path, argv, path, problem)
+
+
+def test_checkpoint_error_says_the_file_is_not_to_be_trusted(work, tmp_path):
+    path = work / "pickled.pt"
+    torch.save({"kind": COMPLETION_KIND, "params": Path("x")}, path)  # not weights-only
+    argv = ["fill", tree(work), work / "out", "--model", path]
+    result = refuse_case(work, tmp_path, argv, path, "not a depthloop checkpoint")
+    assert "must not be trusted" in result.last_line
+    assert "weights_only=False" not in result.output
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupt_exits_with_one_line_and_removes_temporaries(work, tmp_path, signum, code):
+    source = many_frames(work, 60)
+    before = snapshot(work)
+    result = Run(["fill", source, work / "filled", "--model", model(work)], work, tmp_path)
+    wait_for_temporary(work, "filled", result, files=True)
+    os.kill(result.process.pid, signum)
+    assert result.wait() == code, result.output
+    name = signal.Signals(signum).name
+    assert result.last_line == f"depthloop: interrupted by {name}; unfinished outputs were removed"
+    assert "Traceback" not in result.output
+    assert snapshot(work) == before
+
+
+# ---------------------------------------------------------------- 7. training that diverges
+
+
+def test_infinite_learning_rate_stops_training_with_no_checkpoint(work, tmp_path, prepared_tree):
+    prepared, gen0, _ = prepared_tree
+    params = base_params()
+    params["train"] |= {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2}
+    params["train"] |= {"num_workers": 0, "nproc": 1, "device": "cpu", "lr": float("inf")}
+    project = work / "project"
+    project.mkdir()
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    out = project / "out"
+    argv = ["--k", "1", "--prepared", prepared, "--target", gen0, "--model", out / "unet_1.pt"]
+    argv += ["--log", out / "iter_1.tsv", "--resume", out / "resume_1.pt"]
+    before = snapshot(prepared) | snapshot(gen0)
+    result = Run(argv, project, tmp_path / "logs", stage="train")
+    assert_refused(result, 2, "params.yaml", "must be a finite number > 0, found inf", "train")
+    assert not out.exists()
+    assert snapshot(prepared) | snapshot(gen0) == before
+
+
+# ---------------------------------------------------------------- 8. cameras that lie
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("baseline", 0.0), ("baseline", -0.2), ("baseline", float("nan")), ("fx", 0.0)],
+)
+def test_prepare_refuses_a_camera_without_a_positive_baseline_or_focal(work, tmp_path, key, value):
+    camera = frame_path(tree(work), "camera", Frame("test", "city1", 0, 1))
+    data = TINY_CAMERA.to_dict()
+    data["extrinsic" if key == "baseline" else "intrinsic"][key] = value
+    camera.write_text(json.dumps(data))
+    result, before = run_prepare(work, tmp_path)
+    section = "extrinsic" if key == "baseline" else "intrinsic"
+    problem = f"{section}.{key} must be a finite number > 0, found {value!r}; fix the file"
+    assert_refused(result, 2, camera, problem, prog="prepare")
+    assert sorted(p.name for p in (work / "project").iterdir()) == ["params.yaml"]
+    assert snapshot(tree(work)) == before
+
+
+# ------------------------------------------------------------------------------- smaller
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_outputs_get_the_users_umask(work, tmp_path, umask):
+    out, single = work / "filled", work / "one.png"
+    argv = ["fill", tree(work), out, "--model", model(work)]
+    assert Run(argv, work, tmp_path, umask=umask).wait() == 0
+    argv = ["fill", one_disparity(work), single, "--model", model(work)]
+    assert Run(argv, work, tmp_path, umask=umask).wait() == 0
+    folders = [out, *[p for p in out.rglob("*") if p.is_dir()]]
+    files = [single, *[p for p in out.rglob("*") if p.is_file()]]
+    assert {p.stat().st_mode & 0o777 for p in folders} == {0o777 & ~umask}
+    assert {p.stat().st_mode & 0o777 for p in files} == {0o666 & ~umask}
+
+
+def test_rgb_for_a_model_that_does_not_read_it_is_refused(work, tmp_path):
+    rgb = frame_path(tree(work), "leftImg8bit", Frame("test", "city1", 0, 0))
+    argv = ["fill", one_disparity(work), work / "out.png", "--model", model(work), "--rgb", rgb]
+    refuse_case(work, tmp_path, argv, rgb, "does not read RGB; drop --rgb")
+
+
+def run_in_process(argv: list) -> int:
+    try:
+        cli_main([str(arg) for arg in argv])
+    except SystemExit as exit_:
+        return exit_.code
+    return 0
+
+
+@pytest.mark.parametrize(
+    ("code", "words"),
+    [(errno.ENOSPC, "no space left on device"), (errno.EROFS, "read-only file system")],
+)
+def test_write_failure_names_the_output_and_the_cause(work, monkeypatch, capsys, code, words):
+    """A full disk or a read-only file system (simulated: neither can be made here)."""
+    import depthloop.cli
+
+    def failing_write(path, image):
+        raise OSError(code, os.strerror(code), str(path))
+
+    monkeypatch.setattr(depthloop.cli, "write_png", failing_write)
+    out = work / "filled"
+    before = snapshot(work)
+    assert run_in_process(["fill", tree(work), out, "--model", model(work)]) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert line.startswith(f"depthloop: error: {out}: could not be written: {words}"), line
+    assert TMP_PREFIX not in line
+    assert snapshot(work) == before
