@@ -1,170 +1,317 @@
-"""Read and check ``params.yaml``: every section, key and value, with messages that say the fix."""
+"""Read and check ``params.yaml`` into one typed model per section, with messages that say the fix.
+
+``load_params()`` returns a :class:`Params`; stages read ``params.train.epochs`` and so on.
+Field order is ``params.yaml``'s order and every value keeps its YAML type, so
+``params.train.model_dump()`` is the dict ``yaml.safe_load`` gives for that section (checkpoints
+store it).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import re
 from pathlib import Path
+from typing import Annotated, Any, Literal
 
 import yaml
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
 
 from depthloop.errors import DepthloopError
 
 PARAMS_FILE = "params.yaml"
+CHAIN_ERROR = "depthloop_loop"  # error type of the loop checks: their message is the whole story
+
+# PyYAML reads YAML 1.1, where a float needs a dot: `1e9` is the string '1e9', `1.0e9` a float.
+EXPONENT_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
 
 
-def _positive_int(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value > 0
+def _exponent_string_as_number(value: Any) -> Any:
+    """'1e9' (a YAML 1.1 string) -> 1e9: what the user wrote is a number."""
+    if isinstance(value, str) and EXPONENT_NUMBER.fullmatch(value.strip()):
+        return float(value)
+    return value
 
 
-def _non_negative_int(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+# Each type carries what a message says was expected (its description).
+PositiveInt = Annotated[int, Field(gt=0, description="a positive integer")]
+NonNegativeInt = Annotated[int, Field(ge=0, description="a non-negative integer")]
+PositiveNumber = Annotated[
+    float,
+    BeforeValidator(_exponent_string_as_number),
+    Field(gt=0, allow_inf_nan=False, description="a positive number"),
+]
+Flag = Annotated[bool, Field(description="true or false")]
+Name = Annotated[str, Field(min_length=1, description="a non-empty string")]
+SplitNames = Annotated[
+    list[Name], Field(min_length=1, description="a non-empty list of split names")
+]
+FrameCounts = Annotated[
+    dict[Name, PositiveInt],
+    Field(min_length=1, description="a mapping split -> positive frame count"),
+]
 
 
-def _positive_number(value) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and value > 0
+def _fresh(value: Any) -> Any:
+    """A copy of nested dicts / lists whose strings are new objects, as a YAML parser makes."""
+    if isinstance(value, dict):
+        return {_fresh(key): _fresh(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_fresh(item) for item in value]
+    if isinstance(value, str):
+        return value.encode().decode()  # decoding builds a new str (as the YAML reader did)
+    return value
 
 
-def _choice(*options: str) -> Callable:
-    check = lambda value: value in options  # noqa: E731
-    check.expected = f"one of {options}"
-    return check
+def one_of(*options: str) -> Any:
+    """The type of a key that takes one of ``options``."""
+    return Annotated[Literal[options], Field(description=f"one of {options}")]
 
 
-def _kind(check: Callable, expected: str) -> Callable:
-    check.expected = expected
-    return check
+class Section(BaseModel):
+    """One params.yaml section: unknown keys refused, no coercion (1 is not true, '8' not 8)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+    def plain(self) -> dict[str, Any]:
+        """The section as ``yaml.safe_load`` gives it, for a checkpoint to store.
+
+        Equal to ``model_dump()``, and pickled to the same bytes as the loaded YAML: pickle writes
+        a string object it has already written as a back-reference, and ``model_dump()``'s keys
+        are the interned field names that a checkpoint's ``model_args`` also use
+        (``"base_width"``), so the bare dump would store the same values as other bytes.
+        """
+        return _fresh(self.model_dump())
 
 
-POSITIVE_INT = _kind(_positive_int, "a positive integer")
-NON_NEGATIVE_INT = _kind(_non_negative_int, "a non-negative integer")
-POSITIVE_NUMBER = _kind(_positive_number, "a positive number")
-BOOL = _kind(lambda value: isinstance(value, bool), "true or false")
-STRING = _kind(lambda value: isinstance(value, str) and value != "", "a non-empty string")
-SPLITS = _kind(
-    lambda value: isinstance(value, list) and value and all(isinstance(s, str) for s in value),
-    "a non-empty list of split names",
-)
-FRAME_COUNTS = _kind(
-    lambda value: isinstance(value, dict) and value and all(map(_positive_int, value.values())),
-    "a mapping split -> positive frame count",
-)
-ANY = _kind(lambda value: True, "anything")
+class DataParams(Section):
+    source: one_of("synthetic", "cityscapes")
+    root: Name
+    splits: SplitNames
 
-SCHEMA: dict[str, dict[str, Callable]] = {
-    "data": {"source": _choice("synthetic", "cityscapes"), "root": STRING, "splits": SPLITS},
-    "synthesize": {
-        "width": POSITIVE_INT,
-        "height": POSITIVE_INT,
-        "seed": NON_NEGATIVE_INT,
-        "frames": FRAME_COUNTS,
-        "workers": POSITIVE_INT,
-        "baseline_m": POSITIVE_NUMBER,
-        "fx_px": POSITIVE_NUMBER,
-        "max_disparity": POSITIVE_INT,
-        "block_size": POSITIVE_INT,
-    },
-    "prepare": {
-        "width": POSITIVE_INT,
-        "height": POSITIVE_INT,
-        "resize": _choice("nearest", "linear"),
-        "panels": NON_NEGATIVE_INT,
-    },
-    "loop": {"iterations": ANY, "final": POSITIVE_INT},
-    "train": {
-        "epochs": POSITIVE_INT,
-        "batch_size": POSITIVE_INT,
-        "lr": POSITIVE_NUMBER,
-        "base_width": POSITIVE_INT,
-        "depth": POSITIVE_INT,
-        "loss": _choice("image", "masked"),
-        "target_scale": POSITIVE_NUMBER,
-        "seed": NON_NEGATIVE_INT,
-        "num_workers": NON_NEGATIVE_INT,
-        "nproc": POSITIVE_INT,
-        "device": _choice("auto", "cpu", "cuda"),
-    },
-    "predict": {"batch_size": POSITIVE_INT, "workers": POSITIVE_INT},
-    "completion": {
-        "use_rgb": BOOL,
-        "target": _choice("generation_k", "hidden_measurements"),
-        "base_width": POSITIVE_INT,
-        "depth": POSITIVE_INT,
-        "separable": BOOL,
-        "epochs": POSITIVE_INT,
-        "batch_size": POSITIVE_INT,
-        "lr": POSITIVE_NUMBER,
-        "seed": NON_NEGATIVE_INT,
-        "timing_frames": POSITIVE_INT,
-    },
-    "evaluate": {"donor_offset": POSITIVE_INT, "panel_frame": NON_NEGATIVE_INT},
+
+class SynthesizeParams(Section):
+    width: PositiveInt
+    height: PositiveInt
+    seed: NonNegativeInt
+    frames: FrameCounts
+    workers: PositiveInt
+    baseline_m: PositiveNumber
+    fx_px: PositiveNumber
+    max_disparity: PositiveInt
+    block_size: PositiveInt
+
+
+class PrepareParams(Section):
+    width: PositiveInt
+    height: PositiveInt
+    resize: one_of("nearest", "linear")
+    panels: NonNegativeInt
+
+
+class Iteration(Section):
+    prev: NonNegativeInt
+
+
+def _chain_error(message: str) -> PydanticCustomError:
+    # no context: the message is already formatted (its braces are literal)
+    return PydanticCustomError(CHAIN_ERROR, message)
+
+
+class LoopParams(Section):
+    iterations: Annotated[
+        dict[str, Iteration],
+        Field(description='the chain "1": {prev: 0}, "2": {prev: 1}, ...'),
+    ]
+    final: PositiveInt
+
+    @field_validator("iterations", mode="before")
+    @classmethod
+    def _is_a_chain(cls, iterations: Any) -> Any:
+        """``"1": {prev: 0}, "2": {prev: 1}, ...`` with quoted keys, as DVC's foreach needs."""
+        if not isinstance(iterations, dict) or not iterations:
+            raise _chain_error(
+                "loop.iterations must be a non-empty mapping k -> {prev: k - 1}, "
+                f"found {iterations!r}"
+            )
+        for position, (key, item) in enumerate(iterations.items(), start=1):
+            if not isinstance(key, str):
+                raise _chain_error(
+                    f'loop.iterations key {key!r} must be quoted ("{key}": {{prev: ...}}): '
+                    "DVC's foreach makes no stages from integer keys"
+                )
+            if (
+                key != str(position)
+                or not isinstance(item, dict)
+                or item.get("prev") != position - 1
+            ):
+                raise _chain_error(
+                    f"loop.iterations is not a chain: {key}: {item!r}, "
+                    f'expected "{position}": {{prev: {position - 1}}}'
+                )
+        return iterations
+
+    @model_validator(mode="after")
+    def _final_is_last(self) -> LoopParams:
+        last = len(self.iterations)
+        if self.final != last:
+            raise _chain_error(
+                f"loop.final is {self.final} but loop.iterations ends at k = {last}; "
+                "set loop.final to the last k"
+            )
+        return self
+
+    @property
+    def ks(self) -> list[int]:
+        """The loop's iterations, 1 .. K."""
+        return [int(key) for key in self.iterations]
+
+
+class TrainParams(Section):
+    epochs: PositiveInt
+    batch_size: PositiveInt
+    lr: PositiveNumber
+    base_width: PositiveInt
+    depth: PositiveInt
+    loss: one_of("image", "masked")
+    target_scale: PositiveNumber
+    seed: NonNegativeInt
+    num_workers: NonNegativeInt
+    nproc: PositiveInt
+    device: one_of("auto", "cpu", "cuda")
+
+
+class PredictParams(Section):
+    batch_size: PositiveInt
+    workers: PositiveInt
+
+
+class CompletionParams(Section):
+    use_rgb: Flag
+    target: one_of("generation_k", "hidden_measurements")
+    base_width: PositiveInt
+    depth: PositiveInt
+    separable: Flag
+    epochs: PositiveInt
+    batch_size: PositiveInt
+    lr: PositiveNumber
+    seed: NonNegativeInt
+    timing_frames: PositiveInt
+
+
+class EvaluateParams(Section):
+    donor_offset: PositiveInt
+    panel_frame: NonNegativeInt
+
+
+class Params(Section):
+    """The whole params.yaml, one typed section per stage."""
+
+    data: DataParams
+    synthesize: SynthesizeParams
+    prepare: PrepareParams
+    loop: LoopParams
+    train: TrainParams
+    predict: PredictParams
+    completion: CompletionParams
+    evaluate: EvaluateParams
+
+
+SECTIONS: dict[str, type[Section]] = {
+    name: field.annotation for name, field in Params.model_fields.items()
 }
 
 
-def check_loop(loop: dict, source: str = PARAMS_FILE) -> list[int]:
-    """Check ``loop.iterations`` is the chain "1": {prev: 0}, "2": {prev: 1}, ...; return the ks."""
-    iterations = loop["iterations"]
-    if not isinstance(iterations, dict) or not iterations:
-        raise DepthloopError(
-            f"{source}: loop.iterations must be a non-empty mapping k -> {{prev: k - 1}}"
-        )
-    ks = []
-    for position, (key, item) in enumerate(iterations.items(), start=1):
-        if not isinstance(key, str):
-            raise DepthloopError(
-                f'{source}: loop.iterations key {key!r} must be quoted ("{key}": {{prev: ...}}): '
-                "DVC's foreach makes no stages from integer keys"
-            )
-        if key != str(position) or not isinstance(item, dict) or item.get("prev") != position - 1:
-            raise DepthloopError(
-                f"{source}: loop.iterations is not a chain: {key}: {item!r}, "
-                f'expected "{position}": {{prev: {position - 1}}}'
-            )
-        ks.append(position)
-    if loop["final"] != ks[-1]:
-        raise DepthloopError(
-            f"{source}: loop.final is {loop['final']} but loop.iterations ends at k = {ks[-1]}; "
-            "set loop.final to the last k"
-        )
-    return ks
+def _expected(section: str, key: str) -> str:
+    field = SECTIONS[section].model_fields.get(key)
+    return field.description if field is not None and field.description else "a valid value"
 
 
-def validate(params: dict, source: str = PARAMS_FILE) -> dict:
-    """Check sections, keys and values against SCHEMA and the loop chain; return ``params``."""
+def _problems(error: ValidationError, params: dict) -> list[str]:
+    """One clause per problem, grouped like a reader fixes them: sections, keys, values."""
+    unknown_sections, unknown_keys, missing, values = [], {}, [], []
+    for item in error.errors(include_url=False):
+        loc, kind = item["loc"], item["type"]
+        dotted = ".".join(str(part) for part in loc[:2])
+        if kind == CHAIN_ERROR:
+            values.append(item["msg"])
+        elif kind == "extra_forbidden" and len(loc) == 1:
+            unknown_sections.append(loc[0])
+        elif kind == "extra_forbidden" and len(loc) == 2:
+            unknown_keys.setdefault(loc[0], []).append(dotted)
+        elif kind == "missing" and len(loc) == 1:
+            missing.append(loc[0])
+        elif kind == "missing" and len(loc) == 2:
+            missing.append(dotted)
+        elif len(loc) == 1:
+            found = params[loc[0]]
+            values.append(f"section '{loc[0]}' must be a mapping of keys, found {found!r}")
+        else:
+            section, key = loc[:2]
+            found = params[section][key]
+            values.append(
+                f"{dotted} must be {_expected(section, key)}, found {found!r} ({item['msg']})"
+            )
+    problems = []
+    if unknown_sections:
+        problems.append(
+            f"unknown section(s) {sorted(unknown_sections)}; known: {list(SECTIONS)} "
+            "(fix the spelling or remove it)"
+        )
+    for section, keys in unknown_keys.items():
+        known = list(SECTIONS[section].model_fields)
+        problems.append(
+            f"unknown key(s) {sorted(keys)}; known: {known} (fix the spelling or remove it)"
+        )
+    if missing:  # a section or a section.key
+        kind = "key(s)" if all("." in name for name in missing) else "section(s) / key(s)"
+        problems.append(
+            f"missing {kind} {missing}: add them (the shipped params.yaml has each with its reason)"
+        )
+    return problems + values
+
+
+def validate(params: Any, source: str | Path = PARAMS_FILE) -> Params:
+    """Check sections, keys, values and the loop chain of a loaded params.yaml; type them."""
     if not isinstance(params, dict):
         raise DepthloopError(
             f"{source}: expected a mapping of sections, found {type(params).__name__}"
         )
-    unknown_sections = sorted(set(params) - set(SCHEMA))
-    if unknown_sections:
-        raise DepthloopError(
-            f"{source}: unknown section(s) {unknown_sections}; known: {list(SCHEMA)}"
-        )
-    for section, keys in SCHEMA.items():
-        values = params.get(section)
-        if not isinstance(values, dict):
-            raise DepthloopError(f"{source}: section '{section}' is missing or not a mapping")
-        unknown = sorted(f"{section}.{key}" for key in set(values) - set(keys))
-        if unknown:
-            raise DepthloopError(f"{source}: unknown key(s) {unknown}; known: {sorted(keys)}")
-        missing = sorted(f"{section}.{key}" for key in set(keys) - set(values))
-        if missing:
-            raise DepthloopError(f"{source}: missing key(s) {missing}")
-        for key, check in keys.items():
-            if not check(values[key]):
-                raise DepthloopError(
-                    f"{source}: {section}.{key} must be {check.expected}, found {values[key]!r}"
-                )
-    check_loop(params["loop"], source)
-    return params
+    try:
+        return Params.model_validate(params)
+    except ValidationError as error:
+        raise DepthloopError(f"{source}: " + "; ".join(_problems(error, params))) from None
 
 
-def load_params(path: str | Path = PARAMS_FILE) -> dict:
+def load_params(path: str | Path = PARAMS_FILE) -> Params:
     """Read and validate the params file."""
     path = Path(path)
     try:
-        params = yaml.safe_load(path.read_text())
+        text = path.read_bytes().decode("utf-8")
     except FileNotFoundError:
         raise DepthloopError(f"{path}: missing; run from the project root") from None
+    except UnicodeDecodeError as error:
+        raise DepthloopError(
+            f"{path}: not UTF-8 text (byte 0x{error.object[error.start]:02x} at offset "
+            f"{error.start}); save it as UTF-8"
+        ) from None
+    try:
+        params = yaml.safe_load(text)
     except yaml.YAMLError as error:
-        raise DepthloopError(f"{path}: not valid YAML ({error})") from None
-    return validate(params, str(path))
+        raise DepthloopError(f"{path}: not valid YAML ({_one_line(error)})") from None
+    return validate(params, path)
+
+
+def _one_line(error: yaml.YAMLError) -> str:
+    """A YAML error as one line: what is wrong and where (PyYAML's own text spans lines)."""
+    mark = getattr(error, "problem_mark", None)
+    problem = getattr(error, "problem", None) or str(error)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    return where + " ".join(problem.split())

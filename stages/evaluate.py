@@ -42,9 +42,9 @@ def main() -> None:
         args.gen0,
         args.final,
         methods,
-        donor_offset=params["evaluate"]["donor_offset"],
-        panel_frame=params["evaluate"]["panel_frame"],
-        timing_frames=params["completion"]["timing_frames"],
+        donor_offset=params.evaluate.donor_offset,
+        panel_frame=params.evaluate.panel_frame,
+        timing_frames=params.completion.timing_frames,
     )
     metrics["threads"] = torch.get_num_threads()
     metrics["opencv_threads"] = cv2.getNumThreads()

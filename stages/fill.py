@@ -33,7 +33,7 @@ def main() -> None:
         args.target,
         args.prepared,
         args.out,
-        workers=params["predict"]["workers"],
+        workers=params.predict.workers,
     )
     write_json(args.metrics, {"k": args.k} | metrics)
     write_fill_panels(
@@ -43,7 +43,7 @@ def main() -> None:
         args.gen0,
         args.prediction,
         args.out,
-        params["prepare"]["panels"],
+        params.prepare.panels,
     )
     print(f"fill@{args.k}: " + ", ".join(f"{k} {v:.4g}" for k, v in metrics.items()))
 

@@ -18,14 +18,14 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     params = load_params()
-    section = params["predict"]
+    section = params.predict
     predict_generation(
         args.model,
         args.prepared,
         args.out,
-        batch_size=section["batch_size"],
-        workers=section["workers"],
-        device=params["train"]["device"],
+        batch_size=section.batch_size,
+        workers=section.workers,
+        device=params.train.device,
         description=f"predict@{args.k}",
     )
 

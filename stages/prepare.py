@@ -21,18 +21,18 @@ def main() -> None:
     parser.add_argument("--metrics", type=Path, required=True)
     args = parser.parse_args()
     params = load_params()
-    data, section = params["data"], params["prepare"]
-    root = args.synthetic if data["source"] == "synthetic" else Path(data["root"])
+    data, section = params.data, params.prepare
+    root = args.synthetic if data.source == "synthetic" else Path(data.root)
     metrics = prepare(
         root,
         args.prepared,
         args.gen0,
         args.panels,
-        splits=data["splits"],
-        width=section["width"],
-        height=section["height"],
-        resize=section["resize"],
-        panels=section["panels"],
+        splits=data.splits,
+        width=section.width,
+        height=section.height,
+        resize=section.resize,
+        panels=section.panels,
     )
     write_json(args.metrics, metrics)
     print(json.dumps(metrics))

@@ -14,18 +14,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, required=True, help="root of the Cityscapes tree")
     args = parser.parse_args()
-    params = load_params()["synthesize"]
+    section = load_params().synthesize
     summary = synthesize(
         args.out,
-        splits=params["frames"],
-        width=params["width"],
-        height=params["height"],
-        seed=params["seed"],
-        baseline_m=params["baseline_m"],
-        fx_px=params["fx_px"],
-        max_disparity=params["max_disparity"],
-        block_size=params["block_size"],
-        workers=params["workers"],
+        splits=section.frames,
+        width=section.width,
+        height=section.height,
+        seed=section.seed,
+        baseline_m=section.baseline_m,
+        fx_px=section.fx_px,
+        max_disparity=section.max_disparity,
+        block_size=section.block_size,
+        workers=section.workers,
     )
     invalid = 100 * summary["invalid_fraction"]
     print(

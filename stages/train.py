@@ -22,8 +22,8 @@ def main() -> None:
     parser.add_argument("--resume", type=Path, help="per-epoch resume file")
     args = parser.parse_args()
     params = load_params()
-    section = params["train"]
-    relaunch_under_torchrun("stages.train", section["nproc"])
+    section = params.train
+    relaunch_under_torchrun("stages.train", section.nproc)
     init_process_group()
     try:
         train_disparity_unet(
@@ -31,9 +31,9 @@ def main() -> None:
             args.target,
             args.model,
             config=train_config(section),
-            base_width=section["base_width"],
-            depth=section["depth"],
-            params={"train": section, "k": args.k},
+            base_width=section.base_width,
+            depth=section.depth,
+            params={"train": section.plain(), "k": args.k},
             log_path=args.log,
             resume_path=args.resume,
             description=f"train@{args.k}",

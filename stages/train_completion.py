@@ -36,8 +36,8 @@ def main() -> None:
     parser.add_argument("--resume", type=Path)
     args = parser.parse_args()
     params = load_params()
-    section = params["completion"]
-    relaunch_under_torchrun("stages.train_completion", params["train"]["nproc"])
+    section = params.completion
+    relaunch_under_torchrun("stages.train_completion", params.train.nproc)
     init_process_group()
     main_process = is_main_process()
     try:
@@ -48,7 +48,7 @@ def main() -> None:
             args.model,
             config=completion_config(params),
             section=section,
-            params={"completion": section, "loop": {"final": params["loop"]["final"]}},
+            params={"completion": section.plain(), "loop": {"final": params.loop.final}},
             log_path=args.log,
             resume_path=args.resume,
         )
@@ -61,7 +61,7 @@ def main() -> None:
             args.target,
             args.model,
             args.loop_model,
-            section["timing_frames"],
+            section.timing_frames,
         )
         write_json(args.metrics, metrics)
         print("train_completion: " + ", ".join(f"{k} {v:.4g}" for k, v in metrics.items()))

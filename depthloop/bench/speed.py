@@ -234,18 +234,18 @@ def network_rows(
 def designs_from_params() -> tuple[dict, dict]:
     """model_args of the pipeline's loop and completion networks, from params.yaml."""
     params = load_params()
-    train, completion = params["train"], params["completion"]
+    train, completion = params.train, params.completion
     loop_args = {
         "in_channels": input_channels("rgb"),
-        "base_width": train["base_width"],
-        "depth": train["depth"],
+        "base_width": train.base_width,
+        "depth": train.depth,
         "separable": False,
     }
     completion_args = {
-        "in_channels": input_channels("completion", completion["use_rgb"]),
-        "base_width": completion["base_width"],
-        "depth": completion["depth"],
-        "separable": completion["separable"],
+        "in_channels": input_channels("completion", completion.use_rgb),
+        "base_width": completion.base_width,
+        "depth": completion.depth,
+        "separable": completion.separable,
     }
     return loop_args, completion_args
 
@@ -317,21 +317,23 @@ class TrainingData:
 def train_and_score(data: TrainingData, model_args: dict, workdir: Path) -> dict:
     """Train one completion design with the pipeline's code and score it on the test split."""
     params = load_params()
-    section = params["completion"] | {
-        "base_width": model_args["base_width"],
-        "depth": model_args["depth"],
-        "separable": model_args["separable"],
-        "epochs": data.epochs,
-    }
+    section = params.completion.model_copy(
+        update={
+            "base_width": model_args["base_width"],
+            "depth": model_args["depth"],
+            "separable": model_args["separable"],
+            "epochs": data.epochs,
+        }
+    )
     model_path = workdir / f"completion_{len(os.listdir(workdir))}.pt"
     train_completion_unet(
         data.prepared,
         data.gen0,
         data.target,
         model_path,
-        config=completion_config(params | {"completion": section}),
+        config=completion_config(params.model_copy(update={"completion": section})),
         section=section,
-        params={"completion": section, "train": params["train"]},
+        params={"completion": section.plain(), "train": params.train.plain()},
     )
     # timing_frames=1: the speed that counts is measured at 480x320 by this module
     metrics = score_completion(
@@ -347,7 +349,7 @@ def tradeoff(runs: int = RUNS, data: TrainingData | None = None) -> list[dict]:
     All designs are timed together first (round-robin), then each is trained and scored.
     """
     frames = random_frames(1)
-    use_rgb = load_params()["completion"]["use_rgb"]
+    use_rgb = load_params().completion.use_rgb
     designs = [
         {
             "in_channels": input_channels("completion", use_rgb),

@@ -23,8 +23,9 @@ from depthloop.io.cityscapes import (
     read_rgb,
 )
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, load_checkpoint
+from depthloop.params import CompletionParams, Params
 from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
-from depthloop.training.fit import train_config, train_unet
+from depthloop.training.fit import train_unet
 from depthloop.training.trainer import TrainConfig
 
 HIDDEN_TARGET = "hidden_measurements"  # completion.target: learn measured pixels hidden from it
@@ -38,7 +39,7 @@ def train_completion_unet(
     model_path: Path,
     *,
     config: TrainConfig,
-    section: dict,
+    section: CompletionParams,
     params: dict,
     log_path: Path | None = None,
     resume_path: Path | None = None,
@@ -48,17 +49,17 @@ def train_completion_unet(
     ``section`` is the completion section of params.yaml (the network's shape and input).
     """
     model_args = {
-        "in_channels": input_channels("completion", section["use_rgb"]),
+        "in_channels": input_channels("completion", section.use_rgb),
         "out_channels": 1,
-        "base_width": section["base_width"],
-        "depth": section["depth"],
-        "separable": section["separable"],
+        "base_width": section.base_width,
+        "depth": section.depth,
+        "separable": section.separable,
     }
-    self_supervised = section["target"] == HIDDEN_TARGET
+    self_supervised = section.target == HIDDEN_TARGET
     dataset_args = {
         "model_input": "completion",
         "measured_root": gen0,
-        "use_rgb": section["use_rgb"],
+        "use_rgb": section.use_rgb,
         "hide_offset": HIDE_OFFSET if self_supervised else 0,
     }
     return train_unet(
@@ -70,7 +71,7 @@ def train_completion_unet(
         dataset_args=dataset_args,
         config=config,
         params=params,
-        extra={"use_rgb": section["use_rgb"]},
+        extra={"use_rgb": section.use_rgb},
         log_path=log_path,
         resume_path=resume_path,
         description="train_completion",
@@ -122,10 +123,18 @@ def score_completion(
     return metrics
 
 
-def completion_config(params: dict) -> TrainConfig:
+def completion_config(params: Params) -> TrainConfig:
     """The completion network's TrainConfig: its own section, the loop's scale and device."""
-    train = params["train"]
-    shared = {key: train[key] for key in ("target_scale", "num_workers", "device")}
-    # the paper's image loss on generation K; the self-supervised target scores hidden pixels only
-    loss = "masked" if params["completion"]["target"] == HIDDEN_TARGET else "image"
-    return train_config(params["completion"] | shared | {"loss": loss})
+    section, train = params.completion, params.train
+    return TrainConfig(
+        epochs=section.epochs,
+        batch_size=section.batch_size,
+        lr=section.lr,
+        # the paper's image loss on generation K; the self-supervised target scores hidden
+        # pixels only
+        loss="masked" if section.target == HIDDEN_TARGET else "image",
+        seed=section.seed,
+        target_scale=train.target_scale,
+        num_workers=train.num_workers,
+        device=train.device,
+    )

@@ -16,6 +16,7 @@ from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import frame_path, read_frame_index
 from depthloop.network.checkpoint import save_checkpoint
 from depthloop.network.unet import UNet
+from depthloop.params import TrainParams
 from depthloop.training.distributed import is_main_process
 from depthloop.training.trainer import TrainConfig, train_model
 
@@ -86,15 +87,15 @@ def train_unet(
     return log
 
 
-def train_config(section: dict) -> TrainConfig:
-    """The TrainConfig of a params.yaml training section."""
+def train_config(section: TrainParams) -> TrainConfig:
+    """The TrainConfig of params.yaml's ``train`` section."""
     return TrainConfig(
-        epochs=section["epochs"],
-        batch_size=section["batch_size"],
-        lr=float(section["lr"]),
-        loss=section.get("loss", "image"),
-        seed=section["seed"],
-        target_scale=float(section.get("target_scale", 32.0)),
-        num_workers=section.get("num_workers", 0),
-        device=section.get("device", "auto"),
+        epochs=section.epochs,
+        batch_size=section.batch_size,
+        lr=section.lr,
+        loss=section.loss,
+        seed=section.seed,
+        target_scale=section.target_scale,
+        num_workers=section.num_workers,
+        device=section.device,
     )
