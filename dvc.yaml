@@ -13,6 +13,7 @@ stages:
       - depthloop/params.py
       - depthloop/pipeline/synthesize.py
     params:
+      - data.source  # cityscapes: writes a placeholder instead of rendering
       - synthesize
     outs:
       - data/synthetic

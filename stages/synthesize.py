@@ -1,4 +1,8 @@
-"""Stage ``synthesize``: render the embedded stereo dataset as a Cityscapes tree."""
+"""Stage ``synthesize``: render the embedded stereo dataset as a Cityscapes tree.
+
+With ``data.source: cityscapes`` it renders nothing: the output is a one-file placeholder, since
+``prepare`` reads ``data.root`` instead.
+"""
 
 from __future__ import annotations
 
@@ -7,14 +11,19 @@ from pathlib import Path
 
 from depthloop.errors import run_stage
 from depthloop.params import load_params
-from depthloop.pipeline.synthesize import synthesize
+from depthloop.pipeline.synthesize import synthesize, write_placeholder
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, required=True, help="root of the Cityscapes tree")
     args = parser.parse_args()
-    section = load_params().synthesize
+    params = load_params()
+    if params.data.source != "synthetic":
+        write_placeholder(args.out, params.data.source)
+        print(f"synthesize: data.source is {params.data.source}; nothing rendered")
+        return
+    section = params.synthesize
     summary = synthesize(
         args.out,
         splits=section.frames,

@@ -27,6 +27,8 @@ from depthloop.params import PARAMS_FILE
 FRAMES_PER_CITY = 25  # a few cities per split, several frames each
 CITYSCAPES_FRAME_NUMBER = 19  # Cityscapes names its annotated frame ``*_000019``
 BAD_PIXEL_PX = 1.0  # "bad-1px": measured value more than this from the ground truth
+# What the stage writes instead of rendering when data.source names a real Cityscapes tree.
+PLACEHOLDER_FILE = "NOT_RENDERED.txt"
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,19 @@ def _render(job: _Job) -> dict:
 
 def _init_worker() -> None:
     cv2.setNumThreads(1)  # one process per core: no nested OpenCV threads
+
+
+def write_placeholder(out_root: Path, source: str) -> None:
+    """Write ``out_root`` as one small note instead of the embedded dataset (atomically).
+
+    With a real ``data.source`` nobody reads the rendered frames, so they are not rendered; the
+    note depends on ``source`` only, so DVC sees the same output however often it is written.
+    """
+    with atomic_dir(out_root) as tmp:
+        (tmp / PLACEHOLDER_FILE).write_text(
+            f"data.source is {source}: the embedded dataset is not rendered and prepare reads "
+            "data.root. Set data.source to synthetic to render it here.\n"
+        )
 
 
 def synthesize(

@@ -1,0 +1,49 @@
+"""A run on a real Cityscapes tree renders nothing of the embedded dataset."""
+
+from __future__ import annotations
+
+import time
+
+import yaml
+from conftest import write_tiny_tree
+from test_dvc_yaml import ROOT
+from test_reliability import BAD_TREE_COUNTS, base_params, prepare_args, run_stage
+
+from depthloop.pipeline.synthesize import PLACEHOLDER_FILE
+
+RENDER_SECONDS = 20  # far below rendering even the shrunk test tree, far above a placeholder
+
+
+def test_synthesize_writes_only_a_placeholder_for_cityscapes(tmp_path):
+    params = base_params()
+    params["data"] |= {"source": "cityscapes", "root": str(tmp_path / "cityscapes")}
+    out = tmp_path / "synthetic"
+    start = time.perf_counter()
+    result = run_stage("synthesize", ["--out", str(out)], tmp_path, params)
+    seconds = time.perf_counter() - start
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert sorted(p.name for p in out.rglob("*")) == [PLACEHOLDER_FILE]
+    assert "data.root" in (out / PLACEHOLDER_FILE).read_text()
+    assert seconds < RENDER_SECONDS, seconds  # 300 default frames are not rendered
+    first = (out / PLACEHOLDER_FILE).read_bytes()
+    params["data"]["root"] = str(tmp_path / "elsewhere")  # data.root is prepare's, not its
+    assert run_stage("synthesize", ["--out", str(out)], tmp_path, params).returncode == 0
+    assert (out / PLACEHOLDER_FILE).read_bytes() == first  # the same output: prepare not rerun
+
+
+def test_prepare_reads_the_cityscapes_root_beside_the_placeholder(tmp_path):
+    root, out = tmp_path / "cityscapes", tmp_path / "out"
+    write_tiny_tree(root, BAD_TREE_COUNTS)
+    params = base_params()
+    params["data"] |= {"source": "cityscapes", "root": str(root)}
+    synthetic = tmp_path / "unused"
+    assert run_stage("synthesize", ["--out", str(synthetic)], tmp_path, params).returncode == 0
+    result = run_stage("prepare", prepare_args(out), tmp_path, params)
+    assert result.returncode == 0, result.stderr[-2000:]
+    frames = (out / "prepared" / "frames.csv").read_text().splitlines()[1:]
+    assert len(frames) == sum(BAD_TREE_COUNTS.values())
+
+
+def test_dvc_reruns_synthesize_when_the_source_changes():
+    stage = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]["synthesize"]
+    assert "data.source" in stage["params"]
