@@ -1,4 +1,5 @@
-# synthesize -> prepare -> train@1 -> predict@1 -> fill@1 -> ... -> fill@K -> train_completion -> evaluate
+# synthesize -> prepare -> train@1 -> predict@1 -> fill@1 -> ... -> fill@K -> train_completion
+#   -> evaluate, figures
 # Paths live here and reach the code on the command line. Each stage lists the params keys it
 # reads and every project module it imports (tests/test_dvc_yaml.py checks the modules).
 stages:
@@ -232,23 +233,25 @@ stages:
       - metrics/evaluate.json:
           cache: false
 
+  figures:
+    cmd: >-
+      python -m stages.figures --logs "metrics/train/iter_{k}.tsv" --out metrics/figure11.png
+    deps:
+      # the folder of the iterations' logs: a stage's deps cannot follow K one by one, and the
+      # folder also holds completion.tsv, so this stage runs after train_completion
+      - metrics/train
+      - stages/figures.py
+      - depthloop/errors.py
+      - depthloop/evaluation/figures.py
+      - depthloop/io/outputs.py
+      - depthloop/params.py
+    params:
+      - loop.iterations
+    plots:
+      - metrics/figure11.png:
+          cache: false
+
+# Figure 11 is stages.figures' PNG above; each train@k declares its own log as a plot too, so
+# `dvc plots show` draws one chart per iteration whatever K is.
 plots:
-  - figure11_accuracy:
-      x: epoch
-      y:
-        metrics/train/iter_1.tsv: val_accuracy
-        metrics/train/iter_2.tsv: val_accuracy
-        metrics/train/iter_3.tsv: val_accuracy
-        metrics/train/iter_4.tsv: val_accuracy
-        metrics/train/iter_5.tsv: val_accuracy
-      title: "Figure 11a: validation accuracy (Eq. 3) per epoch, one line per iteration"
-  - figure11_loss:
-      x: epoch
-      y:
-        metrics/train/iter_1.tsv: val_loss
-        metrics/train/iter_2.tsv: val_loss
-        metrics/train/iter_3.tsv: val_loss
-        metrics/train/iter_4.tsv: val_loss
-        metrics/train/iter_5.tsv: val_loss
-      title: "Figure 11b: validation loss per epoch, one line per iteration"
   - metrics/panels

@@ -90,6 +90,7 @@ def test_repro_writes_every_generation_and_table(repro):
     assert methods <= set(rows["metrics/evaluate.json"])
     assert all(rows["metrics/evaluate.json"][m]["hole_mae_px"] >= 0.0 for m in methods)
     assert (repro / "metrics/train/iter_2.tsv").read_text().startswith("epoch\t")
+    assert (repro / "metrics/figure11.png").read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
 
 
 def test_second_repro_runs_nothing(repro):

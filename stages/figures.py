@@ -1,0 +1,26 @@
+"""Stage ``figures``: the paper's Figure 11 (training curves of every iteration) as a PNG."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from depthloop.errors import run_stage
+from depthloop.evaluation.figures import write_training_figure
+from depthloop.params import load_params
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument(
+        "--logs", required=True, help="path of iteration k's training log, with {k} for k"
+    )
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    ks = load_params().loop.ks
+    write_training_figure({k: Path(args.logs.format(k=k)) for k in ks}, args.out)
+    print(f"figures: {args.out} (iterations {ks[0]}..{ks[-1]})")
+
+
+if __name__ == "__main__":
+    run_stage("figures", main)
