@@ -1,4 +1,8 @@
-"""Stage ``synthesize``: render the embedded stereo dataset as a Cityscapes tree."""
+"""Stage ``synthesize``: render the embedded stereo dataset as a Cityscapes tree.
+
+With ``data.source: cityscapes`` it renders nothing: the output is a one-file placeholder, since
+``prepare`` reads ``data.root`` instead.
+"""
 
 from __future__ import annotations
 
@@ -7,25 +11,30 @@ from pathlib import Path
 
 from depthloop.errors import run_stage
 from depthloop.params import load_params
-from depthloop.pipeline.synthesize import synthesize
+from depthloop.pipeline.synthesize import synthesize, write_placeholder
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, required=True, help="root of the Cityscapes tree")
     args = parser.parse_args()
-    params = load_params()["synthesize"]
+    params = load_params()
+    if params.data.source != "synthetic":
+        write_placeholder(args.out, params.data.source)
+        print(f"synthesize: data.source is {params.data.source}; nothing rendered")
+        return
+    section = params.synthesize
     summary = synthesize(
         args.out,
-        splits=params["frames"],
-        width=params["width"],
-        height=params["height"],
-        seed=params["seed"],
-        baseline_m=params["baseline_m"],
-        fx_px=params["fx_px"],
-        max_disparity=params["max_disparity"],
-        block_size=params["block_size"],
-        workers=params["workers"],
+        splits=section.frames,
+        width=section.width,
+        height=section.height,
+        seed=section.seed,
+        baseline_m=section.baseline_m,
+        fx_px=section.fx_px,
+        max_disparity=section.max_disparity,
+        block_size=section.block_size,
+        workers=section.workers,
     )
     invalid = 100 * summary["invalid_fraction"]
     print(
