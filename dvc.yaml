@@ -1,5 +1,7 @@
 # synthesize -> prepare -> train@1 -> predict@1 -> fill@1 -> ... -> fill@K -> train_completion
 #   -> evaluate, figures
+# prepare -> train_guided@gt, train_guided@self -> evaluate
+# synthesize_shifted (a camera no model trains on) -> evaluate_shifted
 # Paths live here and reach the code on the command line. Each stage lists the params keys it
 # reads and every project module it imports (tests/test_dvc_yaml.py checks the modules).
 stages:
@@ -18,6 +20,24 @@ stages:
       - synthesize
     outs:
       - data/synthetic
+
+  synthesize_shifted:
+    cmd: python -m stages.synthesize --section shifted --out data/shifted
+    deps:
+      - stages/synthesize.py
+      - depthloop/data/synthetic.py
+      - depthloop/errors.py
+      - depthloop/io/cityscapes.py
+      - depthloop/io/outputs.py
+      - depthloop/params.py
+      - depthloop/pipeline/synthesize.py
+    params:
+      - synthesize.baseline_m
+      - synthesize.block_size
+      - synthesize.workers
+      - shifted
+    outs:
+      - data/shifted
 
   prepare:
     cmd: >-
@@ -194,24 +214,103 @@ stages:
       - metrics/completion.json:
           cache: false
 
+  train_guided:
+    foreach: ${guided.supervisions}
+    do:
+      cmd: >-
+        python -m stages.train_guided --name ${key} --prepared data/prepared --gen0 data/gen_0
+        --model models/guided/${key}.pt --log metrics/train/guided_${key}.tsv
+        --resume models/resume_guided_${key}.pt
+      deps:
+        - data/prepared
+        - data/gen_0
+        - stages/train_guided.py
+        - depthloop/data/dataset.py
+        - depthloop/data/guided_dataset.py
+        - depthloop/errors.py
+        - depthloop/evaluation/metrics.py
+        - depthloop/fill/baselines.py
+        - depthloop/fill/guided.py
+        - depthloop/fill/holes.py
+        - depthloop/io/cityscapes.py
+        - depthloop/io/outputs.py
+        - depthloop/network/checkpoint.py
+        - depthloop/network/unet.py
+        - depthloop/params.py
+        - depthloop/pipeline/guided.py
+        - depthloop/training/distributed.py
+        - depthloop/training/fit.py
+        - depthloop/training/guided_loss.py
+        - depthloop/training/trainer.py
+      params:
+        - guided.supervisions
+        - guided.base_width
+        - guided.depth
+        - guided.separable
+        - guided.epochs
+        - guided.batch_size
+        - guided.lr
+        - guided.photometric_weight
+        - guided.seed
+        - train.num_workers  # hidden_measurements draws its hole shapes in the loader workers
+        - train.nproc
+        - train.device
+      outs:
+        - models/guided/${key}.pt
+      plots:
+        - metrics/train/guided_${key}.tsv:
+            cache: false
+            x: epoch
+
+  fill_guided:
+    cmd: >-
+      python -m stages.fill_guided --model models/guided/${guided.default}.pt --gen0 data/gen_0
+      --prepared data/prepared --out data/guided --confidence data/guided_confidence
+    deps:
+      - models/guided/${guided.default}.pt
+      - data/gen_0
+      - data/prepared
+      - stages/fill_guided.py
+      - depthloop/data/dataset.py
+      - depthloop/errors.py
+      - depthloop/evaluation/metrics.py
+      - depthloop/fill/baselines.py
+      - depthloop/fill/filler.py
+      - depthloop/fill/guided.py
+      - depthloop/fill/holes.py
+      - depthloop/fill/inference.py
+      - depthloop/io/cityscapes.py
+      - depthloop/io/outputs.py
+      - depthloop/network/checkpoint.py
+      - depthloop/network/unet.py
+      - depthloop/params.py
+      - depthloop/pipeline/fill_guided.py
+      - depthloop/training/trainer.py
+    outs:
+      - data/guided
+      - data/guided_confidence
+
   evaluate:
     cmd: >-
       python -m stages.evaluate --prepared data/prepared --gen0 data/gen_0
       --final data/gen_${loop.final} --loop-model models/unet_${loop.final}.pt
-      --completion-model models/completion.pt --metrics metrics/evaluate.json
-      --panels metrics/panels/evaluate
+      --completion-model models/completion.pt --guided models/guided
+      --metrics metrics/evaluate.json --panels metrics/panels/evaluate
     deps:
       - data/prepared
       - data/gen_0
       - data/gen_${loop.final}
       - models/unet_${loop.final}.pt
       - models/completion.pt
+      - models/guided
       - stages/evaluate.py
       - depthloop/data/dataset.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
       - depthloop/fill/baselines.py
+      - depthloop/fill/filler.py
+      - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
       - depthloop/io/cityscapes.py
@@ -222,15 +321,59 @@ stages:
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
+      - depthloop/training/trainer.py
     params:
       - evaluate
       - completion.timing_frames
       - loop.final
+      - guided.supervisions
     outs:
       - metrics/panels/evaluate:
           cache: false
     metrics:
       - metrics/evaluate.json:
+          cache: false
+
+  evaluate_shifted:
+    cmd: >-
+      python -m stages.evaluate --prepared data/shifted --gen0 data/shifted
+      --loop-model models/unet_${loop.final}.pt --completion-model models/completion.pt
+      --guided models/guided --metrics metrics/evaluate_shifted.json
+      --panels metrics/panels/evaluate_shifted
+    deps:
+      - data/shifted
+      - models/unet_${loop.final}.pt
+      - models/completion.pt
+      - models/guided
+      - stages/evaluate.py
+      - depthloop/data/dataset.py
+      - depthloop/errors.py
+      - depthloop/evaluation/metrics.py
+      - depthloop/evaluation/timing.py
+      - depthloop/fill/baselines.py
+      - depthloop/fill/filler.py
+      - depthloop/fill/guided.py
+      - depthloop/fill/holes.py
+      - depthloop/fill/inference.py
+      - depthloop/io/cityscapes.py
+      - depthloop/io/outputs.py
+      - depthloop/io/panels.py
+      - depthloop/network/checkpoint.py
+      - depthloop/network/unet.py
+      - depthloop/params.py
+      - depthloop/pipeline/evaluate.py
+      - depthloop/pipeline/scoring.py
+      - depthloop/training/trainer.py
+    params:
+      - evaluate
+      - completion.timing_frames
+      - loop.final
+      - guided.supervisions
+    outs:
+      - metrics/panels/evaluate_shifted:
+          cache: false
+    metrics:
+      - metrics/evaluate_shifted.json:
           cache: false
 
   figures:

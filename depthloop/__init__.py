@@ -7,7 +7,7 @@ importing ``depthloop`` stays cheap and a DVC stage depends only on the modules 
 
     disparity = depthloop.read_disparity("frame_disparity.png")  # uint16 codes, 0 = hole
     rgb = depthloop.read_rgb("frame_leftImg8bit.png")
-    filled = depthloop.load_filler("models/completion.pt").fill(disparity, rgb)
+    filled = depthloop.load_filler("models/guided/gt.pt").fill(disparity, rgb)
     depthloop.write_png("filled_disparity.png", filled.disparity)
 """
 
@@ -25,6 +25,7 @@ _PUBLIC = {
     "Camera": "depthloop.io.cityscapes",
     # filling holes: any filler checkpoint, at the frame's native resolution
     "load_filler": "depthloop.fill.filler",
+    "classical_filler": "depthloop.fill.filler",
     "Filler": "depthloop.fill.filler",
     "FilledFrame": "depthloop.fill.filler",
     "fill_holes": "depthloop.fill.holes",

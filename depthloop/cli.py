@@ -1,21 +1,31 @@
 """The ``depthloop`` command: fill holes, predict disparity and export ONNX, at native resolution.
 
 Inputs are one PNG or a Cityscapes tree (``leftImg8bit/``, ``disparity/``); outputs use the
-Cityscapes uint16 encoding and layout, and appear complete or not at all.
+Cityscapes uint16 encoding and layout, and appear complete or not at all. ``fill`` runs any
+filler of ``depthloop.fill.filler``: the guided filler by default, the paper's networks, or a
+classical fill, with the same guarantees.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from depthloop.errors import DepthloopError, file_error, run_stage
-from depthloop.fill.inference import fill_native, needs_rgb, predict_native
+from depthloop.fill.filler import (
+    CLASSICAL_FILLS,
+    Filler,
+    classical_filler,
+    device_for,
+    encode_confidence,
+    load_filler,
+)
+from depthloop.fill.inference import predict_native
 from depthloop.io.cityscapes import (
     SUFFIX,
     discover_frames,
@@ -25,12 +35,19 @@ from depthloop.io.cityscapes import (
     write_png,
 )
 from depthloop.io.outputs import atomic_dir, atomic_file, check_output
-from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, LoadedModel, load_checkpoint
-from depthloop.training.trainer import pick_device
+from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND, load_checkpoint
 
 PROG = "depthloop"
 DESCRIPTION = "Fill disparity holes, predict disparity and export ONNX, at native resolution."
 RESIZE_MODES = ("nearest", "linear")
+# --method -> the checkpoint kind it needs and where the pipeline writes it (run from the repo)
+NETWORK_METHODS = {
+    "guided": (GUIDED_KIND, Path("models/guided/gt.pt")),
+    "completion": (COMPLETION_KIND, Path("models/completion.pt")),
+    "loop": (LOOP_KIND, Path("models/unet_5.pt")),
+}
+METHODS = (*NETWORK_METHODS, *CLASSICAL_FILLS)
+DEFAULT_METHOD = "guided"
 
 
 @dataclass(frozen=True)
@@ -86,74 +103,129 @@ def tree_jobs(root: Path, splits: list[str] | None, disparity: bool, rgb: bool) 
     ]
 
 
-def run_jobs(jobs: list[Job], output: Path, fn, description: str, folder: bool, replace: bool):
+def run_jobs(
+    jobs: list[Job],
+    output: Path,
+    fn,
+    description: str,
+    folder: bool,
+    replace: bool,
+    confidence: Path | None = None,
+):
     """Write ``fn(codes, rgb)`` of each job under the ``output`` folder, or of the one job to the
-    ``output`` file, atomically: an error leaves no output. ``replace``: an existing output
-    (for a folder, one depthloop wrote) may be replaced; otherwise the run fails and keeps it."""
-    if not folder:
-        (job,) = jobs
-        with atomic_file(output, replace=replace) as tmp:
-            write_png(tmp, fn(*read_inputs(job)))
-        return
-    with atomic_dir(output, replace=replace, marker=True) as tmp:
+    ``output`` file, atomically: an error leaves no output. ``fn`` returns codes or a
+    ``FilledFrame``; with ``confidence``, its confidence goes to the same relative path there.
+    ``replace``: an existing output (for a folder, one depthloop wrote) may be replaced;
+    otherwise the run fails and keeps it."""
+    with contextlib.ExitStack() as stack:
+        if not folder:
+            tmp = stack.enter_context(atomic_file(output, replace=replace))
+            confidence_tmp = (
+                None
+                if confidence is None
+                else stack.enter_context(atomic_file(confidence, replace=replace))
+            )
+            (job,) = jobs
+            _write_frame(fn(*read_inputs(job)), tmp, confidence_tmp)
+            return
+        tmp = stack.enter_context(atomic_dir(output, replace=replace, marker=True))
+        confidence_tmp = (
+            None
+            if confidence is None
+            else stack.enter_context(atomic_dir(confidence, replace=replace, marker=True))
+        )
         for job in tqdm(jobs, desc=description, unit="frame"):
-            write_png(tmp / job.output, fn(*read_inputs(job)))
+            _write_frame(
+                fn(*read_inputs(job)),
+                tmp / job.output,
+                None if confidence_tmp is None else confidence_tmp / job.output,
+            )
         written = sum(1 for _ in tmp.rglob(f"*{SUFFIX['disparity']}"))
         if written != len(jobs):  # never report a success that is not on disk
             missing = len(jobs) - written
             raise file_error(output, f"{missing} of {len(jobs)} frames were not written; none kept")
 
 
-def device_for(name: str) -> torch.device:
-    """The torch device of ``--device`` (auto: CUDA when present)."""
-    if name == "cuda" and not torch.cuda.is_available():
-        raise DepthloopError("--device cuda: no CUDA device is available; use --device cpu")
-    return pick_device(name)
+def _write_frame(result, path: Path, confidence_path: Path | None) -> None:
+    """Write a frame's codes (or a ``FilledFrame``'s) and, when asked, its confidence."""
+    write_png(path, getattr(result, "disparity", result))
+    if confidence_path is not None:
+        write_png(confidence_path, encode_confidence(result.confidence))
 
 
-def load_network(args: argparse.Namespace) -> LoadedModel:
-    """The completion (``--model``) or loop (``--loop-model``) checkpoint the command names."""
-    if getattr(args, "model", None) is not None:
-        return load_checkpoint(args.model, COMPLETION_KIND)
-    return load_checkpoint(args.loop_model, LOOP_KIND)
+def pick_filler(args: argparse.Namespace) -> tuple[Filler, Path | None]:
+    """The filler ``fill`` runs, and its checkpoint (None for a classical fill).
+
+    ``--model`` runs whatever network its checkpoint holds (``--method`` names which kind it
+    must be, if given); ``--loop-model`` a loop checkpoint; otherwise ``--method`` (default
+    guided) with the checkpoint the pipeline writes for it.
+    """
+    method = args.method
+    if args.loop_model is not None:
+        if method not in (None, "loop"):
+            raise DepthloopError(f"--loop-model runs the loop model; drop --method {method}")
+        return load_filler(args.loop_model, args.device, args.resize, LOOP_KIND), args.loop_model
+    if method in CLASSICAL_FILLS:
+        if args.model is not None:
+            raise file_error(args.model, f"--method {method} is a classical fill; drop --model")
+        return classical_filler(method), None
+    if args.model is not None:
+        kind = None if method is None else NETWORK_METHODS[method][0]
+        return load_filler(args.model, args.device, args.resize, kind), args.model
+    kind, checkpoint = NETWORK_METHODS[method or DEFAULT_METHOD]
+    if not checkpoint.is_file():
+        raise file_error(
+            checkpoint,
+            f"missing: --method {method or DEFAULT_METHOD} reads the checkpoint the pipeline "
+            "writes here; run dvc repro in the project, or pass --model PATH",
+        )
+    return load_filler(checkpoint, args.device, args.resize, kind), checkpoint
 
 
 def fill_command(args: argparse.Namespace) -> str:
-    loaded = load_network(args)
-    rgb_needed = needs_rgb(loaded)
-    checkpoint = args.model or args.loop_model
-    if args.rgb is not None and not rgb_needed:
+    filler, checkpoint = pick_filler(args)
+    if args.rgb is not None and not filler.needs_rgb:
         raise file_error(
             args.rgb,
-            f"given with --rgb, but {checkpoint} ({loaded.kind} without RGB) does not read RGB; "
-            "drop --rgb",
+            f"given with --rgb, but the {filler.name} filler does not read RGB; drop --rgb",
+        )
+    if args.confidence is not None and not filler.gives_confidence:
+        raise file_error(
+            args.confidence,
+            f"--confidence: the {filler.name} filler gives no confidence (the guided one does)",
         )
     inputs = [args.input, checkpoint, args.rgb]
     folder = args.input.is_dir()
+    suffix = None if folder else ".png"
     if folder:
         if args.rgb is not None:
             raise file_error(args.rgb, "--rgb is for one disparity file; a tree has leftImg8bit/")
-        check_output(args.output, inputs, overwrite=args.overwrite, folder=True)
-        jobs = tree_jobs(args.input, args.splits, disparity=True, rgb=rgb_needed)
+        jobs = tree_jobs(args.input, args.splits, disparity=True, rgb=filler.needs_rgb)
     else:
         if not args.input.is_file():
             raise file_error(args.input, "missing (expected a disparity PNG or a Cityscapes root)")
-        if rgb_needed and args.rgb is None:
+        if filler.needs_rgb and args.rgb is None:
             raise file_error(
-                args.input, f"{checkpoint} ({loaded.kind}) reads the RGB image; pass --rgb PATH"
+                args.input, f"the {filler.name} filler reads the RGB image; pass --rgb PATH"
             )
-        check_output(args.output, inputs, overwrite=args.overwrite, folder=False, suffix=".png")
         jobs = [Job(args.input, args.rgb, Path())]
-    device = device_for(args.device)
+    check_output(args.output, inputs, overwrite=args.overwrite, folder=folder, suffix=suffix)
+    if args.confidence is not None:
+        outputs = [*inputs, args.output]
+        check_output(
+            args.confidence, outputs, overwrite=args.overwrite, folder=folder, suffix=suffix
+        )
     run_jobs(
         jobs,
         args.output,
-        lambda codes, rgb: fill_native(loaded, codes, rgb, device, args.resize),
+        filler.fill,
         "fill",
         folder=folder,
         replace=args.overwrite,
+        confidence=args.confidence,
     )
-    return f"filled {len(jobs)} frame(s) into {args.output}"
+    confidence = f" and its confidence into {args.confidence}" if args.confidence else ""
+    return f"filled {len(jobs)} frame(s) with {filler.name} into {args.output}{confidence}"
 
 
 def predict_command(args: argparse.Namespace) -> str:
@@ -239,9 +311,22 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="OUTPUT",
         help=f"PNG for one file; for a tree, a root receiving disparity/.../*{SUFFIX['disparity']}",
     )
-    network = fill.add_mutually_exclusive_group(required=True)
-    network.add_argument("--model", type=_path, help="completion checkpoint (one network pass)")
+    fill.add_argument(
+        "--method",
+        choices=METHODS,
+        help=f"how to fill (default {DEFAULT_METHOD}; with --model, the kind it must hold): "
+        + "; ".join(f"{name}: {path}" for name, (_, path) in NETWORK_METHODS.items())
+        + "; the rest are classical fills",
+    )
+    network = fill.add_mutually_exclusive_group()
+    network.add_argument("--model", type=_path, help="a guided, completion or loop checkpoint")
     network.add_argument("--loop-model", type=_path, help="loop checkpoint (predict, then fill)")
+    fill.add_argument(
+        "--confidence",
+        type=_path,
+        help="also write the per-pixel confidence (guided filler): a PNG for one file, a root "
+        "for a tree (same layout as OUTPUT); uint16, 65535 = 1 = measured",
+    )
     fill.add_argument("--rgb", type=_path, help="left RGB image of a single INPUT file")
     fill.add_argument(
         "--resize",

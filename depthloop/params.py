@@ -48,6 +48,11 @@ PositiveNumber = Annotated[
     BeforeValidator(_exponent_string_as_number),
     Field(gt=0, allow_inf_nan=False, description="a positive number"),
 ]
+NonNegativeNumber = Annotated[
+    float,
+    BeforeValidator(_exponent_string_as_number),
+    Field(ge=0, allow_inf_nan=False, description="a non-negative number"),
+]
 Flag = Annotated[bool, Field(description="true or false")]
 Name = Annotated[str, Field(min_length=1, description="a non-empty string")]
 SplitNames = Annotated[
@@ -206,6 +211,42 @@ class CompletionParams(Section):
     timing_frames: PositiveInt
 
 
+class GuidedParams(Section):
+    supervisions: Annotated[
+        dict[Name, one_of("ground_truth", "hidden_measurements")],
+        Field(min_length=1, description="a mapping name -> ground_truth | hidden_measurements"),
+    ]
+    default: Name
+    base_width: PositiveInt
+    depth: PositiveInt
+    separable: Flag
+    epochs: PositiveInt
+    batch_size: PositiveInt
+    lr: PositiveNumber
+    photometric_weight: NonNegativeNumber
+    seed: NonNegativeInt
+
+    @model_validator(mode="after")
+    def _default_is_trained(self) -> GuidedParams:
+        if self.default not in self.supervisions:
+            raise _chain_error(
+                f"guided.default is {self.default!r}, not a key of guided.supervisions "
+                f"{list(self.supervisions)}; name one of them"
+            )
+        return self
+
+
+class ShiftedParams(Section):
+    """The shifted test set's camera and size; the other synthesize keys are shared."""
+
+    width: PositiveInt
+    height: PositiveInt
+    fx_px: PositiveNumber
+    max_disparity: PositiveInt
+    seed: NonNegativeInt
+    frames: FrameCounts
+
+
 class EvaluateParams(Section):
     donor_offset: PositiveInt
     panel_frame: NonNegativeInt
@@ -221,6 +262,8 @@ class Params(Section):
     train: TrainParams
     predict: PredictParams
     completion: CompletionParams
+    guided: GuidedParams
+    shifted: ShiftedParams
     evaluate: EvaluateParams
 
 

@@ -1,4 +1,5 @@
-"""Stage ``evaluate``: every hole-filling method on the same test holes, scored honestly.
+"""Stages ``evaluate`` and ``evaluate_shifted``: every hole-filling method on the same test
+holes, scored honestly (``evaluate_shifted``: on the shifted camera, without ``--final``).
 
 The methods and both scoring protocols are described in ``depthloop.pipeline.evaluate``.
 """
@@ -13,29 +14,51 @@ import torch
 
 from depthloop.errors import run_stage
 from depthloop.io.outputs import write_json
-from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, load_checkpoint
+from depthloop.network.checkpoint import (
+    COMPLETION_KIND,
+    GUIDED_KIND,
+    LOOP_KIND,
+    load_checkpoint,
+)
 from depthloop.params import load_params
-from depthloop.pipeline.evaluate import baseline_methods, evaluate, learned_methods, write_panels
+from depthloop.pipeline.evaluate import (
+    baseline_methods,
+    evaluate,
+    guided_methods,
+    network_methods,
+    write_panels,
+)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--prepared", type=Path, required=True)
     parser.add_argument("--gen0", type=Path, required=True)
-    parser.add_argument("--final", type=Path, required=True, help="generation K")
+    parser.add_argument(
+        "--final", type=Path, help="generation K (absent: frames the loop never saw)"
+    )
     parser.add_argument("--loop-model", type=Path, required=True, help="loop model K")
     parser.add_argument("--completion-model", type=Path, required=True)
+    parser.add_argument("--guided", type=Path, required=True, help="folder of guided fillers")
     parser.add_argument("--metrics", type=Path, required=True)
     parser.add_argument("--panels", type=Path, required=True)
     args = parser.parse_args()
     params = load_params()
     device = torch.device("cpu")  # every method on the same threads of the same device
     cv2.setNumThreads(torch.get_num_threads())
-    methods = baseline_methods() | learned_methods(
-        load_checkpoint(args.loop_model, LOOP_KIND),
-        load_checkpoint(args.completion_model, COMPLETION_KIND),
-        args.final,
-        device,
+    guided = {
+        name: load_checkpoint(args.guided / f"{name}.pt", GUIDED_KIND)
+        for name in params.guided.supervisions
+    }
+    methods = (
+        baseline_methods()
+        | network_methods(
+            load_checkpoint(args.loop_model, LOOP_KIND),
+            load_checkpoint(args.completion_model, COMPLETION_KIND),
+            args.final,
+            device,
+        )
+        | guided_methods(guided, device)
     )
     metrics, panels = evaluate(
         args.prepared,

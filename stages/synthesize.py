@@ -1,7 +1,9 @@
-"""Stage ``synthesize``: render the embedded stereo dataset as a Cityscapes tree.
+"""Stages ``synthesize`` and ``synthesize_shifted``: render a synthetic stereo Cityscapes tree.
 
-With ``data.source: cityscapes`` it renders nothing: the output is a one-file placeholder, since
-``prepare`` reads ``data.root`` instead.
+``--section shifted`` renders the shifted test set: the camera and size of ``shifted`` with the
+rest of ``synthesize``. With ``data.source: cityscapes``, ``synthesize`` renders nothing: the
+output is a one-file placeholder, since ``prepare`` reads ``data.root`` instead (the shifted set
+is still rendered: it tests any run's fillers on a camera they never saw).
 """
 
 from __future__ import annotations
@@ -17,13 +19,16 @@ from depthloop.pipeline.synthesize import synthesize, write_placeholder
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, required=True, help="root of the Cityscapes tree")
+    parser.add_argument("--section", default="synthesize", choices=("synthesize", "shifted"))
     args = parser.parse_args()
     params = load_params()
-    if params.data.source != "synthetic":
+    if args.section == "synthesize" and params.data.source != "synthetic":
         write_placeholder(args.out, params.data.source)
         print(f"synthesize: data.source is {params.data.source}; nothing rendered")
         return
     section = params.synthesize
+    if args.section == "shifted":
+        section = section.model_copy(update=params.shifted.model_dump())
     summary = synthesize(
         args.out,
         splits=section.frames,
@@ -38,7 +43,7 @@ def main() -> None:
     )
     invalid = 100 * summary["invalid_fraction"]
     print(
-        f"synthesize: {summary['frames']} frames, mean invalid {invalid:.1f} %, "
+        f"{args.section}: {summary['frames']} frames, mean invalid {invalid:.1f} %, "
         f"SGBM MAE {summary['sgbm_mae_px']:.3f} px, bad-1px "
         f"{100 * summary['sgbm_bad1_fraction']:.1f} % on measured pixels"
     )

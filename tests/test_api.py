@@ -12,7 +12,7 @@ import torch
 from conftest import save_tiny_checkpoint, tiny_frame_arrays
 
 import depthloop
-from depthloop.network.checkpoint import COMPLETION_KIND
+from depthloop.network.checkpoint import GUIDED_KIND
 from depthloop.network.unet import UNet
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,19 +29,22 @@ def test_readme_example_fills_a_frame_as_written(tmp_path, monkeypatch):
     depthloop.write_png(tmp_path / "frame_disparity.png", measured)
     depthloop.write_png(tmp_path / "frame_leftImg8bit.png", rgb)
     torch.manual_seed(0)
-    args = {"in_channels": 2, "out_channels": 1, "base_width": 4, "depth": 2, "separable": True}
+    args = {"in_channels": 8, "out_channels": 2, "base_width": 4, "depth": 2, "separable": True}
     model = UNet(**args).eval()
-    with torch.no_grad():
-        model.outc.bias.fill_(0.2)  # positive predictions: every hole gets a value
-    save_tiny_checkpoint(
-        tmp_path / "models/completion.pt", model, COMPLETION_KIND, args, (32, 16), 32.0
-    )
+    save_tiny_checkpoint(tmp_path / "models/guided/gt.pt", model, GUIDED_KIND, args, (32, 16), 1.0)
     monkeypatch.chdir(tmp_path)
     exec(compile(readme_example(), "README.md", "exec"), {})
     filled = depthloop.read_disparity(tmp_path / "frame_filled_disparity.png")
     assert filled.shape == measured.shape
     assert np.array_equal(filled[measured > 0], measured[measured > 0])
-    assert (filled[measured == 0] > 0).mean() > 0.9
+    assert (filled[measured == 0] > 0).all()
+
+
+def test_classical_filler_has_the_same_interface():
+    rgb, measured, _ = tiny_frame_arrays(1, 64, 32)
+    filled = depthloop.classical_filler("weighted_median").fill(measured, rgb)
+    assert filled.confidence is None and (filled.disparity > 0).all()
+    assert np.array_equal(filled.disparity[measured > 0], measured[measured > 0])
 
 
 def test_every_public_name_resolves_and_unknown_names_raise():

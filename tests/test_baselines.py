@@ -10,13 +10,16 @@ from depthloop.fill.baselines import BASELINES, fill_ip_basic, fill_nearest, ip_
 METHODS = sorted(BASELINES)
 
 # Mean absolute error on the holes of the planar ramp below, in disparity pixels: measured
-# 0.116 / 0.117 / 0.072 / 0.266 over three seeds, tolerances with ~50 % margin. Filling every
-# hole with the mean measured value scores about 1.2, so each bound rules out a trivial fill.
+# 0.116 / 0.117 / 0.072 / 0.266 (nearest, Telea, NS, IP-Basic) over three seeds, tolerances
+# with ~50 % margin. Filling every hole with the mean measured value scores about 1.2, so each
+# bound rules out a trivial fill.
 RAMP_TOLERANCE_PX = {
     "nearest": 0.18,
     "inpaint_telea": 0.18,
     "inpaint_ns": 0.11,
     "ip_basic": 0.40,
+    # background: 0.197 / 0.188 / 0.190; on a ramp the farther (lower) side is always the left one
+    "background": 0.30,
 }
 
 

@@ -16,7 +16,7 @@ from conftest import TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays
 from depthloop.cli import main
 from depthloop.io.cityscapes import Frame, encode_disparity, frame_path, read_disparity, write_png
 from depthloop.io.outputs import MARKER
-from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
+from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
 
 NATIVE_W, NATIVE_H = 64, 32  # twice the model size: resizing both ways is exercised
@@ -174,7 +174,7 @@ BAD_INPUTS = {
     "size mismatch": ("input", None, "does not match its RGB image", *LOOP, True),
     "missing checkpoint": ("model", Path.unlink, "checkpoint missing", *COMPLETION, False),
     "not a checkpoint": ("model", _not_png, "not a loadable", *COMPLETION, False),
-    "wrong kind": ("model", None, "expected 'completion_unet'", "--model", "loop", False),
+    "wrong kind": ("model", None, "expected 'disparity_unet'", "--loop-model", "completion", False),
 }
 
 
@@ -242,3 +242,57 @@ def test_installed_script_reports_error_and_exit_code(tree, tmp_path):
         == f"depthloop: error: {missing}: checkpoint missing; run its train stage first\n"
     )
     assert not (tmp_path / "out").exists()
+
+
+def tiny_guided(path: Path) -> Path:
+    """A random tiny guided filler (8 inputs, residual + log scale)."""
+    torch.manual_seed(0)
+    args = {"in_channels": 8, "out_channels": 2, "base_width": 4, "depth": 2, "separable": True}
+    return save_tiny_checkpoint(path, UNet(**args).eval(), GUIDED_KIND, args, MODEL_SIZE, 1.0)
+
+
+def test_default_method_is_the_guided_filler_with_its_confidence(tree, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the default checkpoint is where the pipeline writes it
+    tiny_guided(tmp_path / "models/guided/gt.pt")
+    assert run(["fill", tree, tmp_path / "filled", "--confidence", tmp_path / "conf"]) == 0
+    for frame in FRAMES:
+        measured = read_disparity(disparity(tree, frame))
+        filled = read_disparity(disparity(tmp_path / "filled", frame))
+        confidence = read_disparity(disparity(tmp_path / "conf", frame))  # same layout, uint16
+        assert filled.shape == measured.shape == confidence.shape  # native resolution
+        np.testing.assert_array_equal(filled[measured > 0], measured[measured > 0])
+        assert (filled > 0).all()
+        assert np.all(confidence[measured > 0] == 65535)
+        assert np.all(confidence[measured == 0] < 65535)
+
+
+def test_classical_method_fills_and_refuses_a_confidence(tree, tmp_path, capsys):
+    source = disparity(tree, FRAMES[0])
+    out = tmp_path / "nearest.png"
+    assert run(["fill", source, out, "--method", "nearest"]) == 0
+    measured, filled = read_disparity(source), read_disparity(out)
+    assert (filled > 0).all() and np.array_equal(filled[measured > 0], measured[measured > 0])
+    conf = tmp_path / "conf.png"
+    assert run(["fill", source, tmp_path / "n2.png", "--method", "nearest", "--confidence", conf])
+    assert "gives no confidence" in capsys.readouterr().err
+    assert not conf.exists() and not (tmp_path / "n2.png").exists()
+
+
+def test_model_runs_the_kind_its_checkpoint_holds(tree, models, tmp_path, capsys):
+    guided = tiny_guided(tmp_path / "g.pt")
+    source, rgb = disparity(tree, FRAMES[0]), frame_path(tree, "leftImg8bit", FRAMES[0])
+    assert run(["fill", source, tmp_path / "a.png", "--model", guided, "--rgb", rgb]) == 0
+    assert "with guided" in capsys.readouterr().out
+    assert run(["fill", source, tmp_path / "b.png", "--model", models["completion"]]) == 0
+    assert "with completion" in capsys.readouterr().out
+    code = run(
+        ["fill", source, tmp_path / "c.png", "--method", "guided", "--model", models["loop"]]
+    )
+    assert code == 2 and "expected 'guided_filler'" in capsys.readouterr().err
+
+
+def test_a_missing_default_checkpoint_says_how_to_get_one(tree, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert run(["fill", tree, tmp_path / "filled"]) == 2
+    err = capsys.readouterr().err
+    assert "models/guided/gt.pt: missing" in err and "dvc repro" in err

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from depthloop.errors import DepthloopError
-from depthloop.fill.baselines import BASELINES
+from depthloop.fill.baselines import BASELINES, GUIDED_BASELINES
 from depthloop.fill.holes import fill_holes
 from depthloop.io.cityscapes import (
     Camera,
@@ -26,6 +26,7 @@ from depthloop.io.cityscapes import (
 )
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
+    GUIDED_KIND,
     LOOP_KIND,
     load_checkpoint,
     save_checkpoint,
@@ -35,8 +36,9 @@ from depthloop.pipeline.evaluate import (
     Method,
     baseline_methods,
     evaluate,
+    guided_methods,
     hide_donor_holes,
-    learned_methods,
+    network_methods,
     protocol_agreement,
 )
 from stages import evaluate as evaluate_stage
@@ -45,11 +47,35 @@ WIDTH, HEIGHT = 48, 32
 TEST_FRAMES = 3
 CAMERA = Camera(baseline=0.209, fx=53.0, fy=53.0, u0=24.0, v0=16.0)
 LOOP_OFFSET_PX = 0.3  # the stand-in generation K: ground truth + this on every hole
-METHODS = [*BASELINES, "loop_final", "completion"]
+GUIDED = ["gt", "self"]  # the guided fillers of params.yaml's guided.supervisions
+METHODS = [
+    *BASELINES,
+    *GUIDED_BASELINES,
+    "loop_final",
+    "completion",
+    *(f"guided_{n}" for n in GUIDED),
+]
+KINDS = {
+    "loop_final": "paper",
+    "completion": "paper",
+    "guided_gt": "learned",
+    "guided_self": "learned",
+}
 # Hole MAE of the baselines on the ramp below, in px, ground truth / hidden protocol: nearest
 # 0.100 / 0.108, telea 0.081 / 0.111, ns 0.042 / 0.065, ip_basic 0.188 / 0.173; bounds with
 # ~50 % margin. Filling every hole with the mean measured disparity scores 1.11 px.
-RAMP_TOLERANCE_PX = {"nearest": 0.16, "inpaint_telea": 0.16, "inpaint_ns": 0.10, "ip_basic": 0.28}
+# background 0.173 / 0.247 (the farther side of a ramp is always the lower one), weighted
+# median 0.135 / 0.136 (guided by random RGB here)
+BACKGROUND_TOLERANCE_PX = 0.37
+WEIGHTED_MEDIAN_TOLERANCE_PX = 0.2
+RAMP_TOLERANCE_PX = {
+    "nearest": 0.16,
+    "inpaint_telea": 0.16,
+    "inpaint_ns": 0.10,
+    "ip_basic": 0.28,
+    "background": BACKGROUND_TOLERANCE_PX,
+    "weighted_median": WEIGHTED_MEDIAN_TOLERANCE_PX,
+}
 TRIVIAL_FILL_MAE_PX = 0.9
 
 
@@ -88,12 +114,14 @@ def write_tree(root: Path, with_ground_truth: bool = True) -> list[Frame]:
     return frames
 
 
-def tiny_checkpoint(path: Path, kind: str, in_channels: int, separable: bool) -> Path:
+def tiny_checkpoint(
+    path: Path, kind: str, in_channels: int, separable: bool, out_channels: int = 1
+) -> Path:
     """A random small U-Net whose outputs sit around 10 px, so every hole gets a value."""
     torch.manual_seed(0)
     args = {
         "in_channels": in_channels,
-        "out_channels": 1,
+        "out_channels": out_channels,
         "base_width": 4,
         "depth": 2,
         "separable": separable,
@@ -121,14 +149,18 @@ def tree(tmp_path) -> Path:
     write_tree(root)
     tiny_checkpoint(root / "unet_K.pt", LOOP_KIND, 3, separable=False)
     tiny_checkpoint(root / "completion.pt", COMPLETION_KIND, 2, separable=True)
+    for name in GUIDED:
+        tiny_checkpoint(root / "guided" / f"{name}.pt", GUIDED_KIND, 8, True, out_channels=2)
     return root
 
 
 def all_methods(root: Path) -> dict[str, Method]:
     loop = load_checkpoint(root / "unet_K.pt", LOOP_KIND)
     completion = load_checkpoint(root / "completion.pt", COMPLETION_KIND)
-    learned = learned_methods(loop, completion, root / "gen_K", torch.device("cpu"))
-    return baseline_methods() | learned
+    device = torch.device("cpu")
+    guided = {name: load_checkpoint(root / "guided" / f"{name}.pt", GUIDED_KIND) for name in GUIDED}
+    networks = network_methods(loop, completion, root / "gen_K", device)
+    return baseline_methods() | networks | guided_methods(guided, device)
 
 
 def run(root: Path, methods: dict[str, Method], **overrides):
@@ -253,7 +285,7 @@ def test_main_writes_one_entry_and_one_panel_per_method(tree, tmp_path, monkeypa
         "evaluate",
         *("--prepared", str(tree), "--gen0", str(tree), "--final", str(tree / "gen_K")),
         *("--loop-model", str(tree / "unet_K.pt")),
-        *("--completion-model", str(tree / "completion.pt")),
+        *("--completion-model", str(tree / "completion.pt"), "--guided", str(tree / "guided")),
         *("--metrics", "metrics/evaluate.json", "--panels", "metrics/panels/evaluate"),
     ]
     monkeypatch.setattr(sys, "argv", argv)
@@ -266,6 +298,11 @@ def test_main_writes_one_entry_and_one_panel_per_method(tree, tmp_path, monkeypa
             assert isinstance(row[key], float), (name, key)
         assert isinstance(row["hidden_mae_px"], float) and isinstance(row["hidden_bad1_pct"], float)
         assert row["ms_per_frame"] > 0
+        assert row["kind"] == KINDS.get(name, "classical"), name
+    for name in GUIDED:  # a filler with a confidence is scored on how it ranks its errors
+        row = metrics[f"guided_{name}"]
+        assert 0 <= row["hole_mae_top50_px"] and row["ause_px"] >= -1e-9
+    assert "ause_px" not in metrics["nearest"]
     assert metrics["frames"] == TEST_FRAMES
     assert -1.0 <= metrics["protocol"]["spearman_hidden_vs_hole_mae"] <= 1.0
     assert metrics["protocol"]["median_hidden_over_hole_mae"] > 0

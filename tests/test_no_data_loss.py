@@ -486,7 +486,11 @@ def test_infinite_learning_rate_stops_training_with_no_checkpoint(work, tmp_path
     argv += ["--log", out / "iter_1.tsv", "--resume", out / "resume_1.pt"]
     before = snapshot(prepared) | snapshot(gen0)
     result = Run(argv, project, tmp_path / "logs", stage="train")
-    assert_refused(result, 2, "params.yaml", "must be a finite number > 0, found inf", "train")
+    # params.yaml's typed check refuses it before training starts (train_model checks it too,
+    # for callers of the library: tests/test_training.py)
+    assert_refused(
+        result, 2, "params.yaml", "train.lr must be a positive number, found inf", "train"
+    )
     assert not out.exists()
     assert snapshot(prepared) | snapshot(gen0) == before
 

@@ -27,6 +27,14 @@ SHRUNK = {
     "prepare": {"width": 64, "height": 48, "panels": 1},
     "loop": {"iterations": {"1": {"prev": 0}, "2": {"prev": 1}}, "final": 2},
     "train": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2, "num_workers": 0},
+    "guided": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2},
+    "shifted": {
+        "width": 96,
+        "height": 48,
+        "fx_px": 212.0,
+        "max_disparity": 32,
+        "frames": {"test": 3},
+    },
     "predict": {"batch_size": 4},
     "completion": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2, "timing_frames": 2},
 }
@@ -86,9 +94,14 @@ def test_repro_writes_every_generation_and_table(repro):
         assert 0.0 <= row["corrected_pixels"] <= 100.0
         assert row["hole_mae_px"] > 0.0
     assert rows["metrics/completion.json"]["ms_per_frame"] > 0.0
-    methods = {"nearest", "inpaint_telea", "inpaint_ns", "ip_basic", "loop_final", "completion"}
-    assert methods <= set(rows["metrics/evaluate.json"])
-    assert all(rows["metrics/evaluate.json"][m]["hole_mae_px"] >= 0.0 for m in methods)
+    methods = {"nearest", "background", "weighted_median", "loop_final", "completion"}
+    methods |= {"guided_gt", "guided_self"}
+    for name in ("metrics/evaluate.json", "metrics/evaluate_shifted.json"):
+        assert methods <= set(rows[name]), name
+        assert all(rows[name][m]["hole_mae_px"] >= 0.0 for m in methods), name
+        assert rows[name]["guided_gt"]["kind"] == "learned"
+    assert "accuracy" not in rows["metrics/evaluate_shifted.json"]["completion"]
+    assert (repro / "models/guided/self.pt").is_file()
     assert (repro / "metrics/train/iter_2.tsv").read_text().startswith("epoch\t")
     assert (repro / "metrics/figure11.png").read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
 

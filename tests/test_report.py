@@ -28,11 +28,16 @@ def test_report_tables(tmp_path):
             "predict_fill_ms_per_frame": 7.0,
         },
     )
-    write("evaluate.json", {"frames": 2, "nearest": {"hole_mae_px": 0.5, "hidden_mae_px": 0.25}})
+    nearest = {"kind": "classical", "hole_mae_px": 0.5, "hidden_mae_px": 0.25}
+    write("evaluate.json", {"frames": 2, "nearest": nearest})
     text = report(tmp_path)
     assert "4 train / 2 test frames, 50.0 % invalid" in text
     assert "| 2 | 61.25 | 88.16 | 80.00 | 65.80 |" in text  # ours beside the paper's Table 2
-    assert "| nearest | 0.50 | - | - | - | 0.25 |" in text
+    assert "| nearest | classical | 0.50 | - | - | - | 0.25 |" in text
+    assert "shifted camera" not in text
+    guided = {"kind": "learned", "hole_mae_px": 0.4, "hidden_mae_px": 0.3, "ause_px": 0.05}
+    write("evaluate_shifted.json", {"frames": 2, "guided_gt": guided})
+    assert "| guided_gt | learned | 0.40 | - | - | - | 0.30 | - | - | 0.05 |" in report(tmp_path)
     (tmp_path / "evaluate.json").unlink()
     with pytest.raises(DepthloopError, match="evaluate.json: missing"):
         report(tmp_path)

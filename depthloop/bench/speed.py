@@ -1,10 +1,12 @@
-"""Time hole filling on CPU at 480x320: the paper's per-pixel loop, the vectorised fill,
-predict+fill and the completion network, in torch eager and ONNX Runtime, in one run.
+"""Time hole filling on CPU at 480x320: the paper's per-pixel loop, the vectorised fill, the
+nearest fill, predict+fill, the completion network and the guided filler, in torch eager and
+ONNX Runtime, in one run. ``--out`` writes the rows and the batch-1 summary (``guided_ms``,
+``completion_ms``, ``predict_fill_ms``, ``nearest_ms``; ONNX Runtime for the networks).
 
 Weights are random: the time of a forward pass does not depend on them. ``--tradeoff`` times a
 list of completion designs and, given the pipeline's data, trains and scores each one.
 
-    python -m depthloop.bench.speed [--out bench.json]
+    python -m depthloop.bench.speed [--out metrics/bench.json]
     python -m depthloop.bench.speed --tradeoff [--prepared data/prepared --gen0 data/gen_0
         --target data/gen_5 --loop-model models/unet_5.pt --train-epochs 3]
 """
@@ -31,12 +33,14 @@ import torch
 from depthloop.data.dataset import completion_input, input_channels, rgb_input
 from depthloop.errors import DepthloopError, run_stage
 from depthloop.evaluation.timing import WARMUP_RUNS
+from depthloop.fill.baselines import fill_nearest
+from depthloop.fill.guided import GUIDED_CHANNELS, guided_input, guided_result
 from depthloop.fill.holes import fill_holes
 from depthloop.fill.inference import run_network
-from depthloop.io.cityscapes import encode_disparity
+from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.io.outputs import write_json
-from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, LoadedModel
-from depthloop.network.export import export_onnx, ort_session, run_onnx
+from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND, LoadedModel
+from depthloop.network.export import export_onnx, ort_session, run_onnx, run_onnx_raw
 from depthloop.network.unet import UNet
 from depthloop.params import load_params
 from depthloop.pipeline.completion import (
@@ -44,6 +48,7 @@ from depthloop.pipeline.completion import (
     score_completion,
     train_completion_unet,
 )
+from depthloop.pipeline.guided import GUIDED_OUTPUTS
 
 WIDTH, HEIGHT = 480, 320  # the paper's model resolution
 TORCH_THREADS = 2  # the 2-core budget the speed targets are set for
@@ -53,7 +58,9 @@ BATCHES = (1, 8)
 HOLE_FRACTION = 0.575  # Cityscapes' mean share of invalid pixels (SPEC, Appendix A)
 TARGET_SCALE = 32.0  # as params.yaml train.target_scale; with random weights it only scales outputs
 SEED = 0
-COMPLETION_TARGET_MS = 19.0  # the paper's completion time per frame
+COMPLETION_TARGET_MS = 19.0  # the paper's completion time per frame, also the guided filler's
+NEAREST_ROW = "fill: nearest (classical)"
+GUIDED_ROW = "guided filler"
 PREDICT_FILL_TARGET_MS = 50.0
 ACCURACY_BUDGET = 0.5  # accuracy points a faster design may lose against the base-16 U-Net
 PAPER_LOOP = {"in_channels": 3, "base_width": 16, "depth": 4, "separable": False}
@@ -133,8 +140,47 @@ def eager_contiguous(loaded: LoadedModel, batch: np.ndarray) -> np.ndarray:
     return out[:, 0].numpy() * np.float32(loaded.target_scale)
 
 
+def raw_network(
+    loaded: LoadedModel, backend: str, session: ort.InferenceSession | None
+) -> Callable[[np.ndarray], np.ndarray]:
+    """``fn(batch) -> raw network output (N, C, H, W)`` on ``backend``."""
+    if backend == "onnxruntime":
+        return lambda batch: run_onnx_raw(session, batch)
+    memory_format = torch.channels_last if "channels_last" in backend else torch.contiguous_format
+
+    def forward(batch: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            x = torch.from_numpy(batch).contiguous(memory_format=memory_format)
+            return loaded.model(x).numpy()
+
+    return forward
+
+
+def guided_filler(loaded: LoadedModel, backend: str, session: ort.InferenceSession | None):
+    """``fn(frames) -> filled codes`` of the guided filler: its input (nearest and background
+    fills, distance transform) built per frame, one network call, the residual applied."""
+    network = raw_network(loaded, backend, session)
+
+    def fill_frames(frames: list) -> list[np.ndarray]:
+        inputs = [guided_input(*decode_disparity(measured), rgb) for measured, rgb in frames]
+        raw = network(np.stack([x for x, _ in inputs]))
+        return [
+            guided_result(measured, x, out, scale)[0]
+            for (measured, _), (x, scale), out in zip(frames, inputs, raw, strict=True)
+        ]
+
+    return fill_frames
+
+
+def nearest_fill(frames: list) -> list[np.ndarray]:
+    """The nearest-neighbour baseline on codes, per frame."""
+    return [encode_disparity(fill_nearest(*decode_disparity(measured))) for measured, _ in frames]
+
+
 def filler(loaded: LoadedModel, backend: str, session: ort.InferenceSession | None) -> Callable:
     """``fn(frames) -> filled codes``: build the input, run the network, Algorithm 1 per frame."""
+    if loaded.kind == GUIDED_KIND:
+        return guided_filler(loaded, backend, session)
     cpu = torch.device("cpu")
     if backend == "eager channels_last":
         network = lambda batch: run_network(loaded, torch.from_numpy(batch), cpu)  # noqa: E731
@@ -247,7 +293,30 @@ def designs_from_params() -> tuple[dict, dict]:
         "depth": completion.depth,
         "separable": completion.separable,
     }
-    return loop_args, completion_args
+    guided = params.guided
+    guided_args = {
+        "in_channels": GUIDED_CHANNELS,
+        "out_channels": GUIDED_OUTPUTS,
+        "base_width": guided.base_width,
+        "depth": guided.depth,
+        "separable": guided.separable,
+    }
+    return loop_args, completion_args, guided_args
+
+
+def summary(rows: list[Row]) -> dict[str, float]:
+    """Batch-1 medians of the rows the speed targets are about (ONNX Runtime for networks)."""
+
+    def batch_1(prefix: str, backend: str) -> float:
+        row = next(r for r in rows if r.method.startswith(prefix) and r.backend == backend)
+        return row.ms_per_frame[1]
+
+    return {
+        "guided_ms": batch_1(GUIDED_ROW, "onnxruntime"),
+        "completion_ms": batch_1("completion U-Net", "onnxruntime"),
+        "predict_fill_ms": batch_1("predict+fill", "onnxruntime"),
+        "nearest_ms": batch_1(NEAREST_ROW, "scipy"),
+    }
 
 
 def benchmark(runs: int = RUNS) -> list[Row]:
@@ -268,8 +337,13 @@ def benchmark(runs: int = RUNS) -> list[Row]:
             "numpy",
             {1: functools.partial(fill_holes, measured, predicted)},
         ),
+        Row(
+            NEAREST_ROW,
+            "scipy",
+            {batch: functools.partial(nearest_fill, frames[:batch]) for batch in BATCHES},
+        ),
     ]
-    loop_args, completion_args = designs_from_params()
+    loop_args, completion_args, guided_args = designs_from_params()
     # the pipeline's loop model, and the paper's base-16 one when params.yaml picks another
     loop_designs = [loop_args] + [PAPER_LOOP] * (loop_args != PAPER_LOOP)
     completion = random_model(COMPLETION_KIND, completion_args)
@@ -291,6 +365,15 @@ def benchmark(runs: int = RUNS) -> list[Row]:
             frames,
             Path(workdir),
             ("eager contiguous", "eager channels_last", "onnxruntime"),
+            BATCHES,
+            COMPLETION_TARGET_MS,
+        )
+        rows += network_rows(
+            f"{GUIDED_ROW} {design_name(guided_args)}",
+            random_model(GUIDED_KIND, guided_args),
+            frames,
+            Path(workdir),
+            ("eager channels_last", "onnxruntime"),
             BATCHES,
             COMPLETION_TARGET_MS,
         )
@@ -494,7 +577,7 @@ def main() -> None:
     else:
         rows = benchmark(args.runs)
         print(format_rows(rows))
-        report = {"rows": [row.as_dict() for row in rows]}
+        report = summary(rows) | {"rows": [row.as_dict() for row in rows]}
     print(f"at end: {load_average()}")
     if args.out is not None:
         write_json(args.out, {"setup": setup, "end": load_average(), "runs": args.runs} | report)

@@ -14,6 +14,7 @@ import numpy as np
 from depthloop.io.cityscapes import Camera
 
 MAX_DEPTH_M = 80.0  # depth cap for metrics, the usual driving-benchmark range
+SPARSIFICATION_FRACTIONS = np.arange(20) / 20  # shares of pixels removed: 0, 0.05, ..., 0.95
 BAD_PIXEL_PX = 1.0  # a hole pixel more than this far off counts as bad (bad-1px)
 DELTA1_RATIO = 1.25  # the standard delta < 1.25 threshold
 
@@ -134,3 +135,29 @@ def summarise(rows: list[dict[str, float]]) -> dict[str, float]:
             "hole_unfilled_pct": 100.0 - ratio("hole_filled", "hole_pixels"),
         }
     return summary
+
+
+def sparsification(errors: np.ndarray, confidence: np.ndarray) -> dict[str, float]:
+    """How well a per-pixel confidence ranks the absolute errors of a fill (pooled pixels).
+
+    ``hole_mae_top50_px``: MAE of the most confident half. ``ause_px``: area under the
+    sparsification error curve (Ilg et al. 2018): the mean, over removed fractions 0, 0.05, ...,
+    0.95, of the MAE left after removing the least confident pixels minus the MAE left after
+    removing the largest errors (the oracle). 0 is a perfect ranking.
+    """
+    if errors.shape != confidence.shape or errors.size == 0:
+        raise ValueError(f"errors {errors.shape} and confidence {confidence.shape}: need equal, >0")
+    errors = errors.astype(np.float64)
+    by_confidence = errors[np.argsort(-confidence, kind="stable")]  # most confident first
+    by_oracle = np.sort(errors)
+
+    def remaining_mae(ordered: np.ndarray) -> np.ndarray:
+        # MAE of the first n pixels, for every n, from a running sum
+        return np.cumsum(ordered) / np.arange(1, ordered.size + 1)
+
+    keep = np.maximum(1, np.round(errors.size * (1 - SPARSIFICATION_FRACTIONS)).astype(int)) - 1
+    curve = remaining_mae(by_confidence)[keep] - remaining_mae(by_oracle)[keep]
+    return {
+        "hole_mae_top50_px": float(by_confidence[: max(1, errors.size // 2)].mean()),
+        "ause_px": float(curve.mean()),
+    }

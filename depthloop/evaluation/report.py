@@ -33,12 +33,15 @@ LOOP_COLUMNS = [
     ("delta1", "delta1 %"),
 ]
 METHOD_COLUMNS = [
+    ("kind", "kind"),
     ("hole_mae_px", "hole MAE px"),
     ("hole_bad1_pct", "hole bad-1px %"),
     ("hole_absrel", "hole AbsRel"),
     ("hole_unfilled_pct", "unfilled %"),
     ("hidden_mae_px", "hidden MAE px"),
     ("hidden_bad1_pct", "hidden bad-1px %"),
+    ("hole_mae_top50_px", "top-50 % MAE px"),
+    ("ause_px", "AUSE px"),
     ("ms_per_frame", "ms/frame"),
 ]
 
@@ -144,6 +147,14 @@ def report(metrics: Path) -> str:
             f"Hidden-measurement protocol vs ground truth: Spearman rank correlation "
             f"{protocol['spearman_hidden_vs_hole_mae']:.2f} over the methods; hidden MAE is "
             f"{protocol['median_hidden_over_hole_mae']:.2f}x the true hole MAE (median).",
+        ]
+    shifted = metrics / "evaluate_shifted.json"
+    if shifted.is_file():
+        parts += [
+            "",
+            "The same on the shifted camera no model trained on (evaluate_shifted):",
+            "",
+            method_table(_read(shifted)),
         ]
     return "\n".join(parts)
 

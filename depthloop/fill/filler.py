@@ -2,12 +2,14 @@
 
 A filler takes a disparity map of any resolution as Cityscapes uint16 codes (``0`` a hole) and,
 when it reads one, the left RGB image of the same size; it returns the filled codes with every
-measured pixel bit-exact, and a per-pixel confidence when the method gives one. The
-``depthloop`` command is a thin layer over these functions.
+measured pixel bit-exact, and a per-pixel confidence when the method gives one (the guided
+filler). ``load_filler`` rebuilds a network filler from its checkpoint; ``classical_filler``
+names a classical fill. The ``depthloop`` command is a thin layer over these functions.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,16 +17,22 @@ import numpy as np
 import torch
 
 from depthloop.errors import DepthloopError, file_error
+from depthloop.fill.baselines import BASELINES, GUIDED_BASELINES
+from depthloop.fill.guided import guided_fill
 from depthloop.fill.inference import fill_native, needs_rgb
+from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
+    GUIDED_KIND,
     LOOP_KIND,
     LoadedModel,
     load_any_checkpoint,
 )
 from depthloop.training.trainer import pick_device
 
-FILLER_KINDS = (COMPLETION_KIND, LOOP_KIND)  # checkpoints ``load_filler`` accepts
+FILLER_KINDS = (GUIDED_KIND, COMPLETION_KIND, LOOP_KIND)  # checkpoints ``load_filler`` accepts
+CLASSICAL_FILLS = (*BASELINES, *GUIDED_BASELINES)  # names ``classical_filler`` accepts
+CONFIDENCE_MAX_CODE = 65535  # confidence PNG: uint16 code = round(confidence * 65535)
 
 
 @dataclass(frozen=True)
@@ -32,21 +40,32 @@ class FilledFrame:
     """A filled disparity map and, where the filler gives one, its per-pixel confidence."""
 
     disparity: np.ndarray  # uint16 codes (H, W); measured pixels exactly as in the input
-    confidence: np.ndarray | None = None  # float32 (H, W) in [0, 1]; 1 at measured pixels
+    # float32 (H, W) in (0, 1]: 1 / (1 + b), b the expected |error| in px; 1 at measured pixels
+    confidence: np.ndarray | None = None
+
+
+def encode_confidence(confidence: np.ndarray) -> np.ndarray:
+    """Confidence in [0, 1] -> uint16 PNG codes (65535 = 1, a measured pixel)."""
+    return np.round(np.clip(confidence, 0, 1) * CONFIDENCE_MAX_CODE).astype(np.uint16)
+
+
+def decode_confidence(codes: np.ndarray) -> np.ndarray:
+    """uint16 confidence PNG codes -> float32 confidence in [0, 1]."""
+    return codes.astype(np.float32) / np.float32(CONFIDENCE_MAX_CODE)
 
 
 @dataclass(frozen=True)
 class Filler:
-    """A loaded network that fills holes at the input's native resolution."""
+    """A way of filling holes at the input's native resolution.
 
-    loaded: LoadedModel
-    device: torch.device
-    resize: str = "nearest"  # how disparity is shrunk to the network's input size
+    ``run(codes, rgb)`` returns the filled codes, or (codes, confidence) when ``gives_confidence``;
+    ``fill`` checks the inputs and wraps the result.
+    """
 
-    @property
-    def needs_rgb(self) -> bool:
-        """Whether ``fill`` needs the left RGB image."""
-        return needs_rgb(self.loaded)
+    name: str
+    needs_rgb: bool  # whether ``fill`` needs the left RGB image
+    gives_confidence: bool
+    run: Callable[[np.ndarray, np.ndarray | None], object]
 
     def fill(self, disparity: np.ndarray, rgb: np.ndarray | None = None) -> FilledFrame:
         """Fill the holes of ``disparity`` (uint16 codes); ``rgb`` is the left image, if read."""
@@ -55,17 +74,17 @@ class Filler:
                 f"expected uint16 disparity codes (H, W), found {disparity.dtype} "
                 f"{disparity.shape}; read the map with depthloop.read_disparity"
             )
+        if not (disparity > 0).any():
+            raise DepthloopError("the disparity map has no measured pixel: nothing to fill from")
         if self.needs_rgb and rgb is None:
-            raise DepthloopError(
-                f"the {self.loaded.kind} filler reads the left RGB image: pass rgb"
-            )
+            raise DepthloopError(f"the {self.name} filler reads the left RGB image; pass rgb")
         if rgb is not None and rgb.shape[:2] != disparity.shape:
             raise DepthloopError(
                 f"RGB {rgb.shape[1]}x{rgb.shape[0]} and disparity "
                 f"{disparity.shape[1]}x{disparity.shape[0]} differ in size"
             )
-        rgb = rgb if self.needs_rgb else None
-        return FilledFrame(fill_native(self.loaded, disparity, rgb, self.device, self.resize))
+        result = self.run(disparity, rgb if self.needs_rgb else None)
+        return FilledFrame(*result) if self.gives_confidence else FilledFrame(result)
 
 
 def device_for(name: str) -> torch.device:
@@ -75,8 +94,47 @@ def device_for(name: str) -> torch.device:
     return pick_device(name)
 
 
-def load_filler(path: str | Path, device: str = "auto", resize: str = "nearest") -> Filler:
-    """The filler a checkpoint holds: the paper's completion network or its loop model."""
+def network_filler(loaded: LoadedModel, device: torch.device, resize: str = "nearest") -> Filler:
+    """The filler of a loaded checkpoint: the guided filler runs at the frame's own size, the
+    paper's networks at their input size (disparity resized by ``resize``, output rescaled)."""
+    if loaded.kind == GUIDED_KIND:
+        return Filler(
+            "guided",
+            needs_rgb=True,
+            gives_confidence=True,
+            run=lambda codes, rgb: guided_fill(loaded, codes, rgb, device),
+        )
+    name = "completion" if loaded.kind == COMPLETION_KIND else "loop"
+    return Filler(
+        name,
+        needs_rgb=needs_rgb(loaded),
+        gives_confidence=False,
+        run=lambda codes, rgb: fill_native(loaded, codes, rgb, device, resize),
+    )
+
+
+def load_filler(
+    path: str | Path, device: str = "auto", resize: str = "nearest", kind: str | None = None
+) -> Filler:
+    """The filler a checkpoint holds (guided, completion or loop; ``kind`` to require one)."""
     if resize not in ("nearest", "linear"):
         raise file_error(path, f"resize must be 'nearest' or 'linear', found {resize!r}")
-    return Filler(load_any_checkpoint(path, FILLER_KINDS), device_for(device), resize)
+    loaded = load_any_checkpoint(path, FILLER_KINDS if kind is None else (kind,))
+    return network_filler(loaded, device_for(device), resize)
+
+
+def classical_filler(name: str) -> Filler:
+    """A classical fill by name (``CLASSICAL_FILLS``), on codes."""
+    if name in BASELINES:
+        fn, uses_rgb = BASELINES[name], False
+    elif name in GUIDED_BASELINES:
+        fn, uses_rgb = GUIDED_BASELINES[name], True
+    else:
+        raise DepthloopError(f"no classical fill {name!r}; choose one of {CLASSICAL_FILLS}")
+
+    def run(codes: np.ndarray, rgb: np.ndarray | None) -> np.ndarray:
+        disparity, valid = decode_disparity(codes)
+        filled = fn(disparity, valid, rgb) if uses_rgb else fn(disparity, valid)
+        return encode_disparity(filled)
+
+    return Filler(name, needs_rgb=uses_rgb, gives_confidence=False, run=run)

@@ -16,6 +16,9 @@ from depthloop.network.unet import UNet
 # What a checkpoint holds; load_checkpoint refuses a file of another kind.
 LOOP_KIND = "disparity_unet"  # the loop's monocular U-Net: left RGB -> disparity
 COMPLETION_KIND = "completion_unet"  # the paper's completion U-Net: map with holes -> filled map
+GUIDED_KIND = "guided_filler"  # our filler: a residual on the nearest fill and its confidence
+
+KIND_MISMATCH = " checkpoint, expected "  # the middle of the wrong-kind message
 
 REQUIRED_KEYS = ("kind", "model_args", "target_scale", "input_size", "params", "state_dict")
 # Types torch.load(weights_only=True) reads back; anything else would make the file unloadable.
@@ -204,9 +207,7 @@ def load_checkpoint(
     if missing:
         raise file_error(path, f"checkpoint lacks keys {missing}; re-run its train stage")
     if checkpoint["kind"] != expected_kind:
-        raise file_error(
-            path, f"is a {checkpoint['kind']!r} checkpoint, expected {expected_kind!r}"
-        )
+        raise file_error(path, f"is a {checkpoint['kind']!r}{KIND_MISMATCH}{expected_kind!r}")
     problem = _check_stored(checkpoint)
     if problem is not None:
         raise file_error(path, problem)
@@ -246,6 +247,9 @@ def load_any_checkpoint(
             return load_checkpoint(path, kind, map_location)
         except DepthloopError as error:
             errors.append(str(error))
-    if len(set(errors)) == 1:  # missing or unreadable: the same problem whatever the kind
-        raise DepthloopError(errors[0])
+    # what is wrong with the file beyond holding another kind: missing, unreadable, or the
+    # problem of the one kind it does hold
+    problems = {error for error in errors if KIND_MISMATCH not in error}
+    if len(problems) == 1 or len(set(errors)) == 1:
+        raise DepthloopError((problems or set(errors)).pop())
     raise file_error(path, f"not a {' or '.join(map(repr, kinds))} checkpoint")

@@ -21,12 +21,13 @@ from depthloop.errors import file_error
 from depthloop.io.outputs import atomic_file
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
+    GUIDED_KIND,
     LOOP_KIND,
     LoadedModel,
     load_any_checkpoint,
 )
 
-EXPORTABLE_KINDS = (COMPLETION_KIND, LOOP_KIND)
+EXPORTABLE_KINDS = (COMPLETION_KIND, LOOP_KIND, GUIDED_KIND)
 OPSET = 17  # the TorchScript exporter's well-tested opset; onnxruntime >= 1.14 runs it
 INPUT_NAME = "input"
 OUTPUT_NAME = "output"  # network units: multiply by metadata target_scale for disparity px
@@ -70,10 +71,15 @@ def ort_session(path: str | Path, threads: int | None = None) -> ort.InferenceSe
     return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
 
+def run_onnx_raw(session: ort.InferenceSession, batch: np.ndarray) -> np.ndarray:
+    """Raw network output (N, C_out, H, W) for a float32 (N, C, H, W) batch."""
+    (out,) = session.run([OUTPUT_NAME], {INPUT_NAME: np.ascontiguousarray(batch, np.float32)})
+    return out
+
+
 def run_onnx(session: ort.InferenceSession, batch: np.ndarray, target_scale: float) -> np.ndarray:
     """Network output for a float32 (N, C, H, W) batch, in disparity pixels (N, H, W)."""
-    (out,) = session.run([OUTPUT_NAME], {INPUT_NAME: np.ascontiguousarray(batch, np.float32)})
-    return out[:, 0] * np.float32(target_scale)
+    return run_onnx_raw(session, batch)[:, 0] * np.float32(target_scale)
 
 
 def _torch_reference(model: torch.nn.Module, batch: np.ndarray) -> np.ndarray:

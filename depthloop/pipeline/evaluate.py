@@ -1,7 +1,11 @@
 """``evaluate``: every hole-filling method on the same test holes, scored honestly.
 
-Methods: the classical ``BASELINES``, ``loop_final`` (generation K as ``fill@K`` wrote it, timed
-as predict-then-fill) and ``completion`` (the completion network). Two protocols, both scored by
+Methods, each row with its ``kind``: the classical fills (``classical``), ``loop_final``
+(generation K as ``fill@K`` wrote it, timed as predict-then-fill) and ``completion`` (the
+paper's networks: ``paper``), and ``guided_<name>``, the guided fillers (``learned``), which
+are also scored on how their confidence ranks their errors (``sparsification``). Every method
+runs as ``depthloop fill`` runs it, at the frame's resolution, so the same code scores the
+test split and the shifted camera. Two protocols, both scored by
 ``depthloop.evaluation.metrics``:
 
 - ground truth (synthetic data): each method fills the measured map; ``summarise`` of the fill
@@ -28,12 +32,12 @@ import torch
 from scipy.stats import spearmanr
 from tqdm import tqdm
 
-from depthloop.data.dataset import completion_input, hide_donor_holes, rgb_input
+from depthloop.data.dataset import hide_donor_holes
 from depthloop.errors import DepthloopError, file_error
-from depthloop.evaluation.metrics import FrameInputs, score_frame, summarise
+from depthloop.evaluation.metrics import FrameInputs, score_frame, sparsification, summarise
 from depthloop.evaluation.timing import median_ms
-from depthloop.fill.baselines import BASELINES, DisparityFill
-from depthloop.fill.inference import complete, predict_then_fill, run_network
+from depthloop.fill.filler import CLASSICAL_FILLS, Filler, classical_filler, network_filler
+from depthloop.fill.inference import predict_native
 from depthloop.io.cityscapes import (
     Frame,
     decode_disparity,
@@ -58,6 +62,8 @@ HIDDEN_FIELDS = {
     "hole_absrel": "hidden_absrel",
     "hole_unfilled_pct": "hidden_unfilled_pct",
 }
+# the kind of every method row: a classical fill, the paper's networks, or a learned fill of ours
+CLASSICAL, PAPER, LEARNED = "classical", "paper", "learned"
 # how far the hidden protocol can be trusted, from the methods scored by both protocols
 AGREEMENT_FIELDS = ("spearman_hidden_vs_hole_mae", "median_hidden_over_hole_mae")
 
@@ -67,55 +73,51 @@ class Method:
     """One way of filling a frame's holes, as ``evaluate`` runs, scores and times it."""
 
     fill: CodesFn  # timed; the hidden protocol's fill, and the ground-truth one unless stored
+    kind: str = CLASSICAL  # what it is: classical, paper (the reproduction) or learned (ours)
     output: CodesFn | None = None  # raw output, Eq. 3's P^; None: the fill itself
     stored: Path | None = None  # a generation on disk holding the ground-truth protocol's fill
-
-
-def baseline_codes(fn: DisparityFill) -> CodesFn:
-    """Wrap a float32 baseline as codes -> codes (measured codes round-trip exactly)."""
-
-    def fill(measured: np.ndarray, rgb: np.ndarray) -> np.ndarray:
-        disparity, valid = decode_disparity(measured)
-        return encode_disparity(fn(disparity, valid))
-
-    return fill
+    # (codes, per-pixel confidence) in one pass, for a filler that gives a confidence
+    confident_fill: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
 
 
 def baseline_methods() -> dict[str, Method]:
-    """The classical baselines, each judged on its own fill."""
-    return {name: Method(fill=baseline_codes(fn)) for name, fn in BASELINES.items()}
+    """The classical fills, each judged on its own fill."""
+    return {name: Method(fill=classical_filler(name).run) for name in CLASSICAL_FILLS}
 
 
-def learned_methods(
-    loop: LoadedModel,
-    completion: LoadedModel,
-    final: Path,
-    device: torch.device,
+def network_methods(
+    loop: LoadedModel, completion: LoadedModel, final: Path | None, device: torch.device
 ) -> dict[str, Method]:
-    """``loop_final`` (generation K from ``final``) and ``completion``, on ``device``."""
-    use_rgb = bool(completion.extra.get("use_rgb", False))
+    """The paper's networks, run as ``depthloop fill`` runs them (at the frame's resolution):
+    ``loop_final`` (generation K from ``final`` when given) and ``completion``."""
 
-    def loop_output(measured: np.ndarray, rgb: np.ndarray) -> np.ndarray:
-        x = rgb_input(rgb)
-        return encode_disparity(run_network(loop, torch.from_numpy(x[None]), device)[0])
-
-    def completion_output(measured: np.ndarray, rgb: np.ndarray) -> np.ndarray:
-        x = completion_input(measured, completion.target_scale, rgb if use_rgb else None)
-        return encode_disparity(run_network(completion, torch.from_numpy(x[None]), device)[0])
+    def output(loaded: LoadedModel) -> CodesFn:  # Eq. 3's P^: the raw network output
+        return lambda measured, rgb: predict_native(loaded, measured, rgb, device)
 
     return {
         "loop_final": Method(
-            fill=lambda measured, rgb: predict_then_fill(loop, measured, rgb, device),
-            output=loop_output,
+            kind=PAPER,
+            fill=network_filler(loop, device).run,
+            output=output(loop),
             stored=final,
         ),
         "completion": Method(
-            fill=lambda measured, rgb: complete(
-                completion, measured, rgb if use_rgb else None, device
-            ),
-            output=completion_output,
+            kind=PAPER, fill=network_filler(completion, device).run, output=output(completion)
         ),
     }
+
+
+def guided_methods(models: dict[str, LoadedModel], device: torch.device) -> dict[str, Method]:
+    """One ``guided_<name>`` row per guided filler, with its confidence."""
+
+    def method(filler: Filler) -> Method:
+        return Method(
+            kind=LEARNED,
+            fill=lambda measured, rgb: filler.run(measured, rgb)[0],
+            confident_fill=filler.run,
+        )
+
+    return {f"guided_{name}": method(network_filler(m, device)) for name, m in models.items()}
 
 
 def check_measured_kept(name: str, frame: Frame, measured: np.ndarray, filled: np.ndarray) -> None:
@@ -204,7 +206,7 @@ def _read_frame(prepared: Path, gen0: Path, frame: Frame) -> tuple[np.ndarray, n
 def evaluate(
     prepared: Path,
     gen0: Path,
-    final: Path,
+    final: Path | None,
     methods: dict[str, Method],
     *,
     donor_offset: int,
@@ -213,9 +215,11 @@ def evaluate(
 ) -> tuple[dict, dict[str, np.ndarray]]:
     """Score, time and draw ``methods`` on the test split; return (metrics, panels by method).
 
-    ``final`` is generation K, Eq. 3's target. Metrics hold one entry per method (the
-    ``summarise`` fields of its fill, its ``hidden_*`` scores and ``ms_per_frame``, the median
-    over the first ``timing_frames`` frames of one call each) and a ``protocol`` entry.
+    ``final`` is generation K, Eq. 3's target (None on frames the loop never ran on: no
+    ``accuracy`` then). Metrics hold one entry per method (its ``kind``, the ``summarise``
+    fields of its fill, its ``hidden_*`` scores, for a filler with a confidence its
+    ``sparsification`` scores, and ``ms_per_frame``, the median over the first
+    ``timing_frames`` frames of one call each) and a ``protocol`` entry.
     """
     frames = read_frame_index(prepared / "frames.csv", [SCORED_SPLIT])
     count = len(frames)
@@ -235,6 +239,8 @@ def evaluate(
         )
     rows = {name: [] for name in methods}
     hidden_rows = {name: [] for name in methods}
+    errors = {name: [] for name, method in methods.items() if method.confident_fill is not None}
+    confidences = {name: [] for name in errors}
     hidden_pixels = measured_pixels = 0
     timing_inputs, panels = [], {}
     for index, frame in enumerate(tqdm(frames, desc="evaluate")):
@@ -255,16 +261,26 @@ def evaluate(
             )
         hidden_pixels += int(np.count_nonzero((measured > 0) & (reduced == 0)))
         measured_pixels += int(np.count_nonzero(measured > 0))
-        target = read_disparity(frame_path(final, "disparity", frame))
+        target = (
+            measured if final is None else read_disparity(frame_path(final, "disparity", frame))
+        )
         base = score_inputs(
             prepared, frame, target=target, predicted=target, measured=measured, filled=measured
         )
         for name, method in methods.items():
-            if method.stored is None:
-                filled = method.fill(measured, rgb)
-            else:
+            confidence = None
+            if method.stored is not None:
                 filled = read_disparity(frame_path(method.stored, "disparity", frame))
+            elif method.confident_fill is not None:
+                filled, confidence = method.confident_fill(measured, rgb)
+            else:
+                filled = method.fill(measured, rgb)
             check_measured_kept(name, frame, measured, filled)
+            if confidence is not None and base.ground_truth is not None:
+                scored = ~base.measured_valid & base.ground_truth_valid
+                error = decode_disparity(filled)[0][scored] - base.ground_truth[scored]
+                errors[name].append(np.abs(error))
+                confidences[name].append(confidence[scored])
             predicted = filled if method.output is None else method.output(measured, rgb)
             rows[name].append(score_frame(with_fill(base, predicted, filled)))
             hidden_filled = method.fill(reduced, rgb)
@@ -274,12 +290,14 @@ def evaluate(
                 panels[name] = method_panel(rgb, measured, base, name, filled)
         if len(timing_inputs) < timing_frames:
             timing_inputs.append((measured, rgb))
-    table = {
-        name: summarise(rows[name])
-        | hidden_summary(hidden_rows[name])
-        | {"ms_per_frame": median_ms(method.fill, timing_inputs)}
-        for name, method in methods.items()
-    }
+    table = {}
+    for name, method in methods.items():
+        row = {"kind": method.kind} | summarise(rows[name]) | hidden_summary(hidden_rows[name])
+        if final is None:
+            del row["accuracy"]  # no generation K on these frames: Eq. 3 has no target
+        if errors.get(name):
+            row |= sparsification(np.concatenate(errors[name]), np.concatenate(confidences[name]))
+        table[name] = row | {"ms_per_frame": median_ms(method.fill, timing_inputs)}
     protocol = {
         "donor_offset": donor_offset,
         "hidden_pct_of_measured": 100.0 * hidden_pixels / measured_pixels,

@@ -1,7 +1,8 @@
 """``prepare``: any Cityscapes root -> model-resolution RGB, cameras, generation 0, ground truth.
 
 The embedded synthetic dataset and a real Cityscapes download take the same path from here on.
-Writes ``{prepared}/leftImg8bit``, ``camera``, ``disparity_gt`` (when the source has it),
+Writes ``{prepared}/leftImg8bit``, ``camera``, and ``rightImg8bit`` and ``disparity_gt`` when
+the source has them (the guided filler's photometric term reads the right view), then
 ``frames.csv``, generation 0 as ``{gen0}/disparity``, panels and ``metrics/prepare.json``.
 """
 
@@ -38,6 +39,7 @@ class PreparedFrame:
     """One frame at model resolution, and its native-resolution statistics."""
 
     rgb: np.ndarray
+    right: np.ndarray | None  # the right view, where the source has one
     measured: np.ndarray  # uint16 codes
     ground_truth: np.ndarray | None
     camera: Camera
@@ -49,7 +51,13 @@ class PreparedFrame:
 
 
 def prepare_frame(
-    root: Path, frame: Frame, width: int, height: int, resize: str, has_ground_truth: bool
+    root: Path,
+    frame: Frame,
+    width: int,
+    height: int,
+    resize: str,
+    has_ground_truth: bool,
+    has_right: bool = False,
 ) -> PreparedFrame:
     """Read one source frame, check it, resize it to the model resolution."""
     left_path = frame_path(root, "leftImg8bit", frame)
@@ -64,6 +72,13 @@ def prepare_frame(
         )
     camera = Camera.from_json(frame_path(root, "camera", frame))
     native_h, native_w = measured.shape
+    right = None
+    if has_right:
+        right_path = frame_path(root, "rightImg8bit", frame)
+        right = read_rgb(right_path)
+        if right.shape != rgb.shape:
+            raise file_error(right_path, f"size does not match {left_path}")
+        right = resize_rgb(right, width, height)
     ground_truth, abs_error, bad, matched = None, 0.0, 0, 0
     if has_ground_truth:
         gt_path = frame_path(root, "disparity_gt", frame)
@@ -82,6 +97,7 @@ def prepare_frame(
         ground_truth = resize_disparity(gt_codes, width, height, resize)
     return PreparedFrame(
         rgb=resize_rgb(rgb, width, height),
+        right=right,
         measured=resize_disparity(measured, width, height, resize),
         ground_truth=ground_truth,
         camera=camera.scaled(width / native_w, height / native_h),
@@ -107,7 +123,9 @@ def prepare(
 ) -> dict:
     """Write the prepared tree and generation 0; return the metrics of ``metrics/prepare.json``."""
     has_ground_truth = (root / "disparity_gt").is_dir()
-    kinds = ("leftImg8bit", "disparity", "camera") + (("disparity_gt",) if has_ground_truth else ())
+    has_right = (root / "rightImg8bit").is_dir()
+    kinds = ("leftImg8bit", "disparity", "camera")
+    kinds += ("disparity_gt",) * has_ground_truth + ("rightImg8bit",) * has_right
     frames = discover_frames(root, splits, kinds)
     rows = []
     with (
@@ -116,8 +134,10 @@ def prepare(
         atomic_dir(panels_dir) as panels_tmp,
     ):
         for index, frame in enumerate(tqdm(frames, desc="prepare")):
-            item = prepare_frame(root, frame, width, height, resize, has_ground_truth)
+            item = prepare_frame(root, frame, width, height, resize, has_ground_truth, has_right)
             write_png(frame_path(prepared_tmp, "leftImg8bit", frame), item.rgb)
+            if item.right is not None:
+                write_png(frame_path(prepared_tmp, "rightImg8bit", frame), item.right)
             write_png(frame_path(gen0_tmp, "disparity", frame), item.measured)
             camera_path = frame_path(prepared_tmp, "camera", frame)
             camera_path.parent.mkdir(parents=True, exist_ok=True)

@@ -20,7 +20,14 @@ from tqdm import tqdm
 
 from depthloop.data.synthetic import ego_vehicle_mask, measure_disparity, render_stereo_frame
 from depthloop.errors import DepthloopError
-from depthloop.io.cityscapes import Camera, Frame, encode_disparity, frame_path, write_png
+from depthloop.io.cityscapes import (
+    Camera,
+    Frame,
+    encode_disparity,
+    frame_path,
+    write_frame_index,
+    write_png,
+)
 from depthloop.io.outputs import atomic_dir
 from depthloop.params import PARAMS_FILE
 
@@ -168,6 +175,8 @@ def synthesize(
             context = multiprocessing.get_context("spawn")
             with context.Pool(workers, initializer=_init_worker) as pool:
                 counts = list(tqdm(pool.imap(_render, jobs), **progress))
+        # the frame index prepare writes too: the tree can be scored as it is, at native size
+        write_frame_index(tmp / "frames.csv", [job.frame for job in jobs])
     scored = sum(c["scored"] for c in counts)
     return {
         "frames": len(counts),

@@ -18,7 +18,7 @@ from depthloop.network.checkpoint import save_checkpoint
 from depthloop.network.unet import UNet
 from depthloop.params import TrainParams
 from depthloop.training.distributed import is_main_process
-from depthloop.training.trainer import TrainConfig, train_model
+from depthloop.training.trainer import Objective, TrainConfig, train_model
 
 
 def fingerprint(paths: list[Path]) -> str:
@@ -44,18 +44,28 @@ def train_unet(
     log_path: Path | None = None,
     resume_path: Path | None = None,
     description: str = "train",
+    val_dataset_args: dict | None = None,
+    dataset_class: type[FrameDataset] = FrameDataset,
+    objective: Objective | None = None,
+    keep_best: bool = False,
 ) -> list[dict]:
     """Train a UNet(**model_args) to reproduce ``target`` on the train split, validate on val,
-    and save it as a ``kind`` checkpoint; ``dataset_args`` say what the network reads."""
+    and save it as a ``kind`` checkpoint.
+
+    ``dataset_class(frames, prepared, target_scale=..., target_root=target, **dataset_args)``
+    says what the network reads and learns (``val_dataset_args`` override it for validation);
+    ``objective`` and ``keep_best`` go to ``train_model`` (default: the paper's MSE, last epoch).
+    """
     frames = read_frame_index(prepared / "frames.csv")
     subsets = [[f for f in frames if f.split == split] for split in ("train", "val")]
     if not all(subsets):
         raise DepthloopError(f"{prepared / 'frames.csv'}: needs train and val frames")
+    val_args = dataset_args | (val_dataset_args or {})
     datasets = [
-        FrameDataset(
-            subset, prepared, target_scale=config.target_scale, target_root=target, **dataset_args
+        dataset_class(
+            subset, prepared, target_scale=config.target_scale, target_root=target, **args
         )
-        for subset in subsets
+        for subset, args in zip(subsets, (dataset_args, val_args), strict=True)
     ]
     torch.manual_seed(config.seed)
     model = UNet(**model_args)
@@ -65,6 +75,8 @@ def train_unet(
         *datasets,
         config,
         model_args=model_args,
+        objective=objective,
+        keep_best=keep_best,
         log_path=log_path,
         resume_path=resume_path,
         data_fingerprint=fingerprint(targets),
@@ -80,11 +92,20 @@ def train_unet(
             target_scale=config.target_scale,
             input_size=(int(width), int(height)),
             params=params,
-            extra=(extra or {}) | {"final_val_accuracy": log[-1]["val_accuracy"]},
+            extra=(extra or {}) | final_scores(log, keep_best),
         )
         if resume_path is not None:
             resume_path.unlink(missing_ok=True)
     return log
+
+
+def final_scores(log: list[dict], keep_best: bool) -> dict:
+    """What a checkpoint records of its log: the last epoch's val score, or the kept epoch's."""
+    score = [column for column in log[0] if column.startswith("val_") and column != "val_loss"][0]
+    if not keep_best:
+        return {f"final_{score}": log[-1][score]}
+    best = min(log, key=lambda row: row["val_loss"])
+    return {"best_epoch": best["epoch"], f"best_{score}": best[score]}
 
 
 def train_config(section: TrainParams) -> TrainConfig:

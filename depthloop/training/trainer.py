@@ -13,6 +13,7 @@ import math
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -27,7 +28,10 @@ from depthloop.evaluation.metrics import accuracy
 from depthloop.io.outputs import atomic_file
 from depthloop.params import PARAMS_FILE
 
-LOG_COLUMNS = ["epoch", "train_loss", "val_loss", "train_accuracy", "val_accuracy"]
+
+def log_columns(score_name: str) -> list[str]:
+    """The per-epoch log's columns for an objective whose per-image score is ``score_name``."""
+    return ["epoch", "train_loss", "val_loss", f"train_{score_name}", f"val_{score_name}"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +46,12 @@ class TrainConfig:
     target_scale: float
     num_workers: int = 0
     device: str = "auto"
+    # "constant": Adam at lr throughout (the paper); "one_cycle": warm up to lr over the first
+    # ONE_CYCLE_WARMUP of the steps, then anneal to ~0 (for short runs of a residual network)
+    schedule: str = "constant"
+
+
+ONE_CYCLE_WARMUP = 0.15
 
 
 def pick_device(name: str) -> torch.device:
@@ -70,6 +80,47 @@ def batch_accuracies(predicted: torch.Tensor, target: torch.Tensor, scale: float
     return [accuracy(t[0], p[0]) for t, p in zip(true, pred, strict=True)]
 
 
+class Objective(Protocol):
+    """What a training run minimises and the per-image score it logs."""
+
+    score_name: str  # log columns train_<score_name>, val_<score_name>
+
+    def loss(self, output: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor: ...
+
+    def scores(self, output: torch.Tensor, batch: dict[str, torch.Tensor]) -> list[float]: ...
+
+
+@dataclass(frozen=True)
+class DisparityMSE:
+    """The paper's objective: MSE to the target disparity (``loss_fn``), Eq. 3 logged."""
+
+    kind: str  # image | masked
+    target_scale: float
+    score_name: str = "accuracy"
+
+    def loss(self, output: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        return loss_fn(self.kind, output.float(), batch["y"], batch["valid"])
+
+    def scores(self, output: torch.Tensor, batch: dict[str, torch.Tensor]) -> list[float]:
+        return batch_accuracies(output, batch["y"], self.target_scale)
+
+
+def learning_rate_schedule(
+    config: TrainConfig, optimizer: torch.optim.Optimizer, steps_per_epoch: int
+) -> torch.optim.lr_scheduler.LRScheduler | None:
+    """The per-step learning-rate schedule of ``config.schedule`` (None: constant)."""
+    if config.schedule == "constant":
+        return None
+    if config.schedule == "one_cycle":
+        return torch.optim.lr_scheduler.OneCycleLR(
+            optimizer,
+            max_lr=config.lr,
+            total_steps=config.epochs * steps_per_epoch,
+            pct_start=ONE_CYCLE_WARMUP,
+        )
+    raise ValueError(f"schedule must be 'constant' or 'one_cycle', got {config.schedule!r}")
+
+
 def _world() -> tuple[int, int]:
     if dist.is_available() and dist.is_initialized():
         return dist.get_rank(), dist.get_world_size()
@@ -87,7 +138,9 @@ def _mean_across_ranks(values: list[float], device: torch.device) -> float:
 
 def resume_key(model_args: dict, config: TrainConfig, data_fingerprint: str) -> str:
     """What a resume file must match to be used: everything but the epoch count."""
-    settings = {k: v for k, v in asdict(config).items() if k not in ("epochs", "num_workers")}
+    # a constant rate continues to any epoch count; a schedule is laid out over all epochs
+    ignored = ("epochs", "num_workers") if config.schedule == "constant" else ("num_workers",)
+    settings = {k: v for k, v in asdict(config).items() if k not in ignored}
     text = json.dumps([model_args, settings, data_fingerprint], sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -109,21 +162,28 @@ def train_model(
     config: TrainConfig,
     *,
     model_args: dict,
+    objective: Objective | None = None,
+    keep_best: bool = False,
     log_path: Path | None = None,
     resume_path: Path | None = None,
     data_fingerprint: str = "",
     description: str = "train",
 ) -> list[dict]:
-    """Train ``model`` in place; return the per-epoch log (LOG_COLUMNS).
+    """Train ``model`` in place; return the per-epoch log (``log_columns``).
 
-    After each epoch rank 0 writes the log TSV and, with ``resume_path``, a resume file
-    (model, optimiser, epoch, log) that a rerun with the same key continues from.
+    ``objective`` defaults to the paper's MSE of ``config.loss``. With ``keep_best`` the model
+    ends with the weights of the epoch of lowest validation loss (early stopping on val),
+    otherwise with the last epoch's. After each epoch rank 0 writes the log TSV and, with
+    ``resume_path``, a resume file (model, optimiser, epoch, log) that a rerun with the same key
+    continues from.
     """
     if not (math.isfinite(config.lr) and config.lr > 0):
         raise DepthloopError(
             f"{PARAMS_FILE}: the learning rate of {description} must be a finite number > 0, "
             f"found {config.lr}"
         )
+    objective = objective or DisparityMSE(config.loss, config.target_scale)
+    columns = log_columns(objective.score_name)
     rank, world = _world()
     device = pick_device(config.device)
     use_cuda = device.type == "cuda"
@@ -138,10 +198,12 @@ def train_model(
     key = resume_key(model_args, config, data_fingerprint)
     state = _load_resume(resume_path, key)
     log: list[dict] = []
+    best: dict | None = None  # weights of the epoch with the lowest val loss (keep_best)
     if state is not None:
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
-        log = [dict(zip(LOG_COLUMNS, row, strict=True)) for row in state["log"]]
+        log = [dict(zip(columns, row, strict=True)) for row in state["log"]]
+        best = state.get("best")
     net = nn.parallel.DistributedDataParallel(model) if world > 1 else model
     if world > 1 and config.batch_size % world:
         raise DepthloopError(
@@ -157,25 +219,32 @@ def train_model(
         "persistent_workers": config.num_workers > 0,  # no re-fork per epoch
     }
     loader = DataLoader(train_set, config.batch_size // world, sampler=sampler, **loader_args)
+    scheduler = learning_rate_schedule(config, optimizer, len(loader))
+    if scheduler is not None and state is not None:
+        scheduler.load_state_dict(state["scheduler"])
     val_loader = DataLoader(val_set, config.batch_size // world, sampler=val_sampler, **loader_args)
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=use_cuda)
 
-    def to_device(batch: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        x = batch["x"].to(device, non_blocking=True)
+    def to_device(batch: dict) -> dict[str, torch.Tensor]:
+        moved = {
+            name: value.to(device, non_blocking=True)
+            for name, value in batch.items()
+            if isinstance(value, torch.Tensor)
+        }
         if not use_cuda:
-            x = x.contiguous(memory_format=torch.channels_last)
-        return x, batch["y"].to(device, non_blocking=True), batch["valid"].to(device)
+            moved["x"] = moved["x"].contiguous(memory_format=torch.channels_last)
+        return moved
 
     for epoch in range(len(log) + 1, config.epochs + 1):
         sampler.set_epoch(epoch)
         net.train()
-        losses, accuracies = [], []
+        losses, scores = [], []
         bar = tqdm(loader, desc=f"{description} epoch {epoch}/{config.epochs}", disable=rank != 0)
         for step, batch in enumerate(bar, 1):
-            x, y, valid = to_device(batch)
+            batch = to_device(batch)
             with autocast:
-                predicted = net(x)
-            loss = loss_fn(config.loss, predicted.float(), y, valid)
+                predicted = net(batch["x"])
+            loss = objective.loss(predicted, batch)
             value = loss.item()
             if not math.isfinite(value):
                 # a NaN model would be saved and silently fill nothing: stop before any output
@@ -187,39 +256,51 @@ def train_model(
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
+            if scheduler is not None:
+                scheduler.step()
             losses.append(value)
-            accuracies += batch_accuracies(predicted, y, config.target_scale)
+            scores += objective.scores(predicted, batch)
             bar.set_postfix(loss=f"{value:.4f}")
         net.eval()
-        val_losses, val_accuracies = [], []
+        val_losses, val_scores = [], []
         with torch.no_grad(), autocast:
             for batch in val_loader:
-                x, y, valid = to_device(batch)
-                predicted = net(x).float()
-                val_losses.append(loss_fn(config.loss, predicted, y, valid).item())
-                val_accuracies += batch_accuracies(predicted, y, config.target_scale)
-        row = {
-            "epoch": epoch,
-            "train_loss": _mean_across_ranks(losses, device),
-            "val_loss": _mean_across_ranks(val_losses, device),
-            "train_accuracy": _mean_across_ranks(accuracies, device),
-            "val_accuracy": _mean_across_ranks(val_accuracies, device),
-        }
+                batch = to_device(batch)
+                predicted = net(batch["x"]).float()
+                val_losses.append(objective.loss(predicted, batch).item())
+                val_scores += objective.scores(predicted, batch)
+        row = dict(
+            zip(
+                columns,
+                [
+                    epoch,
+                    _mean_across_ranks(losses, device),
+                    _mean_across_ranks(val_losses, device),
+                    _mean_across_ranks(scores, device),
+                    _mean_across_ranks(val_scores, device),
+                ],
+                strict=True,
+            )
+        )
         log.append(row)
+        if keep_best and (best is None or row["val_loss"] < best["val_loss"]):
+            weights = {name: value.detach().clone() for name, value in model.state_dict().items()}
+            best = {"epoch": epoch, "val_loss": row["val_loss"], "model": weights}
         if rank == 0:
             if log_path is not None:
                 write_log(log_path, log)
             if resume_path is not None:
+                resume = {
+                    "key": key,
+                    "model": model.state_dict(),
+                    "optimizer": optimizer.state_dict(),
+                    **({"scheduler": scheduler.state_dict()} if scheduler is not None else {}),
+                    "log": [[r[c] for c in columns] for r in log],
+                }
                 with atomic_file(resume_path) as tmp:
-                    torch.save(
-                        {
-                            "key": key,
-                            "model": model.state_dict(),
-                            "optimizer": optimizer.state_dict(),
-                            "log": [[r[c] for c in LOG_COLUMNS] for r in log],
-                        },
-                        tmp,
-                    )
+                    torch.save(resume | ({"best": best} if keep_best else {}), tmp)
+    if keep_best and best is not None:
+        model.load_state_dict(best["model"])
     if model is not trained:
         trained.load_state_dict(model.state_dict())
     trained.to("cpu").to(memory_format=torch.contiguous_format)
@@ -228,10 +309,10 @@ def train_model(
 
 def write_log(path: Path, log: list[dict]) -> None:
     """Write the per-epoch log as TSV (what ``dvc plots`` draws)."""
-    lines = ["\t".join(LOG_COLUMNS)]
+    columns = list(log[0])
+    lines = ["\t".join(columns)]
     lines += [
-        "\t".join(f"{row[c]:.6g}" if c != "epoch" else str(row[c]) for c in LOG_COLUMNS)
-        for row in log
+        "\t".join(f"{row[c]:.6g}" if c != "epoch" else str(row[c]) for c in columns) for row in log
     ]
     with atomic_file(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")

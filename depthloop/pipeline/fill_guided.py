@@ -1,0 +1,40 @@
+"""``fill_guided``: the guided generation, every frame filled by a guided filler, with its
+confidence (uint16 PNGs in the same layout: 65535 = 1 = measured)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from depthloop.fill.filler import encode_confidence, network_filler
+from depthloop.io.cityscapes import (
+    frame_path,
+    read_disparity,
+    read_frame_index,
+    read_rgb,
+    write_png,
+)
+from depthloop.io.outputs import atomic_dir
+from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint
+
+
+def fill_guided_generation(
+    model_path: Path, gen0: Path, prepared: Path, out: Path, confidence_out: Path
+) -> int:
+    """The guided generation: every frame of generation 0 filled by the guided filler, with
+    its confidence (uint16 PNGs in the same layout); return the frame count."""
+    filler = network_filler(load_checkpoint(model_path, GUIDED_KIND), torch.device("cpu"))
+    frames = read_frame_index(prepared / "frames.csv")
+    with atomic_dir(out) as tmp, atomic_dir(confidence_out) as confidence_tmp:
+        for frame in tqdm(frames, desc="fill_guided"):
+            measured = read_disparity(frame_path(gen0, "disparity", frame))
+            rgb = read_rgb(frame_path(prepared, "leftImg8bit", frame))
+            filled = filler.fill(measured, rgb)
+            write_png(frame_path(tmp, "disparity", frame), filled.disparity)
+            write_png(
+                frame_path(confidence_tmp, "disparity", frame),
+                encode_confidence(filled.confidence),
+            )
+    return len(frames)

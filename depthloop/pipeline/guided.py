@@ -1,0 +1,93 @@
+"""``train_guided@name``: the guided filler, trained with one supervision on the prepared tree.
+
+``ground_truth`` learns the exact disparity of the hole pixels (embedded data only);
+``hidden_measurements`` learns measured pixels hidden under hole-like shapes, plus the
+photometric term on the true holes (any stereo tree, Cityscapes included). Early stopping keeps
+the epoch with the lowest validation loss; the test split is never seen.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from depthloop.data.guided_dataset import GROUND_TRUTH, GuidedDataset
+from depthloop.errors import file_error
+from depthloop.fill.guided import GUIDED_CHANNELS
+from depthloop.network.checkpoint import GUIDED_KIND
+from depthloop.params import Params
+from depthloop.training.fit import train_unet
+from depthloop.training.guided_loss import GuidedObjective
+from depthloop.training.trainer import TrainConfig
+
+GUIDED_OUTPUTS = 2  # residual, log Laplace scale
+
+
+def guided_config(params: Params) -> TrainConfig:
+    """The guided filler's TrainConfig: its own section, the loop's workers and device.
+
+    One-cycle schedule: the residual starts near the answer, and a warm-up to a high rate
+    then annealing gets the most out of a short run. Network units are per-frame (scale 1).
+    """
+    section, train = params.guided, params.train
+    return TrainConfig(
+        epochs=section.epochs,
+        batch_size=section.batch_size,
+        lr=section.lr,
+        loss="laplace",  # GuidedObjective's; recorded for the resume key only
+        seed=section.seed,
+        target_scale=1.0,
+        num_workers=train.num_workers,
+        device=train.device,
+        schedule="one_cycle",
+    )
+
+
+def train_guided_filler(
+    prepared: Path,
+    gen0: Path,
+    model_path: Path,
+    *,
+    supervision: str,
+    config: TrainConfig,
+    base_width: int,
+    depth: int,
+    separable: bool,
+    photometric_weight: float,
+    params: dict,
+    log_path: Path | None = None,
+    resume_path: Path | None = None,
+    description: str = "train_guided",
+) -> list[dict]:
+    """Train the guided filler with ``supervision`` and save it as a ``guided_filler``."""
+    if supervision == GROUND_TRUTH and not (prepared / "disparity_gt").is_dir():
+        raise file_error(
+            prepared / "disparity_gt",
+            "missing: ground_truth supervision needs the embedded data's exact disparity; on a "
+            "tree without it train hidden_measurements only (guided.supervisions in params.yaml)",
+        )
+    model_args = {
+        "in_channels": GUIDED_CHANNELS,
+        "out_channels": GUIDED_OUTPUTS,
+        "base_width": base_width,
+        "depth": depth,
+        "separable": separable,
+    }
+    weight = 0.0 if supervision == GROUND_TRUTH else photometric_weight
+    return train_unet(
+        prepared,
+        gen0,
+        model_path,
+        kind=GUIDED_KIND,
+        model_args=model_args,
+        dataset_args={"measured_root": gen0, "supervision": supervision, "seed": config.seed},
+        val_dataset_args={"fixed_hiding": True},
+        config=config,
+        params=params,
+        extra={"supervision": supervision, "photometric_weight": weight},
+        log_path=log_path,
+        resume_path=resume_path,
+        description=description,
+        dataset_class=GuidedDataset,
+        objective=GuidedObjective(photometric_weight=weight),
+        keep_best=True,
+    )

@@ -1,0 +1,26 @@
+"""Stage ``fill_guided``: the guided generation, every frame filled by the default guided filler
+(``guided.default``), with its confidence."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from depthloop.errors import run_stage
+from depthloop.pipeline.fill_guided import fill_guided_generation
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--model", type=Path, required=True, help="a guided filler checkpoint")
+    parser.add_argument("--gen0", type=Path, required=True)
+    parser.add_argument("--prepared", type=Path, required=True)
+    parser.add_argument("--out", type=Path, required=True, help="filled maps, disparity/...")
+    parser.add_argument("--confidence", type=Path, required=True, help="same layout, uint16")
+    args = parser.parse_args()
+    count = fill_guided_generation(args.model, args.gen0, args.prepared, args.out, args.confidence)
+    print(f"fill_guided: {count} frames filled with {args.model}")
+
+
+if __name__ == "__main__":
+    run_stage("fill_guided", main)

@@ -1,0 +1,255 @@
+"""The guided filler: its input, inference, losses, hole shapes, training, and the two
+classical fills it is measured against (background, weighted median)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from depthloop.data.guided_dataset import GuidedDataset, grow_sideways, hide_like_holes
+from depthloop.errors import DepthloopError
+from depthloop.evaluation.metrics import sparsification
+from depthloop.fill.baselines import fill_background, fill_nearest, fill_weighted_median
+from depthloop.fill.filler import decode_confidence
+from depthloop.fill.guided import (
+    GUIDED_CHANNELS,
+    confidence_from_scale,
+    guided_fill,
+    guided_input,
+    guided_prediction,
+)
+from depthloop.io.cityscapes import encode_disparity, frame_path, read_disparity, read_frame_index
+from depthloop.network.checkpoint import GUIDED_KIND, LoadedModel, load_checkpoint, save_checkpoint
+from depthloop.network.unet import UNet
+from depthloop.pipeline.fill_guided import fill_guided_generation
+from depthloop.pipeline.guided import train_guided_filler
+from depthloop.training.guided_loss import (
+    GuidedObjective,
+    laplace_nll,
+    occluded_in_right_view,
+    photometric_error,
+)
+from depthloop.training.trainer import TrainConfig
+
+
+def plane(height: int = 24, width: int = 40, seed: int = 0):
+    """A disparity ramp (4..~10 px) with ~40 % holes, and a colour image that follows it."""
+    rng = np.random.default_rng(seed)
+    rows, cols = np.mgrid[0:height, 0:width].astype(np.float32)
+    disparity = (4 + 0.1 * cols + 0.05 * rows).astype(np.float32)
+    valid = rng.random((height, width)) > 0.4
+    rgb = np.stack([disparity * 20, cols * 5, rows * 9], -1).clip(0, 255).astype(np.uint8)
+    return disparity, valid, rgb
+
+
+def tiny_guided(seed: int = 0) -> LoadedModel:
+    torch.manual_seed(seed)
+    args = {"in_channels": GUIDED_CHANNELS, "out_channels": 2, "base_width": 4, "depth": 2}
+    args["separable"] = True
+    model = UNet(**args).eval()
+    return LoadedModel(model, GUIDED_KIND, args, 1.0, (40, 24), {})
+
+
+def test_input_is_the_same_for_a_frame_at_any_disparity_scale():
+    disparity, valid, rgb = plane()
+    x1, scale1 = guided_input(disparity, valid, rgb)
+    x2, scale2 = guided_input(disparity * 3, valid, rgb)
+    assert x1.shape == (GUIDED_CHANNELS, 24, 40) and x1.dtype == np.float32
+    assert scale2 == pytest.approx(3 * scale1)
+    np.testing.assert_allclose(x1, x2, rtol=1e-5, atol=1e-6)
+    assert np.all(x1[0][~valid] == 0) and np.array_equal(x1[1] > 0, valid)
+    np.testing.assert_allclose(x1[2] * scale1, fill_nearest(disparity, valid), rtol=1e-6)
+
+
+@pytest.mark.parametrize("size", [(24, 40), (17, 33)])
+def test_fill_keeps_measured_codes_and_gives_a_confidence_everywhere(size):
+    disparity, valid, rgb = plane(*size)
+    codes = encode_disparity(disparity, valid)
+    filled, confidence = guided_fill(tiny_guided(), codes, rgb, torch.device("cpu"))
+    assert filled.shape == codes.shape and filled.dtype == np.uint16
+    np.testing.assert_array_equal(filled[valid], codes[valid])
+    assert (filled > 0).all()  # predictions are clamped at 0 px, a valid code
+    assert confidence.dtype == np.float32 and np.all(confidence[valid] == 1.0)
+    assert np.all((confidence[~valid] > 0) & (confidence[~valid] < 1))
+
+
+def test_prediction_is_a_residual_on_the_nearest_fill_with_a_clamped_scale():
+    x = torch.rand(1, GUIDED_CHANNELS, 4, 5)
+    raw = torch.zeros(1, 2, 4, 5)
+    raw[:, 1] = 100.0
+    disparity, log_scale = guided_prediction(raw, x)
+    torch.testing.assert_close(disparity[:, 0], x[:, 2])
+    assert float(log_scale.max()) == 3.0
+    np.testing.assert_allclose(confidence_from_scale(np.array([0.0, 1.0, 3.0])), [1, 0.5, 0.25])
+
+
+def test_laplace_nll_table():
+    target = torch.tensor([[[[1.0, 2.0, 5.0]]]])
+    disparity = torch.tensor([[[[1.0, 3.0, 0.0]]]])
+    log_scale = torch.tensor([[[[0.0, np.log(2.0), 0.0]]]], dtype=torch.float32)
+    mask = torch.tensor([[[[True, True, False]]]])
+    # pixel 1: 0 / 1 + 0 = 0; pixel 2: 1 / 2 + log 2; pixel 3 is masked out
+    expected = (0.0 + 0.5 + np.log(2.0)) / 2
+    assert float(laplace_nll(disparity, log_scale, target, mask)) == pytest.approx(expected)
+
+
+def test_photometric_error_is_zero_at_the_true_disparity_and_not_elsewhere():
+    torch.manual_seed(0)
+    left = torch.rand(1, 3, 16, 48)
+    right = torch.roll(left, shifts=-4, dims=3)  # right(x) = left(x + 4): disparity 4 px
+    mask = torch.ones(1, 1, 16, 48, dtype=torch.bool)
+    true = photometric_error(torch.full((1, 1, 16, 48), 4.0), left, right, mask)
+    wrong = photometric_error(torch.full((1, 1, 16, 48), 1.0), left, right, mask)
+    # not exactly 0: the 3x3 SSIM windows of the first usable column reach the clamped border
+    assert float(true) < 0.01 and float(wrong) > 10 * float(true)
+
+
+def test_occlusion_table():
+    # a near object (disparity 6) at columns 4-5 hides the background (disparity 1) left of it
+    disparity = torch.tensor([[[[1.0, 1, 1, 1, 6, 6, 1, 1]]]])
+    hidden = occluded_in_right_view(disparity)[0, 0, 0].tolist()
+    assert hidden == [True, True, True, True, False, False, False, False]
+
+
+def test_hole_shapes_hide_only_measured_pixels_and_keep_enough():
+    disparity, valid, _ = plane(48, 96)
+    _, donor, _ = plane(48, 96, seed=1)
+    for seed in range(5):
+        hidden = hide_like_holes(valid, donor, np.random.default_rng(seed))
+        assert not (hidden & ~valid).any() and hidden.any()
+        assert (valid & ~hidden).sum() >= 0.25 * valid.sum()
+    assert grow_sideways(np.array([[0, 0, 1, 0, 0]], bool), 2, 1).tolist() == [
+        [True, True, True, True, False]
+    ]
+
+
+def test_sparsification_table():
+    errors = np.array([4.0, 3.0, 2.0, 1.0])
+    perfect = sparsification(errors, confidence=np.array([0.1, 0.2, 0.3, 0.4]))
+    assert perfect["ause_px"] == pytest.approx(0.0)
+    assert perfect["hole_mae_top50_px"] == pytest.approx(1.5)
+    reversed_ = sparsification(errors, confidence=np.array([0.4, 0.3, 0.2, 0.1]))
+    assert reversed_["ause_px"] > 0.5 and reversed_["hole_mae_top50_px"] == pytest.approx(3.5)
+
+
+def test_background_fill_takes_the_farther_side_of_each_row():
+    disparity = np.array([[5, 0, 0, 2], [0, 0, 7, 0], [0, 0, 0, 0]], np.float32)
+    valid = disparity > 0
+    filled = fill_background(disparity, valid)
+    np.testing.assert_array_equal(filled[0], [5, 2, 2, 2])
+    np.testing.assert_array_equal(filled[1], [7, 7, 7, 7])  # one side only: that side
+    np.testing.assert_array_equal(filled[2], [5, 7, 7, 7])  # an empty row: 2-D nearest pixel
+
+
+def test_weighted_median_follows_colour_edges_and_keeps_measured_pixels():
+    disparity = np.where(np.arange(32) < 16, 4.0, 12.0).astype(np.float32)[None].repeat(16, 0)
+    rgb = np.where(disparity[..., None] < 8, 40, 200).repeat(3, -1).astype(np.uint8)
+    valid = np.ones_like(disparity, bool)
+    valid[:, 12:20] = False  # a hole across the edge: nearest splits it at column 16 too
+    valid[:, 14] = True  # one stray measurement of the far side inside the near region
+    disparity[:, 14] = 12.0
+    filled = fill_weighted_median(disparity, valid, rgb)
+    np.testing.assert_array_equal(filled[valid], disparity[valid])
+    assert np.all(filled[:, 13] == 4.0)  # the colour says near, whatever the nearest pixel says
+
+
+@pytest.mark.parametrize("supervision", ["ground_truth", "hidden_measurements"])
+def test_training_writes_a_guided_checkpoint_with_its_best_epoch(
+    prepared_tree, tmp_path, supervision
+):
+    prepared, gen0, _ = prepared_tree
+    config = TrainConfig(2, 2, 0.003, "laplace", 0, 1.0, schedule="one_cycle")
+    log = train_guided_filler(
+        prepared,
+        gen0,
+        tmp_path / "guided.pt",
+        supervision=supervision,
+        config=config,
+        base_width=4,
+        depth=2,
+        separable=True,
+        photometric_weight=0.1,
+        params={"guided": {"epochs": 2}},
+        log_path=tmp_path / "log.tsv",
+    )
+    assert [row["epoch"] for row in log] == [1, 2]
+    assert all(np.isfinite(row["val_hole_mae_px"]) for row in log)
+    loaded = load_checkpoint(tmp_path / "guided.pt", GUIDED_KIND)
+    assert loaded.extra["supervision"] == supervision
+    best = min(log, key=lambda row: row["val_loss"])
+    assert loaded.extra["best_epoch"] == best["epoch"]
+    header = (tmp_path / "log.tsv").read_text().splitlines()[0].split("\t")
+    assert header == ["epoch", "train_loss", "val_loss", "train_hole_mae_px", "val_hole_mae_px"]
+
+
+def test_validation_frames_hide_the_same_pixels_every_time(prepared_tree):
+    prepared, gen0, _ = prepared_tree
+    frames = [f for f in read_frame_index(prepared / "frames.csv") if f.split == "train"]
+    dataset = GuidedDataset(
+        frames, prepared, measured_root=gen0, supervision="hidden_measurements", fixed_hiding=True
+    )
+    first, second = dataset[1], dataset[1]
+    assert torch.equal(first["valid"], second["valid"]) and first["valid"].any()
+    assert {"holes", "left", "right", "scale"} <= set(first)
+
+
+def test_ground_truth_supervision_without_ground_truth_is_refused(prepared_tree, tmp_path):
+    prepared, gen0, _ = prepared_tree
+    for path in sorted((prepared / "disparity_gt").rglob("*.png")):
+        path.unlink()
+    (prepared / "disparity_gt").rename(tmp_path / "moved")
+    with pytest.raises(DepthloopError, match="disparity_gt: missing"):
+        train_guided_filler(
+            prepared,
+            gen0,
+            tmp_path / "guided.pt",
+            supervision="ground_truth",
+            config=TrainConfig(1, 2, 0.003, "laplace", 0, 1.0),
+            base_width=4,
+            depth=2,
+            separable=True,
+            photometric_weight=0.0,
+            params={},
+        )
+
+
+def test_objective_logs_the_hole_error_in_pixels():
+    x = torch.zeros(1, GUIDED_CHANNELS, 2, 2)
+    x[:, 2] = 1.0  # nearest fill: 1 frame unit everywhere
+    batch = {
+        "x": x,
+        "y": torch.full((1, 1, 2, 2), 1.5),
+        "valid": torch.tensor([[[[True, False], [False, False]]]]),
+        "scale": torch.full((1, 1, 1, 1), 4.0),
+    }
+    scores = GuidedObjective().scores(torch.zeros(1, 2, 2, 2), batch)
+    assert scores == [pytest.approx(2.0)]  # |1 - 1.5| frame units x 4 px
+
+
+def test_guided_generation_writes_every_frame_and_its_confidence(prepared_tree, tmp_path):
+    prepared, gen0, _ = prepared_tree
+    model = tiny_guided()
+    save_checkpoint(
+        tmp_path / "g.pt",
+        model.model,
+        kind=GUIDED_KIND,
+        model_args=model.model_args,
+        target_scale=1.0,
+        input_size=(32, 16),
+        params={},
+    )
+    count = fill_guided_generation(
+        tmp_path / "g.pt", gen0, prepared, tmp_path / "guided", tmp_path / "confidence"
+    )
+    frames = read_frame_index(prepared / "frames.csv")
+    assert count == len(frames) == 8
+    for frame in frames:
+        measured = read_disparity(frame_path(gen0, "disparity", frame))
+        filled = read_disparity(frame_path(tmp_path / "guided", "disparity", frame))
+        confidence = decode_confidence(
+            read_disparity(frame_path(tmp_path / "confidence", "disparity", frame))
+        )
+        assert np.array_equal(filled[measured > 0], measured[measured > 0])
+        assert (filled > 0).all() and np.all(confidence[measured > 0] == 1.0)
+        assert np.all((confidence[measured == 0] > 0) & (confidence[measured == 0] < 1))
