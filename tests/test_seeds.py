@@ -64,7 +64,7 @@ def test_summary_pairs_the_steps_by_run(repo):
     # +1 in every run: no spread, a real change however small
     assert summary["steps"]["1->2"]["corrected_pixels"]["within_noise"] is False
     assert summary["methods"]["guided_gt"]["hole_mae_px"]["mean"] == pytest.approx(0.6)
-    assert "guided_self" not in summary["methods"]
+    assert "guided_self" not in summary["methods"]  # absent from a run: left out
     assert [run["seeds"] for run in summary["runs"].values()] == [(0, 0, 0), (1, 1, 1), (2, 2, 2)]
     text = seeds_markdown(summary)
     assert "| 1 | 42.00 ± 2.00 |" in text and "| 1->2 | 20.00 ± 1.00 |" in text

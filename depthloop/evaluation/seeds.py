@@ -26,7 +26,8 @@ from depthloop.evaluation.report import markdown
 from depthloop.io.outputs import write_json, write_text
 
 LOOP_METRICS = ("accuracy", "corrected_pixels", "measured_accuracy", "hole_mae_px", "absrel")
-METHOD_ROWS = ("completion", "guided_gt", "guided_self")  # learned rows of evaluate.json
+# the paper's completion, the guided fillers and the classical fills they are measured against
+METHOD_ROWS = ("completion", "guided_gt", "guided_self", "weighted_median", "nearest")
 METHOD_METRICS = ("hole_mae_px", "hole_mae_top50_px", "ause_px")
 NOISE_SEMS = 2.0  # a change within 2 standard errors of 0 is noise
 SEED_KEYS = ("train.seed", "completion.seed", "guided.seed")
@@ -110,6 +111,8 @@ def summarise_runs(found: dict[str, str]) -> dict:
 
 
 def _cell(stats: dict, noise: bool = False) -> str:
+    if stats["n"] == 0:
+        return "-"
     marked = noise and stats.get("within_noise")
     return f"{stats['mean']:.2f} ± {stats['sd']:.2f}" + (" (noise)" if marked else "")
 
@@ -135,7 +138,7 @@ def seeds_markdown(summary: dict) -> str:
             "",
             markdown(["step", *LOOP_METRICS], steps),
             "",
-            "Learned rows of evaluate:",
+            "Rows of evaluate (test split):",
             "",
             markdown(["method", *METHOD_METRICS], methods),
             "",
