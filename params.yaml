@@ -80,6 +80,11 @@ guided:
   batch_size: 8
   lr: 0.003  # higher than the paper's networks: the residual starts near the right answer
   photometric_weight: 1.0  # hidden_measurements only: the warped right view on the true holes
+  # the fill is a per-pixel mixture of classical fills plus a residual bounded to this share of
+  # their spread at the pixel (0: a pure choice among classical fills; README, guided filler)
+  residual_fraction: 0.25
+  # train on the domain-randomised scenes (synthesize_randomised) beside the street frames
+  use_randomised: true
   seed: 0
 
 shifted:
@@ -91,6 +96,12 @@ shifted:
   max_disparity: 128  # the wider search range, and its wider left-border band
   seed: 1
   frames: {test: 30}
+
+real:
+  # Real stereo pairs with ground truth from installed packages (depthloop/data/real_frames.py),
+  # measured by the same SGBM code at their own resolution and scored by evaluate_real. A test
+  # set: no model trains or early-stops on them, and no value in this file is tuned on them.
+  frames: [motorcycle, motorcycle_mirrored]
 
 evaluate:
   donor_offset: 1  # hidden-mask protocol: frame i borrows the hole pattern of frame i + offset

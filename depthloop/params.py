@@ -224,6 +224,8 @@ class GuidedParams(Section):
     batch_size: PositiveInt
     lr: PositiveNumber
     photometric_weight: NonNegativeNumber
+    residual_fraction: NonNegativeNumber
+    use_randomised: Flag
     seed: NonNegativeInt
 
     @model_validator(mode="after")
@@ -247,6 +249,13 @@ class ShiftedParams(Section):
     frames: FrameCounts
 
 
+class RealParams(Section):
+    """The real stereo frames evaluate_real scores every fill on (names of
+    ``depthloop.data.real_frames.REAL_FRAMES``)."""
+
+    frames: list[str] = Field(min_length=1)
+
+
 class EvaluateParams(Section):
     donor_offset: PositiveInt
     panel_frame: NonNegativeInt
@@ -264,6 +273,7 @@ class Params(Section):
     completion: CompletionParams
     guided: GuidedParams
     shifted: ShiftedParams
+    real: RealParams
     evaluate: EvaluateParams
 
 

@@ -42,6 +42,11 @@ def main() -> None:
     parser.add_argument("--guided", type=Path, required=True, help="folder of guided fillers")
     parser.add_argument("--metrics", type=Path, required=True)
     parser.add_argument("--panels", type=Path, required=True)
+    parser.add_argument(
+        "--frame-panels",
+        action="store_true",
+        help="one panel per frame with every method (default: one per method of one frame)",
+    )
     args = parser.parse_args()
     params = load_params()
     device = torch.device("cpu")  # every method on the same threads of the same device
@@ -68,6 +73,7 @@ def main() -> None:
         donor_offset=params.evaluate.donor_offset,
         panel_frame=params.evaluate.panel_frame,
         timing_frames=params.completion.timing_frames,
+        frame_panels=args.frame_panels,
     )
     metrics["threads"] = torch.get_num_threads()
     metrics["opencv_threads"] = cv2.getNumThreads()

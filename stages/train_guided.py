@@ -19,6 +19,11 @@ def main() -> None:
     parser.add_argument("--model", type=Path, required=True)
     parser.add_argument("--log", type=Path, required=True)
     parser.add_argument("--resume", type=Path, help="per-epoch resume file")
+    parser.add_argument(
+        "--randomised",
+        type=Path,
+        help="tree of domain-randomised scenes, trained on too when guided.use_randomised",
+    )
     args = parser.parse_args()
     params = load_params()
     section = params.guided
@@ -26,6 +31,13 @@ def main() -> None:
         raise DepthloopError(
             f"--name {args.name}: not a key of guided.supervisions {list(section.supervisions)}"
         )
+    extra_trees = ()
+    if section.use_randomised:
+        if args.randomised is None:
+            raise DepthloopError(
+                "guided.use_randomised is true: pass the randomised tree with --randomised"
+            )
+        extra_trees = (args.randomised,)
     relaunch_under_torchrun("stages.train_guided", params.train.nproc)
     init_process_group()
     try:
@@ -39,10 +51,12 @@ def main() -> None:
             depth=section.depth,
             separable=section.separable,
             photometric_weight=section.photometric_weight,
+            residual_fraction=section.residual_fraction,
             params={"guided": section.plain(), "name": args.name},
             log_path=args.log,
             resume_path=args.resume,
             description=f"train_guided@{args.name}",
+            extra_trees=extra_trees,
         )
     finally:
         shutdown()

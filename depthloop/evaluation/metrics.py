@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import spearmanr
 
 from depthloop.io.cityscapes import Camera
 
@@ -77,6 +78,12 @@ class FrameInputs:
     ground_truth_valid: np.ndarray | None = None
 
 
+def left_border_band(valid: np.ndarray) -> np.ndarray:
+    """Holes with no measured pixel left of them on their row: the band at the left border
+    where a left-view matcher has nothing to match (about its search range wide)."""
+    return ~np.maximum.accumulate(valid, axis=1)
+
+
 def score_frame(inputs: FrameInputs) -> dict[str, float]:
     """Per-frame values that ``summarise`` turns into a metrics table row."""
     holes = ~inputs.measured_valid
@@ -94,8 +101,11 @@ def score_frame(inputs: FrameInputs) -> dict[str, float]:
         filled = scored & inputs.filled_valid
         pred_depth = disparity_to_depth(inputs.filled[filled], inputs.camera)
         gt_depth = disparity_to_depth(inputs.ground_truth[filled], inputs.camera)
+        band = left_border_band(inputs.measured_valid)[scored]
         row |= {
             "hole_pixels": float(scored.sum()),
+            "band_pixels": float(band.sum()),
+            "band_abs_error": float(error[band].sum()),
             "hole_abs_error": float(error.sum()),
             "hole_bad": float((error > BAD_PIXEL_PX).sum()),
             "hole_filled": float(filled.sum()),
@@ -133,6 +143,13 @@ def summarise(rows: list[dict[str, float]]) -> dict[str, float]:
             "hole_bad1_pct": ratio("hole_bad", "hole_pixels"),
             "hole_absrel": ratio("hole_rel_error", "hole_filled", scale=1.0),
             "hole_unfilled_pct": 100.0 - ratio("hole_filled", "hole_pixels"),
+            # the same hole MAE split by region: the left-border band, and every other hole
+            "band_pct_of_holes": ratio("band_pixels", "hole_pixels"),
+            "band_hole_mae_px": ratio("band_abs_error", "band_pixels", scale=1.0),
+            "interior_hole_mae_px": float(
+                (columns["hole_abs_error"].sum() - columns["band_abs_error"].sum())
+                / max(columns["hole_pixels"].sum() - columns["band_pixels"].sum(), 1.0)
+            ),
         }
     return summary
 
@@ -160,4 +177,24 @@ def sparsification(errors: np.ndarray, confidence: np.ndarray) -> dict[str, floa
     return {
         "hole_mae_top50_px": float(by_confidence[: max(1, errors.size // 2)].mean()),
         "ause_px": float(curve.mean()),
+    }
+
+
+def calibration(errors: np.ndarray, expected_errors: np.ndarray) -> dict[str, float]:
+    """How well a per-pixel expected error ``b`` (px) states the absolute errors it goes with.
+
+    ``expected_error_px``: the mean ``b`` over the pixels; ``expected_over_mae``: that mean over
+    the measured MAE (1 is calibrated, 0.5 claims half the error made); ``spearman_b_error``:
+    Spearman rank correlation of ``b`` and the error (how well ``b`` ranks the errors).
+    """
+    if errors.shape != expected_errors.shape or errors.size < 2:
+        raise ValueError(
+            f"errors {errors.shape} and expected errors {expected_errors.shape}: need equal, >1"
+        )
+    mae = float(errors.astype(np.float64).mean())
+    expected = float(expected_errors.astype(np.float64).mean())
+    return {
+        "expected_error_px": expected,
+        "expected_over_mae": expected / mae if mae > 0 else float("nan"),
+        "spearman_b_error": float(spearmanr(expected_errors, errors).statistic),
     }

@@ -195,37 +195,73 @@ def fill_ip_basic(
     return ip_basic_steps(disparity, valid, prefer_background)["filled"]
 
 
-def _row_neighbour(valid: np.ndarray, from_left: bool) -> np.ndarray:
-    """Column of the nearest valid pixel on the same row, to the left (or right); -1 if none."""
-    width = valid.shape[1]
-    columns = np.broadcast_to(np.arange(width), valid.shape)
-    if from_left:
-        # running maximum of the valid columns seen so far, left to right
-        return np.maximum.accumulate(np.where(valid, columns, -1), axis=1)
-    # the same from the right: running minimum, right to left
-    nearest = np.minimum.accumulate(np.where(valid, columns, width)[:, ::-1], axis=1)[:, ::-1]
-    return np.where(nearest == width, -1, nearest)
+def _line_neighbour(valid: np.ndarray, before: bool, axis: int) -> np.ndarray:
+    """Index along ``axis`` of the nearest valid pixel before (or after) each pixel on its line
+    (a row for axis 1, a column for axis 0); -1 where there is none."""
+    length = valid.shape[axis]
+    shape = [1, 1]
+    shape[axis] = length
+    index = np.broadcast_to(np.arange(length).reshape(shape), valid.shape)
+    if before:
+        # running maximum of the valid indices seen so far
+        return np.maximum.accumulate(np.where(valid, index, -1), axis=axis)
+    # the same from the other end: running minimum over the flipped line
+    flipped = np.flip(np.where(valid, index, length), axis=axis)
+    nearest = np.flip(np.minimum.accumulate(flipped, axis=axis), axis=axis)
+    return np.where(nearest == length, -1, nearest)
 
 
-def fill_background(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Fill each hole with the smaller of the nearest valid disparities left and right of it on
-    its row: the farther surface, the usual post-processing of left-view stereo occlusions.
+def _line_sides(
+    disparity: np.ndarray, valid: np.ndarray, axis: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(index before, value before, index after, value after) of each pixel's nearest valid
+    neighbours on its line; the index is -1 and the value NaN where a side has none."""
+    sides = []
+    for before in (True, False):
+        index = _line_neighbour(valid, before, axis)
+        value = np.take_along_axis(disparity, np.maximum(index, 0), axis=axis)
+        sides += [index, np.where(index >= 0, value, np.float32(np.nan))]
+    return tuple(sides)
 
-    A hole with a valid pixel on one side only takes that one; a row without any valid pixel
+
+def _fill_empty_lines(
+    filled: np.ndarray, disparity: np.ndarray, valid: np.ndarray, axis: int
+) -> np.ndarray:
+    """Lines (along ``axis``) with no measurement at all take the nearest valid pixel in 2-D."""
+    empty = ~valid.any(axis=axis, keepdims=True)
+    if not empty.any():
+        return filled
+    return np.where(empty, _nearest_filled(disparity, valid), filled)
+
+
+def fill_background(disparity: np.ndarray, valid: np.ndarray, axis: int = 1) -> np.ndarray:
+    """Fill each hole with the smaller of the nearest valid disparities on either side of it on
+    its row (``axis`` 1; its column for ``axis`` 0): the farther surface, the usual
+    post-processing of left-view stereo occlusions.
+
+    A hole with a valid pixel on one side only takes that one; a line without any valid pixel
     falls back to the nearest valid pixel in 2-D.
     """
     _check_inputs(disparity, valid)
-    rows = np.arange(disparity.shape[0])[:, None]
-    sides = []
-    for from_left in (True, False):
-        column = _row_neighbour(valid, from_left)
-        value = disparity[rows, np.maximum(column, 0)]
-        sides.append(np.where(column >= 0, value, np.float32(np.inf)))
-    background = np.minimum(*sides)
-    empty_rows = ~valid.any(axis=1)
-    if empty_rows.any():  # rows with no measurement at all: nearest valid pixel in 2-D
-        background[empty_rows] = _nearest_filled(disparity, valid)[empty_rows]
+    _, before, _, after = _line_sides(disparity, valid, axis)
+    # fmin ignores a missing (NaN) side; both missing only on empty lines, filled below
+    background = np.fmin(before, after)
+    background = _fill_empty_lines(background, disparity, valid, axis)
     return np.where(valid, disparity, background).astype(np.float32)
+
+
+def fill_row_interpolation(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Fill each hole by linear interpolation between its nearest valid row neighbours (one
+    side only: that one's value): right for slanted and textureless surfaces, wrong across
+    an occlusion."""
+    _check_inputs(disparity, valid)
+    left_col, left, right_col, right = _line_sides(disparity, valid, axis=1)
+    columns = np.arange(disparity.shape[1], dtype=np.float32)[None, :]
+    weight = (columns - left_col) / np.maximum(right_col - left_col, 1).astype(np.float32)
+    between = left + (right - left) * weight
+    interpolated = np.where(np.isnan(left), right, np.where(np.isnan(right), left, between))
+    interpolated = _fill_empty_lines(interpolated, disparity, valid, axis=1)
+    return np.where(valid, disparity, interpolated).astype(np.float32)
 
 
 def fill_weighted_median(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
@@ -248,5 +284,7 @@ BASELINES: dict[str, DisparityFill] = {
     "inpaint_ns": fill_inpaint_ns,
     "ip_basic": fill_ip_basic,
     "background": fill_background,
+    "background_columns": lambda disparity, valid: fill_background(disparity, valid, axis=0),
+    "row_interpolation": fill_row_interpolation,
 }
 GUIDED_BASELINES: dict[str, GuidedDisparityFill] = {"weighted_median": fill_weighted_median}

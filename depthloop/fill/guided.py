@@ -1,5 +1,11 @@
-"""The guided filler: measured disparity + mask + classical fills + distance + RGB -> a residual
-on the nearest fill and a per-pixel Laplace scale (the expected absolute error).
+"""The guided filler: measured disparity + mask + classical candidate fills + distance + RGB ->
+per-pixel weights over the candidates, a bounded residual, and a Laplace scale (the expected
+absolute error).
+
+The filled value is a convex mixture of classical fills (``CANDIDATES``) plus a residual bounded
+to ``residual_fraction`` of the candidates' spread at that pixel: out of its training
+distribution the network can only choose among (and slightly between) classical answers, never
+paint an arbitrary value. With ``residual_fraction`` 0 it is a pure per-pixel choice.
 
 Every frame is normalised by its own disparity unit (``frame_scale``: the median measured
 disparity), so the network sees the same numbers on any dataset, resolution and camera, and
@@ -13,14 +19,20 @@ import numpy as np
 import torch
 from scipy import ndimage
 
-from depthloop.fill.baselines import fill_background
+from depthloop.fill.baselines import fill_background, fill_row_interpolation
 from depthloop.fill.holes import fill_holes
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import LoadedModel
 
-# input channels: measured / s (0 at holes), mask, nearest / s, background / s, distance, RGB
-GUIDED_CHANNELS = 8
-INITIAL_CHANNEL = 2  # the nearest fill: the residual is added to it
+# the classical fills the network mixes, in channel order: the nearest measurement (2-D), the
+# farther of the row neighbours (occlusions), the farther of the column neighbours, and the
+# linear interpolation between the row neighbours (slanted and textureless surfaces)
+CANDIDATES = ("nearest", "background", "background_columns", "row_interpolation")
+# input channels: measured / s (0 at holes), mask, the candidates / s, distance, left band, RGB
+CANDIDATE_CHANNEL = 2  # first candidate channel
+GUIDED_CHANNELS = CANDIDATE_CHANNEL + len(CANDIDATES) + 2 + 3
+# output channels: one weight logit per candidate, the residual, the log Laplace scale
+GUIDED_OUTPUTS = len(CANDIDATES) + 2
 MIN_FRAME_SCALE_PX = 0.25  # a frame measured at ~0 px (all sky) still gets a usable unit
 # distance to the nearest measured pixel as log1p(px) / 5: about 1 at 150 px, the widest
 # borders of a 640 px frame
@@ -35,39 +47,63 @@ def frame_scale(disparity: np.ndarray, valid: np.ndarray) -> float:
     return max(float(np.median(disparity[valid])), MIN_FRAME_SCALE_PX)
 
 
+def candidate_fills(
+    disparity: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``CANDIDATES`` fills of a frame, float32 (len(CANDIDATES), H, W) in px, and the
+    distance (px) of every pixel to its nearest measurement."""
+    # one distance transform gives both the nearest fill and the distance to the nearest
+    # measurement: the same values as fill_nearest, at half the cost
+    distance, (rows, cols) = ndimage.distance_transform_edt(~valid, return_indices=True)
+    fills = [
+        disparity[rows, cols],
+        fill_background(disparity, valid),
+        fill_background(disparity, valid, axis=0),
+        fill_row_interpolation(disparity, valid),
+    ]
+    return np.stack(fills).astype(np.float32), distance.astype(np.float32)
+
+
 def guided_input(
     disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray
 ) -> tuple[np.ndarray, float]:
-    """The float32 (8, H, W) network input of a frame and its disparity unit (px).
+    """The float32 (GUIDED_CHANNELS, H, W) network input of a frame and its disparity unit (px).
 
     ``disparity`` float32 px, ``valid`` bool, ``rgb`` uint8 (H, W, 3), all the same size.
     """
     scale = np.float32(frame_scale(disparity, valid))
-    # one distance transform gives both the nearest fill and the distance to the nearest
-    # measurement (in pixels): the same values as fill_nearest, at half the cost
-    distance, (rows, cols) = ndimage.distance_transform_edt(~valid, return_indices=True)
-    nearest = disparity[rows, cols]
-    distance = distance.astype(np.float32)
-    background = fill_background(disparity, valid)
+    candidates, distance = candidate_fills(disparity, valid)
+    # holes with no measurement left of them on their row: the matcher's left-border band
+    band = ~np.maximum.accumulate(valid, axis=1)
     channels = [
-        np.where(valid, disparity, np.float32(0)) / scale,
-        valid.astype(np.float32),
-        nearest / scale,
-        background / scale,
-        np.log1p(distance) / np.float32(DISTANCE_NORM),
+        (np.where(valid, disparity, np.float32(0)) / scale)[None],
+        valid[None].astype(np.float32),
+        candidates / scale,
+        (np.log1p(distance) / np.float32(DISTANCE_NORM))[None],
+        band[None].astype(np.float32),
+        rgb.transpose(2, 0, 1).astype(np.float32) / np.float32(255.0),
     ]
-    rgb_channels = rgb.transpose(2, 0, 1).astype(np.float32) / np.float32(255.0)
-    return np.concatenate([np.stack(channels), rgb_channels]).astype(np.float32), float(scale)
+    return np.concatenate(channels).astype(np.float32), float(scale)
 
 
-def guided_prediction(raw: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Network output (N, 2, H, W) -> disparity and log Laplace scale, both in frame units.
+def guided_prediction(
+    raw: torch.Tensor, x: torch.Tensor, residual_fraction: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Network output (N, GUIDED_OUTPUTS, H, W) -> disparity and log Laplace scale, both in
+    frame units (N, 1, H, W).
 
-    Channel 0 is a residual on the nearest fill (input channel ``INITIAL_CHANNEL``), channel 1
-    the log scale, clamped to [LOG_SCALE_MIN, LOG_SCALE_MAX].
+    The disparity is the softmax-weighted mixture of the candidate channels of ``x`` plus
+    ``tanh(residual) * residual_fraction * spread``, ``spread`` the candidates' max - min at
+    the pixel: where the classical fills agree the network cannot move away from them.
     """
-    disparity = x[:, INITIAL_CHANNEL : INITIAL_CHANNEL + 1] + raw[:, 0:1]
-    log_scale = raw[:, 1:2].clamp(LOG_SCALE_MIN, LOG_SCALE_MAX)
+    count = len(CANDIDATES)
+    candidates = x[:, CANDIDATE_CHANNEL : CANDIDATE_CHANNEL + count]
+    weights = torch.softmax(raw[:, :count], dim=1)
+    disparity = (weights * candidates).sum(1, keepdim=True)
+    if residual_fraction > 0:
+        spread = candidates.amax(1, keepdim=True) - candidates.amin(1, keepdim=True)
+        disparity = disparity + torch.tanh(raw[:, count : count + 1]) * residual_fraction * spread
+    log_scale = raw[:, count + 1 : count + 2].clamp(LOG_SCALE_MIN, LOG_SCALE_MAX)
     return disparity, log_scale
 
 
@@ -76,13 +112,20 @@ def confidence_from_scale(scale_px: np.ndarray) -> np.ndarray:
     return (np.float32(1.0) / (np.float32(1.0) + scale_px)).astype(np.float32)
 
 
+def scale_from_confidence(confidence: np.ndarray) -> np.ndarray:
+    """The expected |error| b in px that a confidence 1 / (1 + b) stands for."""
+    return (np.float32(1.0) / np.maximum(confidence, np.float32(1e-6)) - 1).astype(np.float32)
+
+
 def guided_result(
-    codes: np.ndarray, x: np.ndarray, raw: np.ndarray, scale: float
+    codes: np.ndarray, x: np.ndarray, raw: np.ndarray, scale: float, residual_fraction: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One frame's (filled codes, confidence) from its input ``x`` (8, H, W) and the network's
-    raw output (2, H, W), whichever runtime produced it. Measured pixels keep their code
-    bit-exact and confidence 1."""
-    predicted, log_scale = guided_prediction(torch.from_numpy(raw[None]), torch.from_numpy(x[None]))
+    """One frame's (filled codes, confidence) from its input ``x`` (GUIDED_CHANNELS, H, W) and
+    the network's raw output (GUIDED_OUTPUTS, H, W), whichever runtime produced it. Measured
+    pixels keep their code bit-exact and confidence 1."""
+    predicted, log_scale = guided_prediction(
+        torch.from_numpy(raw[None]), torch.from_numpy(x[None]), residual_fraction
+    )
     predicted_px = np.maximum(predicted[0, 0].numpy() * np.float32(scale), 0)
     scale_px = np.exp(log_scale[0, 0].numpy()) * np.float32(scale)
     filled = fill_holes(codes, encode_disparity(predicted_px))
@@ -103,4 +146,9 @@ def guided_fill(
         batch = batch.contiguous(memory_format=torch.channels_last)
     with torch.inference_mode():
         raw = model(batch).float()[0].cpu().numpy()
-    return guided_result(codes, x, raw, scale)
+    return guided_result(codes, x, raw, scale, residual_fraction_of(loaded))
+
+
+def residual_fraction_of(loaded: LoadedModel) -> float:
+    """The residual bound a guided checkpoint was trained with."""
+    return float(loaded.extra["residual_fraction"])

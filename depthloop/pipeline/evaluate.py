@@ -34,9 +34,16 @@ from tqdm import tqdm
 
 from depthloop.data.dataset import hide_donor_holes
 from depthloop.errors import DepthloopError, file_error
-from depthloop.evaluation.metrics import FrameInputs, score_frame, sparsification, summarise
+from depthloop.evaluation.metrics import (
+    FrameInputs,
+    calibration,
+    score_frame,
+    sparsification,
+    summarise,
+)
 from depthloop.evaluation.timing import median_ms
 from depthloop.fill.filler import CLASSICAL_FILLS, Filler, classical_filler, network_filler
+from depthloop.fill.guided import scale_from_confidence
 from depthloop.fill.inference import predict_native
 from depthloop.io.cityscapes import (
     Frame,
@@ -212,6 +219,7 @@ def evaluate(
     donor_offset: int,
     panel_frame: int,
     timing_frames: int,
+    frame_panels: bool = False,
 ) -> tuple[dict, dict[str, np.ndarray]]:
     """Score, time and draw ``methods`` on the test split; return (metrics, panels by method).
 
@@ -219,7 +227,9 @@ def evaluate(
     ``accuracy`` then). Metrics hold one entry per method (its ``kind``, the ``summarise``
     fields of its fill, its ``hidden_*`` scores, for a filler with a confidence its
     ``sparsification`` scores, and ``ms_per_frame``, the median over the first
-    ``timing_frames`` frames of one call each) and a ``protocol`` entry.
+    ``timing_frames`` frames of one call each) and a ``protocol`` entry. Panels: one per method
+    (RGB | measured | its fill | ground truth) of frame ``panel_frame``, or with
+    ``frame_panels`` one per frame, named by its stem, with every method's fill.
     """
     frames = read_frame_index(prepared / "frames.csv", [SCORED_SPLIT])
     count = len(frames)
@@ -264,6 +274,7 @@ def evaluate(
         target = (
             measured if final is None else read_disparity(frame_path(final, "disparity", frame))
         )
+        fills = {}
         base = score_inputs(
             prepared, frame, target=target, predicted=target, measured=measured, filled=measured
         )
@@ -286,8 +297,11 @@ def evaluate(
             hidden_filled = method.fill(reduced, rgb)
             check_measured_kept(name, frame, reduced, hidden_filled)
             hidden_rows[name].append(score_frame(hidden_inputs(base, reduced, hidden_filled)))
-            if index == panel_frame:
+            fills[name] = filled
+            if index == panel_frame and not frame_panels:
                 panels[name] = method_panel(rgb, measured, base, name, filled)
+        if frame_panels:
+            panels[frame.stem] = all_methods_panel(rgb, measured, base, fills)
         if len(timing_inputs) < timing_frames:
             timing_inputs.append((measured, rgb))
     table = {}
@@ -296,7 +310,9 @@ def evaluate(
         if final is None:
             del row["accuracy"]  # no generation K on these frames: Eq. 3 has no target
         if errors.get(name):
-            row |= sparsification(np.concatenate(errors[name]), np.concatenate(confidences[name]))
+            error, confidence = np.concatenate(errors[name]), np.concatenate(confidences[name])
+            row |= sparsification(error, confidence)
+            row |= calibration(error, scale_from_confidence(confidence))
         table[name] = row | {"ms_per_frame": median_ms(method.fill, timing_inputs)}
     protocol = {
         "donor_offset": donor_offset,
@@ -314,6 +330,27 @@ def method_panel(
     if base.ground_truth is not None:
         maps["ground truth"] = encode_disparity(base.ground_truth, base.ground_truth_valid)
     return panel(rgb, maps, colour_range(measured))
+
+
+PANEL_COLUMNS = 4  # tiles per row of a frame's panel of every method
+
+
+def all_methods_panel(
+    rgb: np.ndarray, measured: np.ndarray, base: FrameInputs, fills: dict[str, np.ndarray]
+) -> np.ndarray:
+    """RGB, measured, every method's fill and the ground truth of one frame, in rows of
+    PANEL_COLUMNS tiles, all coloured by the measured range."""
+    maps = {"measured": measured} | fills
+    if base.ground_truth is not None:
+        maps["ground truth"] = encode_disparity(base.ground_truth, base.ground_truth_valid)
+    vmax = colour_range(measured)
+    tiles = [panel(rgb, {}, vmax)] + [
+        panel(rgb, {name: codes}, vmax)[:, rgb.shape[1] :] for name, codes in maps.items()
+    ]
+    blank = np.full_like(tiles[0], 255)
+    tiles += [blank] * (-len(tiles) % PANEL_COLUMNS)
+    rows = [np.hstack(tiles[i : i + PANEL_COLUMNS]) for i in range(0, len(tiles), PANEL_COLUMNS)]
+    return np.vstack(rows)
 
 
 def write_panels(panels_dir: Path, panels: dict[str, np.ndarray]) -> None:

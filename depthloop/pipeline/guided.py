@@ -12,14 +12,13 @@ from pathlib import Path
 
 from depthloop.data.guided_dataset import GROUND_TRUTH, GuidedDataset
 from depthloop.errors import file_error
-from depthloop.fill.guided import GUIDED_CHANNELS
+from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.checkpoint import GUIDED_KIND
 from depthloop.params import Params
 from depthloop.training.fit import train_unet
 from depthloop.training.guided_loss import GuidedObjective
 from depthloop.training.trainer import TrainConfig
 
-GUIDED_OUTPUTS = 2  # residual, log Laplace scale
 
 
 def guided_config(params: Params) -> TrainConfig:
@@ -53,12 +52,15 @@ def train_guided_filler(
     depth: int,
     separable: bool,
     photometric_weight: float,
+    residual_fraction: float,
     params: dict,
     log_path: Path | None = None,
     resume_path: Path | None = None,
     description: str = "train_guided",
+    extra_trees: tuple[Path, ...] = (),
 ) -> list[dict]:
-    """Train the guided filler with ``supervision`` and save it as a ``guided_filler``."""
+    """Train the guided filler with ``supervision`` and save it as a ``guided_filler``;
+    ``extra_trees`` (the domain-randomised scenes) join the prepared tree's train and val."""
     if supervision == GROUND_TRUTH and not (prepared / "disparity_gt").is_dir():
         raise file_error(
             prepared / "disparity_gt",
@@ -83,11 +85,16 @@ def train_guided_filler(
         val_dataset_args={"fixed_hiding": True},
         config=config,
         params=params,
-        extra={"supervision": supervision, "photometric_weight": weight},
+        extra={
+            "supervision": supervision,
+            "photometric_weight": weight,
+            "residual_fraction": residual_fraction,
+        },
         log_path=log_path,
         resume_path=resume_path,
         description=description,
         dataset_class=GuidedDataset,
-        objective=GuidedObjective(photometric_weight=weight),
+        objective=GuidedObjective(residual_fraction, photometric_weight=weight),
         keep_best=True,
+        extra_trees=extra_trees,
     )

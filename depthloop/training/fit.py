@@ -10,6 +10,7 @@ import hashlib
 from pathlib import Path
 
 import torch
+from torch.utils.data import ConcatDataset, Dataset
 
 from depthloop.data.dataset import FrameDataset
 from depthloop.errors import DepthloopError
@@ -48,28 +49,44 @@ def train_unet(
     dataset_class: type[FrameDataset] = FrameDataset,
     objective: Objective | None = None,
     keep_best: bool = False,
+    extra_trees: tuple[Path, ...] = (),
 ) -> list[dict]:
     """Train a UNet(**model_args) to reproduce ``target`` on the train split, validate on val,
     and save it as a ``kind`` checkpoint.
+
+    ``extra_trees``: more Cityscapes trees (each with a ``frames.csv`` of train and val frames,
+    its own measured ``disparity/`` and targets) whose frames join both splits, read by
+    ``dataset_class`` with ``measured_root`` and ``target_root`` set to the tree.
 
     ``dataset_class(frames, prepared, target_scale=..., target_root=target, **dataset_args)``
     says what the network reads and learns (``val_dataset_args`` override it for validation);
     ``objective`` and ``keep_best`` go to ``train_model`` (default: the paper's MSE, last epoch).
     """
-    frames = read_frame_index(prepared / "frames.csv")
-    subsets = [[f for f in frames if f.split == split] for split in ("train", "val")]
-    if not all(subsets):
-        raise DepthloopError(f"{prepared / 'frames.csv'}: needs train and val frames")
-    val_args = dataset_args | (val_dataset_args or {})
-    datasets = [
-        dataset_class(
-            subset, prepared, target_scale=config.target_scale, target_root=target, **args
-        )
-        for subset, args in zip(subsets, (dataset_args, val_args), strict=True)
+    trees = [(prepared, target, dataset_args)] + [
+        (tree, tree, dataset_args | {"measured_root": tree}) for tree in extra_trees
     ]
+    parts: list[list[Dataset]] = [[], []]  # train, val
+    targets = []
+    for root, target_root, args in trees:
+        frames = read_frame_index(root / "frames.csv")
+        subsets = [[f for f in frames if f.split == split] for split in ("train", "val")]
+        if not all(subsets):
+            raise DepthloopError(f"{root / 'frames.csv'}: needs train and val frames")
+        val_args = args | (val_dataset_args or {})
+        for part, subset, split_args in zip(parts, subsets, (args, val_args), strict=True):
+            part.append(
+                dataset_class(
+                    subset,
+                    root,
+                    target_scale=config.target_scale,
+                    target_root=target_root,
+                    **split_args,
+                )
+            )
+        targets += [frame_path(target_root, "disparity", f) for f in subsets[0] + subsets[1]]
+    datasets = [part[0] if len(part) == 1 else ConcatDataset(part) for part in parts]
     torch.manual_seed(config.seed)
     model = UNet(**model_args)
-    targets = [frame_path(target, "disparity", f) for f in subsets[0] + subsets[1]]
     log = train_model(
         model,
         *datasets,

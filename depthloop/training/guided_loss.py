@@ -79,14 +79,18 @@ def photometric_error(
 
 @dataclass(frozen=True)
 class GuidedObjective:
-    """Laplace NLL on the supervised pixels (+ ``photometric_weight`` x the photometric term);
-    logs the hole MAE in px of the supervised pixels."""
+    """Laplace NLL on the supervised pixels (+ ``photometric_weight`` x the photometric term)
+    of the guided filler's output with residual bound ``residual_fraction``; logs the hole MAE
+    in px of the supervised pixels."""
 
+    residual_fraction: float
     photometric_weight: float = 0.0
     score_name: str = "hole_mae_px"
 
     def loss(self, output: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        disparity, log_scale = guided_prediction(output.float(), batch["x"])
+        disparity, log_scale = guided_prediction(
+            output.float(), batch["x"], self.residual_fraction
+        )
         loss = laplace_nll(disparity, log_scale, batch["y"], batch["valid"])
         if self.photometric_weight > 0:
             disparity_px = (disparity * batch["scale"]).clamp_min(0)
@@ -97,7 +101,9 @@ class GuidedObjective:
         return loss
 
     def scores(self, output: torch.Tensor, batch: dict[str, torch.Tensor]) -> list[float]:
-        disparity, _ = guided_prediction(output.detach().float(), batch["x"])
+        disparity, _ = guided_prediction(
+            output.detach().float(), batch["x"], self.residual_fraction
+        )
         error = ((disparity - batch["y"]).abs() * batch["scale"]).flatten(1)
         mask = batch["valid"].flatten(1).to(error.dtype)
         per_image = (error * mask).sum(1) / mask.sum(1)

@@ -1,0 +1,29 @@
+"""Stage ``real_frames``: real stereo pairs with ground truth, shipped inside installed
+packages, written as a Cityscapes test tree and measured by the project's SGBM code.
+
+A test set only: ``evaluate_real`` scores every fill on it; no model trains on it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from depthloop.data.real_frames import write_real_tree
+from depthloop.errors import run_stage
+from depthloop.params import load_params
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, required=True, help="root of the Cityscapes tree")
+    args = parser.parse_args()
+    params = load_params()
+    summary = write_real_tree(args.out, params.real.frames, params.synthesize.block_size)
+    for name, row in summary.items():
+        print(f"real_frames {name}: " + json.dumps(row))
+
+
+if __name__ == "__main__":
+    run_stage("real_frames", main)
