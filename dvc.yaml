@@ -9,7 +9,12 @@ stages:
     cmd: python -m stages.synthesize --out data/synthetic
     deps:
       - stages/synthesize.py
-      - depthloop/data/synthetic.py
+      - depthloop/data/synthetic/raycast.py
+      - depthloop/data/synthetic/render.py
+      - depthloop/data/synthetic/scene.py
+      - depthloop/data/synthetic/sgbm.py
+      - depthloop/data/synthetic/shading.py
+      - depthloop/data/synthetic/textures.py
       - depthloop/errors.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
@@ -25,7 +30,12 @@ stages:
     cmd: python -m stages.synthesize --section shifted --out data/shifted
     deps:
       - stages/synthesize.py
-      - depthloop/data/synthetic.py
+      - depthloop/data/synthetic/raycast.py
+      - depthloop/data/synthetic/render.py
+      - depthloop/data/synthetic/scene.py
+      - depthloop/data/synthetic/sgbm.py
+      - depthloop/data/synthetic/shading.py
+      - depthloop/data/synthetic/textures.py
       - depthloop/errors.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py

@@ -8,7 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
-from depthloop.data.synthetic import ego_vehicle_mask, measure_disparity, render_stereo_frame
+from depthloop.data.synthetic.render import render_stereo_frame
+from depthloop.data.synthetic.sgbm import measure_disparity
+from depthloop.data.synthetic.shading import ego_vehicle_mask
 from depthloop.io.cityscapes import Camera, decode_disparity, read_disparity, read_rgb
 from depthloop.pipeline.synthesize import synthesize
 

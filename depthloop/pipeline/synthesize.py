@@ -1,6 +1,6 @@
 """Render the embedded stereo dataset as a Cityscapes tree (stage ``synthesize``).
 
-Each frame is a procedural street scene (``depthloop.data.synthetic``): left/right RGB, the
+Each frame is a procedural street scene (``depthloop.data.synthetic.render``): left/right RGB, the
 disparity StereoSGBM measures on the pair (holes are its own failures, plus the ego hood), the exact
 disparity from the geometry (``disparity_gt/``, same encoding) and a camera JSON.
 """
@@ -18,7 +18,9 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from depthloop.data.synthetic import ego_vehicle_mask, measure_disparity, render_stereo_frame
+from depthloop.data.synthetic.render import render_stereo_frame
+from depthloop.data.synthetic.sgbm import measure_disparity
+from depthloop.data.synthetic.shading import ego_vehicle_mask
 from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import (
     Camera,
