@@ -2,6 +2,7 @@
 #   -> evaluate, figures
 # prepare -> train_guided@gt, train_guided@self -> evaluate
 # synthesize_shifted (a camera no model trains on) -> evaluate_shifted
+# synthesize_randomised (FlyingThings3D-like scenes, random rigs) -> data/randomised
 # Paths live here and reach the code on the command line. Each stage lists the params keys it
 # reads and every project module it imports (tests/test_dvc_yaml.py checks the modules).
 stages:
@@ -48,6 +49,40 @@ stages:
       - shifted
     outs:
       - data/shifted
+
+  synthesize_randomised:
+    cmd: python -m stages.synthesize_randomised --out data/randomised
+    deps:
+      - stages/synthesize_randomised.py
+      - depthloop/data/synthetic/randomised.py
+      - depthloop/data/synthetic/raycast.py
+      - depthloop/data/synthetic/render.py
+      - depthloop/data/synthetic/scene.py
+      - depthloop/data/synthetic/sgbm.py
+      - depthloop/data/synthetic/shading.py
+      - depthloop/data/synthetic/textures.py
+      - depthloop/errors.py
+      - depthloop/io/cityscapes.py
+      - depthloop/io/outputs.py
+      - depthloop/params.py
+      - depthloop/pipeline/synthesize.py
+      - depthloop/pipeline/synthesize_randomised.py
+    params:
+      - randomised.width
+      - randomised.height
+      - randomised.seed
+      - randomised.frames
+      - randomised.workers
+      - randomised.fx_px
+      - randomised.baseline_m
+      - randomised.nearest_disparity_px
+      - randomised.background_disparity_px
+      - randomised.objects
+      - randomised.plain_probability
+      - randomised.search_margin_px
+      - randomised.block_size
+    outs:
+      - data/randomised
 
   prepare:
     cmd: >-

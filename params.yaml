@@ -92,6 +92,24 @@ shifted:
   seed: 1
   frames: {test: 30}
 
+randomised:
+  # A domain-randomised training set (FlyingThings3D-like, synthesize_randomised): random objects
+  # in front of a far slanted plane, real-photo textures, a new focal length and baseline per
+  # frame, measured by the same SGBM code, for fillers that must transfer beyond our streets.
+  width: 240  # prepare's model resolution: these frames batch with the prepared street frames
+  height: 160
+  seed: 2  # every frame's rig and scene derive from it (synthesize and shifted use 0 and 1)
+  frames: {train: 200, val: 40}  # as many training frames as the street set; val for early stopping
+  workers: 2  # rendering processes; output does not depend on it
+  fx_px: [120.0, 480.0]  # focal length per frame: fields of view from 90 to 28 degrees at 240 px
+  baseline_m: [0.05, 0.5]  # baseline per frame; the scene is laid out in disparity, so any rig works
+  nearest_disparity_px: [8.0, 64.0]  # the nearest object's disparity: SGBM ranges 16 to 80 px
+  background_disparity_px: [1.0, 6.0]  # the far plane's disparity at the image centre
+  objects: [3, 8]  # objects per frame at several depths, hiding each other
+  plain_probability: 0.2  # share of plain-colour object surfaces: SGBM's textureless holes
+  search_margin_px: 2.0  # SGBM range: smallest multiple of 16 >= the frame's max disparity + this
+  block_size: 5  # the street sets' SGBM window
+
 evaluate:
   donor_offset: 1  # hidden-mask protocol: frame i borrows the hole pattern of frame i + offset
   panel_frame: 0  # index of the test frame drawn for every method

@@ -53,6 +53,19 @@ NonNegativeNumber = Annotated[
     BeforeValidator(_exponent_string_as_number),
     Field(ge=0, allow_inf_nan=False, description="a non-negative number"),
 ]
+Probability = Annotated[
+    float,
+    BeforeValidator(_exponent_string_as_number),
+    Field(ge=0, le=1, allow_inf_nan=False, description="a probability in [0, 1]"),
+]
+NumberRange = Annotated[
+    list[PositiveNumber],
+    Field(min_length=2, max_length=2, description="[low, high], two positive numbers"),
+]
+CountRange = Annotated[
+    list[PositiveInt],
+    Field(min_length=2, max_length=2, description="[low, high], two positive integers"),
+]
 Flag = Annotated[bool, Field(description="true or false")]
 Name = Annotated[str, Field(min_length=1, description="a non-empty string")]
 SplitNames = Annotated[
@@ -247,6 +260,40 @@ class ShiftedParams(Section):
     frames: FrameCounts
 
 
+class RandomisedParams(Section):
+    """The randomised set: size, frames, and the ranges each frame's rig and scene draw from."""
+
+    width: PositiveInt
+    height: PositiveInt
+    seed: NonNegativeInt
+    frames: FrameCounts
+    workers: PositiveInt
+    fx_px: NumberRange
+    baseline_m: NumberRange
+    nearest_disparity_px: NumberRange
+    background_disparity_px: NumberRange
+    objects: CountRange
+    plain_probability: Probability
+    search_margin_px: NonNegativeNumber
+    block_size: PositiveInt
+
+    @model_validator(mode="after")
+    def _ranges_ascend(self) -> RandomisedParams:
+        for name in (
+            "fx_px",
+            "baseline_m",
+            "nearest_disparity_px",
+            "background_disparity_px",
+            "objects",
+        ):
+            low, high = getattr(self, name)
+            if low > high:
+                raise _chain_error(
+                    f"randomised.{name} is [{low}, {high}]: write it as [low, high], low <= high"
+                )
+        return self
+
+
 class EvaluateParams(Section):
     donor_offset: PositiveInt
     panel_frame: NonNegativeInt
@@ -264,6 +311,7 @@ class Params(Section):
     completion: CompletionParams
     guided: GuidedParams
     shifted: ShiftedParams
+    randomised: RandomisedParams
     evaluate: EvaluateParams
 
 

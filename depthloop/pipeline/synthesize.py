@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from depthloop.data.synthetic.render import render_stereo_frame
+from depthloop.data.synthetic.render import StereoFrame, render_stereo_frame
 from depthloop.data.synthetic.sgbm import measure_disparity
 from depthloop.data.synthetic.shading import ego_vehicle_mask
 from depthloop.errors import DepthloopError
@@ -54,9 +54,9 @@ class _Job:
     block_size: int
 
 
-def city_name(split: str, index: int) -> str:
+def city_name(split: str, index: int, prefix: str = "syn") -> str:
     """Synthetic city name: disjoint between splits, so test streets are never seen in training."""
-    return f"syn{split}{index:02d}"
+    return f"{prefix}{split}{index:02d}"
 
 
 def frame_seed(seed: int, split: str, index: int) -> int:
@@ -83,14 +83,10 @@ def _check(width: int, height: int, max_disparity: int, block_size: int) -> None
         )
 
 
-def _render(job: _Job) -> dict:
-    """Render, measure and write one frame; return its pixel counts for the summary."""
-    stereo = render_stereo_frame(job.seed, job.width, job.height, job.camera)
-    disparity, valid = measure_disparity(
-        stereo.left, stereo.right, job.max_disparity, job.block_size
-    )
-    valid = valid & ~ego_vehicle_mask(job.width, job.height)  # Cityscapes masks the ego car too
-    root, frame = job.out_root, job.frame
+def write_stereo_frame(
+    root: Path, frame: Frame, stereo: StereoFrame, disparity, valid, camera: Camera
+) -> dict:
+    """Write one frame's views, measured and exact disparity and camera; return pixel counts."""
     write_png(frame_path(root, "leftImg8bit", frame), stereo.left)
     write_png(frame_path(root, "rightImg8bit", frame), stereo.right)
     write_png(frame_path(root, "disparity", frame), encode_disparity(disparity, valid))
@@ -100,7 +96,7 @@ def _render(job: _Job) -> dict:
     )
     camera_path = frame_path(root, "camera", frame)
     camera_path.parent.mkdir(parents=True, exist_ok=True)
-    camera_path.write_text(json.dumps(job.camera.to_dict(), indent=2) + "\n")
+    camera_path.write_text(json.dumps(camera.to_dict(), indent=2) + "\n")
     scored = valid & stereo.gt_valid
     error = np.abs(disparity - stereo.disparity_gt)[scored]
     return {
@@ -112,8 +108,40 @@ def _render(job: _Job) -> dict:
     }
 
 
+def _render(job: _Job) -> dict:
+    """Render, measure and write one frame; return its pixel counts for the summary."""
+    stereo = render_stereo_frame(job.seed, job.width, job.height, job.camera)
+    disparity, valid = measure_disparity(
+        stereo.left, stereo.right, job.max_disparity, job.block_size
+    )
+    valid = valid & ~ego_vehicle_mask(job.width, job.height)  # Cityscapes masks the ego car too
+    return write_stereo_frame(job.out_root, job.frame, stereo, disparity, valid, job.camera)
+
+
 def _init_worker() -> None:
     cv2.setNumThreads(1)  # one process per core: no nested OpenCV threads
+
+
+def run_jobs(render, jobs: list, workers: int, desc: str) -> list[dict]:
+    """``render`` each job, in order, in ``workers`` processes; the results in job order."""
+    progress = dict(total=len(jobs), desc=desc, unit="frame")
+    if workers == 1:
+        return [render(job) for job in tqdm(jobs, **progress)]
+    # spawn, not fork: a forked child can deadlock in OpenCV's thread pool
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(workers, initializer=_init_worker) as pool:
+        return list(tqdm(pool.imap(render, jobs), **progress))
+
+
+def summarise(counts: list[dict]) -> dict:
+    """Frames, mean measured-hole fraction, SGBM MAE and bad-1px share from per-frame counts."""
+    scored = sum(c["scored"] for c in counts)
+    return {
+        "frames": len(counts),
+        "invalid_fraction": float(np.mean([c["invalid"] / c["pixels"] for c in counts])),
+        "sgbm_mae_px": sum(c["abs_error"] for c in counts) / scored if scored else math.nan,
+        "sgbm_bad1_fraction": sum(c["bad"] for c in counts) / scored if scored else math.nan,
+    }
 
 
 def write_placeholder(out_root: Path, source: str) -> None:
@@ -169,20 +197,7 @@ def synthesize(
             for split, count in splits.items()
             for k in range(count)
         ]
-        progress = dict(total=len(jobs), desc="synthesize", unit="frame")
-        if workers == 1:
-            counts = [_render(job) for job in tqdm(jobs, **progress)]
-        else:
-            # spawn, not fork: a forked child can deadlock in OpenCV's thread pool
-            context = multiprocessing.get_context("spawn")
-            with context.Pool(workers, initializer=_init_worker) as pool:
-                counts = list(tqdm(pool.imap(_render, jobs), **progress))
+        counts = run_jobs(_render, jobs, workers, "synthesize")
         # the frame index prepare writes too: the tree can be scored as it is, at native size
         write_frame_index(tmp / "frames.csv", [job.frame for job in jobs])
-    scored = sum(c["scored"] for c in counts)
-    return {
-        "frames": len(counts),
-        "invalid_fraction": float(np.mean([c["invalid"] / c["pixels"] for c in counts])),
-        "sgbm_mae_px": sum(c["abs_error"] for c in counts) / scored if scored else math.nan,
-        "sgbm_bad1_fraction": sum(c["bad"] for c in counts) / scored if scored else math.nan,
-    }
+    return summarise(counts)

@@ -1,0 +1,47 @@
+"""Stage ``synthesize_randomised``: render the domain-randomised stereo Cityscapes tree."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from depthloop.data.synthetic.randomised import RandomisedRanges
+from depthloop.errors import run_stage
+from depthloop.params import load_params
+from depthloop.pipeline.synthesize_randomised import synthesize_randomised
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, required=True, help="root of the Cityscapes tree")
+    args = parser.parse_args()
+    section = load_params().randomised
+    ranges = RandomisedRanges(
+        fx_px=tuple(section.fx_px),
+        baseline_m=tuple(section.baseline_m),
+        nearest_disparity_px=tuple(section.nearest_disparity_px),
+        background_disparity_px=tuple(section.background_disparity_px),
+        objects=tuple(section.objects),
+        plain_probability=section.plain_probability,
+    )
+    summary = synthesize_randomised(
+        args.out,
+        splits=section.frames,
+        width=section.width,
+        height=section.height,
+        seed=section.seed,
+        ranges=ranges,
+        search_margin_px=section.search_margin_px,
+        block_size=section.block_size,
+        workers=section.workers,
+    )
+    invalid = 100 * summary["invalid_fraction"]
+    print(
+        f"synthesize_randomised: {summary['frames']} frames, mean invalid {invalid:.1f} %, "
+        f"SGBM MAE {summary['sgbm_mae_px']:.3f} px, bad-1px "
+        f"{100 * summary['sgbm_bad1_fraction']:.1f} % on measured pixels"
+    )
+
+
+if __name__ == "__main__":
+    run_stage("synthesize_randomised", main)
