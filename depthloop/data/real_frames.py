@@ -3,7 +3,7 @@
 No model trains or early-stops on these frames; ``evaluate_real`` scores every fill on them.
 Each pair is written as a Cityscapes ``test`` tree (left/right RGB, camera JSON, the exact
 disparity as ``disparity_gt/``) and measured by the project's own SGBM code
-(``depthloop.data.synthetic.measure_disparity``), so its holes are real matcher failures:
+(``depthloop.data.synthetic.sgbm.measure_disparity``), so its holes are real matcher failures:
 the left-border band, occlusions, textureless and uniqueness failures.
 
 Frames:
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from depthloop.data.synthetic import measure_disparity
+from depthloop.data.synthetic.sgbm import measure_disparity
 from depthloop.io.cityscapes import (
     Camera,
     Frame,
