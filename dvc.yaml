@@ -2,6 +2,7 @@
 #   -> evaluate, figures
 # prepare -> train_guided@gt, train_guided@self -> evaluate
 # synthesize_shifted (a camera no model trains on) -> evaluate_shifted
+# real_frames (real stereo pairs with ground truth, a test set) -> evaluate_real
 # synthesize_randomised (FlyingThings3D-like scenes, random rigs) -> data/randomised
 # Paths live here and reach the code on the command line. Each stage lists the params keys it
 # reads and every project module it imports (tests/test_dvc_yaml.py checks the modules).
@@ -83,6 +84,22 @@ stages:
       - randomised.block_size
     outs:
       - data/randomised
+
+  real_frames:
+    cmd: python -m stages.real_frames --out data/real
+    deps:
+      - stages/real_frames.py
+      - depthloop/data/real_frames.py
+      - depthloop/data/synthetic/sgbm.py
+      - depthloop/errors.py
+      - depthloop/io/cityscapes.py
+      - depthloop/io/outputs.py
+      - depthloop/params.py
+    params:
+      - real.frames
+      - synthesize.block_size  # the same SGBM window as the embedded data
+    outs:
+      - data/real
 
   prepare:
     cmd: >-
@@ -265,10 +282,11 @@ stages:
       cmd: >-
         python -m stages.train_guided --name ${key} --prepared data/prepared --gen0 data/gen_0
         --model models/guided/${key}.pt --log metrics/train/guided_${key}.tsv
-        --resume models/resume_guided_${key}.pt
+        --resume models/resume_guided_${key}.pt --randomised data/randomised
       deps:
         - data/prepared
         - data/gen_0
+        - data/randomised
         - stages/train_guided.py
         - depthloop/data/dataset.py
         - depthloop/data/guided_dataset.py
@@ -296,6 +314,8 @@ stages:
         - guided.batch_size
         - guided.lr
         - guided.photometric_weight
+        - guided.residual_fraction
+        - guided.use_randomised
         - guided.seed
         - train.num_workers  # hidden_measurements draws its hole shapes in the loader workers
         - train.nproc
@@ -419,6 +439,48 @@ stages:
           cache: false
     metrics:
       - metrics/evaluate_shifted.json:
+          cache: false
+
+  evaluate_real:
+    cmd: >-
+      python -m stages.evaluate --prepared data/real --gen0 data/real
+      --loop-model models/unet_${loop.final}.pt --completion-model models/completion.pt
+      --guided models/guided --metrics metrics/evaluate_real.json
+      --panels metrics/panels/evaluate_real --frame-panels
+    deps:
+      - data/real
+      - models/unet_${loop.final}.pt
+      - models/completion.pt
+      - models/guided
+      - stages/evaluate.py
+      - depthloop/data/dataset.py
+      - depthloop/errors.py
+      - depthloop/evaluation/metrics.py
+      - depthloop/evaluation/timing.py
+      - depthloop/fill/baselines.py
+      - depthloop/fill/filler.py
+      - depthloop/fill/guided.py
+      - depthloop/fill/holes.py
+      - depthloop/fill/inference.py
+      - depthloop/io/cityscapes.py
+      - depthloop/io/outputs.py
+      - depthloop/io/panels.py
+      - depthloop/network/checkpoint.py
+      - depthloop/network/unet.py
+      - depthloop/params.py
+      - depthloop/pipeline/evaluate.py
+      - depthloop/pipeline/scoring.py
+      - depthloop/training/trainer.py
+    params:
+      - evaluate
+      - completion.timing_frames
+      - loop.final
+      - guided.supervisions
+    outs:
+      - metrics/panels/evaluate_real:
+          cache: false
+    metrics:
+      - metrics/evaluate_real.json:
           cache: false
 
   figures:

@@ -19,9 +19,11 @@ def save_tiny_checkpoint(
     path: Path, model, kind: str, model_args: dict, input_size: tuple, target_scale: float
 ) -> Path:
     """Save a test model as the stages do (completion checkpoints without RGB)."""
-    from depthloop.network.checkpoint import COMPLETION_KIND, save_checkpoint
+    from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, save_checkpoint
 
     extra = {"use_rgb": False} if kind == COMPLETION_KIND else {}
+    if kind == GUIDED_KIND:
+        extra = {"residual_fraction": 0.25}
     save_checkpoint(
         path,
         model,

@@ -12,6 +12,7 @@ import torch
 from conftest import save_tiny_checkpoint, tiny_frame_arrays
 
 import depthloop
+from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.checkpoint import GUIDED_KIND
 from depthloop.network.unet import UNet
 
@@ -29,7 +30,8 @@ def test_readme_example_fills_a_frame_as_written(tmp_path, monkeypatch):
     depthloop.write_png(tmp_path / "frame_disparity.png", measured)
     depthloop.write_png(tmp_path / "frame_leftImg8bit.png", rgb)
     torch.manual_seed(0)
-    args = {"in_channels": 8, "out_channels": 2, "base_width": 4, "depth": 2, "separable": True}
+    args = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS, "base_width": 4}
+    args |= {"depth": 2, "separable": True}
     model = UNet(**args).eval()
     save_tiny_checkpoint(tmp_path / "models/guided/gt.pt", model, GUIDED_KIND, args, (32, 16), 1.0)
     monkeypatch.chdir(tmp_path)

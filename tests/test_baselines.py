@@ -20,6 +20,10 @@ RAMP_TOLERANCE_PX = {
     "ip_basic": 0.40,
     # background: 0.197 / 0.188 / 0.190; on a ramp the farther (lower) side is always the left one
     "background": 0.30,
+    # background_columns: 0.331 / 0.326 / 0.318; the ramp rises twice as fast down a column
+    "background_columns": 0.50,
+    # row_interpolation: 0.003 / 0.005 / 0.003; exact on a plane up to the 1-column ends
+    "row_interpolation": 0.02,
 }
 
 

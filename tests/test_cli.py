@@ -16,6 +16,7 @@ from conftest import TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays
 from depthloop.cli import main
 from depthloop.io.cityscapes import Frame, encode_disparity, frame_path, read_disparity, write_png
 from depthloop.io.outputs import MARKER
+from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
 
@@ -245,9 +246,10 @@ def test_installed_script_reports_error_and_exit_code(tree, tmp_path):
 
 
 def tiny_guided(path: Path) -> Path:
-    """A random tiny guided filler (8 inputs, residual + log scale)."""
+    """A random tiny guided filler."""
     torch.manual_seed(0)
-    args = {"in_channels": 8, "out_channels": 2, "base_width": 4, "depth": 2, "separable": True}
+    args = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS, "base_width": 4}
+    args |= {"depth": 2, "separable": True}
     return save_tiny_checkpoint(path, UNet(**args).eval(), GUIDED_KIND, args, MODEL_SIZE, 1.0)
 
 

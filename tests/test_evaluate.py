@@ -24,6 +24,7 @@ from depthloop.io.cityscapes import (
     write_frame_index,
     write_png,
 )
+from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
     GUIDED_KIND,
@@ -138,7 +139,11 @@ def tiny_checkpoint(
         target_scale=32.0,
         input_size=(WIDTH, HEIGHT),
         params={},
-        extra={"use_rgb": False} if kind == COMPLETION_KIND else None,
+        extra={"use_rgb": False}
+        if kind == COMPLETION_KIND
+        else {"residual_fraction": 0.25}
+        if kind == GUIDED_KIND
+        else None,
     )
     return path
 
@@ -150,7 +155,13 @@ def tree(tmp_path) -> Path:
     tiny_checkpoint(root / "unet_K.pt", LOOP_KIND, 3, separable=False)
     tiny_checkpoint(root / "completion.pt", COMPLETION_KIND, 2, separable=True)
     for name in GUIDED:
-        tiny_checkpoint(root / "guided" / f"{name}.pt", GUIDED_KIND, 8, True, out_channels=2)
+        tiny_checkpoint(
+            root / "guided" / f"{name}.pt",
+            GUIDED_KIND,
+            GUIDED_CHANNELS,
+            True,
+            out_channels=GUIDED_OUTPUTS,
+        )
     return root
 
 

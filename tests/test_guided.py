@@ -13,7 +13,11 @@ from depthloop.evaluation.metrics import sparsification
 from depthloop.fill.baselines import fill_background, fill_nearest, fill_weighted_median
 from depthloop.fill.filler import decode_confidence
 from depthloop.fill.guided import (
+    CANDIDATE_CHANNEL,
+    CANDIDATES,
     GUIDED_CHANNELS,
+    GUIDED_OUTPUTS,
+    candidate_fills,
     confidence_from_scale,
     guided_fill,
     guided_input,
@@ -45,10 +49,10 @@ def plane(height: int = 24, width: int = 40, seed: int = 0):
 
 def tiny_guided(seed: int = 0) -> LoadedModel:
     torch.manual_seed(seed)
-    args = {"in_channels": GUIDED_CHANNELS, "out_channels": 2, "base_width": 4, "depth": 2}
-    args["separable"] = True
+    args = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS, "base_width": 4}
+    args |= {"depth": 2, "separable": True}
     model = UNet(**args).eval()
-    return LoadedModel(model, GUIDED_KIND, args, 1.0, (40, 24), {})
+    return LoadedModel(model, GUIDED_KIND, args, 1.0, (40, 24), {}, {"residual_fraction": 0.25})
 
 
 def test_input_is_the_same_for_a_frame_at_any_disparity_scale():
@@ -60,6 +64,15 @@ def test_input_is_the_same_for_a_frame_at_any_disparity_scale():
     np.testing.assert_allclose(x1, x2, rtol=1e-5, atol=1e-6)
     assert np.all(x1[0][~valid] == 0) and np.array_equal(x1[1] > 0, valid)
     np.testing.assert_allclose(x1[2] * scale1, fill_nearest(disparity, valid), rtol=1e-6)
+    np.testing.assert_allclose(x1[3] * scale1, fill_background(disparity, valid), rtol=1e-6)
+
+
+def test_candidates_are_classical_fills_that_keep_measured_pixels():
+    disparity, valid, _ = plane()
+    candidates, distance = candidate_fills(disparity, valid)
+    assert candidates.shape == (len(CANDIDATES), *disparity.shape)
+    assert np.all(candidates[:, valid] == disparity[valid]) and np.isfinite(candidates).all()
+    assert np.all(distance[valid] == 0) and np.all(distance[~valid] >= 1)
 
 
 @pytest.mark.parametrize("size", [(24, 40), (17, 33)])
@@ -74,13 +87,25 @@ def test_fill_keeps_measured_codes_and_gives_a_confidence_everywhere(size):
     assert np.all((confidence[~valid] > 0) & (confidence[~valid] < 1))
 
 
-def test_prediction_is_a_residual_on_the_nearest_fill_with_a_clamped_scale():
+def test_prediction_mixes_the_candidates_within_a_bounded_residual():
     x = torch.rand(1, GUIDED_CHANNELS, 4, 5)
-    raw = torch.zeros(1, 2, 4, 5)
-    raw[:, 1] = 100.0
-    disparity, log_scale = guided_prediction(raw, x)
-    torch.testing.assert_close(disparity[:, 0], x[:, 2])
+    candidates = x[:, CANDIDATE_CHANNEL : CANDIDATE_CHANNEL + len(CANDIDATES)]
+    raw = torch.zeros(1, GUIDED_OUTPUTS, 4, 5)
+    raw[:, 1] = 50.0  # all the weight on the second candidate
+    raw[:, -1] = 100.0  # log scale clamped
+    disparity, log_scale = guided_prediction(raw, x, residual_fraction=0.0)
+    torch.testing.assert_close(disparity[:, 0], candidates[:, 1])
     assert float(log_scale.max()) == 3.0
+    # equal weights: the candidates' mean; a saturated residual moves it by the bound at most
+    raw[:, 1] = 0.0
+    raw[:, len(CANDIDATES)] = 100.0
+    shifted, _ = guided_prediction(raw, x, residual_fraction=0.25)
+    spread = candidates.amax(1) - candidates.amin(1)
+    torch.testing.assert_close(shifted[:, 0], candidates.mean(1) + 0.25 * spread)
+    # whatever the raw output, the fill stays within the candidates' range widened by the bound
+    wild, _ = guided_prediction(torch.randn(1, GUIDED_OUTPUTS, 4, 5) * 1e3, x, 0.25)
+    assert bool((wild[:, 0] <= candidates.amax(1) + 0.25 * spread + 1e-6).all())
+    assert bool((wild[:, 0] >= candidates.amin(1) - 0.25 * spread - 1e-6).all())
     np.testing.assert_allclose(confidence_from_scale(np.array([0.0, 1.0, 3.0])), [1, 0.5, 0.25])
 
 
@@ -170,6 +195,7 @@ def test_training_writes_a_guided_checkpoint_with_its_best_epoch(
         depth=2,
         separable=True,
         photometric_weight=0.1,
+        residual_fraction=0.25,
         params={"guided": {"epochs": 2}},
         log_path=tmp_path / "log.tsv",
     )
@@ -210,20 +236,21 @@ def test_ground_truth_supervision_without_ground_truth_is_refused(prepared_tree,
             depth=2,
             separable=True,
             photometric_weight=0.0,
+            residual_fraction=0.25,
             params={},
         )
 
 
 def test_objective_logs_the_hole_error_in_pixels():
     x = torch.zeros(1, GUIDED_CHANNELS, 2, 2)
-    x[:, 2] = 1.0  # nearest fill: 1 frame unit everywhere
+    x[:, CANDIDATE_CHANNEL : CANDIDATE_CHANNEL + len(CANDIDATES)] = 1.0  # 1 frame unit
     batch = {
         "x": x,
         "y": torch.full((1, 1, 2, 2), 1.5),
         "valid": torch.tensor([[[[True, False], [False, False]]]]),
         "scale": torch.full((1, 1, 1, 1), 4.0),
     }
-    scores = GuidedObjective().scores(torch.zeros(1, 2, 2, 2), batch)
+    scores = GuidedObjective(0.25).scores(torch.zeros(1, GUIDED_OUTPUTS, 2, 2), batch)
     assert scores == [pytest.approx(2.0)]  # |1 - 1.5| frame units x 4 px
 
 
@@ -238,6 +265,7 @@ def test_guided_generation_writes_every_frame_and_its_confidence(prepared_tree, 
         target_scale=1.0,
         input_size=(32, 16),
         params={},
+        extra=model.extra,
     )
     count = fill_guided_generation(
         tmp_path / "g.pt", gen0, prepared, tmp_path / "guided", tmp_path / "confidence"

@@ -34,7 +34,13 @@ from depthloop.data.dataset import completion_input, input_channels, rgb_input
 from depthloop.errors import DepthloopError, run_stage
 from depthloop.evaluation.timing import WARMUP_RUNS
 from depthloop.fill.baselines import fill_nearest
-from depthloop.fill.guided import GUIDED_CHANNELS, guided_input, guided_result
+from depthloop.fill.guided import (
+    GUIDED_CHANNELS,
+    GUIDED_OUTPUTS,
+    guided_input,
+    guided_result,
+    residual_fraction_of,
+)
 from depthloop.fill.holes import fill_holes
 from depthloop.fill.inference import run_network
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
@@ -48,7 +54,6 @@ from depthloop.pipeline.completion import (
     score_completion,
     train_completion_unet,
 )
-from depthloop.pipeline.guided import GUIDED_OUTPUTS
 
 WIDTH, HEIGHT = 480, 320  # the paper's model resolution
 TORCH_THREADS = 2  # the 2-core budget the speed targets are set for
@@ -109,7 +114,9 @@ def random_frames(count: int, seed: int = SEED) -> list[tuple[np.ndarray, np.nda
     return frames
 
 
-def random_model(kind: str, model_args: dict, seed: int = SEED) -> LoadedModel:
+def random_model(
+    kind: str, model_args: dict, seed: int = SEED, extra: dict | None = None
+) -> LoadedModel:
     """A random-weight network wrapped as a checkpoint at WIDTH x HEIGHT would load."""
     torch.manual_seed(seed)
     return LoadedModel(
@@ -119,6 +126,7 @@ def random_model(kind: str, model_args: dict, seed: int = SEED) -> LoadedModel:
         target_scale=TARGET_SCALE,
         input_size=(WIDTH, HEIGHT),
         params={},
+        extra=extra or {},
     )
 
 
@@ -157,15 +165,16 @@ def raw_network(
 
 
 def guided_filler(loaded: LoadedModel, backend: str, session: ort.InferenceSession | None):
-    """``fn(frames) -> filled codes`` of the guided filler: its input (nearest and background
-    fills, distance transform) built per frame, one network call, the residual applied."""
+    """``fn(frames) -> filled codes`` of the guided filler: its input (the candidate fills,
+    distance transform) built per frame, one network call, the mixture and residual applied."""
     network = raw_network(loaded, backend, session)
+    residual_fraction = residual_fraction_of(loaded)
 
     def fill_frames(frames: list) -> list[np.ndarray]:
         inputs = [guided_input(*decode_disparity(measured), rgb) for measured, rgb in frames]
         raw = network(np.stack([x for x, _ in inputs]))
         return [
-            guided_result(measured, x, out, scale)[0]
+            guided_result(measured, x, out, scale, residual_fraction)[0]
             for (measured, _), (x, scale), out in zip(frames, inputs, raw, strict=True)
         ]
 
@@ -370,7 +379,11 @@ def benchmark(runs: int = RUNS) -> list[Row]:
         )
         rows += network_rows(
             f"{GUIDED_ROW} {design_name(guided_args)}",
-            random_model(GUIDED_KIND, guided_args),
+            random_model(
+                GUIDED_KIND,
+                guided_args,
+                extra={"residual_fraction": load_params().guided.residual_fraction},
+            ),
             frames,
             Path(workdir),
             ("eager channels_last", "onnxruntime"),

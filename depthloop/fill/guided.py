@@ -47,9 +47,7 @@ def frame_scale(disparity: np.ndarray, valid: np.ndarray) -> float:
     return max(float(np.median(disparity[valid])), MIN_FRAME_SCALE_PX)
 
 
-def candidate_fills(
-    disparity: np.ndarray, valid: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The ``CANDIDATES`` fills of a frame, float32 (len(CANDIDATES), H, W) in px, and the
     distance (px) of every pixel to its nearest measurement."""
     # one distance transform gives both the nearest fill and the distance to the nearest

@@ -20,7 +20,6 @@ from depthloop.training.guided_loss import GuidedObjective
 from depthloop.training.trainer import TrainConfig
 
 
-
 def guided_config(params: Params) -> TrainConfig:
     """The guided filler's TrainConfig: its own section, the loop's workers and device.
 

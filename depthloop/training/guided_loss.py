@@ -88,9 +88,7 @@ class GuidedObjective:
     score_name: str = "hole_mae_px"
 
     def loss(self, output: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        disparity, log_scale = guided_prediction(
-            output.float(), batch["x"], self.residual_fraction
-        )
+        disparity, log_scale = guided_prediction(output.float(), batch["x"], self.residual_fraction)
         loss = laplace_nll(disparity, log_scale, batch["y"], batch["valid"])
         if self.photometric_weight > 0:
             disparity_px = (disparity * batch["scale"]).clamp_min(0)

@@ -1,0 +1,103 @@
+"""Real stereo frames (a test set), the region split of the hole error, and calibration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from depthloop.data.real_frames import (
+    REAL_FRAMES,
+    RealPair,
+    mirrored,
+    right_view_disparity,
+    search_range,
+    write_real_tree,
+)
+from depthloop.evaluation.metrics import calibration, left_border_band
+from depthloop.fill.baselines import fill_background, fill_row_interpolation
+from depthloop.io.cityscapes import (
+    Camera,
+    decode_disparity,
+    frame_path,
+    read_disparity,
+    read_frame_index,
+    read_rgb,
+)
+
+
+def test_right_view_disparity_keeps_the_nearest_surface():
+    # a near pixel (d 3) at column 5 and a far one (d 1) at column 3 both land on column 2
+    disparity = np.zeros((1, 8), np.float32)
+    disparity[0, 5], disparity[0, 3], disparity[0, 7] = 3.0, 1.0, 2.0
+    warped = right_view_disparity(disparity)
+    assert warped[0].tolist() == [0, 0, 3, 0, 0, 2, 0, 0]
+
+
+def test_search_range_covers_the_largest_disparity():
+    assert search_range(np.array([[0.0, 15.9]])) == 16
+    assert search_range(np.array([[16.0]])) == 32
+    assert search_range(np.array([[59.9]])) == 64
+
+
+def test_mirrored_pair_swaps_and_flips_the_views():
+    rng = np.random.default_rng(0)
+    left, right = (rng.integers(0, 255, (4, 10, 3), dtype=np.uint8) for _ in range(2))
+    disparity = np.full((4, 10), 2.0, np.float32)
+    pair = mirrored(RealPair(left, right, disparity, Camera(0.2, 100, 100, 3.0, 2.0)))
+    assert np.array_equal(pair.left, right[:, ::-1]) and np.array_equal(pair.right, left[:, ::-1])
+    # a fronto-parallel plane at 2 px is at 2 px from the other camera too, except the 2
+    # columns only that camera sees (mirrored to the left edge), which have no ground truth
+    assert np.all(pair.disparity_gt[:, 2:] == 2.0) and np.all(pair.disparity_gt[:, :2] == 0)
+    assert pair.camera.u0 == 6.0
+
+
+def test_motorcycle_ships_with_its_ground_truth():
+    pair = REAL_FRAMES["motorcycle"]()
+    assert pair.left.shape == pair.right.shape == (500, 741, 3)
+    assert 0.9 < pair.gt_valid.mean() < 0.95 and pair.disparity_gt.max() < 64
+    assert pair.camera.fx == pytest.approx(994.978)
+
+
+def test_real_tree_is_a_measured_cityscapes_test_tree(tmp_path):
+    summary = write_real_tree(tmp_path / "real", ["motorcycle"], block_size=5)
+    (frame,) = read_frame_index(tmp_path / "real" / "frames.csv")
+    assert frame.split == "test" and summary["motorcycle"]["max_disparity"] == 64
+    measured, valid = decode_disparity(
+        read_disparity(frame_path(tmp_path / "real", "disparity", frame))
+    )
+    gt, gt_valid = decode_disparity(
+        read_disparity(frame_path(tmp_path / "real", "disparity_gt", frame))
+    )
+    assert read_rgb(frame_path(tmp_path / "real", "leftImg8bit", frame)).shape == (500, 741, 3)
+    # real matcher holes, the left band among them; the measured pixels match the truth closely
+    assert 0.1 < (~valid).mean() < 0.3 and left_border_band(valid)[:, :60].mean() > 0.9
+    both = valid & gt_valid
+    assert np.median(np.abs(measured[both] - gt[both])) < 0.5
+
+
+def test_left_border_band_is_the_holes_left_of_the_first_measurement():
+    valid = np.array([[0, 0, 1, 0, 1], [0, 0, 0, 0, 0], [1, 0, 0, 0, 0]], bool)
+    assert left_border_band(valid).astype(int).tolist() == [
+        [1, 1, 0, 0, 0],
+        [1, 1, 1, 1, 1],
+        [0, 0, 0, 0, 0],
+    ]
+
+
+def test_calibration_table():
+    errors = np.array([1.0, 2.0, 3.0, 4.0])
+    scores = calibration(errors, np.array([0.5, 1.0, 1.5, 2.0]))
+    assert scores["expected_error_px"] == pytest.approx(1.25)
+    assert scores["expected_over_mae"] == pytest.approx(0.5)
+    assert scores["spearman_b_error"] == pytest.approx(1.0)
+
+
+def test_column_background_and_row_interpolation_tables():
+    disparity = np.array([[4, 0, 0, 0, 8], [0, 0, 0, 0, 0], [2, 0, 0, 0, 6]], np.float32)
+    valid = disparity > 0
+    interpolated = fill_row_interpolation(disparity, valid)
+    np.testing.assert_allclose(interpolated[0], [4, 5, 6, 7, 8])
+    np.testing.assert_allclose(interpolated[2], [2, 3, 4, 5, 6])
+    columns = fill_background(disparity, valid, axis=0)
+    np.testing.assert_array_equal(columns[:, 0], [4, 2, 2])  # the farther of up and down
+    np.testing.assert_array_equal(columns[:, 4], [8, 6, 6])
