@@ -16,10 +16,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from depthloop.errors import DepthloopError, file_error, run_stage
+from depthloop.errors import DepthloopError, Incomplete, file_error, run_stage
 from depthloop.fill.filler import (
     CLASSICAL_FILLS,
     Filler,
+    NoMeasuredPixel,
     classical_filler,
     device_for,
     encode_confidence,
@@ -30,6 +31,7 @@ from depthloop.io.cityscapes import (
     SUFFIX,
     discover_frames,
     frame_path,
+    is_hidden,
     read_disparity,
     read_rgb,
     write_png,
@@ -75,7 +77,11 @@ def read_inputs(job: Job) -> tuple[np.ndarray | None, np.ndarray | None]:
 def found_splits(root: Path) -> list[str]:
     """The split folders under ``root/leftImg8bit`` (none if the folder is absent)."""
     images = root / "leftImg8bit"
-    splits = sorted(p.name for p in images.iterdir() if p.is_dir()) if images.is_dir() else []
+    splits = (
+        sorted(p.name for p in images.iterdir() if p.is_dir() and not is_hidden(Path(p.name)))
+        if images.is_dir()
+        else []
+    )
     if images.is_dir() and not splits:
         raise file_error(images, "holds no split folders (e.g. train/, val/, test/)")
     return splits
@@ -84,14 +90,18 @@ def found_splits(root: Path) -> list[str]:
 def tree_jobs(root: Path, splits: list[str] | None, disparity: bool, rgb: bool) -> list[Job]:
     """One job per frame of a Cityscapes tree; every frame must have the files it needs."""
     kinds = ("disparity",) * disparity + ("leftImg8bit",) * rgb
+    twice = sorted({split for split in splits or [] if splits.count(split) > 1})
+    if twice:
+        raise DepthloopError(f"--splits lists {', '.join(twice)} twice; give each split once")
     splits = splits or found_splits(root)
     frames = discover_frames(root, splits, kinds)
     if disparity:
         # frames are listed by their left images; a disparity map without one would go unfilled
         listed = {frame_path(root, "disparity", frame) for frame in frames}
         for split in splits:
-            for path in sorted((root / "disparity" / split).glob(f"*/*{SUFFIX['disparity']}")):
-                if path not in listed:
+            folder = root / "disparity" / split
+            for path in sorted(folder.glob(f"*/*{SUFFIX['disparity']}")):
+                if path not in listed and not is_hidden(path.relative_to(folder)):
                     raise file_error(path, "no left image beside it in leftImg8bit/ (restore it)")
     return [
         Job(
@@ -116,7 +126,8 @@ def run_jobs(
     ``output`` file, atomically: an error leaves no output. ``fn`` returns codes or a
     ``FilledFrame``; with ``confidence``, its confidence goes to the same relative path there.
     ``replace``: an existing output (for a folder, one depthloop wrote) may be replaced;
-    otherwise the run fails and keeps it."""
+    otherwise the run fails and keeps it. A frame of a tree with no measured pixel is skipped:
+    the others are written, then ``Incomplete`` names the skipped ones."""
     with contextlib.ExitStack() as stack:
         if not folder:
             tmp = stack.enter_context(atomic_file(output, replace=replace))
@@ -126,7 +137,11 @@ def run_jobs(
                 else stack.enter_context(atomic_file(confidence, replace=replace))
             )
             (job,) = jobs
-            _write_frame(fn(*read_inputs(job)), tmp, confidence_tmp)
+            try:
+                result = fn(*read_inputs(job))
+            except NoMeasuredPixel as error:
+                raise file_error(job.disparity, f"{error}; give a map with measurements") from None
+            _write_frame(result, tmp, confidence_tmp)
             return
         tmp = stack.enter_context(atomic_dir(output, replace=replace, marker=True))
         confidence_tmp = (
@@ -134,16 +149,34 @@ def run_jobs(
             if confidence is None
             else stack.enter_context(atomic_dir(confidence, replace=replace, marker=True))
         )
+        skipped = []
         for job in tqdm(jobs, desc=description, unit="frame"):
+            try:
+                result = fn(*read_inputs(job))
+            except NoMeasuredPixel:
+                skipped.append(job.disparity)
+                continue
             _write_frame(
-                fn(*read_inputs(job)),
+                result,
                 tmp / job.output,
                 None if confidence_tmp is None else confidence_tmp / job.output,
             )
+        expected = len(jobs) - len(skipped)
         written = sum(1 for _ in tmp.rglob(f"*{SUFFIX['disparity']}"))
-        if written != len(jobs):  # never report a success that is not on disk
-            missing = len(jobs) - written
-            raise file_error(output, f"{missing} of {len(jobs)} frames were not written; none kept")
+        if written != expected:  # never report a success that is not on disk
+            missing = expected - written
+            raise file_error(output, f"{missing} of {expected} frames were not written; none kept")
+    if skipped:
+        others = (
+            ""
+            if len(skipped) == 1
+            else f" (and {len(skipped) - 1} more: " + ", ".join(map(str, skipped[1:])) + ")"
+        )
+        raise Incomplete(
+            f"{skipped[0]}: has no measured pixel, so nothing was written for it{others}; "
+            f"the other {expected} frame(s) were written to {output}; re-measure or remove "
+            "those maps"
+        )
 
 
 def _write_frame(result, path: Path, confidence_path: Path | None) -> None:

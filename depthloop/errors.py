@@ -9,15 +9,24 @@ from collections.abc import Callable
 from pathlib import Path
 
 EXIT_USER_ERROR = 2  # same code argparse uses for bad usage
+EXIT_INCOMPLETE = 1  # the run finished, but some inputs could not be processed (listed)
 SIGNAL_EXIT_BASE = 128  # a shell reports death by signal N as 128 + N: 130 for Ctrl-C, 143 TERM
 
 
 class DepthloopError(Exception):
     """A problem with the user's input, files or params; the message names the file and the fix."""
 
+    exit_code = EXIT_USER_ERROR
+
+
+class Incomplete(DepthloopError):
+    """The run wrote what it could; the message lists the inputs it skipped and why."""
+
+    exit_code = EXIT_INCOMPLETE
+
 
 class Interrupted(BaseException):
-    """SIGINT or SIGTERM arrived: unwinds like KeyboardInterrupt, so temporaries are removed."""
+    """SIGINT, SIGTERM or SIGHUP arrived: unwinds like KeyboardInterrupt, so temporaries go."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(signal.Signals(signum).name)
@@ -29,7 +38,7 @@ def file_error(path: str | Path, problem: str) -> DepthloopError:
     return DepthloopError(f"{path}: {problem}")
 
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)  # Ctrl-C, kill, a closed terminal
 
 
 def _interrupt(signum: int, _frame) -> None:
@@ -39,10 +48,11 @@ def _interrupt(signum: int, _frame) -> None:
 
 
 def run_stage(name: str, main: Callable[[], None]) -> None:
-    """Run a stage's ``main``; a DepthloopError prints ``<name>: error: ...`` and exits 2.
+    """Run a stage's ``main``; a DepthloopError prints ``<name>: error: ...`` and exits 2
+    (an ``Incomplete`` run: 1).
 
-    SIGINT and SIGTERM stop it with one line and exit 130 / 143, after every unfinished
-    output's temporaries are removed (each ``atomic_dir`` / ``atomic_file`` unwinds).
+    SIGINT, SIGTERM and SIGHUP stop it with one line and exit 130 / 143 / 129, after every
+    unfinished output's temporaries are removed (each ``atomic_dir`` / ``atomic_file`` unwinds).
     """
     for stream in (sys.stdout, sys.stderr):
         # a file name that is not UTF-8 prints escaped instead of crashing the message
@@ -54,7 +64,7 @@ def run_stage(name: str, main: Callable[[], None]) -> None:
         main()
     except DepthloopError as error:
         print(f"{name}: error: {error}", file=sys.stderr)
-        raise SystemExit(EXIT_USER_ERROR) from None
+        raise SystemExit(error.exit_code) from None
     except Interrupted as interrupt:
         print(
             f"{name}: interrupted by {interrupt}; unfinished outputs were removed",

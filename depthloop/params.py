@@ -14,6 +14,7 @@ from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -55,8 +56,22 @@ NonNegativeNumber = Annotated[
 ]
 Flag = Annotated[bool, Field(description="true or false")]
 Name = Annotated[str, Field(min_length=1, description="a non-empty string")]
+
+
+def _each_once(names: list[str]) -> list[str]:
+    """Refuse a list naming a split twice: its frames would be read, written and scored twice."""
+    twice = sorted({name for name in names if names.count(name) > 1})
+    if twice:
+        raise PydanticCustomError(
+            CHAIN_ERROR, f"data.splits lists {', '.join(twice)} twice; list each split once"
+        )
+    return names
+
+
 SplitNames = Annotated[
-    list[Name], Field(min_length=1, description="a non-empty list of split names")
+    list[Name],
+    Field(min_length=1, description="a non-empty list of split names"),
+    AfterValidator(_each_once),
 ]
 FrameCounts = Annotated[
     dict[Name, PositiveInt],

@@ -13,7 +13,8 @@ import cv2
 import torch
 
 from depthloop.errors import run_stage
-from depthloop.io.outputs import write_json
+from depthloop.io.outputs import check_stage_outputs, write_json
+from depthloop.io.panels import PANEL_ENTRIES
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
     GUIDED_KIND,
@@ -43,6 +44,12 @@ def main() -> None:
     parser.add_argument("--metrics", type=Path, required=True)
     parser.add_argument("--panels", type=Path, required=True)
     args = parser.parse_args()
+    inputs = [args.prepared, args.gen0, args.final, args.loop_model, args.completion_model]
+    check_stage_outputs(
+        [*inputs, args.guided],
+        folders={args.panels: PANEL_ENTRIES},
+        files={args.metrics: ".json"},
+    )
     params = load_params()
     device = torch.device("cpu")  # every method on the same threads of the same device
     cv2.setNumThreads(torch.get_num_threads())

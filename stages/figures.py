@@ -7,6 +7,7 @@ from pathlib import Path
 
 from depthloop.errors import run_stage
 from depthloop.evaluation.figures import write_training_figure
+from depthloop.io.outputs import check_stage_outputs
 from depthloop.params import load_params
 
 
@@ -18,7 +19,9 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     ks = load_params().loop.ks
-    write_training_figure({k: Path(args.logs.format(k=k)) for k in ks}, args.out)
+    logs = {k: Path(args.logs.format(k=k)) for k in ks}
+    check_stage_outputs(logs.values(), files={args.out: ".png"})
+    write_training_figure(logs, args.out)
     print(f"figures: {args.out} (iterations {ks[0]}..{ks[-1]})")
 
 

@@ -9,8 +9,9 @@ import argparse
 from pathlib import Path
 
 from depthloop.errors import run_stage
-from depthloop.io.cityscapes import read_frame_index
-from depthloop.io.outputs import write_json
+from depthloop.io.cityscapes import TREE_ENTRIES, read_frame_index
+from depthloop.io.outputs import check_stage_outputs, write_json
+from depthloop.io.panels import PANEL_ENTRIES
 from depthloop.params import load_params
 from depthloop.pipeline.fill import fill_generation, write_fill_panels
 
@@ -26,6 +27,11 @@ def main() -> None:
     parser.add_argument("--metrics", type=Path, required=True)
     parser.add_argument("--panels", type=Path, required=True)
     args = parser.parse_args()
+    check_stage_outputs(
+        [args.gen0, args.prediction, args.target, args.prepared],
+        folders={args.out: TREE_ENTRIES, args.panels: PANEL_ENTRIES},
+        files={args.metrics: ".json"},
+    )
     params = load_params()
     metrics = fill_generation(
         args.gen0,

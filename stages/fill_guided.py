@@ -7,6 +7,8 @@ import argparse
 from pathlib import Path
 
 from depthloop.errors import run_stage
+from depthloop.io.cityscapes import TREE_ENTRIES
+from depthloop.io.outputs import check_stage_outputs
 from depthloop.pipeline.fill_guided import fill_guided_generation
 
 
@@ -18,6 +20,10 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True, help="filled maps, disparity/...")
     parser.add_argument("--confidence", type=Path, required=True, help="same layout, uint16")
     args = parser.parse_args()
+    check_stage_outputs(
+        [args.model, args.gen0, args.prepared],
+        folders={args.out: TREE_ENTRIES, args.confidence: TREE_ENTRIES},
+    )
     count = fill_guided_generation(args.model, args.gen0, args.prepared, args.out, args.confidence)
     print(f"fill_guided: {count} frames filled with {args.model}")
 

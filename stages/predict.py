@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 
 from depthloop.errors import run_stage
+from depthloop.io.cityscapes import TREE_ENTRIES
+from depthloop.io.outputs import check_stage_outputs
 from depthloop.params import load_params
 from depthloop.pipeline.predict import predict_generation
 
@@ -17,6 +19,7 @@ def main() -> None:
     parser.add_argument("--prepared", type=Path, required=True)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
+    check_stage_outputs([args.model, args.prepared], folders={args.out: TREE_ENTRIES})
     params = load_params()
     section = params.predict
     predict_generation(

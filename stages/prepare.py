@@ -7,7 +7,9 @@ import json
 from pathlib import Path
 
 from depthloop.errors import run_stage
-from depthloop.io.outputs import write_json
+from depthloop.io.cityscapes import TREE_ENTRIES
+from depthloop.io.outputs import check_stage_outputs, write_json
+from depthloop.io.panels import PANEL_ENTRIES
 from depthloop.params import load_params
 from depthloop.pipeline.prepare import prepare
 
@@ -23,6 +25,11 @@ def main() -> None:
     params = load_params()
     data, section = params.data, params.prepare
     root = args.synthetic if data.source == "synthetic" else Path(data.root)
+    check_stage_outputs(
+        [root],
+        folders={args.prepared: TREE_ENTRIES, args.gen0: TREE_ENTRIES, args.panels: PANEL_ENTRIES},
+        files={args.metrics: ".json"},
+    )
     metrics = prepare(
         root,
         args.prepared,

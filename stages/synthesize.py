@@ -12,8 +12,10 @@ import argparse
 from pathlib import Path
 
 from depthloop.errors import run_stage
+from depthloop.io.cityscapes import TREE_ENTRIES
+from depthloop.io.outputs import check_stage_outputs
 from depthloop.params import load_params
-from depthloop.pipeline.synthesize import synthesize, write_placeholder
+from depthloop.pipeline.synthesize import PLACEHOLDER_FILE, synthesize, write_placeholder
 
 
 def main() -> None:
@@ -22,6 +24,7 @@ def main() -> None:
     parser.add_argument("--section", default="synthesize", choices=("synthesize", "shifted"))
     args = parser.parse_args()
     params = load_params()
+    check_stage_outputs([], folders={args.out: (*TREE_ENTRIES, PLACEHOLDER_FILE)})
     if args.section == "synthesize" and params.data.source != "synthetic":
         write_placeholder(args.out, params.data.source)
         print(f"synthesize: data.source is {params.data.source}; nothing rendered")

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from depthloop.errors import run_stage
+from depthloop.io.outputs import check_stage_outputs
 from depthloop.params import load_params
 from depthloop.pipeline.train import train_disparity_unet
 from depthloop.training.distributed import init_process_group, relaunch_under_torchrun, shutdown
@@ -21,6 +22,8 @@ def main() -> None:
     parser.add_argument("--log", type=Path, required=True)
     parser.add_argument("--resume", type=Path, help="per-epoch resume file")
     args = parser.parse_args()
+    outputs = {args.model: ".pt", args.log: ".tsv"} | ({args.resume: ".pt"} if args.resume else {})
+    check_stage_outputs([args.prepared, args.target], files=outputs)
     params = load_params()
     section = params.train
     relaunch_under_torchrun("stages.train", section.nproc)

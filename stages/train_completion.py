@@ -9,7 +9,7 @@ import argparse
 from pathlib import Path
 
 from depthloop.errors import run_stage
-from depthloop.io.outputs import write_json
+from depthloop.io.outputs import check_stage_outputs, write_json
 from depthloop.params import load_params
 from depthloop.pipeline.completion import (
     completion_config,
@@ -35,6 +35,9 @@ def main() -> None:
     parser.add_argument("--metrics", type=Path, required=True)
     parser.add_argument("--resume", type=Path)
     args = parser.parse_args()
+    outputs = {args.model: ".pt", args.log: ".tsv", args.metrics: ".json"}
+    outputs |= {args.resume: ".pt"} if args.resume else {}
+    check_stage_outputs([args.prepared, args.gen0, args.target, args.loop_model], files=outputs)
     params = load_params()
     section = params.completion
     relaunch_under_torchrun("stages.train_completion", params.train.nproc)

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from depthloop.errors import DepthloopError, run_stage
+from depthloop.io.outputs import check_stage_outputs
 from depthloop.params import load_params
 from depthloop.pipeline.guided import guided_config, train_guided_filler
 from depthloop.training.distributed import init_process_group, relaunch_under_torchrun, shutdown
@@ -20,6 +21,8 @@ def main() -> None:
     parser.add_argument("--log", type=Path, required=True)
     parser.add_argument("--resume", type=Path, help="per-epoch resume file")
     args = parser.parse_args()
+    outputs = {args.model: ".pt", args.log: ".tsv"} | ({args.resume: ".pt"} if args.resume else {})
+    check_stage_outputs([args.prepared, args.gen0], files=outputs)
     params = load_params()
     section = params.guided
     if args.name not in section.supervisions:

@@ -166,7 +166,7 @@ COMPLETION = ("--model", "completion")
 LOOP = ("--loop-model", "loop")
 BAD_INPUTS = {
     "missing input": ("input", Path.unlink, "missing", *COMPLETION, False),
-    "undecodable png": ("input", _garbled, "could not be decoded", *COMPLETION, False),
+    "undecodable png": ("input", _garbled, "damaged PNG", *COMPLETION, False),
     "not a png": ("input", _not_png, "not a PNG file", *COMPLETION, False),
     "truncated png": ("input", _truncate, "truncated PNG", *COMPLETION, False),
     "8-bit disparity": ("input", _eight_bit, "expected a 16-bit", *COMPLETION, False),

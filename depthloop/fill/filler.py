@@ -54,6 +54,10 @@ def decode_confidence(codes: np.ndarray) -> np.ndarray:
     return codes.astype(np.float32) / np.float32(CONFIDENCE_MAX_CODE)
 
 
+class NoMeasuredPixel(DepthloopError):
+    """A disparity map with no measured pixel: no filler has anything to fill from."""
+
+
 @dataclass(frozen=True)
 class Filler:
     """A way of filling holes at the input's native resolution.
@@ -75,7 +79,7 @@ class Filler:
                 f"{disparity.shape}; read the map with depthloop.read_disparity"
             )
         if not (disparity > 0).any():
-            raise DepthloopError("the disparity map has no measured pixel: nothing to fill from")
+            raise NoMeasuredPixel("the disparity map has no measured pixel: nothing to fill from")
         if self.needs_rgb and rgb is None:
             raise DepthloopError(f"the {self.name} filler reads the left RGB image; pass rgb")
         if rgb is not None and rgb.shape[:2] != disparity.shape:

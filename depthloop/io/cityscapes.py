@@ -10,6 +10,7 @@ import json
 import math
 import re
 import struct
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,13 +30,17 @@ SUFFIX = {
 DISPARITY_SCALE = 256.0  # Cityscapes stores 256 * d + 1 in a uint16
 MAX_CODE = np.iinfo(np.uint16).max
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-PNG_IEND = b"IEND\xaeB`\x82"  # the last chunk with its CRC; a truncated file lacks it
 PNG_IHDR = struct.Struct(">I4sII")  # length, b"IHDR", width, height right after the signature
+PNG_CHUNK = struct.Struct(">I4s")  # each chunk: data length, type; then data and a 4-byte CRC
+PNG_CRC_SIZE = 4
 # A decoded image must fit in memory: 2**27 pixels is 16384 x 8192, 64x a Cityscapes frame.
 MAX_IMAGE_PIXELS = 2**27
 POSITIVE_CAMERA_KEYS = ("extrinsic.baseline", "intrinsic.fx", "intrinsic.fy")
 STEM_PATTERN = re.compile(r"^(?P<city>.+)_(?P<seq>\d{6})_(?P<frame>\d{6})$")
+FRAME_INDEX_FILE = "frames.csv"  # the prepared tree's frame index
 FRAME_INDEX_COLUMNS = ["split", "city", "seq", "frame", "stem"]
+# what a folder of Cityscapes layout holds at its top: an existing one may be replaced by a stage
+TREE_ENTRIES = (*SUFFIX, FRAME_INDEX_FILE)
 
 
 @dataclass(frozen=True, order=True)
@@ -55,7 +60,10 @@ class Frame:
     def from_stem(cls, split: str, stem: str) -> Frame:
         match = STEM_PATTERN.match(stem)
         if match is None:
-            raise DepthloopError(f"{stem}: not a Cityscapes frame name (city_seq_frame)")
+            raise DepthloopError(
+                f"{stem}: not a Cityscapes frame name (expected CITY_SEQ_FRAME with six-digit "
+                "SEQ and FRAME, e.g. aachen_000000_000019); rename the file"
+            )
         return cls(split, match["city"], int(match["seq"]), int(match["frame"]))
 
 
@@ -81,11 +89,15 @@ class Camera:
             data = json.loads(Path(path).read_text())
             intrinsic = data["intrinsic"]
             values = {
-                "extrinsic.baseline": float(data["extrinsic"]["baseline"]),
-                **{f"intrinsic.{key}": float(intrinsic[key]) for key in ("fx", "fy", "u0", "v0")},
+                "extrinsic.baseline": data["extrinsic"]["baseline"],
+                **{f"intrinsic.{key}": intrinsic[key] for key in ("fx", "fy", "u0", "v0")},
             }
         except FileNotFoundError:
-            raise file_error(path, "camera file missing") from None
+            raise file_error(path, "camera file missing; restore it or remove the frame") from None
+        except IsADirectoryError:
+            raise file_error(
+                path, "is a folder, not a camera JSON file; remove or rename the folder"
+            ) from None
         except (json.JSONDecodeError, UnicodeDecodeError) as error:
             raise file_error(path, f"not a JSON camera file ({error})") from None
         except (KeyError, TypeError, ValueError) as error:
@@ -93,6 +105,12 @@ class Camera:
                 path, f"camera JSON lacks extrinsic.baseline / intrinsic.fx,fy,u0,v0 ({error!r})"
             ) from None
         for key, value in values.items():
+            # JSON true is not 1 m and "0.2" is text: a camera file holds numbers
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise file_error(
+                    path, f"{key} must be a JSON number, found {value!r}; write it as a number"
+                )
+            value = values[key] = float(value)
             # depth is baseline * fx / d: a zero, negative or NaN factor gives garbage depth
             positive = key in POSITIVE_CAMERA_KEYS
             if not math.isfinite(value) or (positive and value <= 0):
@@ -143,18 +161,41 @@ def decode_disparity(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return disparity.astype(np.float32), valid
 
 
+def _check_png_chunks(path: Path, data: bytes) -> None:
+    """Walk the chunks up to IEND, checking each CRC: a damaged file is refused before the
+    decoder sees it (libpng would print its own lines). Bytes after IEND are ignored."""
+    offset = len(PNG_SIGNATURE)
+    while offset + PNG_CHUNK.size <= len(data):
+        length, kind = PNG_CHUNK.unpack_from(data, offset)
+        end = offset + PNG_CHUNK.size + length + PNG_CRC_SIZE
+        if end > len(data):
+            break
+        crc = int.from_bytes(data[end - PNG_CRC_SIZE : end], "big")
+        if zlib.crc32(data[offset + 4 : end - PNG_CRC_SIZE]) != crc:
+            name = kind.decode("ascii", "backslashreplace")
+            raise file_error(
+                path, f"damaged PNG (chunk {name} fails its CRC check); re-copy or re-download it"
+            )
+        if kind == b"IEND":
+            return
+        offset = end
+    raise file_error(path, "truncated PNG (no IEND chunk); re-copy or re-download it")
+
+
 def _png_bytes(path: Path) -> bytes:
-    """The bytes of a PNG file, checked for signature, end chunk and a size that fits memory."""
+    """The bytes of a PNG file, checked for signature, chunks and a size that fits memory."""
     try:
         data = path.read_bytes()
     except FileNotFoundError:
-        raise file_error(path, "missing") from None
+        raise file_error(path, "missing; check the path, or restore the file") from None
+    except IsADirectoryError:
+        raise file_error(path, "is a folder; give the path of a PNG file") from None
     except OSError as error:
-        raise file_error(path, f"unreadable ({error.strerror})") from None
+        raise file_error(path, f"unreadable ({error.strerror}); check its permissions") from None
     if not data.startswith(PNG_SIGNATURE):
-        raise file_error(path, "not a PNG file (wrong signature)")
-    if PNG_IEND not in data[-64:]:
-        raise file_error(path, "truncated PNG (no IEND chunk); re-copy or re-download it")
+        raise file_error(
+            path, "not a PNG file (wrong signature); convert it to PNG or give the PNG file"
+        )
     header = data[len(PNG_SIGNATURE) : len(PNG_SIGNATURE) + PNG_IHDR.size]
     if len(header) < PNG_IHDR.size or PNG_IHDR.unpack(header)[1] != b"IHDR":
         raise file_error(path, "not a valid PNG (no IHDR header); re-copy or re-download it")
@@ -165,6 +206,7 @@ def _png_bytes(path: Path) -> bytes:
             f"PNG header claims {width}x{height} pixels (at most {MAX_IMAGE_PIXELS} are read); "
             "the file is damaged or not an image of this dataset",
         )
+    _check_png_chunks(path, data)
     return data
 
 
@@ -186,7 +228,9 @@ def read_rgb(path: str | Path) -> np.ndarray:
     image = _imread(path)
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] not in (3, 4):
         raise file_error(
-            path, f"expected an 8-bit RGB PNG, found {image.dtype} with shape {image.shape}"
+            path,
+            f"expected an 8-bit RGB PNG, found {image.dtype} with shape {image.shape}; "
+            "save the image as 8-bit RGB",
         )
     return cv2.cvtColor(image[:, :, :3], cv2.COLOR_BGR2RGB)
 
@@ -199,7 +243,8 @@ def read_disparity(path: str | Path) -> np.ndarray:
         raise file_error(
             path,
             "expected a 16-bit single-channel disparity PNG (Cityscapes encoding p = 256 d + 1), "
-            f"found {image.dtype} with shape {image.shape}",
+            f"found {image.dtype} with shape {image.shape}; save the map as uint16 codes "
+            "(depthloop.encode_disparity), not as an 8-bit picture",
         )
     return image
 
@@ -280,6 +325,11 @@ def check_utf8_name(path: Path, root: Path) -> None:
         ) from None
 
 
+def is_hidden(relative: Path) -> bool:
+    """Whether a path below a tree lies in or is a dot-entry (``.ipynb_checkpoints`` and such)."""
+    return any(part.startswith(".") for part in relative.parts)
+
+
 def discover_frames(
     root: str | Path,
     splits: list[str],
@@ -297,16 +347,28 @@ def discover_frames(
     for split in splits:
         check_split_name(root, split)
         split_dir = root / "leftImg8bit" / split
-        lefts = sorted(split_dir.glob(f"*/*{SUFFIX['leftImg8bit']}"))
+        lefts = sorted(
+            left
+            for left in split_dir.glob(f"*/*{SUFFIX['leftImg8bit']}")
+            if not is_hidden(left.relative_to(split_dir))
+        )
         if not lefts:
             raise file_error(split_dir, f"split '{split}' has no *_leftImg8bit.png images")
         for left in lefts:
             check_utf8_name(left, root)
-            frame = Frame.from_stem(split, left.name[: -len(SUFFIX["leftImg8bit"])])
+            try:
+                frame = Frame.from_stem(split, left.name[: -len(SUFFIX["leftImg8bit"])])
+            except DepthloopError as error:
+                problem = str(error).split(": ", 1)[1]
+                raise file_error(left, f"{problem} or move it out of the tree") from None
             if frame.city != left.parent.name:
                 raise file_error(left, f"lies in folder {left.parent.name}, not its city")
             for kind in kinds:
                 path = frame_path(root, kind, frame)
+                if path.is_dir():
+                    raise file_error(
+                        path, f"is a folder, not the {kind} file of frame {frame.stem}; remove it"
+                    )
                 if not path.is_file():
                     raise file_error(
                         path,

@@ -5,26 +5,37 @@ that its writer holds with ``fcntl.flock`` for as long as it lives. A later writ
 output sweeps only temporaries whose lock is free: their writer was killed (SIGKILL skips
 cleanup), so a concurrent run's live temporary is never touched.
 
-``check_output`` is the one place that decides whether an output may be written at all: never
-over an input, the working folder or the code, and with ``--overwrite`` only over a folder that
-holds the ``MARKER`` file the ``depthloop`` command writes into every folder it creates.
+``check_output`` (the ``depthloop`` command) and ``check_stage_outputs`` (the pipeline stages)
+are the places that decide whether an output may be written at all: never over an input (every
+input is resolved, with the symbolic links inside its tree), the working folder, the home folder
+or the code, and never over a folder the writer did not write: the command's folders hold the
+``MARKER`` file, a stage's folder may hold only the entries that stage writes (pipeline outputs
+get no marker, so their DVC hashes stay those of their data).
+
+A replaced folder is swapped with its new version in one ``renameat2(RENAME_EXCHANGE)`` where
+the OS has one; elsewhere the two renames run with the stop signals blocked, and a run killed
+between them leaves the old output beside its temporary, which the next run puts back.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import errno
 import fcntl
+import fnmatch
 import glob
 import json
 import math
 import os
 import shutil
+import signal
+import sys
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
-from depthloop.errors import DepthloopError, file_error
+from depthloop.errors import STOP_SIGNALS, DepthloopError, file_error
 
 TMP_PREFIX = ".tmp-"
 TMP_RANDOM = "?" * 8  # the random part tempfile.mkstemp puts in a name
@@ -32,6 +43,8 @@ LOCK_SUFFIX = ".lock"  # beside each temporary; held by its writer while it is a
 OLD_SUFFIX = ".old"  # the output being replaced, between the two renames of a commit
 MARKER = ".depthloop-output"  # in every folder the depthloop command writes
 MARKER_TEXT = "written by the depthloop command; its --overwrite may replace this folder\n"
+RENAME_EXCHANGE = 2  # renameat2 flag (linux/fs.h): swap two paths in one step
+AT_FDCWD = -100  # renameat2: paths relative to the working folder
 CREATE_MODE = 0o666  # files and folders get the user's umask like any other
 FOLDER_MODE = 0o777
 
@@ -57,6 +70,36 @@ def _is_within(path: Path, folder: Path) -> bool:
     return path == folder or folder in path.parents
 
 
+def normalised(path: str | Path) -> Path:
+    """``path`` absolute, its folders' links and ``.`` / ``..`` resolved; a last-name link stays.
+
+    ``typo/../out`` is ``out`` (no ``typo/`` is created) and ``..`` is the parent folder itself.
+    """
+    path = Path(path)
+    if path.name in ("", ".."):
+        return path.resolve()
+    return path.parent.resolve() / path.name
+
+
+def input_locations(path: Path) -> set[Path]:
+    """Where the data of input ``path`` really lies: its resolved path and, for a folder, the
+    resolved target of every symbolic link inside its tree (followed into linked folders)."""
+    locations, pending = set(), [path]
+    while pending:
+        resolved = pending.pop().resolve()
+        if resolved in locations:
+            continue
+        locations.add(resolved)
+        if not resolved.is_dir():
+            continue
+        for folder, names, files in os.walk(resolved):
+            for name in [*names, *files]:
+                entry = Path(folder) / name
+                if entry.is_symlink():
+                    pending.append(entry)
+    return locations
+
+
 def protected_folders() -> list[Path]:
     """Folders no output may be or hold: the working folder, the home folder and this code."""
     code = Path(__file__).resolve().parents[2]  # the checkout holding the depthloop package
@@ -65,7 +108,7 @@ def protected_folders() -> list[Path]:
 
 def check_not_protected(path: Path) -> None:
     """Refuse an output that is or holds the working folder, the home folder or this code."""
-    target = path.parent.resolve() / path.name  # the path itself, not what a link points to
+    target = normalised(path)  # the path itself, not what a link points to
     for folder in protected_folders():
         if _is_within(folder, target):
             raise file_error(
@@ -90,36 +133,146 @@ def check_output(
 ) -> None:
     """Refuse an output of the depthloop command that would destroy data.
 
-    The output must not be, hold or lie in an input, nor be or hold a protected folder; an
-    existing output needs ``overwrite``, must be of the kind written (folder or file), not a
-    symbolic link, and a folder must hold ``MARKER``. A file output must end in ``suffix``.
+    The output (``normalised`` first) must not be, hold or lie in an input, nor be or hold a
+    protected folder; an existing output needs ``overwrite``, must be of the kind written
+    (folder or file), not a symbolic link, and a folder must hold ``MARKER``, a file must look
+    like one depthloop writes (``WRITTEN_FILES``). A file output must end in ``suffix``.
     """
     check_not_protected(path)
+    given, path = path, normalised(path)
     target = path.resolve()
-    for source in filter(None, inputs):
-        resolved = source.resolve()
-        if _is_within(target, resolved) or _is_within(resolved, target):
-            raise file_error(
-                path, f"is, holds or lies inside the input {source}; write somewhere else"
-            )
+    _check_not_an_input(given, target, inputs)
     if not folder and suffix is not None and path.suffix.lower() != suffix:
-        raise file_error(path, f"output of one frame or model must be a {suffix} file")
+        raise file_error(given, f"output of one frame or model must be a {suffix} file")
     if not (path.exists() or path.is_symlink()):
         return
     if not overwrite:
-        raise file_error(path, "exists; pass --overwrite to replace it")
+        raise file_error(given, "exists; pass --overwrite to replace it")
     if path.is_symlink():
         raise file_error(
-            path, f"is a symbolic link to {target}; give that path itself, or remove the link"
+            given, f"is a symbolic link to {target}; give that path itself, or remove the link"
         )
     if path.is_dir() != folder:
         found, expected = ("a folder", "a file") if path.is_dir() else ("a file", "a folder")
-        raise file_error(path, f"is {found}, but this command writes {expected}")
+        raise file_error(given, f"is {found}, but this command writes {expected}")
     if folder and not holds_marker(path):
         raise file_error(
-            path,
+            given,
             f"was not written by depthloop (no {MARKER} file in it), so --overwrite does not "
             "replace it; move or delete it yourself, or choose a new output folder",
+        )
+    looks_written, kind = WRITTEN_FILES.get(path.suffix.lower(), (None, ""))
+    if not folder and looks_written is not None and not looks_written(path):
+        raise file_error(
+            given,
+            f"is not {kind} (what depthloop writes here), so --overwrite does not replace it; "
+            "move or delete it yourself, or choose a new output file",
+        )
+
+
+PNG_HEADER = b"\x89PNG\r\n\x1a\n\x00\x00\x00\x0dIHDR"  # signature, then the IHDR chunk
+PNG_GREY16 = (16, 0)  # IHDR bit depth and colour type of a uint16 map (disparity, confidence)
+ONNX_FIRST_BYTE = 0x08  # an ONNX ModelProto starts with field 1 (ir_version), a varint
+
+
+def _head(path: Path, size: int) -> bytes:
+    with open(path, "rb") as file:
+        return file.read(size)
+
+
+def _is_grey16_png(path: Path) -> bool:
+    head = _head(path, len(PNG_HEADER) + 10)  # then width, height, bit depth, colour type
+    return (
+        head.startswith(PNG_HEADER)
+        and len(head) == len(PNG_HEADER) + 10
+        and (tuple(head[-2:]) == PNG_GREY16)
+    )
+
+
+def _is_onnx(path: Path) -> bool:
+    return _head(path, 1) == bytes([ONNX_FIRST_BYTE])
+
+
+# suffix -> (whether an existing file could be depthloop's, what that is in words)
+WRITTEN_FILES = {
+    ".png": (_is_grey16_png, "a 16-bit single-channel PNG"),
+    ".onnx": (_is_onnx, "an ONNX model"),
+}
+
+
+def _check_not_an_input(path: Path, target: Path, inputs: Iterable[Path | None]) -> None:
+    """Refuse an output (``target``: its normalised, resolved path) that is, holds or lies in an
+    input or in what a symbolic link inside an input's tree points to."""
+    for source in filter(None, inputs):
+        for location in sorted(input_locations(source)):
+            if _is_within(target, location) or _is_within(location, target):
+                reached = "" if location == source.resolve() else f" (reached as {location})"
+                raise file_error(
+                    path,
+                    f"is, holds or lies inside the input {source}{reached}; write somewhere else",
+                )
+
+
+def _overlap(a: Path, b: Path) -> bool:
+    return _is_within(a, b) or _is_within(b, a)
+
+
+def check_stage_outputs(
+    inputs: Iterable[Path | None],
+    folders: Mapping[Path, tuple[str, ...]] | None = None,
+    files: Mapping[Path, str] | None = None,
+) -> None:
+    """Refuse, before any work, outputs of a pipeline stage that would destroy data.
+
+    ``folders`` maps each folder output to the glob patterns of the entries the stage writes at
+    its top (an existing folder holding anything else was not written by the stage and is never
+    replaced); ``files`` maps each file output to its suffix. No output may be, hold or lie in
+    an input or another output, nor be or hold a protected folder.
+    """
+    folders, files = dict(folders or {}), dict(files or {})
+    inputs = list(inputs)
+    outputs = [*folders, *files]
+    targets = {}
+    for path in outputs:
+        check_not_protected(path)
+        targets[path] = normalised(path).resolve()
+        _check_not_an_input(path, targets[path], inputs)
+    for index, path in enumerate(outputs):
+        for other in outputs[index + 1 :]:
+            if _overlap(targets[path], targets[other]):
+                raise file_error(
+                    path, f"is, holds or lies inside the output {other}; give each its own path"
+                )
+    for path, entries in folders.items():
+        _check_stage_folder(path, normalised(path), entries)
+    for path, suffix in files.items():
+        if path.suffix.lower() != suffix:
+            raise file_error(path, f"this output is a {suffix} file; give a path ending {suffix}")
+        if normalised(path).is_dir() and not normalised(path).is_symlink():
+            raise file_error(path, f"is a folder; give the path of the {suffix} file to write")
+
+
+def _check_stage_folder(given: Path, path: Path, entries: tuple[str, ...]) -> None:
+    """Refuse an existing folder output holding an entry the stage does not write."""
+    if not (path.exists() or path.is_symlink()):
+        return  # what dvc repro leaves: it removes a stage's outputs before running it
+    if path.is_symlink():
+        raise file_error(
+            given, f"is a symbolic link to {path.resolve()}; give that path, or remove the link"
+        )
+    if not path.is_dir():
+        raise file_error(given, "is a file, but this stage writes a folder; give a folder path")
+    strays = sorted(
+        entry.name
+        for entry in path.iterdir()
+        if not any(fnmatch.fnmatchcase(entry.name, pattern) for pattern in entries)
+    )
+    if strays:
+        listed = ", ".join(strays[:3]) + (", ..." if len(strays) > 3 else "")
+        raise file_error(
+            given,
+            f"holds {listed}, which this stage does not write, so it was not written by this "
+            "stage and is not replaced; move or delete it yourself, or give a new folder",
         )
 
 
@@ -182,8 +335,11 @@ def _remove_stale(path: Path, is_dir: bool) -> None:
             continue  # a live writer holds it
         try:
             tmp = lock.with_name(lock.name[: -len(LOCK_SUFFIX)])
+            old = tmp.with_name(tmp.name + OLD_SUFFIX)
+            if old.is_dir() and not (path.exists() or path.is_symlink()):
+                os.rename(old, path)  # killed between the two renames: the old output is back
             _remove(tmp)
-            _remove(tmp.with_name(tmp.name + OLD_SUFFIX))
+            _remove(old)
             lock.unlink(missing_ok=True)
         finally:
             os.close(fd)
@@ -267,21 +423,45 @@ def _commit_dir(tmp: Path, path: Path, replace: bool, marker: bool) -> None:
         check_not_protected(path)
         if marker and not holds_marker(path):
             raise file_error(path, f"is no longer a folder depthloop wrote (no {MARKER}); kept")
-        old = tmp.with_name(tmp.name + OLD_SUFFIX)
-        os.rename(path, old)
-        try:
-            os.rename(tmp, path)
-        except OSError:
-            os.rename(old, path)
-            raise
-        _remove(old)
-        return
+        if not _exchange(tmp, path):
+            _replace_in_two_renames(tmp, path)
+        return  # ``tmp`` now holds the old output: the temporary's cleanup removes it
     try:
         os.rename(tmp, path)
     except OSError as error:
         if error.errno in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOTDIR, errno.EISDIR):
             raise _appeared(path) from None
         raise
+
+
+def _exchange(tmp: Path, path: Path) -> bool:
+    """Swap ``tmp`` and ``path`` in one step (Linux ``renameat2``); False where there is none."""
+    renameat2 = getattr(ctypes.CDLL(None, use_errno=True), "renameat2", None)
+    if not sys.platform.startswith("linux") or renameat2 is None:
+        return False
+    if renameat2(AT_FDCWD, os.fsencode(tmp), AT_FDCWD, os.fsencode(path), RENAME_EXCHANGE) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):  # an old kernel or file system
+        return False
+    raise OSError(code, os.strerror(code), str(path))
+
+
+def _replace_in_two_renames(tmp: Path, path: Path) -> None:
+    """``path`` -> ``tmp.old``, ``tmp`` -> ``path``, then the old one back to ``tmp``; no stop
+    signal lands in between (SIGKILL can: the next run's sweep puts the old output back)."""
+    old = tmp.with_name(tmp.name + OLD_SUFFIX)
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        os.rename(path, old)
+        try:
+            os.rename(tmp, path)
+        except OSError:
+            os.rename(old, path)
+            raise
+        os.rename(old, tmp)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
 def _commit_file(tmp: Path, path: Path, replace: bool) -> None:
@@ -306,7 +486,7 @@ def atomic_dir(path: str | Path, *, replace: bool = True, marker: bool = False) 
     otherwise the run fails and leaves it. ``marker``: write ``MARKER`` into the folder and
     replace only a folder holding one (the depthloop command's outputs).
     """
-    path = Path(path)
+    path = normalised(path)
     check_not_protected(path)
     with _temporary(path, is_dir=True) as tmp:
         yield tmp
@@ -318,7 +498,7 @@ def atomic_dir(path: str | Path, *, replace: bool = True, marker: bool = False) 
 @contextlib.contextmanager
 def atomic_file(path: str | Path, *, replace: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``path`` (an empty file); on success it becomes ``path``."""
-    path = Path(path)
+    path = normalised(path)
     with _temporary(path, is_dir=False) as tmp:
         yield tmp
         _commit_file(tmp, path, replace)

@@ -10,6 +10,7 @@ from depthloop.io.cityscapes import decode_disparity
 LABEL_HEIGHT = 18  # px strip above each tile for its name
 HOLE_COLOUR = (0, 0, 0)  # holes are black, as in the paper's figures
 DISPARITY_PERCENTILE = 99.5  # colour range: robust maximum of the measured disparity
+PANEL_ENTRIES = ("*.png",)  # what a folder of panels holds: an existing one may be replaced
 
 
 def colourise(codes: np.ndarray, vmax: float) -> np.ndarray:
