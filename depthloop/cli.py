@@ -92,7 +92,9 @@ def tree_jobs(root: Path, splits: list[str] | None, disparity: bool, rgb: bool) 
     kinds = ("disparity",) * disparity + ("leftImg8bit",) * rgb
     twice = sorted({split for split in splits or [] if splits.count(split) > 1})
     if twice:
-        raise DepthloopError(f"--splits lists {', '.join(twice)} twice; give each split once")
+        raise file_error(
+            root / "leftImg8bit", f"--splits lists {', '.join(twice)} twice; give each split once"
+        )
     splits = splits or found_splits(root)
     frames = discover_frames(root, splits, kinds)
     if disparity:
@@ -236,7 +238,9 @@ def fill_command(args: argparse.Namespace) -> str:
         jobs = tree_jobs(args.input, args.splits, disparity=True, rgb=filler.needs_rgb)
     else:
         if not args.input.is_file():
-            raise file_error(args.input, "missing (expected a disparity PNG or a Cityscapes root)")
+            raise file_error(
+                args.input, "missing; check the path (a disparity PNG or a Cityscapes root)"
+            )
         if filler.needs_rgb and args.rgb is None:
             raise file_error(
                 args.input, f"the {filler.name} filler reads the RGB image; pass --rgb PATH"
@@ -270,7 +274,9 @@ def predict_command(args: argparse.Namespace) -> str:
         jobs = tree_jobs(args.input, args.splits, disparity=False, rgb=True)
     else:
         if not args.input.is_file():
-            raise file_error(args.input, "missing (expected an RGB PNG or a Cityscapes root)")
+            raise file_error(
+                args.input, "missing; check the path (an RGB PNG or a Cityscapes root)"
+            )
         check_output(args.output, inputs, overwrite=args.overwrite, folder=False, suffix=".png")
         jobs = [Job(None, args.input, Path())]
     device = device_for(args.device)

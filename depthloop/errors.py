@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 EXIT_USER_ERROR = 2  # same code argparse uses for bad usage
@@ -45,6 +46,32 @@ def _interrupt(signum: int, _frame) -> None:
     for sig in STOP_SIGNALS:
         signal.signal(sig, signal.SIG_IGN)  # a second Ctrl-C must not cut the cleanup short
     raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def stop_signals_deferred() -> Iterator[None]:
+    """Hold SIGINT, SIGTERM and SIGHUP until the block is done, then act on the first one.
+
+    For steps that must not be cut in two (the renames of a commit). Python runs its handlers
+    in the main thread whichever thread the kernel delivers to, so the handlers themselves are
+    swapped (a signal mask would not hold with other threads about); off the main thread, the
+    block runs as it is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending: list[int] = []
+    previous = {
+        sig: signal.signal(sig, lambda signum, _frame: pending.append(signum))
+        for sig in STOP_SIGNALS
+    }
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if pending:
+            signal.raise_signal(pending[0])
 
 
 def run_stage(name: str, main: Callable[[], None]) -> None:

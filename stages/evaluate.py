@@ -47,8 +47,8 @@ def main() -> None:
     inputs = [args.prepared, args.gen0, args.final, args.loop_model, args.completion_model]
     check_stage_outputs(
         [*inputs, args.guided],
-        folders={args.panels: PANEL_ENTRIES},
-        files={args.metrics: ".json"},
+        folders=[(args.panels, PANEL_ENTRIES)],
+        files=[(args.metrics, ".json")],
     )
     params = load_params()
     device = torch.device("cpu")  # every method on the same threads of the same device

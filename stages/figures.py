@@ -20,7 +20,7 @@ def main() -> None:
     args = parser.parse_args()
     ks = load_params().loop.ks
     logs = {k: Path(args.logs.format(k=k)) for k in ks}
-    check_stage_outputs(logs.values(), files={args.out: ".png"})
+    check_stage_outputs(logs.values(), files=[(args.out, ".png")])
     write_training_figure(logs, args.out)
     print(f"figures: {args.out} (iterations {ks[0]}..{ks[-1]})")
 

@@ -29,8 +29,8 @@ def main() -> None:
     args = parser.parse_args()
     check_stage_outputs(
         [args.gen0, args.prediction, args.target, args.prepared],
-        folders={args.out: TREE_ENTRIES, args.panels: PANEL_ENTRIES},
-        files={args.metrics: ".json"},
+        folders=[(args.out, TREE_ENTRIES), (args.panels, PANEL_ENTRIES)],
+        files=[(args.metrics, ".json")],
     )
     params = load_params()
     metrics = fill_generation(

@@ -22,7 +22,7 @@ def main() -> None:
     args = parser.parse_args()
     check_stage_outputs(
         [args.model, args.gen0, args.prepared],
-        folders={args.out: TREE_ENTRIES, args.confidence: TREE_ENTRIES},
+        folders=[(args.out, TREE_ENTRIES), (args.confidence, TREE_ENTRIES)],
     )
     count = fill_guided_generation(args.model, args.gen0, args.prepared, args.out, args.confidence)
     print(f"fill_guided: {count} frames filled with {args.model}")

@@ -19,7 +19,7 @@ def main() -> None:
     parser.add_argument("--prepared", type=Path, required=True)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
-    check_stage_outputs([args.model, args.prepared], folders={args.out: TREE_ENTRIES})
+    check_stage_outputs([args.model, args.prepared], folders=[(args.out, TREE_ENTRIES)])
     params = load_params()
     section = params.predict
     predict_generation(

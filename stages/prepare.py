@@ -27,8 +27,12 @@ def main() -> None:
     root = args.synthetic if data.source == "synthetic" else Path(data.root)
     check_stage_outputs(
         [root],
-        folders={args.prepared: TREE_ENTRIES, args.gen0: TREE_ENTRIES, args.panels: PANEL_ENTRIES},
-        files={args.metrics: ".json"},
+        folders=[
+            (args.prepared, TREE_ENTRIES),
+            (args.gen0, TREE_ENTRIES),
+            (args.panels, PANEL_ENTRIES),
+        ],
+        files=[(args.metrics, ".json")],
     )
     metrics = prepare(
         root,

@@ -24,7 +24,7 @@ def main() -> None:
     parser.add_argument("--section", default="synthesize", choices=("synthesize", "shifted"))
     args = parser.parse_args()
     params = load_params()
-    check_stage_outputs([], folders={args.out: (*TREE_ENTRIES, PLACEHOLDER_FILE)})
+    check_stage_outputs([], folders=[(args.out, (*TREE_ENTRIES, PLACEHOLDER_FILE))])
     if args.section == "synthesize" and params.data.source != "synthetic":
         write_placeholder(args.out, params.data.source)
         print(f"synthesize: data.source is {params.data.source}; nothing rendered")

@@ -35,8 +35,8 @@ def main() -> None:
     parser.add_argument("--metrics", type=Path, required=True)
     parser.add_argument("--resume", type=Path)
     args = parser.parse_args()
-    outputs = {args.model: ".pt", args.log: ".tsv", args.metrics: ".json"}
-    outputs |= {args.resume: ".pt"} if args.resume else {}
+    outputs = [(args.model, ".pt"), (args.log, ".tsv"), (args.metrics, ".json")]
+    outputs += [(args.resume, ".pt")] * bool(args.resume)
     check_stage_outputs([args.prepared, args.gen0, args.target, args.loop_model], files=outputs)
     params = load_params()
     section = params.completion

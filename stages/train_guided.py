@@ -21,7 +21,7 @@ def main() -> None:
     parser.add_argument("--log", type=Path, required=True)
     parser.add_argument("--resume", type=Path, help="per-epoch resume file")
     args = parser.parse_args()
-    outputs = {args.model: ".pt", args.log: ".tsv"} | ({args.resume: ".pt"} if args.resume else {})
+    outputs = [(args.model, ".pt"), (args.log, ".tsv")] + [(args.resume, ".pt")] * bool(args.resume)
     check_stage_outputs([args.prepared, args.gen0], files=outputs)
     params = load_params()
     section = params.guided

@@ -46,8 +46,9 @@ FORKSERVER.set_forkserver_preload(
 # ------------------------------------------------------------------------------------ harness
 
 
-def _child(argv: list, cwd: str, log: str, stage: str | None, umask: int | None) -> None:
-    """Run in the forked process: ``depthloop ARGV`` or ``python -m stages.STAGE ARGV``."""
+def _child(argv: list, cwd: str, log: str, stage: str | None, umask: int | None, setup) -> None:
+    """Run in the forked process: ``depthloop ARGV`` or ``python -m stages.STAGE ARGV``, after
+    ``setup()`` (a module-level function: one fault to inject), if given."""
     fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
     os.dup2(fd, 1)
     os.dup2(fd, 2)
@@ -55,6 +56,8 @@ def _child(argv: list, cwd: str, log: str, stage: str | None, umask: int | None)
     torch.set_num_threads(1)
     if umask is not None:
         os.umask(umask)
+    if setup is not None:
+        setup()
     if stage is None:
         cli_main([os.fsdecode(arg) for arg in argv])
         return
@@ -65,10 +68,10 @@ def _child(argv: list, cwd: str, log: str, stage: str | None, umask: int | None)
 class Run:
     """One command in its own process; ``wait`` gives its exit status (-N: killed by signal N)."""
 
-    def __init__(self, argv, cwd: Path, logs: Path, stage=None, umask=None) -> None:
+    def __init__(self, argv, cwd: Path, logs: Path, stage=None, umask=None, setup=None) -> None:
         logs.mkdir(parents=True, exist_ok=True)
         self.log = logs / f"run{len(list(logs.iterdir()))}.log"
-        args = ([str(a) for a in argv], str(cwd), str(self.log), stage, umask)
+        args = ([str(a) for a in argv], str(cwd), str(self.log), stage, umask, setup)
         self.process = FORKSERVER.Process(target=_child, args=args)
         self.process.start()
 
@@ -564,3 +567,466 @@ def test_write_failure_names_the_output_and_the_cause(work, monkeypatch, capsys,
     assert line.startswith(f"depthloop: error: {out}: could not be written: {words}"), line
     assert TMP_PREFIX not in line
     assert snapshot(work) == before
+
+
+# ================================================ second round: stages, links, the commit
+
+# ----------------------------------------------- 9. a stage's outputs against its own inputs
+
+
+def stage_project(work: Path, tmp_path: Path, splits=("val", "test")) -> Path:
+    """A project folder beside ``work`` (not above it) whose params read the work tree."""
+    params = base_params()
+    params["data"] |= {"source": "cityscapes", "root": str(tree(work)), "splits": list(splits)}
+    params["prepare"] |= {"width": 32, "height": 16, "panels": 1}
+    project = tmp_path / "project"
+    project.mkdir(exist_ok=True)
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    return project
+
+
+def flags(options: dict) -> list:
+    return [item for key, value in options.items() for item in (f"--{key}", value)]
+
+
+def prepare_options(work: Path, **changes) -> dict:
+    out = work / "out"
+    return {
+        "synthetic": out / "unused",
+        "prepared": out / "prepared",
+        "gen0": out / "gen_0",
+        "panels": out / "panels",
+        "metrics": out / "prepare.json",
+    } | changes
+
+
+def stage_case(work, tmp_path, stage, options, path, problem, splits=("val", "test")):
+    """Run ``python -m stages.STAGE``: it must refuse ``path`` and leave ``work`` as it was."""
+    project = stage_project(work, tmp_path, splits)
+    (work / "results").mkdir(exist_ok=True)
+    (work / "results" / "mine.txt").write_text("keep me\n")
+    before = snapshot(work)
+    result = Run(flags(options), project, tmp_path / "logs", stage=stage)
+    assert_refused(result, 2, path, problem, prog=stage)
+    assert snapshot(work) == before
+    return result
+
+
+INPUT = "is, holds or lies inside the input"
+PREPARE_CASES = {
+    # its own input: exit 0 with the input gone, before
+    "prepared is the input": ("prepared", lambda w: tree(w), INPUT),
+    # the input's parent: exit 2 'nothing was written' with the input and notes deleted, before
+    "gen0 holds the input": ("gen0", lambda w: w, INPUT),
+    "panels is a user's folder": ("panels", lambda w: w / "results", "which this stage does not"),
+    "gen0 is the prepared output": ("gen0", lambda w: w / "out" / "prepared", "inside the output"),
+    "metrics is a text file": ("metrics", lambda w: w / "notes.txt", "give a path ending .json"),
+}
+
+
+@pytest.mark.parametrize("case", PREPARE_CASES)
+def test_prepare_refuses_outputs_over_its_inputs_and_foreign_folders(work, tmp_path, case):
+    option, where, problem = PREPARE_CASES[case]
+    path = where(work)
+    options = prepare_options(work, **{option: path})
+    stage_case(work, tmp_path, "prepare", options, path, problem)
+    assert not (work / "out").exists()  # no output of the others was left behind
+
+
+def test_prepare_refuses_the_working_folder_as_an_output(work, tmp_path):
+    options = prepare_options(work, panels=Path("."))
+    stage_case(work, tmp_path, "prepare", options, Path("."), "the working folder")
+
+
+def test_prepare_replaces_its_own_outputs(work, tmp_path):
+    """The guard recognises a stage's own earlier output without a marker in it (its DVC hash
+    stays that of its data): a second run replaces it."""
+    project = stage_project(work, tmp_path)
+    options = prepare_options(work)
+    first = Run(flags(options), project, tmp_path / "logs", stage="prepare")
+    assert first.wait() == 0, first.output
+    written = snapshot(work / "out")
+    assert not any(MARKER in name for name in written)
+    again = Run(flags(options), project, tmp_path / "logs", stage="prepare")
+    assert again.wait() == 0, again.output
+    assert snapshot(work / "out") == written
+
+
+def other_stage_options(work: Path) -> dict:
+    """Every other stage with one output on one of its inputs (or on a user's folder)."""
+    cs, models = tree(work), work / "models"
+    new = work / "new"
+    return {
+        "predict": (
+            {"k": 1, "model": models / "unet.pt", "prepared": cs, "out": cs / "disparity"},
+            "out",
+            INPUT,
+        ),
+        "fill": (
+            {
+                "k": 1,
+                "gen0": cs,
+                "prediction": new / "pred",
+                "target": new / "gen",
+                "prepared": new / "prepared",
+                "out": new / "out",
+                "metrics": new / "m.json",
+                "panels": cs / "leftImg8bit",
+            },
+            "panels",
+            INPUT,
+        ),
+        "fill_guided": (
+            {
+                "model": models / "completion.pt",
+                "gen0": new / "gen0",
+                "prepared": new / "prepared",
+                "out": new / "out",
+                "confidence": work,
+            },
+            "confidence",
+            INPUT,
+        ),
+        "train": (
+            {
+                "k": 1,
+                "prepared": cs,
+                "target": new / "gen0",
+                "model": cs / "unet_1.pt",
+                "log": new / "log.tsv",
+            },
+            "model",
+            INPUT,
+        ),
+        "train_completion": (
+            {
+                "prepared": new / "prepared",
+                "gen0": new / "gen0",
+                "target": new / "gen",
+                "loop-model": models / "unet.pt",
+                "model": models / "unet.pt",
+                "log": new / "log.tsv",
+                "metrics": new / "m.json",
+            },
+            "model",
+            INPUT,
+        ),
+        "train_guided": (
+            {
+                "name": "gt",
+                "prepared": new / "prepared",
+                "gen0": new / "gen0",
+                "model": new / "m.pt",
+                "log": new / "m.pt",
+            },
+            "model",
+            "inside the output",
+        ),
+        "evaluate": (
+            {
+                "prepared": new / "prepared",
+                "gen0": cs,
+                "loop-model": models / "unet.pt",
+                "completion-model": models / "completion.pt",
+                "guided": models,
+                "metrics": new / "m.json",
+                "panels": work / "results",
+            },
+            "panels",
+            "which this stage does not write",
+        ),
+        "synthesize": ({"out": work}, "out", "which this stage does not write"),
+        "figures": (
+            {"logs": str(work / "log_{k}.png"), "out": work / "log_1.png"},
+            "out",
+            INPUT,
+        ),
+    }
+
+
+@pytest.mark.parametrize(
+    "stage",
+    [
+        "predict",
+        "fill",
+        "fill_guided",
+        "train",
+        "train_completion",
+        "train_guided",
+        "evaluate",
+        "synthesize",
+        "figures",
+    ],
+)
+def test_every_stage_refuses_outputs_over_inputs_before_any_work(work, tmp_path, stage):
+    options, refused, problem = other_stage_options(work)[stage]
+    path = options[refused]
+    stage_case(work, tmp_path, stage, options, path, problem)
+    assert not (work / "new").exists()
+
+
+# ----------------------------------------------------- 10. inputs reached through a link
+
+
+def test_input_reached_through_a_link_inside_the_tree_is_guarded(work, tmp_path):
+    out = work / "out"
+    assert Run(["fill", tree(work), out, "--method", "nearest"], work, tmp_path).wait() == 0
+    linked = work / "t"
+    linked.mkdir()
+    (linked / "leftImg8bit").symlink_to("../cityscapes/leftImg8bit")
+    (linked / "disparity").symlink_to("../out/disparity")
+    argv = ["fill", linked, out, "--method", "nearest", "--overwrite"]
+    result = refuse_case(work, tmp_path, argv, out, f"{INPUT} {linked} (reached as")
+    assert str(out / "disparity") in result.last_line
+
+
+# --------------------------------------- 11. an interrupt in the middle of an overwrite
+
+
+def _signal_after(function):
+    def wrapped(*args):
+        result = function(*args)
+        os.kill(os.getpid(), signal.SIGINT)
+        return result
+
+    return wrapped
+
+
+def interrupt_right_after_the_exchange() -> None:
+    import depthloop.io.outputs as outputs
+
+    outputs._exchange = _signal_after(outputs._exchange)
+
+
+def interrupt_after_each_rename_without_exchange() -> None:
+    import depthloop.io.outputs as outputs
+
+    outputs._exchange = lambda tmp, path: False  # an OS without renameat2: two renames
+    outputs.os.rename = _signal_after(os.rename)
+
+
+@pytest.mark.parametrize(
+    "inject", [interrupt_right_after_the_exchange, interrupt_after_each_rename_without_exchange]
+)
+def test_interrupt_during_the_overwrite_commit_keeps_an_output(work, tmp_path, inject):
+    """Before: SIGINT between 'old aside' and 'new in place' exited 130 with no output at all."""
+    out = work / "filled"
+    assert Run(["fill", tree(work), out, "--method", "nearest"], work, tmp_path).wait() == 0
+    (out / "disparity" / "old.png").write_bytes(b"from the old output")
+    argv = ["fill", tree(work), out, "--method", "nearest", "--overwrite"]
+    result = Run(argv, work, tmp_path, setup=inject)
+    assert result.wait() == 130, result.output
+    assert (out / MARKER).is_file()
+    assert len(list(out.rglob("*_disparity.png"))) == 4
+    assert not (out / "disparity" / "old.png").exists()  # the new one is complete and in place
+    assert list(work.glob(f"{TMP_PREFIX}*")) == []
+
+
+def test_output_left_aside_by_a_killed_run_is_put_back(work, tmp_path):
+    """SIGKILL between the two renames (no handler runs) leaves the old output beside a free
+    lock: the next run puts it back instead of sweeping it away."""
+    out = work / "filled"
+    assert Run(["fill", tree(work), out, "--method", "nearest"], work, tmp_path).wait() == 0
+    written = snapshot(out)
+    aside = work / f"{TMP_PREFIX}filled.deadbeef"
+    out.rename(aside.with_name(aside.name + ".old"))
+    aside.with_name(aside.name + ".lock").write_bytes(b"")
+    result = Run(["fill", tree(work), out, "--method", "nearest"], work, tmp_path)
+    assert result.wait() == 2, result.output
+    assert "exists; pass --overwrite to replace it" in result.last_line
+    assert snapshot(out) == written
+    assert list(work.glob(f"{TMP_PREFIX}*")) == []
+
+
+# ------------------------------------------------------------- 12. a split listed twice
+
+
+def test_prepare_refuses_a_split_listed_twice(work, tmp_path):
+    options = prepare_options(work)
+    result = stage_case(
+        work, tmp_path, "prepare", options, "params.yaml", "lists val twice", ("val", "val")
+    )
+    assert "list each split once" in result.last_line
+
+
+def test_fill_refuses_a_split_listed_twice(work, tmp_path):
+    argv = ["fill", tree(work), work / "out", "--method", "nearest", "--splits", "test", "test"]
+    refuse_case(work, tmp_path, argv, tree(work) / "leftImg8bit", "--splits lists test twice")
+
+
+# ---------------------------------------------------------- 13. camera values that are text
+
+
+@pytest.mark.parametrize("value", [True, "0.2"])
+def test_prepare_refuses_a_camera_value_that_is_not_a_number(work, tmp_path, value):
+    camera = frame_path(tree(work), "camera", Frame("test", "city1", 0, 1))
+    data = TINY_CAMERA.to_dict()
+    data["extrinsic"]["baseline"] = value
+    camera.write_text(json.dumps(data))
+    problem = f"extrinsic.baseline must be a JSON number, found {value!r}; write it as a number"
+    stage_case(work, tmp_path, "prepare", prepare_options(work), camera, problem)
+
+
+def test_prepare_refuses_a_camera_path_that_is_a_folder(work, tmp_path):
+    camera = frame_path(tree(work), "camera", Frame("test", "city1", 0, 1))
+    camera.unlink()
+    camera.mkdir()
+    stage_case(work, tmp_path, "prepare", prepare_options(work), camera, "is a folder")
+
+
+# -------------------------------------------------------- 14. OUTPUT given as .. or typo/..
+
+
+def test_output_reached_by_dotdot_from_inside_it_is_refused_before_any_work(work, tmp_path):
+    """Before: every frame was filled, then a traceback (OSError EBUSY)."""
+    out = work / "out"
+    assert Run(["fill", tree(work), out, "--method", "nearest"], work, tmp_path).wait() == 0
+    argv = ["fill", tree(work), "..", "--method", "nearest", "--overwrite"]
+    result = refuse_case(work, tmp_path, argv, "..", "the working folder", cwd=out / "disparity")
+    assert "frame/s" not in result.output and "%|" not in result.output  # no progress: no work
+
+
+def test_output_through_a_missing_folder_and_dotdot_creates_no_folder(work, tmp_path):
+    argv = ["fill", tree(work), "typo/../out", "--method", "nearest"]
+    result = Run(argv, work, tmp_path)
+    assert result.wait() == 0, result.output
+    assert len(list((work / "out").rglob("*_disparity.png"))) == 4
+    assert not (work / "typo").exists()
+
+
+# ------------------------------------------------------- 15. a map with no measured pixel
+
+
+def test_single_map_with_no_measured_pixel_names_the_file(work, tmp_path):
+    empty = work / "empty.png"
+    write_png(empty, np.zeros((16, 32), np.uint16))
+    argv = ["fill", empty, work / "out.png", "--method", "nearest"]
+    refuse_case(work, tmp_path, argv, empty, "has no measured pixel")
+
+
+def test_tree_fills_every_other_frame_and_names_one_with_no_measured_pixel(work, tmp_path):
+    empty = one_disparity(work)
+    write_png(empty, np.zeros_like(read_disparity(empty)))
+    out = work / "out"
+    result = Run(["fill", tree(work), out, "--method", "nearest"], work, tmp_path)
+    assert result.wait() == 1, result.output
+    line = result.last_line
+    assert line.startswith(f"depthloop: error: {empty}: has no measured pixel"), line
+    assert f"the other 3 frame(s) were written to {out}" in line
+    written = sorted(p.name for p in out.rglob("*_disparity.png"))
+    assert len(written) == 3 and empty.name not in written
+
+
+# ------------------------------------------------------------- 16. smaller messages
+
+
+def test_png_with_bytes_after_iend_is_read(work, tmp_path):
+    source = work / "trailing.png"
+    source.write_bytes(one_disparity(work).read_bytes() + b"\0" * 100)
+    result = Run(["fill", source, work / "out.png", "--method", "nearest"], work, tmp_path)
+    assert result.wait() == 0, result.output
+
+
+def test_undecodable_png_prints_no_libpng_line(work, tmp_path):
+    """A PNG whose chunks pass their CRC but whose image data is garbage: libpng's own
+    'libpng error' line stayed on stderr above ours."""
+    import struct
+    import zlib
+
+    source = work / "garbage.png"
+    data = bytearray(one_disparity(work).read_bytes())
+    start = data.index(b"IDAT")
+    (length,) = struct.unpack(">I", data[start - 4 : start])
+    data[start + 6 : start + 4 + length] = b"\xab" * (length - 2)  # zlib header kept
+    crc = zlib.crc32(bytes(data[start : start + 4 + length]))
+    data[start + 4 + length : start + 8 + length] = crc.to_bytes(4, "big")
+    source.write_bytes(bytes(data))
+    argv = ["fill", source, work / "out.png", "--method", "nearest"]
+    result = refuse_case(work, tmp_path, argv, source, "could not be decoded")
+    assert "libpng" not in result.output
+
+
+@pytest.mark.parametrize("hidden", ["leftImg8bit/.ipynb_checkpoints", "leftImg8bit/test/.ipynb"])
+def test_hidden_folders_in_a_tree_are_skipped(work, tmp_path, hidden):
+    folder = tree(work) / hidden
+    folder.mkdir()
+    (folder / "city1_000000_000000-checkpoint_leftImg8bit.png").write_bytes(b"not an image")
+    result = Run(["fill", tree(work), work / "out", "--method", "nearest"], work, tmp_path)
+    assert result.wait() == 0, result.output
+    assert len(list((work / "out").rglob("*_disparity.png"))) == 4
+
+
+def test_frame_name_that_is_not_cityscapes_names_the_file_and_the_fix(work, tmp_path):
+    left = frame_path(tree(work), "leftImg8bit", Frame("test", "city1", 0, 0))
+    bad = left.with_name("city1_0_0_leftImg8bit.png")
+    left.rename(bad)
+    argv = ["fill", tree(work), work / "out", "--method", "nearest"]
+    result = refuse_case(work, tmp_path, argv, bad, "not a Cityscapes frame name")
+    assert "rename the file or move it out of the tree" in result.last_line
+
+
+def _missing(path: Path) -> None:
+    path.unlink()
+
+
+def _not_png(path: Path) -> None:
+    path.write_bytes(b"GIF89a")
+
+
+def _eight_bit(path: Path) -> None:
+    write_png(path, np.zeros((16, 32, 3), np.uint8))
+
+
+@pytest.mark.parametrize(
+    ("damage", "fix"),
+    [
+        (_missing, "missing; check the path"),
+        (_not_png, "wrong signature); convert it to PNG"),
+        (_eight_bit, "save the map as uint16 codes"),
+    ],
+)
+def test_unreadable_input_messages_say_the_fix(work, tmp_path, damage, fix):
+    source = work / "input.png"
+    source.write_bytes(one_disparity(work).read_bytes())
+    damage(source)
+    argv = ["fill", source, work / "out.png", "--method", "nearest"]
+    refuse_case(work, tmp_path, argv, source, fix)
+
+
+def test_sighup_removes_temporaries_like_sigterm(work, tmp_path):
+    source = many_frames(work, 60)
+    before = snapshot(work)
+    result = Run(["fill", source, work / "filled", "--model", model(work)], work, tmp_path)
+    wait_for_temporary(work, "filled", result, files=True)
+    os.kill(result.process.pid, signal.SIGHUP)
+    assert result.wait() == 129, result.output
+    assert result.last_line.endswith("interrupted by SIGHUP; unfinished outputs were removed")
+    assert snapshot(work) == before
+
+
+# ------------------------------------------ 17. --overwrite of a single file it did not write
+
+
+def test_overwrite_refuses_a_single_file_depthloop_could_not_have_written(work, tmp_path):
+    out = work / "result.png"
+    out.write_text("my own notes, named .png by mistake\n")
+    argv = ["fill", one_disparity(work), out, "--method", "nearest", "--overwrite"]
+    refuse_case(work, tmp_path, argv, out, "is not a 16-bit single-channel PNG")
+
+
+def test_overwrite_replaces_a_single_file_depthloop_wrote(work, tmp_path):
+    out = work / "result.png"
+    argv = ["fill", one_disparity(work), out, "--method", "nearest"]
+    assert Run(argv, work, tmp_path).wait() == 0
+    first = out.read_bytes()
+    out.write_bytes(first)  # same bytes, new inode: replaced below
+    again = Run([*argv, "--overwrite"], work, tmp_path)
+    assert again.wait() == 0, again.output
+    assert out.read_bytes() == first
+
+
+def test_export_onnx_overwrite_refuses_a_file_that_is_not_onnx(work, tmp_path):
+    out = work / "model.onnx"
+    out.write_text("not a model\n")
+    argv = ["export-onnx", model(work), out, "--overwrite"]
+    refuse_case(work, tmp_path, argv, out, "is not an ONNX model")

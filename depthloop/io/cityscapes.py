@@ -6,10 +6,13 @@ Disparity PNGs are uint16: ``p = 0`` is a hole, otherwise ``d = (p - 1) / 256`` 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 import re
 import struct
+import sys
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -210,11 +213,28 @@ def _png_bytes(path: Path) -> bytes:
     return data
 
 
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Send file descriptor 2 to /dev/null: libpng prints its own ``libpng error`` lines there,
+    and the message that reaches the user is ours, naming the file."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+
+
 def _imread(path: Path) -> np.ndarray:
     # decoded from bytes read by Python: no path ever reaches OpenCV (any file name works)
     data = _png_bytes(path)
     try:
-        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+        with _quiet_stderr():
+            image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     except cv2.error:
         image = None
     if image is None:

@@ -13,7 +13,7 @@ or the code, and never over a folder the writer did not write: the command's fol
 get no marker, so their DVC hashes stay those of their data).
 
 A replaced folder is swapped with its new version in one ``renameat2(RENAME_EXCHANGE)`` where
-the OS has one; elsewhere the two renames run with the stop signals blocked, and a run killed
+the OS has one; elsewhere the two renames run with the stop signals deferred, and a run killed
 between them leaves the old output beside its temporary, which the next run puts back.
 """
 
@@ -29,13 +29,12 @@ import json
 import math
 import os
 import shutil
-import signal
 import sys
 import tempfile
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
-from depthloop.errors import STOP_SIGNALS, DepthloopError, file_error
+from depthloop.errors import DepthloopError, file_error, stop_signals_deferred
 
 TMP_PREFIX = ".tmp-"
 TMP_RANDOM = "?" * 8  # the random part tempfile.mkstemp puts in a name
@@ -140,6 +139,7 @@ def check_output(
     """
     check_not_protected(path)
     given, path = path, normalised(path)
+    _remove_stale(path, folder)  # and put back an output whose replacing run was killed
     target = path.resolve()
     _check_not_an_input(given, target, inputs)
     if not folder and suffix is not None and path.suffix.lower() != suffix:
@@ -219,33 +219,33 @@ def _overlap(a: Path, b: Path) -> bool:
 
 def check_stage_outputs(
     inputs: Iterable[Path | None],
-    folders: Mapping[Path, tuple[str, ...]] | None = None,
-    files: Mapping[Path, str] | None = None,
+    folders: Sequence[tuple[Path, tuple[str, ...]]] = (),
+    files: Sequence[tuple[Path, str]] = (),
 ) -> None:
     """Refuse, before any work, outputs of a pipeline stage that would destroy data.
 
-    ``folders`` maps each folder output to the glob patterns of the entries the stage writes at
+    ``folders`` pairs each folder output with the glob patterns of the entries the stage writes at
     its top (an existing folder holding anything else was not written by the stage and is never
-    replaced); ``files`` maps each file output to its suffix. No output may be, hold or lie in
+    replaced); ``files`` pairs each file output with its suffix. No output may be, hold or lie in
     an input or another output, nor be or hold a protected folder.
     """
-    folders, files = dict(folders or {}), dict(files or {})
     inputs = list(inputs)
-    outputs = [*folders, *files]
-    targets = {}
+    outputs = [path for path, _ in [*folders, *files]]  # a path given twice is caught below
+    targets = []
     for path in outputs:
         check_not_protected(path)
-        targets[path] = normalised(path).resolve()
-        _check_not_an_input(path, targets[path], inputs)
+        targets.append(normalised(path).resolve())
+        _check_not_an_input(path, targets[-1], inputs)
     for index, path in enumerate(outputs):
-        for other in outputs[index + 1 :]:
-            if _overlap(targets[path], targets[other]):
+        for other, other_target in zip(outputs[index + 1 :], targets[index + 1 :], strict=True):
+            if _overlap(targets[index], other_target):
                 raise file_error(
                     path, f"is, holds or lies inside the output {other}; give each its own path"
                 )
-    for path, entries in folders.items():
+    for path, entries in folders:
+        _remove_stale(normalised(path), is_dir=True)  # and put back an interrupted replace
         _check_stage_folder(path, normalised(path), entries)
-    for path, suffix in files.items():
+    for path, suffix in files:
         if path.suffix.lower() != suffix:
             raise file_error(path, f"this output is a {suffix} file; give a path ending {suffix}")
         if normalised(path).is_dir() and not normalised(path).is_symlink():
@@ -451,8 +451,7 @@ def _replace_in_two_renames(tmp: Path, path: Path) -> None:
     """``path`` -> ``tmp.old``, ``tmp`` -> ``path``, then the old one back to ``tmp``; no stop
     signal lands in between (SIGKILL can: the next run's sweep puts the old output back)."""
     old = tmp.with_name(tmp.name + OLD_SUFFIX)
-    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
-    try:
+    with stop_signals_deferred():
         os.rename(path, old)
         try:
             os.rename(tmp, path)
@@ -460,8 +459,6 @@ def _replace_in_two_renames(tmp: Path, path: Path) -> None:
             os.rename(old, path)
             raise
         os.rename(old, tmp)
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
 def _commit_file(tmp: Path, path: Path, replace: bool) -> None:
