@@ -266,7 +266,6 @@ def fill_command(args: argparse.Namespace) -> str:
 
 
 def predict_command(args: argparse.Namespace) -> str:
-    loaded = load_checkpoint(args.loop_model, LOOP_KIND)
     inputs = [args.input, args.loop_model]
     folder = args.input.is_dir()
     if folder:
@@ -279,6 +278,7 @@ def predict_command(args: argparse.Namespace) -> str:
             )
         check_output(args.output, inputs, overwrite=args.overwrite, folder=False, suffix=".png")
         jobs = [Job(None, args.input, Path())]
+    loaded = load_checkpoint(args.loop_model, LOOP_KIND)
     device = device_for(args.device)
     run_jobs(
         jobs,
@@ -295,9 +295,6 @@ def export_command(args: argparse.Namespace) -> str:
     # imported here: onnx takes about a second to import, and fill / predict never need it
     from depthloop.network.export import export_onnx, load_exportable
 
-    loaded = load_exportable(args.checkpoint)
-    width = args.width or loaded.input_size[0]
-    height = args.height or loaded.input_size[1]
     if args.output.resolve() == args.checkpoint.resolve():
         raise file_error(args.output, "is the checkpoint itself; write somewhere else")
     if args.output.is_dir():
@@ -305,6 +302,9 @@ def export_command(args: argparse.Namespace) -> str:
     check_output(
         args.output, [args.checkpoint], overwrite=args.overwrite, folder=False, suffix=".onnx"
     )
+    loaded = load_exportable(args.checkpoint)
+    width = args.width or loaded.input_size[0]
+    height = args.height or loaded.input_size[1]
     difference = export_onnx(loaded, args.output, width, height, replace=args.overwrite)
     return (
         f"exported {loaded.kind} at {width}x{height} to {args.output} "

@@ -1030,3 +1030,61 @@ def test_export_onnx_overwrite_refuses_a_file_that_is_not_onnx(work, tmp_path):
     out.write_text("not a model\n")
     argv = ["export-onnx", model(work), out, "--overwrite"]
     refuse_case(work, tmp_path, argv, out, "is not an ONNX model")
+
+
+# -------------------------------------- 18. the entry points the issue did not name, probed
+
+
+def test_predict_refuses_an_output_its_input_tree_links_into(work, tmp_path):
+    out = work / "predicted"
+    argv = ["predict", tree(work), out, "--loop-model", model(work, "unet")]
+    assert Run(argv, work, tmp_path).wait() == 0
+    (tree(work) / "leftImg8bit" / "extra").symlink_to(out)
+    refuse_case(work, tmp_path, [*argv, "--overwrite"], out, f"{INPUT} {tree(work)} (reached as")
+
+
+def test_export_onnx_overwrite_replaces_its_own_model(work, tmp_path):
+    out = work / "model.onnx"
+    argv = ["export-onnx", model(work), out]
+    assert Run(argv, work, tmp_path).wait() == 0
+    again = Run([*argv, "--overwrite"], work, tmp_path)
+    assert again.wait() == 0, again.output
+
+
+def run_module(module: str, args: list, cwd: Path):
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root), OMP_NUM_THREADS="1")
+    command = [sys.executable, "-m", module, *map(str, args)]
+    return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize(
+    ("option", "name", "problem"),
+    [
+        ("--markdown", "notes.md", "so seeds did not write it"),
+        ("--out", "notes.txt", "give a path ending .json"),
+    ],
+)
+def test_seeds_refuses_a_file_it_did_not_write_before_reading_experiments(
+    work, tmp_path, option, name, problem
+):
+    path = work / name
+    path.write_text("# my own notes\n")
+    before = snapshot(work)
+    result = run_module("depthloop.evaluation.seeds", [option, path], work)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines()[-1].startswith(f"seeds: error: {path}: ")
+    assert problem in result.stderr
+    assert snapshot(work) == before
+
+
+def test_speed_bench_refuses_an_output_inside_its_input_before_timing(work, tmp_path):
+    out = tree(work) / "bench.json"
+    before = snapshot(work)
+    result = run_module("depthloop.bench.speed", ["--prepared", tree(work), "--out", out], work)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines()[-1].startswith(f"bench: error: {out}: ")
+    assert INPUT in result.stderr
+    assert snapshot(work) == before

@@ -38,7 +38,7 @@ from depthloop.fill.guided import GUIDED_CHANNELS, guided_input, guided_result
 from depthloop.fill.holes import fill_holes
 from depthloop.fill.inference import run_network
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
-from depthloop.io.outputs import write_json
+from depthloop.io.outputs import check_stage_outputs, write_json
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND, LoadedModel
 from depthloop.network.export import export_onnx, ort_session, run_onnx, run_onnx_raw
 from depthloop.network.unet import UNet
@@ -567,6 +567,9 @@ def main() -> None:
     parser.add_argument("--loop-model", type=Path, help="loop model K (score_completion)")
     parser.add_argument("--train-epochs", type=int, default=3)
     args = parser.parse_args()
+    if args.out is not None:  # refused now, not after minutes of timing
+        inputs = [args.prepared, args.gen0, args.target, args.loop_model]
+        check_stage_outputs(inputs, files=[(args.out, ".json")])
     torch.set_num_threads(TORCH_THREADS)
     setup = header(args.runs)
     print(setup)

@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from depthloop.errors import DepthloopError, run_stage
+from depthloop.errors import DepthloopError, file_error, run_stage
 from depthloop.evaluation.report import markdown
-from depthloop.io.outputs import write_json, write_text
+from depthloop.io.outputs import check_stage_outputs, write_json, write_text
 
 LOOP_METRICS = ("accuracy", "corrected_pixels", "measured_accuracy", "hole_mae_px", "absrel")
 # the paper's completion, the guided fillers and the classical fills they are measured against
@@ -31,6 +31,7 @@ METHOD_ROWS = ("completion", "guided_gt", "guided_self", "weighted_median", "nea
 METHOD_METRICS = ("hole_mae_px", "hole_mae_top50_px", "ause_px")
 NOISE_SEMS = 2.0  # a change within 2 standard errors of 0 is noise
 SEED_KEYS = ("train.seed", "completion.seed", "guided.seed")
+MARKDOWN_HEAD = b"Table 2 over"  # how the --markdown file starts: an existing one is replaced
 
 
 def _git(*args: str) -> str:
@@ -130,7 +131,7 @@ def seeds_markdown(summary: dict) -> str:
     ]
     return "\n".join(
         [
-            f"Table 2 over {len(summary['runs'])} runs (seeds {seeds}; mean ± sd):",
+            f"{MARKDOWN_HEAD.decode()} {len(summary['runs'])} runs (seeds {seeds}; mean ± sd):",
             "",
             markdown(["k", *LOOP_METRICS], loop),
             "",
@@ -152,6 +153,13 @@ def main() -> None:
     parser.add_argument("--markdown", type=Path, default=Path("metrics/seeds.md"))
     parser.add_argument("--rev", default="HEAD", help="the commit whose experiments to read")
     args = parser.parse_args()
+    check_stage_outputs([], files=[(args.out, ".json"), (args.markdown, ".md")])
+    if args.markdown.is_file() and not args.markdown.read_bytes().startswith(MARKDOWN_HEAD):
+        raise file_error(
+            args.markdown,
+            f"does not start with {MARKDOWN_HEAD.decode()!r}, so seeds did not write it and does "
+            "not replace it; move it, or give another --markdown",
+        )
     summary = summarise_runs(runs(args.rev))
     if len(summary["runs"]) < 2:
         raise DepthloopError(
