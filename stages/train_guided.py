@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from depthloop.errors import DepthloopError, run_stage
+from depthloop.io.outputs import check_stage_outputs
 from depthloop.params import load_params
 from depthloop.pipeline.guided import guided_config, train_guided_filler
 from depthloop.training.distributed import init_process_group, relaunch_under_torchrun, shutdown
@@ -25,6 +26,8 @@ def main() -> None:
         help="tree of domain-randomised scenes, trained on too when guided.use_randomised",
     )
     args = parser.parse_args()
+    outputs = [(args.model, ".pt"), (args.log, ".tsv")] + [(args.resume, ".pt")] * bool(args.resume)
+    check_stage_outputs([args.prepared, args.gen0], files=outputs)
     params = load_params()
     section = params.guided
     if args.name not in section.supervisions:
