@@ -12,6 +12,8 @@ from pathlib import Path
 
 from depthloop.data.real_frames import write_real_tree
 from depthloop.errors import run_stage
+from depthloop.io.cityscapes import TREE_ENTRIES
+from depthloop.io.outputs import check_stage_outputs
 from depthloop.params import load_params
 
 
@@ -19,6 +21,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, required=True, help="root of the Cityscapes tree")
     args = parser.parse_args()
+    check_stage_outputs([], folders=[(args.out, TREE_ENTRIES)])
     params = load_params()
     summary = write_real_tree(args.out, params.real.frames, params.synthesize.block_size)
     for name, row in summary.items():

@@ -7,6 +7,8 @@ from pathlib import Path
 
 from depthloop.data.synthetic.randomised import RandomisedRanges
 from depthloop.errors import run_stage
+from depthloop.io.cityscapes import TREE_ENTRIES
+from depthloop.io.outputs import check_stage_outputs
 from depthloop.params import load_params
 from depthloop.pipeline.synthesize_randomised import synthesize_randomised
 
@@ -15,6 +17,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, required=True, help="root of the Cityscapes tree")
     args = parser.parse_args()
+    check_stage_outputs([], folders=[(args.out, TREE_ENTRIES)])
     section = load_params().randomised
     ranges = RandomisedRanges(
         fx_px=tuple(section.fx_px),

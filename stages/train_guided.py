@@ -27,7 +27,8 @@ def main() -> None:
     )
     args = parser.parse_args()
     outputs = [(args.model, ".pt"), (args.log, ".tsv")] + [(args.resume, ".pt")] * bool(args.resume)
-    check_stage_outputs([args.prepared, args.gen0], files=outputs)
+    inputs = [args.prepared, args.gen0] + [args.randomised] * bool(args.randomised)
+    check_stage_outputs(inputs, files=outputs)
     params = load_params()
     section = params.guided
     if args.name not in section.supervisions:

@@ -14,9 +14,9 @@ import torch
 from conftest import TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays
 
 from depthloop.cli import main
+from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.io.cityscapes import Frame, encode_disparity, frame_path, read_disparity, write_png
 from depthloop.io.outputs import MARKER
-from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
 

@@ -13,6 +13,7 @@ import torch
 
 from depthloop.errors import DepthloopError
 from depthloop.fill.baselines import BASELINES, GUIDED_BASELINES
+from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.fill.holes import fill_holes
 from depthloop.io.cityscapes import (
     Camera,
@@ -24,7 +25,6 @@ from depthloop.io.cityscapes import (
     write_frame_index,
     write_png,
 )
-from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
     GUIDED_KIND,

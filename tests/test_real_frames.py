@@ -13,6 +13,7 @@ from depthloop.data.real_frames import (
     search_range,
     write_real_tree,
 )
+from depthloop.errors import DepthloopError
 from depthloop.evaluation.metrics import calibration, left_border_band
 from depthloop.fill.baselines import fill_background, fill_row_interpolation
 from depthloop.io.cityscapes import (
@@ -101,3 +102,10 @@ def test_column_background_and_row_interpolation_tables():
     columns = fill_background(disparity, valid, axis=0)
     np.testing.assert_array_equal(columns[:, 0], [4, 2, 2])  # the farther of up and down
     np.testing.assert_array_equal(columns[:, 4], [8, 6, 6])
+
+
+@pytest.mark.parametrize("names", [["motorcycle", "motorcycle"], ["kitti"]])
+def test_unknown_or_repeated_real_frames_are_refused(tmp_path, names):
+    with pytest.raises(DepthloopError, match="real.frames"):
+        write_real_tree(tmp_path / "real", names, block_size=5)
+    assert not (tmp_path / "real").exists()

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from depthloop.data.synthetic.sgbm import measure_disparity
+from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import (
     Camera,
     Frame,
@@ -36,6 +37,7 @@ from depthloop.io.cityscapes import (
     write_png,
 )
 from depthloop.io.outputs import atomic_dir
+from depthloop.params import PARAMS_FILE
 
 REAL_SPLIT = "test"  # a test set: no other split exists in the tree
 REAL_CITY = "middlebury"
@@ -119,6 +121,12 @@ def search_range(disparity_gt: np.ndarray) -> int:
 def write_real_tree(out_root: Path, names: list[str], block_size: int) -> dict:
     """Write the real frames ``names`` as a Cityscapes test tree (atomically); return a summary
     per frame: size, SGBM search range, hole share, SGBM error on its measured pixels."""
+    unknown = [name for name in names if name not in REAL_FRAMES]
+    if unknown or len(set(names)) != len(names):
+        raise DepthloopError(
+            f"{PARAMS_FILE}: real.frames {names} must name each of {list(REAL_FRAMES)} at most "
+            f"once; found {unknown or 'a repeated name'}"
+        )
     summary = {}
     with atomic_dir(out_root) as tmp:
         frames = []
