@@ -83,8 +83,11 @@ guided:
   # the fill is a per-pixel mixture of classical fills plus a residual bounded to this share of
   # their spread at the pixel (0: a pure choice among classical fills; README, guided filler)
   residual_fraction: 0.25
-  # train on the domain-randomised scenes (synthesize_randomised) beside the street frames
-  use_randomised: true
+  # true: train on the domain-randomised scenes (synthesize_randomised) beside the street
+  # frames. false: on this machine the mix cost more on the street test (0.75 vs 0.67 px) and
+  # the shifted camera (3.24 vs 2.47 px) than it bought on the real frames (3.42 vs 3.76 px),
+  # and neither beats the background fill there (README, guided filler ablation)
+  use_randomised: false
   seed: 0
 
 shifted:

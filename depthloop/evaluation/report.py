@@ -44,6 +44,19 @@ METHOD_COLUMNS = [
     ("ause_px", "AUSE px"),
     ("ms_per_frame", "ms/frame"),
 ]
+# the real frames: the hole error by region, and how well a confidence ranks and states it
+REAL_COLUMNS = [
+    ("kind", "kind"),
+    ("hole_mae_px", "hole MAE px"),
+    ("band_hole_mae_px", "left band MAE px"),
+    ("interior_hole_mae_px", "other holes MAE px"),
+    ("hole_bad1_pct", "hole bad-1px %"),
+    ("hole_mae_top50_px", "top-50 % MAE px"),
+    ("ause_px", "AUSE px"),
+    ("expected_over_mae", "mean b / MAE"),
+    ("spearman_b_error", "Spearman b, error"),
+    ("ms_per_frame", "ms/frame"),
+]
 
 
 def _read(path: Path) -> dict:
@@ -80,15 +93,16 @@ def loop_table(metrics: Path) -> str:
     return markdown(header, rows)
 
 
-def method_table(evaluate: dict) -> str:
-    """Every hole-filling method on the same test holes."""
+def method_table(evaluate: dict, columns: list[tuple[str, str]] = METHOD_COLUMNS) -> str:
+    """Every hole-filling method on the same test holes, best hole MAE first."""
     methods = [
         name
         for name, value in evaluate.items()
         if isinstance(value, dict) and "hidden_mae_px" in value
     ]
-    rows = [[name, *[evaluate[name].get(key) for key, _ in METHOD_COLUMNS]] for name in methods]
-    return markdown(["method", *[name for _, name in METHOD_COLUMNS]], rows)
+    methods.sort(key=lambda name: evaluate[name].get("hole_mae_px", float("inf")))
+    rows = [[name, *[evaluate[name].get(key) for key, _ in columns]] for name in methods]
+    return markdown(["method", *[name for _, name in columns]], rows)
 
 
 def report(metrics: Path) -> str:
@@ -155,6 +169,16 @@ def report(metrics: Path) -> str:
             "The same on the shifted camera no model trained on (evaluate_shifted):",
             "",
             method_table(_read(shifted)),
+        ]
+    real = metrics / "evaluate_real.json"
+    if real.is_file():
+        real_metrics = _read(real)
+        parts += [
+            "",
+            f"Real stereo frames, measured by our SGBM and scored against their ground truth "
+            f"({real_metrics['frames']} frames, evaluate_real):",
+            "",
+            method_table(real_metrics, REAL_COLUMNS),
         ]
     return "\n".join(parts)
 
