@@ -2,8 +2,9 @@
 
 Inputs are one PNG or a Cityscapes tree (``leftImg8bit/``, ``disparity/``); outputs use the
 Cityscapes uint16 encoding and layout, and appear complete or not at all. ``fill`` runs any
-filler of ``depthloop.fill.filler``: the guided filler by default, the paper's networks, or a
-classical fill, with the same guarantees.
+filler of ``depthloop.fill.filler``: the background fill by default (the best on real stereo
+frames), the guided filler, the paper's networks, or another classical fill, with the same
+guarantees.
 """
 
 from __future__ import annotations
@@ -49,7 +50,9 @@ NETWORK_METHODS = {
     "loop": (LOOP_KIND, Path("models/unet_5.pt")),
 }
 METHODS = (*NETWORK_METHODS, *CLASSICAL_FILLS)
-DEFAULT_METHOD = "guided"
+# the fill with the lowest hole error on the real stereo frames of evaluate_real (README); the
+# guided filler wins on the embedded renders only, so it is a choice, not the default
+DEFAULT_METHOD = "background"
 
 
 @dataclass(frozen=True)
@@ -193,9 +196,11 @@ def pick_filler(args: argparse.Namespace) -> tuple[Filler, Path | None]:
 
     ``--model`` runs whatever network its checkpoint holds (``--method`` names which kind it
     must be, if given); ``--loop-model`` a loop checkpoint; otherwise ``--method`` (default
-    guided) with the checkpoint the pipeline writes for it.
+    ``DEFAULT_METHOD``), a network with the checkpoint the pipeline writes for it.
     """
     method = args.method
+    if method is None and args.model is None and args.loop_model is None:
+        method = DEFAULT_METHOD
     if args.loop_model is not None:
         if method not in (None, "loop"):
             raise DepthloopError(f"--loop-model runs the loop model; drop --method {method}")
@@ -207,11 +212,11 @@ def pick_filler(args: argparse.Namespace) -> tuple[Filler, Path | None]:
     if args.model is not None:
         kind = None if method is None else NETWORK_METHODS[method][0]
         return load_filler(args.model, args.device, args.resize, kind), args.model
-    kind, checkpoint = NETWORK_METHODS[method or DEFAULT_METHOD]
+    kind, checkpoint = NETWORK_METHODS[method]
     if not checkpoint.is_file():
         raise file_error(
             checkpoint,
-            f"missing: --method {method or DEFAULT_METHOD} reads the checkpoint the pipeline "
+            f"missing: --method {method} reads the checkpoint the pipeline "
             "writes here; run dvc repro in the project, or pass --model PATH",
         )
     return load_filler(checkpoint, args.device, args.resize, kind), checkpoint

@@ -14,8 +14,16 @@ import torch
 from conftest import TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays
 
 from depthloop.cli import main
+from depthloop.fill.baselines import fill_background
 from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
-from depthloop.io.cityscapes import Frame, encode_disparity, frame_path, read_disparity, write_png
+from depthloop.io.cityscapes import (
+    Frame,
+    decode_disparity,
+    encode_disparity,
+    frame_path,
+    read_disparity,
+    write_png,
+)
 from depthloop.io.outputs import MARKER
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
@@ -253,10 +261,21 @@ def tiny_guided(path: Path) -> Path:
     return save_tiny_checkpoint(path, UNet(**args).eval(), GUIDED_KIND, args, MODEL_SIZE, 1.0)
 
 
-def test_default_method_is_the_guided_filler_with_its_confidence(tree, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # the default checkpoint is where the pipeline writes it
+def test_default_method_is_the_background_fill(tree, tmp_path, capsys):
+    assert run(["fill", tree, tmp_path / "filled"]) == 0  # no checkpoint needed
+    assert "with background" in capsys.readouterr().out
+    for frame in FRAMES:
+        measured = read_disparity(disparity(tree, frame))
+        filled = read_disparity(disparity(tmp_path / "filled", frame))
+        expected = encode_disparity(fill_background(*decode_disparity(measured)))
+        np.testing.assert_array_equal(filled, expected)
+
+
+def test_guided_method_fills_with_its_confidence(tree, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the guided checkpoint is where the pipeline writes it
     tiny_guided(tmp_path / "models/guided/gt.pt")
-    assert run(["fill", tree, tmp_path / "filled", "--confidence", tmp_path / "conf"]) == 0
+    args = ["fill", tree, tmp_path / "filled", "--method", "guided"]
+    assert run([*args, "--confidence", tmp_path / "conf"]) == 0
     for frame in FRAMES:
         measured = read_disparity(disparity(tree, frame))
         filled = read_disparity(disparity(tmp_path / "filled", frame))
@@ -293,8 +312,8 @@ def test_model_runs_the_kind_its_checkpoint_holds(tree, models, tmp_path, capsys
     assert code == 2 and "expected 'guided_filler'" in capsys.readouterr().err
 
 
-def test_a_missing_default_checkpoint_says_how_to_get_one(tree, tmp_path, monkeypatch, capsys):
+def test_a_missing_guided_checkpoint_says_how_to_get_one(tree, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    assert run(["fill", tree, tmp_path / "filled"]) == 2
+    assert run(["fill", tree, tmp_path / "filled", "--method", "guided"]) == 2
     err = capsys.readouterr().err
     assert "models/guided/gt.pt: missing" in err and "dvc repro" in err

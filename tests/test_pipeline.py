@@ -27,7 +27,15 @@ SHRUNK = {
     "prepare": {"width": 64, "height": 48, "panels": 1},
     "loop": {"iterations": {"1": {"prev": 0}, "2": {"prev": 1}}, "final": 2},
     "train": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2, "num_workers": 0},
-    "guided": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2},
+    # the mix with the randomised scenes is exercised here, though params.yaml leaves it off
+    "guided": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2, "use_randomised": True},
+    "randomised": {
+        "width": 64,
+        "height": 48,
+        "frames": {"train": 3, "val": 2},
+        "workers": 1,
+        "nearest_disparity_px": [4.0, 12.0],
+    },
     "shifted": {
         "width": 96,
         "height": 48,
@@ -101,6 +109,12 @@ def test_repro_writes_every_generation_and_table(repro):
         assert all(rows[name][m]["hole_mae_px"] >= 0.0 for m in methods), name
         assert rows[name]["guided_gt"]["kind"] == "learned"
     assert "accuracy" not in rows["metrics/evaluate_shifted.json"]["completion"]
+    real = rows["metrics/evaluate_real.json"]
+    assert methods <= set(real) and real["frames"] == 2
+    assert all(0 < real[m]["band_pct_of_holes"] < 100 for m in methods)
+    assert real["guided_gt"]["expected_error_px"] > 0
+    panels = sorted(p.name for p in (repro / "metrics/panels/evaluate_real").glob("*.png"))
+    assert panels == ["middlebury_000000_000019.png", "middlebury_000001_000019.png"]
     assert (repro / "models/guided/self.pt").is_file()
     assert (repro / "metrics/train/iter_2.tsv").read_text().startswith("epoch\t")
     assert (repro / "metrics/figure11.png").read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
