@@ -108,8 +108,8 @@ stages:
     deps:
       - data/synthetic
       - stages/prepare.py
+      - depthloop/accuracy.py
       - depthloop/errors.py
-      - depthloop/evaluation/metrics.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
@@ -138,12 +138,14 @@ stages:
         - data/prepared
         - data/gen_${item.prev}
         - stages/train.py
+        - depthloop/accuracy.py
         - depthloop/data/dataset.py
+        - depthloop/device.py
         - depthloop/errors.py
-        - depthloop/evaluation/metrics.py
         - depthloop/io/cityscapes.py
         - depthloop/io/outputs.py
         - depthloop/network/checkpoint.py
+        - depthloop/network/encodings.py
         - depthloop/network/unet.py
         - depthloop/params.py
         - depthloop/pipeline/train.py
@@ -179,18 +181,18 @@ stages:
         - data/prepared
         - stages/predict.py
         - depthloop/data/dataset.py
+        - depthloop/device.py
         - depthloop/errors.py
-        - depthloop/evaluation/metrics.py
         - depthloop/fill/holes.py
         - depthloop/fill/inference.py
         - depthloop/io/cityscapes.py
         - depthloop/io/outputs.py
         - depthloop/network/checkpoint.py
+        - depthloop/network/encodings.py
         - depthloop/network/unet.py
         - depthloop/params.py
         - depthloop/pipeline/predict.py
         - depthloop/pipeline/sharding.py
-        - depthloop/training/trainer.py
       params:
         - predict
         - train.device
@@ -210,6 +212,7 @@ stages:
         - data/pred_${key}
         - data/prepared
         - stages/fill.py
+        - depthloop/accuracy.py
         - depthloop/errors.py
         - depthloop/evaluation/metrics.py
         - depthloop/fill/holes.py
@@ -243,7 +246,9 @@ stages:
       - data/gen_${loop.final}
       - models/unet_${loop.final}.pt
       - stages/train_completion.py
+      - depthloop/accuracy.py
       - depthloop/data/dataset.py
+      - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
@@ -252,6 +257,7 @@ stages:
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/network/checkpoint.py
+      - depthloop/network/encodings.py
       - depthloop/network/unet.py
       - depthloop/params.py
       - depthloop/pipeline/completion.py
@@ -288,16 +294,17 @@ stages:
         - data/gen_0
         - data/randomised
         - stages/train_guided.py
+        - depthloop/accuracy.py
+        - depthloop/classical.py
         - depthloop/data/dataset.py
         - depthloop/data/guided_dataset.py
+        - depthloop/device.py
         - depthloop/errors.py
-        - depthloop/evaluation/metrics.py
-        - depthloop/fill/baselines.py
-        - depthloop/fill/guided.py
-        - depthloop/fill/holes.py
         - depthloop/io/cityscapes.py
         - depthloop/io/outputs.py
         - depthloop/network/checkpoint.py
+        - depthloop/network/encodings.py
+        - depthloop/network/guided_encoding.py
         - depthloop/network/unet.py
         - depthloop/params.py
         - depthloop/pipeline/guided.py
@@ -336,10 +343,10 @@ stages:
       - data/gen_0
       - data/prepared
       - stages/fill_guided.py
+      - depthloop/classical.py
       - depthloop/data/dataset.py
+      - depthloop/device.py
       - depthloop/errors.py
-      - depthloop/evaluation/metrics.py
-      - depthloop/fill/baselines.py
       - depthloop/fill/filler.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
@@ -347,10 +354,10 @@ stages:
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/network/checkpoint.py
+      - depthloop/network/encodings.py
+      - depthloop/network/guided_encoding.py
       - depthloop/network/unet.py
-      - depthloop/params.py
       - depthloop/pipeline/fill_guided.py
-      - depthloop/training/trainer.py
     outs:
       - data/guided
       - data/guided_confidence
@@ -369,11 +376,13 @@ stages:
       - models/completion.pt
       - models/guided
       - stages/evaluate.py
+      - depthloop/accuracy.py
+      - depthloop/classical.py
       - depthloop/data/dataset.py
+      - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
-      - depthloop/fill/baselines.py
       - depthloop/fill/filler.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
@@ -382,11 +391,12 @@ stages:
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
+      - depthloop/network/encodings.py
+      - depthloop/network/guided_encoding.py
       - depthloop/network/unet.py
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
-      - depthloop/training/trainer.py
     params:
       - evaluate
       - completion.timing_frames
@@ -411,11 +421,13 @@ stages:
       - models/completion.pt
       - models/guided
       - stages/evaluate.py
+      - depthloop/accuracy.py
+      - depthloop/classical.py
       - depthloop/data/dataset.py
+      - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
-      - depthloop/fill/baselines.py
       - depthloop/fill/filler.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
@@ -424,11 +436,12 @@ stages:
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
+      - depthloop/network/encodings.py
+      - depthloop/network/guided_encoding.py
       - depthloop/network/unet.py
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
-      - depthloop/training/trainer.py
     params:
       - evaluate
       - completion.timing_frames
@@ -453,11 +466,13 @@ stages:
       - models/completion.pt
       - models/guided
       - stages/evaluate.py
+      - depthloop/accuracy.py
+      - depthloop/classical.py
       - depthloop/data/dataset.py
+      - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
-      - depthloop/fill/baselines.py
       - depthloop/fill/filler.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
@@ -466,11 +481,12 @@ stages:
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
+      - depthloop/network/encodings.py
+      - depthloop/network/guided_encoding.py
       - depthloop/network/unet.py
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
-      - depthloop/training/trainer.py
     params:
       - evaluate
       - completion.timing_frames

@@ -17,13 +17,13 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from depthloop.device import pick_device
 from depthloop.errors import DepthloopError, Incomplete, file_error, run_stage
 from depthloop.fill.filler import (
     CLASSICAL_FILLS,
     Filler,
     NoMeasuredPixel,
     classical_filler,
-    device_for,
     encode_confidence,
     load_filler,
 )
@@ -39,16 +39,21 @@ from depthloop.io.cityscapes import (
 )
 from depthloop.io.outputs import atomic_dir, atomic_file, check_output
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND, load_checkpoint
+from depthloop.params import PARAMS_FILE, load_params
 
 PROG = "depthloop"
 DESCRIPTION = "Fill disparity holes, predict disparity and export ONNX, at native resolution."
 RESIZE_MODES = ("nearest", "linear")
-# --method -> the checkpoint kind it needs and where the pipeline writes it (run from the repo)
+# --method -> the checkpoint kind it needs and where the pipeline writes it (run from the repo;
+# <default> and <final> are params.yaml's guided.default and loop.final, as in dvc.yaml)
 NETWORK_METHODS = {
-    "guided": (GUIDED_KIND, Path("models/guided/gt.pt")),
-    "completion": (COMPLETION_KIND, Path("models/completion.pt")),
-    "loop": (LOOP_KIND, Path("models/unet_5.pt")),
+    "guided": (GUIDED_KIND, "models/guided/{default}.pt"),
+    "completion": (COMPLETION_KIND, "models/completion.pt"),
+    "loop": (LOOP_KIND, "models/unet_{final}.pt"),
 }
+# without a params.yaml in the working folder (the command run outside the project): the
+# values of the project's own params.yaml
+FALLBACK_DEFAULT, FALLBACK_FINAL = "gt", 5
 METHODS = (*NETWORK_METHODS, *CLASSICAL_FILLS)
 # the fill with the lowest hole error on the real stereo frames of evaluate_real (README); the
 # guided filler wins on the embedded renders only, so it is a choice, not the default
@@ -191,6 +196,23 @@ def _write_frame(result, path: Path, confidence_path: Path | None) -> None:
         write_png(confidence_path, encode_confidence(result.confidence))
 
 
+def default_checkpoint(method: str, params_path: Path = Path(PARAMS_FILE)) -> tuple[Path, str]:
+    """Where the pipeline writes network ``method``'s checkpoint, and where that path came from.
+
+    The guided filler's and the loop's names come from ``params_path`` (``guided.default``,
+    ``loop.final``); without that file, from the project's own values (``FALLBACK_DEFAULT``,
+    ``FALLBACK_FINAL``), and the second item says so.
+    """
+    if params_path.is_file():
+        params = load_params(params_path)
+        default, final = params.guided.default, params.loop.final
+        source = f"{params_path}: guided.default {default}, loop.final {final}"
+    else:
+        default, final = FALLBACK_DEFAULT, FALLBACK_FINAL
+        source = f"no {params_path} in this folder: the project's defaults {default} and {final}"
+    return Path(NETWORK_METHODS[method][1].format(default=default, final=final)), source
+
+
 def pick_filler(args: argparse.Namespace) -> tuple[Filler, Path | None]:
     """The filler ``fill`` runs, and its checkpoint (None for a classical fill).
 
@@ -212,12 +234,13 @@ def pick_filler(args: argparse.Namespace) -> tuple[Filler, Path | None]:
     if args.model is not None:
         kind = None if method is None else NETWORK_METHODS[method][0]
         return load_filler(args.model, args.device, args.resize, kind), args.model
-    kind, checkpoint = NETWORK_METHODS[method]
+    kind = NETWORK_METHODS[method][0]
+    checkpoint, source = default_checkpoint(method)
     if not checkpoint.is_file():
         raise file_error(
             checkpoint,
             f"missing: --method {method} reads the checkpoint the pipeline "
-            "writes here; run dvc repro in the project, or pass --model PATH",
+            f"writes here ({source}); run dvc repro in the project, or pass --model PATH",
         )
     return load_filler(checkpoint, args.device, args.resize, kind), checkpoint
 
@@ -284,7 +307,7 @@ def predict_command(args: argparse.Namespace) -> str:
         check_output(args.output, inputs, overwrite=args.overwrite, folder=False, suffix=".png")
         jobs = [Job(None, args.input, Path())]
     loaded = load_checkpoint(args.loop_model, LOOP_KIND)
-    device = device_for(args.device)
+    device = pick_device(args.device, "--device")
     run_jobs(
         jobs,
         args.output,
@@ -359,7 +382,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--method",
         choices=METHODS,
         help=f"how to fill (default {DEFAULT_METHOD}; with --model, the kind it must hold): "
-        + "; ".join(f"{name}: {path}" for name, (_, path) in NETWORK_METHODS.items())
+        + "; ".join(
+            f"{name}: " + path.format(default="<guided.default>", final="<loop.final>")
+            for name, (_, path) in NETWORK_METHODS.items()
+        )
         + "; the rest are classical fills",
     )
     network = fill.add_mutually_exclusive_group()

@@ -12,8 +12,8 @@ import torch
 from conftest import save_tiny_checkpoint, tiny_frame_arrays
 
 import depthloop
-from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.checkpoint import GUIDED_KIND
+from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from depthloop.fill.baselines import BASELINES, fill_ip_basic, fill_nearest, ip_basic_steps
+from depthloop.classical import BASELINES, fill_ip_basic, fill_nearest, ip_basic_steps
 
 METHODS = sorted(BASELINES)
 

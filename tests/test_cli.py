@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import yaml
 from conftest import TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays
 
+from depthloop.classical import fill_background
 from depthloop.cli import main
-from depthloop.fill.baselines import fill_background
-from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.io.cityscapes import (
     Frame,
     decode_disparity,
@@ -26,6 +26,7 @@ from depthloop.io.cityscapes import (
 )
 from depthloop.io.outputs import MARKER
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
+from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 
 NATIVE_W, NATIVE_H = 64, 32  # twice the model size: resizing both ways is exercised
@@ -317,3 +318,17 @@ def test_a_missing_guided_checkpoint_says_how_to_get_one(tree, tmp_path, monkeyp
     assert run(["fill", tree, tmp_path / "filled", "--method", "guided"]) == 2
     err = capsys.readouterr().err
     assert "models/guided/gt.pt: missing" in err and "dvc repro" in err
+
+
+def test_default_checkpoints_follow_params(tree, tmp_path, monkeypatch, capsys):
+    from depthloop.cli import default_checkpoint
+
+    params = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
+    params["guided"]["default"] = "self"
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    monkeypatch.chdir(tmp_path)
+    final = params["loop"]["final"]
+    assert default_checkpoint("loop")[0] == Path(f"models/unet_{final}.pt")
+    assert run(["fill", tree, tmp_path / "filled", "--method", "guided"]) == 2
+    err = capsys.readouterr().err
+    assert "models/guided/self.pt: missing" in err and "guided.default self" in err

@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 import torch
 
+from depthloop.classical import BASELINES, GUIDED_BASELINES
 from depthloop.errors import DepthloopError
-from depthloop.fill.baselines import BASELINES, GUIDED_BASELINES
-from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.fill.holes import fill_holes
 from depthloop.io.cityscapes import (
     Camera,
@@ -32,6 +31,7 @@ from depthloop.network.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
+from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 from depthloop.pipeline.evaluate import (
     Method,

@@ -7,24 +7,24 @@ import numpy as np
 import pytest
 import torch
 
+from depthloop.classical import fill_background, fill_nearest, fill_weighted_median
 from depthloop.data.guided_dataset import GuidedDataset, grow_sideways, hide_like_holes
 from depthloop.errors import DepthloopError
 from depthloop.evaluation.metrics import sparsification
-from depthloop.fill.baselines import fill_background, fill_nearest, fill_weighted_median
 from depthloop.fill.filler import decode_confidence
-from depthloop.fill.guided import (
+from depthloop.fill.guided import guided_fill
+from depthloop.io.cityscapes import encode_disparity, frame_path, read_disparity, read_frame_index
+from depthloop.network.checkpoint import GUIDED_KIND, LoadedModel, load_checkpoint, save_checkpoint
+from depthloop.network.guided_encoding import (
     CANDIDATE_CHANNEL,
     CANDIDATES,
     GUIDED_CHANNELS,
     GUIDED_OUTPUTS,
     candidate_fills,
     confidence_from_scale,
-    guided_fill,
     guided_input,
     guided_prediction,
 )
-from depthloop.io.cityscapes import encode_disparity, frame_path, read_disparity, read_frame_index
-from depthloop.network.checkpoint import GUIDED_KIND, LoadedModel, load_checkpoint, save_checkpoint
 from depthloop.network.unet import UNet
 from depthloop.pipeline.fill_guided import fill_guided_generation
 from depthloop.pipeline.guided import train_guided_filler

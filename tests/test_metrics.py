@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from depthloop.accuracy import accuracy
 from depthloop.evaluation.metrics import (
     MAX_DEPTH_M,
     FrameInputs,
-    accuracy,
     corrected_pixels,
     depth_errors,
     disparity_to_depth,

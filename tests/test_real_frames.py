@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from depthloop.classical import fill_background, fill_row_interpolation
 from depthloop.data.real_frames import (
     REAL_FRAMES,
     RealPair,
@@ -15,7 +16,6 @@ from depthloop.data.real_frames import (
 )
 from depthloop.errors import DepthloopError
 from depthloop.evaluation.metrics import calibration, left_border_band
-from depthloop.fill.baselines import fill_background, fill_row_interpolation
 from depthloop.io.cityscapes import (
     Camera,
     decode_disparity,

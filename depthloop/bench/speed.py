@@ -30,23 +30,18 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from depthloop.data.dataset import completion_input, input_channels, rgb_input
+from depthloop.classical import fill_nearest
 from depthloop.errors import DepthloopError, run_stage
 from depthloop.evaluation.timing import WARMUP_RUNS
-from depthloop.fill.baselines import fill_nearest
-from depthloop.fill.guided import (
-    GUIDED_CHANNELS,
-    GUIDED_OUTPUTS,
-    guided_input,
-    guided_result,
-    residual_fraction_of,
-)
+from depthloop.fill.guided import guided_result, residual_fraction_of
 from depthloop.fill.holes import fill_holes
 from depthloop.fill.inference import run_network
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.io.outputs import check_stage_outputs, write_json
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND, LoadedModel
+from depthloop.network.encodings import completion_input, input_channels, rgb_input
 from depthloop.network.export import export_onnx, ort_session, run_onnx, run_onnx_raw
+from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS, guided_input
 from depthloop.network.unet import UNet
 from depthloop.params import load_params
 from depthloop.pipeline.completion import (

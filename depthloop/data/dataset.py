@@ -10,26 +10,7 @@ from torch.utils.data import Dataset
 
 from depthloop.errors import file_error
 from depthloop.io.cityscapes import Frame, decode_disparity, frame_path, read_disparity, read_rgb
-
-RGB_CHANNELS = 3
-COMPLETION_CHANNELS = 2  # disparity / scale, validity mask
-
-
-def rgb_input(rgb: np.ndarray) -> np.ndarray:
-    """RGB uint8 (H, W, 3) -> float32 (3, H, W) in [0, 1]."""
-    return np.ascontiguousarray(rgb.transpose(2, 0, 1), dtype=np.float32) / np.float32(255.0)
-
-
-def completion_input(
-    codes: np.ndarray, target_scale: float, rgb: np.ndarray | None = None
-) -> np.ndarray:
-    """Disparity codes with holes -> float32 (2, H, W): disparity / scale and the mask (+ RGB)."""
-    disparity, valid = decode_disparity(codes)
-    channels = [disparity / np.float32(target_scale), valid.astype(np.float32)]
-    stacked = np.stack(channels)
-    if rgb is not None:
-        stacked = np.concatenate([stacked, rgb_input(rgb)])
-    return stacked
+from depthloop.network.encodings import completion_input, rgb_input
 
 
 def hide_donor_holes(measured: np.ndarray, donor: np.ndarray) -> np.ndarray:
@@ -37,13 +18,6 @@ def hide_donor_holes(measured: np.ndarray, donor: np.ndarray) -> np.ndarray:
     if measured.shape != donor.shape:
         raise ValueError(f"measured {measured.shape} and donor {donor.shape} differ in size")
     return np.where(donor > 0, measured, np.uint16(0)).astype(np.uint16)
-
-
-def input_channels(model_input: str, use_rgb: bool = False) -> int:
-    """Channel count of a model input kind ('rgb' or 'completion')."""
-    if model_input == "rgb":
-        return RGB_CHANNELS
-    return COMPLETION_CHANNELS + (RGB_CHANNELS if use_rgb else 0)
 
 
 class FrameDataset(Dataset):

@@ -23,10 +23,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from depthloop.data.dataset import rgb_input
 from depthloop.errors import file_error
-from depthloop.fill.guided import guided_input
 from depthloop.io.cityscapes import Frame, decode_disparity, frame_path, read_disparity, read_rgb
+from depthloop.network.encodings import rgb_input
+from depthloop.network.guided_encoding import guided_input
 
 GROUND_TRUTH, HIDDEN_MEASUREMENTS = "ground_truth", "hidden_measurements"
 SUPERVISIONS = (GROUND_TRUTH, HIDDEN_MEASUREMENTS)

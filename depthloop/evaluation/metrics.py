@@ -1,5 +1,8 @@
 """Every metric formula, once: the paper's Eq. 3 and Eq. 4, hole errors and depth metrics.
 
+Eq. 3 (``accuracy``) and the bad-pixel threshold live in ``depthloop.accuracy``, a leaf the
+training loop and prepare import too, so that an edit here reruns only the stages that score.
+
 Disparity arrays are float32 pixels with 0 at holes, as ``cityscapes.decode_disparity`` gives.
 Per-image metrics (Eq. 3, depth metrics) are averaged over images; pixel-pooled metrics
 (Eq. 4, hole errors) are sums over all images divided by sums, as the paper's Eq. 4 is.
@@ -12,26 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import spearmanr
 
+from depthloop.accuracy import BAD_PIXEL_PX, accuracy
 from depthloop.io.cityscapes import Camera
 
 MAX_DEPTH_M = 80.0  # depth cap for metrics, the usual driving-benchmark range
 SPARSIFICATION_FRACTIONS = np.arange(20) / 20  # shares of pixels removed: 0, 0.05, ..., 0.95
-BAD_PIXEL_PX = 1.0  # a hole pixel more than this far off counts as bad (bad-1px)
 DELTA1_RATIO = 1.25  # the standard delta < 1.25 threshold
-
-
-def accuracy(target: np.ndarray, predicted: np.ndarray, mask: np.ndarray | None = None) -> float:
-    """Eq. 3 for one image: ``100 * (1 - sum|P - P^| / sum P)`` over ``mask`` (default: all).
-
-    NaN when the target sums to zero there (nothing to be accurate about).
-    """
-    if mask is None:
-        mask = np.ones(target.shape, dtype=bool)
-    total = float(np.sum(target[mask], dtype=np.float64))
-    if total <= 0.0:
-        return float("nan")
-    error = float(np.sum(np.abs(target[mask] - predicted[mask]), dtype=np.float64))
-    return 100.0 * (1.0 - error / total)
 
 
 def corrected_pixels(invalid_counts: np.ndarray, corrected_counts: np.ndarray) -> float:

@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from depthloop.classical import BASELINES, GUIDED_BASELINES
+from depthloop.device import pick_device
 from depthloop.errors import DepthloopError, file_error
-from depthloop.fill.baselines import BASELINES, GUIDED_BASELINES
 from depthloop.fill.guided import guided_fill
 from depthloop.fill.inference import fill_native, needs_rgb
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
@@ -28,7 +29,6 @@ from depthloop.network.checkpoint import (
     LoadedModel,
     load_any_checkpoint,
 )
-from depthloop.training.trainer import pick_device
 
 FILLER_KINDS = (GUIDED_KIND, COMPLETION_KIND, LOOP_KIND)  # checkpoints ``load_filler`` accepts
 CLASSICAL_FILLS = (*BASELINES, *GUIDED_BASELINES)  # names ``classical_filler`` accepts
@@ -91,13 +91,6 @@ class Filler:
         return FilledFrame(*result) if self.gives_confidence else FilledFrame(result)
 
 
-def device_for(name: str) -> torch.device:
-    """The torch device called ``name``: ``auto`` (CUDA when present), ``cpu`` or ``cuda``."""
-    if name == "cuda" and not torch.cuda.is_available():
-        raise DepthloopError("device cuda: no CUDA device is available; use cpu")
-    return pick_device(name)
-
-
 def network_filler(loaded: LoadedModel, device: torch.device, resize: str = "nearest") -> Filler:
     """The filler of a loaded checkpoint: the guided filler runs at the frame's own size, the
     paper's networks at their input size (disparity resized by ``resize``, output rescaled)."""
@@ -124,7 +117,7 @@ def load_filler(
     if resize not in ("nearest", "linear"):
         raise file_error(path, f"resize must be 'nearest' or 'linear', found {resize!r}")
     loaded = load_any_checkpoint(path, FILLER_KINDS if kind is None else (kind,))
-    return network_filler(loaded, device_for(device), resize)
+    return network_filler(loaded, pick_device(device), resize)
 
 
 def classical_filler(name: str) -> Filler:

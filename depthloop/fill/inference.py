@@ -14,10 +14,11 @@ import torch
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
-from depthloop.data.dataset import FrameDataset, completion_input, rgb_input
+from depthloop.data.dataset import FrameDataset
 from depthloop.fill.holes import fill_holes
 from depthloop.io.cityscapes import Frame, encode_disparity, resize_disparity, resize_rgb
 from depthloop.network.checkpoint import LOOP_KIND, LoadedModel
+from depthloop.network.encodings import completion_input, rgb_input
 
 # The prediction is dense: mask-aware linear upsampling gives smooth values at native size and
 # never blends a predicted hole into its neighbours.

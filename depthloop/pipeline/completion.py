@@ -10,7 +10,6 @@ from pathlib import Path
 
 import torch
 
-from depthloop.data.dataset import completion_input, input_channels
 from depthloop.evaluation.metrics import score_frame, summarise
 from depthloop.evaluation.timing import median_ms
 from depthloop.fill.inference import complete, predict_then_fill, run_network
@@ -23,6 +22,7 @@ from depthloop.io.cityscapes import (
     read_rgb,
 )
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, load_checkpoint
+from depthloop.network.encodings import completion_input, input_channels
 from depthloop.params import CompletionParams, Params
 from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
 from depthloop.training.fit import train_unet

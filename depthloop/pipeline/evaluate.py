@@ -43,7 +43,6 @@ from depthloop.evaluation.metrics import (
 )
 from depthloop.evaluation.timing import median_ms
 from depthloop.fill.filler import CLASSICAL_FILLS, Filler, classical_filler, network_filler
-from depthloop.fill.guided import scale_from_confidence
 from depthloop.fill.inference import predict_native
 from depthloop.io.cityscapes import (
     Frame,
@@ -58,6 +57,7 @@ from depthloop.io.cityscapes import (
 from depthloop.io.outputs import atomic_dir
 from depthloop.io.panels import colour_range, panel
 from depthloop.network.checkpoint import LoadedModel
+from depthloop.network.guided_encoding import scale_from_confidence
 from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
 
 CodesFn = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (measured codes, RGB) -> codes

@@ -12,8 +12,8 @@ from pathlib import Path
 
 from depthloop.data.guided_dataset import GROUND_TRUTH, GuidedDataset
 from depthloop.errors import file_error
-from depthloop.fill.guided import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.checkpoint import GUIDED_KIND
+from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.params import Params
 from depthloop.training.fit import train_unet
 from depthloop.training.guided_loss import GuidedObjective

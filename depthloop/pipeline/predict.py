@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from depthloop.data.dataset import FrameDataset
+from depthloop.device import pick_device
 from depthloop.fill.inference import predict_codes
 from depthloop.io.cityscapes import Frame, frame_path, read_frame_index, write_png
 from depthloop.io.outputs import atomic_dir
 from depthloop.network.checkpoint import LOOP_KIND, load_checkpoint
 from depthloop.pipeline.sharding import run_sharded
-from depthloop.training.trainer import pick_device
 
 
 def _predict_shard(
@@ -24,7 +24,7 @@ def _predict_shard(
 ) -> int:
     loaded = load_checkpoint(model_path, LOOP_KIND)
     dataset = FrameDataset(frames, prepared, model_input="rgb", target_scale=loaded.target_scale)
-    device = pick_device(device_name)
+    device = pick_device(device_name, "params.yaml: train.device")
     for frame, codes in predict_codes(loaded, dataset, batch_size, device, description):
         write_png(frame_path(out, "disparity", frame), codes)
     return len(frames)

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from depthloop.accuracy import BAD_PIXEL_PX
 from depthloop.errors import file_error
-from depthloop.evaluation.metrics import BAD_PIXEL_PX
 from depthloop.io.cityscapes import (
     Camera,
     Frame,

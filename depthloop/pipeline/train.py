@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from depthloop.data.dataset import input_channels
 from depthloop.network.checkpoint import LOOP_KIND
+from depthloop.network.encodings import input_channels
 from depthloop.training.fit import train_unet
 from depthloop.training.trainer import TrainConfig
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from depthloop.fill.guided import guided_prediction
+from depthloop.network.guided_encoding import guided_prediction
 
 SSIM_WEIGHT = 0.85  # photometric error: 0.85 SSIM + 0.15 L1, as in monodepth2
 SSIM_C1, SSIM_C2 = 0.01**2, 0.03**2

@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Protocol
@@ -23,8 +22,9 @@ from torch.utils.data import DataLoader, Dataset
 from torch.utils.data.distributed import DistributedSampler
 from tqdm import tqdm
 
+from depthloop.accuracy import accuracy
+from depthloop.device import pick_device
 from depthloop.errors import DepthloopError
-from depthloop.evaluation.metrics import accuracy
 from depthloop.io.outputs import atomic_file
 from depthloop.params import PARAMS_FILE
 
@@ -52,15 +52,6 @@ class TrainConfig:
 
 
 ONE_CYCLE_WARMUP = 0.15
-
-
-def pick_device(name: str) -> torch.device:
-    """``auto``: CUDA when present, else CPU; under torchrun each rank takes its local GPU."""
-    if name == "cuda" and not torch.cuda.is_available():
-        raise DepthloopError("params.yaml: train.device is cuda but no CUDA device is available")
-    if name == "cpu" or not torch.cuda.is_available():
-        return torch.device("cpu")
-    return torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
 
 
 def loss_fn(kind: str, predicted: torch.Tensor, target: torch.Tensor, valid: torch.Tensor):
@@ -185,7 +176,7 @@ def train_model(
     objective = objective or DisparityMSE(config.loss, config.target_scale)
     columns = log_columns(objective.score_name)
     rank, world = _world()
-    device = pick_device(config.device)
+    device = pick_device(config.device, "params.yaml: train.device")
     use_cuda = device.type == "cuda"
     trained = model
     model.to(device)
