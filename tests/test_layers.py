@@ -27,7 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("depthloop.pipeline",),
     # the command line, and the package's lazy public API (depthloop/__init__.py only)
     ("depthloop.cli", "depthloop"),
-    ("stages", "tools", "depthloop.bench"),  # depthloop.bench: the benchmarks, tools to be
+    ("stages", "tools"),
 )
 
 

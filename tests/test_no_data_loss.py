@@ -1083,7 +1083,7 @@ def test_seeds_refuses_a_file_it_did_not_write_before_reading_experiments(
 def test_speed_bench_refuses_an_output_inside_its_input_before_timing(work, tmp_path):
     out = tree(work) / "bench.json"
     before = snapshot(work)
-    result = run_module("depthloop.bench.speed", ["--prepared", tree(work), "--out", out], work)
+    result = run_module("tools.speed", ["--prepared", tree(work), "--out", out], work)
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip().splitlines()[-1].startswith(f"bench: error: {out}: ")
     assert INPUT in result.stderr

@@ -1,11 +1,11 @@
 """Scale measurements behind the "Beyond one machine" claims; prints its numbers.
 
-``python -m depthloop.bench.scale memory --frames N``
+``python -m tools.scale memory --frames N``
     peak memory of one ``train@k`` epoch (the real stage, as a child process) on a prepared
     tree of N train frames, hard-linked from ``data/prepared`` or, when that does not exist
     yet, from random 240x160 frames. Data streams from disk, so the peak must not grow with N.
 
-``python -m depthloop.bench.scale small-files --frames N``
+``python -m tools.scale small-files --frames N``
     wall time of ``dvc add``, ``dvc status``, ``dvc status`` after one file changed and
     ``dvc commit`` on one generation folder of N distinct 240x160 uint16 disparity PNGs,
     in a temporary git + DVC repository.
@@ -38,7 +38,7 @@ from depthloop.io.cityscapes import (
 )
 from depthloop.params import PARAMS_FILE
 
-ROOT = Path(__file__).resolve().parents[2]  # the repository: its params.yaml and stages/
+ROOT = Path(__file__).resolve().parents[1]  # the repository: its params.yaml and stages/
 WIDTH, HEIGHT = 240, 160  # the default model resolution (prepare.width / height)
 POOL_FRAMES = 16  # distinct random frames a synthetic tree cycles through
 VAL_FRAMES = 8  # fixed, so validation costs the same at every N

@@ -6,8 +6,8 @@ ONNX Runtime, in one run. ``--out`` writes the rows and the batch-1 summary (``g
 Weights are random: the time of a forward pass does not depend on them. ``--tradeoff`` times a
 list of completion designs and, given the pipeline's data, trains and scores each one.
 
-    python -m depthloop.bench.speed [--out metrics/bench.json]
-    python -m depthloop.bench.speed --tradeoff [--prepared data/prepared --gen0 data/gen_0
+    python -m tools.speed [--out metrics/bench.json]
+    python -m tools.speed --tradeoff [--prepared data/prepared --gen0 data/gen_0
         --target data/gen_5 --loop-model models/unet_5.pt --train-epochs 3]
 """
 
@@ -56,7 +56,6 @@ ORT_THREADS = 2
 RUNS = 20  # timed calls per row; the median is reported
 BATCHES = (1, 8)
 HOLE_FRACTION = 0.575  # Cityscapes' mean share of invalid pixels (SPEC, Appendix A)
-TARGET_SCALE = 32.0  # as params.yaml train.target_scale; with random weights it only scales outputs
 SEED = 0
 COMPLETION_TARGET_MS = 19.0  # the paper's completion time per frame, also the guided filler's
 NEAREST_ROW = "fill: nearest (classical)"
@@ -97,29 +96,37 @@ def fill_loop(measured: np.ndarray, predicted: np.ndarray) -> np.ndarray:
     return filled
 
 
-def random_frames(count: int, seed: int = SEED) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``count`` (measured codes with holes, RGB) pairs at WIDTH x HEIGHT."""
+def random_frames(
+    count: int, seed: int = SEED, size: tuple[int, int] = (WIDTH, HEIGHT)
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``count`` (measured codes with holes, RGB) pairs at ``size`` (width, height)."""
     rng = np.random.default_rng(seed)
+    width, height = size
     frames = []
     for _ in range(count):
-        disparity = rng.uniform(1.0, 64.0, (HEIGHT, WIDTH))
-        holes = rng.random((HEIGHT, WIDTH)) < HOLE_FRACTION
-        rgb = rng.integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8)
+        disparity = rng.uniform(1.0, 64.0, (height, width))
+        holes = rng.random((height, width)) < HOLE_FRACTION
+        rgb = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
         frames.append((encode_disparity(disparity, ~holes), rgb))
     return frames
 
 
 def random_model(
-    kind: str, model_args: dict, seed: int = SEED, extra: dict | None = None
+    kind: str,
+    model_args: dict,
+    seed: int = SEED,
+    extra: dict | None = None,
+    size: tuple[int, int] = (WIDTH, HEIGHT),
 ) -> LoadedModel:
-    """A random-weight network wrapped as a checkpoint at WIDTH x HEIGHT would load."""
+    """A random-weight network wrapped as a checkpoint at ``size`` (width, height) would load."""
     torch.manual_seed(seed)
     return LoadedModel(
         model=UNet(**model_args).eval(),
         kind=kind,
         model_args=dict(model_args),
-        target_scale=TARGET_SCALE,
-        input_size=(WIDTH, HEIGHT),
+        # the pipeline's scale; with random weights it only scales the outputs
+        target_scale=load_params().train.target_scale,
+        input_size=size,
         params={},
         extra=extra or {},
     )
@@ -269,7 +276,7 @@ def network_rows(
     for backend in backends:
         if backend == "onnxruntime":
             path = workdir / f"{name.replace(' ', '_')}_{len(os.listdir(workdir))}.onnx"
-            export_onnx(loaded, path, WIDTH, HEIGHT)
+            export_onnx(loaded, path, *loaded.input_size)
             session = ort_session(path, ORT_THREADS)
             model = loaded
         else:
@@ -323,9 +330,9 @@ def summary(rows: list[Row]) -> dict[str, float]:
     }
 
 
-def benchmark(runs: int = RUNS) -> list[Row]:
-    """Every row of the main table, measured in this one process."""
-    frames = random_frames(max(BATCHES))
+def benchmark(runs: int = RUNS, size: tuple[int, int] = (WIDTH, HEIGHT)) -> list[Row]:
+    """Every row of the main table at ``size`` (width, height), measured in this one process."""
+    frames = random_frames(max(BATCHES), size=size)
     measured, _ = frames[0]
     predicted = encode_disparity(np.random.default_rng(SEED + 1).uniform(1, 64, measured.shape))
     if not np.array_equal(fill_loop(measured, predicted), fill_holes(measured, predicted)):
@@ -350,13 +357,13 @@ def benchmark(runs: int = RUNS) -> list[Row]:
     loop_args, completion_args, guided_args = designs_from_params()
     # the pipeline's loop model, and the paper's base-16 one when params.yaml picks another
     loop_designs = [loop_args] + [PAPER_LOOP] * (loop_args != PAPER_LOOP)
-    completion = random_model(COMPLETION_KIND, completion_args)
+    completion = random_model(COMPLETION_KIND, completion_args, size=size)
     design = design_name(completion_args)
     with tempfile.TemporaryDirectory() as workdir:
         for args in loop_designs:
             rows += network_rows(
                 f"predict+fill: loop U-Net {design_name(args)}",
-                random_model(LOOP_KIND, args),
+                random_model(LOOP_KIND, args, size=size),
                 frames,
                 Path(workdir),
                 ("eager channels_last", "onnxruntime"),
@@ -378,6 +385,7 @@ def benchmark(runs: int = RUNS) -> list[Row]:
                 GUIDED_KIND,
                 guided_args,
                 extra={"residual_fraction": load_params().guided.residual_fraction},
+                size=size,
             ),
             frames,
             Path(workdir),
@@ -434,12 +442,14 @@ def train_and_score(data: TrainingData, model_args: dict, workdir: Path) -> dict
     return {key: metrics[key] for key in SCORED_KEYS if key in metrics}
 
 
-def tradeoff(runs: int = RUNS, data: TrainingData | None = None) -> list[dict]:
+def tradeoff(
+    runs: int = RUNS, data: TrainingData | None = None, size: tuple[int, int] = (WIDTH, HEIGHT)
+) -> list[dict]:
     """Params, ms/frame (batch 1) and, with ``data``, accuracy of each completion design.
 
     All designs are timed together first (round-robin), then each is trained and scored.
     """
-    frames = random_frames(1)
+    frames = random_frames(1, size=size)
     use_rgb = load_params().completion.use_rgb
     designs = [
         {
@@ -455,7 +465,7 @@ def tradeoff(runs: int = RUNS, data: TrainingData | None = None) -> list[dict]:
         rows = [
             network_rows(
                 design_name(model_args),
-                random_model(COMPLETION_KIND, model_args),
+                random_model(COMPLETION_KIND, model_args, size=size),
                 frames,
                 Path(workdir),
                 ("eager channels_last", "onnxruntime"),
@@ -489,9 +499,9 @@ def load_average() -> str:
     return f"load {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
 
 
-def header(runs: int) -> str:
+def header(runs: int, size: tuple[int, int] = (WIDTH, HEIGHT)) -> str:
     return (
-        f"{WIDTH}x{HEIGHT}, torch {torch.__version__} with {torch.get_num_threads()} threads, "
+        f"{size[0]}x{size[1]}, torch {torch.__version__} with {torch.get_num_threads()} threads, "
         f"onnxruntime {ort.__version__} with {ORT_THREADS} intra-op threads, "
         f"median of {runs} runs after warm-up, {platform.machine()} at start {load_average()}; "
         "random weights (speed does not depend on them); the machine may be shared, so compare "
@@ -574,19 +584,30 @@ def main() -> None:
     parser.add_argument("--target", type=Path, help="generation K the designs learn")
     parser.add_argument("--loop-model", type=Path, help="loop model K (score_completion)")
     parser.add_argument("--train-epochs", type=int, default=3)
+    parser.add_argument(
+        "--size",
+        type=int,
+        nargs=2,
+        default=(WIDTH, HEIGHT),
+        metavar=("WIDTH", "HEIGHT"),
+        help=f"frame size (default {WIDTH} {HEIGHT}, the paper's; smaller for a quick check)",
+    )
     args = parser.parse_args()
+    size = tuple(args.size)
+    if min(size) < 16:
+        parser.error("--size: width and height must be at least 16 px (the U-Nets halve them)")
     if args.out is not None:  # refused now, not after minutes of timing
         inputs = [args.prepared, args.gen0, args.target, args.loop_model]
         check_stage_outputs(inputs, files=[(args.out, ".json")])
     torch.set_num_threads(TORCH_THREADS)
-    setup = header(args.runs)
+    setup = header(args.runs, size)
     print(setup)
     if args.tradeoff:
-        results = tradeoff(args.runs, training_data(args))
+        results = tradeoff(args.runs, training_data(args), size)
         print(format_tradeoff(results))
         report = {"tradeoff": results}
     else:
-        rows = benchmark(args.runs)
+        rows = benchmark(args.runs, size)
         print(format_rows(rows))
         report = summary(rows) | {"rows": [row.as_dict() for row in rows]}
     print(f"at end: {load_average()}")

@@ -1,1 +1,0 @@
-"""Speed and scale benchmarks: ``python -m depthloop.bench.speed``, ``depthloop.bench.scale``."""

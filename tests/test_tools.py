@@ -1,0 +1,49 @@
+"""The benchmarks of tools/ run end to end on tiny inputs, from the repository root."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_tool(main, argv: list, monkeypatch) -> None:
+    monkeypatch.chdir(ROOT)  # the tools read params.yaml and stages/ from the repository root
+    monkeypatch.setattr(sys, "argv", ["tool", *map(str, argv)])
+    main()
+
+
+def test_speed_times_every_row_at_a_tiny_size(tmp_path, monkeypatch, capsys):
+    from tools import speed
+
+    out = tmp_path / "bench.json"
+    run_tool(speed.main, ["--runs", "1", "--size", "32", "16", "--out", out], monkeypatch)
+    report = json.loads(out.read_text())
+    assert report["setup"].startswith("32x16,") and report["runs"] == 1
+    rows = {(row["method"], row["backend"]) for row in report["rows"]}
+    assert (speed.NEAREST_ROW, "scipy") in rows and any(n.startswith("guided") for n, _ in rows)
+    for key in ("guided_ms", "completion_ms", "predict_fill_ms", "nearest_ms"):
+        assert report[key] > 0, key
+    assert "guided filler" in capsys.readouterr().out
+
+
+def test_speed_reads_the_target_scale_from_params(monkeypatch):
+    from depthloop.params import load_params
+    from tools import speed
+
+    monkeypatch.chdir(ROOT)
+    args = {"in_channels": 2, "base_width": 4, "depth": 1, "separable": False}
+    loaded = speed.random_model("completion", args, size=(32, 16))
+    assert loaded.target_scale == load_params().train.target_scale
+    assert loaded.input_size == (32, 16)
+
+
+def test_scale_small_files_runs_dvc_on_a_tiny_folder(tmp_path, monkeypatch, capsys):
+    from tools import scale
+
+    run_tool(scale.main, ["small-files", "--frames", "2", "--work", tmp_path], monkeypatch)
+    result = json.loads(capsys.readouterr().out)
+    assert result["files"] == 2 and result["status_clean"] and result["status_saw_change"]
+    assert result["status_clean_after_commit"]
