@@ -11,7 +11,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT
+
 PROJECT_PACKAGES = ("depthloop", "stages", "tools")
 
 # lowest first; each layer is a tuple of sibling groups (module name prefixes)

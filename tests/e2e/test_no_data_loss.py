@@ -25,14 +25,21 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from conftest import TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays, write_tiny_tree
-from test_reliability import base_params, prepare_args
 
 from depthloop.cli import main as cli_main
 from depthloop.io.cityscapes import Frame, frame_path, read_disparity, write_png
 from depthloop.io.outputs import MARKER, TMP_PREFIX, atomic_dir
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
+from tests.helpers import (
+    ROOT,
+    TINY_CAMERA,
+    base_params,
+    prepare_args,
+    save_tiny_checkpoint,
+    tiny_frame_arrays,
+    write_tiny_tree,
+)
 
 MODEL_SIZE = (32, 16)
 MODEL_ARGS = {"in_channels": 2, "out_channels": 1, "base_width": 4, "depth": 2, "separable": False}
@@ -1054,7 +1061,7 @@ def test_export_onnx_overwrite_replaces_its_own_model(work, tmp_path):
 def run_module(module: str, args: list, cwd: Path):
     import subprocess
 
-    root = Path(__file__).resolve().parents[1]
+    root = ROOT
     env = dict(os.environ, PYTHONPATH=str(root), OMP_NUM_THREADS="1")
     command = [sys.executable, "-m", module, *map(str, args)]
     return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)

@@ -5,15 +5,13 @@ from __future__ import annotations
 import copy
 import pickle
 import re
-from pathlib import Path
 
 import pytest
 import yaml
 
 from depthloop.errors import DepthloopError
 from depthloop.params import load_params, validate
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT
 
 
 @pytest.fixture

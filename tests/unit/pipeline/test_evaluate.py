@@ -43,6 +43,7 @@ from depthloop.pipeline.evaluate import (
     protocol_agreement,
 )
 from stages import evaluate as evaluate_stage
+from tests.helpers import ROOT
 
 WIDTH, HEIGHT = 48, 32
 TEST_FRAMES = 3
@@ -290,7 +291,7 @@ def test_bad_evaluate_params_are_refused(tree, option, value):
 
 
 def test_main_writes_one_entry_and_one_panel_per_method(tree, tmp_path, monkeypatch):
-    shutil.copy(Path(__file__).parents[1] / "params.yaml", tmp_path / "params.yaml")
+    shutil.copy(ROOT / "params.yaml", tmp_path / "params.yaml")
     monkeypatch.chdir(tmp_path)
     argv = [
         "evaluate",

@@ -5,11 +5,16 @@ from __future__ import annotations
 import time
 
 import yaml
-from conftest import write_tiny_tree
-from test_dvc_yaml import ROOT
-from test_reliability import BAD_TREE_COUNTS, base_params, prepare_args, run_stage
 
 from depthloop.pipeline.synthesize import PLACEHOLDER_FILE
+from tests.helpers import (
+    BAD_TREE_COUNTS,
+    ROOT,
+    base_params,
+    prepare_args,
+    run_stage,
+    write_tiny_tree,
+)
 
 RENDER_SECONDS = 20  # far below rendering even the shrunk test tree, far above a placeholder
 

@@ -5,10 +5,7 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-import pytest
-from test_pipeline import SHRUNK, run, shrunk_project
-
-pytestmark = pytest.mark.slow
+from tests.helpers import SHRUNK, run, shrunk_project
 
 ONE_ITERATION = SHRUNK | {"loop": {"iterations": {"1": {"prev": 0}}, "final": 1}}
 

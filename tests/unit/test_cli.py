@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from conftest import TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays
 
 from depthloop.classical import fill_background
 from depthloop.cli import main
@@ -28,6 +27,7 @@ from depthloop.io.outputs import MARKER
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
+from tests.helpers import ROOT, TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays
 
 NATIVE_W, NATIVE_H = 64, 32  # twice the model size: resizing both ways is exercised
 MODEL_SIZE = (32, 16)
@@ -323,7 +323,7 @@ def test_a_missing_guided_checkpoint_says_how_to_get_one(tree, tmp_path, monkeyp
 def test_default_checkpoints_follow_params(tree, tmp_path, monkeypatch, capsys):
     from depthloop.cli import default_checkpoint
 
-    params = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
     params["guided"]["default"] = "self"
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
     monkeypatch.chdir(tmp_path)

@@ -21,44 +21,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import write_tiny_tree
-from test_pipeline import ROOT, SHRUNK, run, shrunk_project
 
 from depthloop.io.cityscapes import Frame, frame_path, write_png
 from depthloop.io.outputs import TMP_PREFIX, atomic_dir, atomic_file
+from tests.helpers import (
+    BAD_TREE_COUNTS,
+    SHRUNK,
+    base_params,
+    prepare_args,
+    run,
+    run_stage,
+    shrunk_project,
+    write_tiny_tree,
+)
 
-BAD_TREE_COUNTS = {"train": 2, "val": 1, "test": 1}
 LAST_FRAME = Frame("test", "city2", 0, 0)  # read last: earlier frames are half-written by then
 
 
 # ---------------------------------------------------------------- stage errors on bad input
-
-
-def base_params() -> dict:
-    return yaml.safe_load((ROOT / "params.yaml").read_text())
-
-
-def run_stage(stage: str, args: list[str], cwd: Path, params: dict) -> subprocess.CompletedProcess:
-    """Run ``python -m stages.<stage>`` in ``cwd`` with ``params`` as its params.yaml."""
-    (cwd / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    command = [sys.executable, "-m", f"stages.{stage}", *args]
-    return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
-
-
-def prepare_args(out: Path) -> list[str]:
-    return [
-        "--synthetic",
-        str(out / "unused"),  # data.source is cityscapes: data.root is read instead
-        "--prepared",
-        str(out / "prepared"),
-        "--gen0",
-        str(out / "gen_0"),
-        "--panels",
-        str(out / "panels"),
-        "--metrics",
-        str(out / "prepare.json"),
-    ]
 
 
 def train_args(out: Path, prepared: Path) -> list[str]:

@@ -5,18 +5,15 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import torch
-from conftest import save_tiny_checkpoint, tiny_frame_arrays
 
 import depthloop
 from depthloop.network.checkpoint import GUIDED_KIND
 from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT, save_tiny_checkpoint, tiny_frame_arrays
 
 
 def readme_example() -> str:

@@ -6,12 +6,11 @@ import textwrap
 
 import pytest
 import torch
-from conftest import write_tiny_tree
-from test_pipeline import ROOT, SHRUNK, run, shrunk_project
 
 from depthloop.network.checkpoint import LOOP_KIND as KIND
 from depthloop.network.checkpoint import load_checkpoint
 from depthloop.pipeline.prepare import prepare
+from tests.helpers import ROOT, SHRUNK, run, shrunk_project, write_tiny_tree
 
 GLOBAL_BATCH = 4  # 2 frames per rank with 2 ranks
 TRAIN_FRAMES = 8  # a multiple of the global batch: DistributedSampler pads nothing
@@ -117,7 +116,6 @@ def train_weights(base, prepared, gen0, name: str, nproc: int) -> dict[str, torc
     return torch.load(out, weights_only=True)
 
 
-@pytest.mark.slow
 def test_two_ranks_match_one_process_with_the_same_global_batch(tiny_prepared):
     base, prepared, gen0 = tiny_prepared
     one = train_weights(base, prepared, gen0, "one", nproc=1)
@@ -130,7 +128,6 @@ def test_two_ranks_match_one_process_with_the_same_global_batch(tiny_prepared):
         torch.testing.assert_close(two[name], one[name], rtol=0, atol=WEIGHT_ATOL, msg=name)
 
 
-@pytest.mark.slow
 def test_train_stage_with_nproc_2_relaunches_under_torchrun(tmp_path, monkeypatch):
     overrides = dict(SHRUNK)
     overrides["train"] = SHRUNK["train"] | {"nproc": 2, "batch_size": 2}

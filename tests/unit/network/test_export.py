@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import save_tiny_checkpoint
 
 from depthloop.cli import main
 from depthloop.network import export as export_module
@@ -19,6 +18,7 @@ from depthloop.network.checkpoint import (
 )
 from depthloop.network.export import export_onnx, ort_session, read_metadata, run_onnx
 from depthloop.network.unet import UNet
+from tests.helpers import save_tiny_checkpoint
 
 MODEL_SIZE = (32, 16)  # (width, height)
 TARGET_SCALE = 32.0

@@ -1,0 +1,176 @@
+"""Helpers the tests share: tiny Cityscapes trees built in code (no downloads, no rendering),
+tiny checkpoints, the shrunk pipeline project and stage runners. Test files import from here,
+never from one another; fixtures live in conftest.py.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from depthloop.io.cityscapes import Camera, Frame, encode_disparity, frame_path, write_png
+
+ROOT = Path(__file__).resolve().parents[1]  # the repository
+
+# ------------------------------------------------------------------------ tiny trees, models
+
+TINY_WIDTH, TINY_HEIGHT = 48, 32
+TINY_CAMERA = Camera(baseline=0.209, fx=53.0, fy=53.0, u0=24.0, v0=16.0)
+
+
+def save_tiny_checkpoint(
+    path: Path, model, kind: str, model_args: dict, input_size: tuple, target_scale: float
+) -> Path:
+    """Save a test model as the stages do (completion checkpoints without RGB)."""
+    from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, save_checkpoint
+
+    extra = {"use_rgb": False} if kind == COMPLETION_KIND else {}
+    if kind == GUIDED_KIND:
+        extra = {"residual_fraction": 0.25}
+    save_checkpoint(
+        path,
+        model,
+        kind=kind,
+        model_args=model_args,
+        target_scale=target_scale,
+        input_size=input_size,
+        params={},
+        extra=extra,
+    )
+    return path
+
+
+def tiny_frame_arrays(seed: int, width: int = TINY_WIDTH, height: int = TINY_HEIGHT):
+    """RGB, measured codes (about half holes) and ground-truth codes of a sloped plane."""
+    rng = np.random.default_rng(seed)
+    ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
+    truth = 2.0 + 0.1 * ys + 0.02 * xs + seed % 3
+    rgb = np.clip(
+        np.stack([truth * 20, xs * 5, ys * 7], -1) + rng.normal(0, 5, (height, width, 3)), 0, 255
+    ).astype(np.uint8)
+    holes = rng.random((height, width)) < 0.5
+    measured = encode_disparity(truth + rng.normal(0, 0.1, truth.shape), ~holes)
+    return rgb, measured, encode_disparity(truth)
+
+
+def write_tiny_tree(
+    root: Path, counts: dict[str, int], with_right: bool = True, with_ground_truth: bool = True
+) -> list[Frame]:
+    """A Cityscapes tree under ``root`` with ``counts[split]`` frames per split."""
+    frames = []
+    for split_index, (split, count) in enumerate(counts.items()):
+        for i in range(count):
+            frame = Frame(split, f"city{split_index}", 0, i)
+            rgb, measured, truth = tiny_frame_arrays(10 * split_index + i)
+            write_png(frame_path(root, "leftImg8bit", frame), rgb)
+            if with_right:
+                write_png(frame_path(root, "rightImg8bit", frame), rgb)
+            write_png(frame_path(root, "disparity", frame), measured)
+            if with_ground_truth:
+                write_png(frame_path(root, "disparity_gt", frame), truth)
+            path = frame_path(root, "camera", frame)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(TINY_CAMERA.to_dict()))
+            frames.append(frame)
+    return frames
+
+
+# -------------------------------------------------------------- the shrunk pipeline, stages
+
+SHRUNK = {
+    "synthesize": {
+        "width": 160,
+        "height": 80,
+        "frames": {"train": 6, "val": 2, "test": 3},
+        "fx_px": 176.7,
+        "max_disparity": 32,
+        "workers": 1,
+    },
+    "prepare": {"width": 64, "height": 48, "panels": 1},
+    "loop": {"iterations": {"1": {"prev": 0}, "2": {"prev": 1}}, "final": 2},
+    "train": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2, "num_workers": 0},
+    # the mix with the randomised scenes is exercised here, though params.yaml leaves it off
+    "guided": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2, "use_randomised": True},
+    "randomised": {
+        "width": 64,
+        "height": 48,
+        "frames": {"train": 3, "val": 2},
+        "workers": 1,
+        "nearest_disparity_px": [4.0, 12.0],
+    },
+    "shifted": {
+        "width": 96,
+        "height": 48,
+        "fx_px": 212.0,
+        "max_disparity": 32,
+        "frames": {"test": 3},
+    },
+    "predict": {"batch_size": 4},
+    "completion": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2, "timing_frames": 2},
+}
+
+
+def shrunk_project(destination: Path, overrides: dict = SHRUNK) -> Path:
+    """Copy the pipeline into ``destination`` as its own git + DVC repository, shrunk."""
+    destination.mkdir(parents=True, exist_ok=True)
+    for name in ("dvc.yaml", "params.yaml", ".dvcignore", "pyproject.toml"):
+        shutil.copy(ROOT / name, destination / name)
+    for package in ("stages", "depthloop"):
+        shutil.copytree(
+            ROOT / package, destination / package, ignore=shutil.ignore_patterns("__pycache__")
+        )
+    params = yaml.safe_load((destination / "params.yaml").read_text())
+    for section, values in overrides.items():
+        params[section] |= values
+    (destination / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    run(["git", "init", "-q"], destination)
+    run(["dvc", "init", "-q"], destination)
+    run(["dvc", "config", "core.analytics", "false"], destination)
+    return destination
+
+
+def run(command: list[str], cwd: Path, check: bool = True) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(cwd), OMP_NUM_THREADS="1")
+    bin_dir = str(Path(sys.executable).parent)  # the venv's dvc, torchrun and python
+    env["PATH"] = bin_dir + os.pathsep + env["PATH"]
+    result = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True)
+    if check and result.returncode != 0:
+        raise AssertionError(f"{command} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
+    return result
+
+
+BAD_TREE_COUNTS = {"train": 2, "val": 1, "test": 1}
+
+
+def base_params() -> dict:
+    return yaml.safe_load((ROOT / "params.yaml").read_text())
+
+
+def run_stage(stage: str, args: list[str], cwd: Path, params: dict) -> subprocess.CompletedProcess:
+    """Run ``python -m stages.<stage>`` in ``cwd`` with ``params`` as its params.yaml."""
+    (cwd / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    command = [sys.executable, "-m", f"stages.{stage}", *args]
+    return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+
+
+def prepare_args(out: Path) -> list[str]:
+    return [
+        "--synthetic",
+        str(out / "unused"),  # data.source is cityscapes: data.root is read instead
+        "--prepared",
+        str(out / "prepared"),
+        "--gen0",
+        str(out / "gen_0"),
+        "--panels",
+        str(out / "panels"),
+        "--metrics",
+        str(out / "prepare.json"),
+    ]
