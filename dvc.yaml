@@ -5,7 +5,7 @@
 # real_frames (real stereo pairs with ground truth, a test set) -> evaluate_real
 # synthesize_randomised (FlyingThings3D-like scenes, random rigs) -> data/randomised
 # Paths live here and reach the code on the command line. Each stage lists the params keys it
-# reads and every project module it imports (tests/test_dvc_yaml.py checks the modules).
+# reads and every project module it imports (tests/unit/test_dvc_yaml.py checks the modules).
 stages:
   synthesize:
     cmd: python -m stages.synthesize --out data/synthetic

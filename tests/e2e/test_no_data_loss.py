@@ -497,7 +497,7 @@ def test_infinite_learning_rate_stops_training_with_no_checkpoint(work, tmp_path
     before = snapshot(prepared) | snapshot(gen0)
     result = Run(argv, project, tmp_path / "logs", stage="train")
     # params.yaml's typed check refuses it before training starts (train_model checks it too,
-    # for callers of the library: tests/test_training.py)
+    # for callers of the library: tests/unit/training/test_training.py)
     assert_refused(
         result, 2, "params.yaml", "train.lr must be a positive number, found inf", "train"
     )
