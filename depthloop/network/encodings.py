@@ -25,7 +25,7 @@ def completion_input(
 ) -> np.ndarray:
     """Disparity codes with holes -> float32 (2, H, W): disparity / scale and the mask (+ RGB)."""
     disparity, valid = decode_disparity(codes)
-    channels = [disparity / np.float32(target_scale), valid.astype(np.float32)]
+    channels: list[np.ndarray] = [disparity / np.float32(target_scale), valid.astype(np.float32)]
     stacked = np.stack(channels)
     if rgb is not None:
         stacked = np.concatenate([stacked, rgb_input(rgb)])
