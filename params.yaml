@@ -71,7 +71,7 @@ guided:
   supervisions:
     gt: ground_truth
     self: hidden_measurements
-  # the one fill_guided writes the guided generation with; depthloop fill's default is gt
+  # the one fill_guided writes the guided generation with, and depthloop fill --method guided
   default: gt
   base_width: 8  # 8 -> 16 doubles the ms/frame for ~0.01 px (README, guided filler)
   depth: 4  # 4 down / 4 up: a receptive field wide enough for the 40 px left-border band

@@ -105,6 +105,28 @@ def method_table(evaluate: dict, columns: list[tuple[str, str]] = METHOD_COLUMNS
     return markdown(["method", *[name for _, name in columns]], rows)
 
 
+HEADLINE_FILES = {  # the headline's columns: the hole MAE of each test set, real frames first
+    "evaluate_real.json": "real frames",
+    "evaluate.json": "embedded test split",
+    "evaluate_shifted.json": "shifted camera",
+}
+
+
+def headline_table(metrics: Path) -> str:
+    """Hole MAE (px) of every method on the real frames, the embedded test split and the
+    shifted camera, best on the real frames first; the README's front-page table."""
+    tables = {name: _read(metrics / name) for name in HEADLINE_FILES}
+    first = tables["evaluate_real.json"]
+    methods = [n for n, v in first.items() if isinstance(v, dict) and "hole_mae_px" in v]
+    methods.sort(key=lambda name: first[name]["hole_mae_px"])
+    rows = [
+        [name, first[name]["kind"], *[t.get(name, {}).get("hole_mae_px") for t in tables.values()]]
+        for name in methods
+    ]
+    header = ["method", "kind", *[f"{title} hole MAE px" for title in HEADLINE_FILES.values()]]
+    return markdown(header, rows)
+
+
 def report(metrics: Path) -> str:
     """All tables as one Markdown text."""
     prepare = _read(metrics / "prepare.json")

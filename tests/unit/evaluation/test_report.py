@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
 from depthloop.errors import DepthloopError
-from depthloop.evaluation.report import report
+from depthloop.evaluation.report import headline_table, report
 
 
 def test_report_tables(tmp_path):
@@ -41,3 +42,25 @@ def test_report_tables(tmp_path):
     (tmp_path / "evaluate.json").unlink()
     with pytest.raises(DepthloopError, match="evaluate.json: missing"):
         report(tmp_path)
+
+
+def test_headline_sorts_by_the_real_frames_and_reads_every_test_set(tmp_path):
+    rows = {
+        "evaluate_real.json": {"a": 3.0, "b": 2.0},
+        "evaluate.json": {"a": 0.5, "b": 0.75},
+        "evaluate_shifted.json": {"a": 1.0},
+    }
+    for name, maes in rows.items():
+        table = {m: {"kind": "classical", "hole_mae_px": v} for m, v in maes.items()}
+        (tmp_path / name).write_text(json.dumps({"frames": 2} | table))
+    lines = headline_table(tmp_path).splitlines()
+    assert lines[2:] == [
+        "| b | classical | 2.00 | 0.75 | - |",
+        "| a | classical | 3.00 | 0.50 | 1.00 |",
+    ]
+
+
+def test_readme_headline_is_the_committed_metrics():
+    """The README's front-page table is headline_table of the committed metrics/, verbatim."""
+    root = Path(__file__).resolve().parents[3]
+    assert headline_table(root / "metrics") in (root / "README.md").read_text()
