@@ -64,3 +64,9 @@ def test_readme_headline_is_the_committed_metrics():
     """The README's front-page table is headline_table of the committed metrics/, verbatim."""
     root = Path(__file__).resolve().parents[3]
     assert headline_table(root / "metrics") in (root / "README.md").read_text()
+
+
+def test_results_page_holds_the_report_of_the_committed_metrics():
+    """docs/results.md carries python -m depthloop.evaluation.report's output, verbatim."""
+    root = Path(__file__).resolve().parents[3]
+    assert report(root / "metrics") in (root / "docs" / "results.md").read_text()
