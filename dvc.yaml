@@ -90,11 +90,18 @@ stages:
     deps:
       - stages/real_frames.py
       - depthloop/data/real_frames.py
+      - depthloop/data/synthetic/raycast.py
+      - depthloop/data/synthetic/render.py
+      - depthloop/data/synthetic/scene.py
       - depthloop/data/synthetic/sgbm.py
+      - depthloop/data/synthetic/shading.py
+      - depthloop/data/synthetic/textures.py
       - depthloop/errors.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/params.py
+      - depthloop/pipeline/real_frames.py
+      - depthloop/pipeline/synthesize.py
     params:
       - real.frames
       - synthesize.block_size  # the same SGBM window as the embedded data

@@ -10,11 +10,11 @@ import argparse
 import json
 from pathlib import Path
 
-from depthloop.data.real_frames import write_real_tree
 from depthloop.errors import run_stage
 from depthloop.io.cityscapes import TREE_ENTRIES
 from depthloop.io.outputs import check_stage_outputs
 from depthloop.params import load_params
+from depthloop.pipeline.real_frames import write_real_tree
 
 
 def main() -> None:

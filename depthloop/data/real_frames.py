@@ -1,10 +1,10 @@
 """Real stereo frames with ground truth that ship inside installed packages: a test set only.
 
 No model trains or early-stops on these frames; ``evaluate_real`` scores every fill on them.
-Each pair is written as a Cityscapes ``test`` tree (left/right RGB, camera JSON, the exact
-disparity as ``disparity_gt/``) and measured by the project's own SGBM code
-(``depthloop.data.synthetic.sgbm.measure_disparity``), so its holes are real matcher failures:
-the left-border band, occlusions, textureless and uniqueness failures.
+``depthloop.pipeline.real_frames`` writes each pair as a Cityscapes ``test`` tree (left/right
+RGB, camera JSON, the exact disparity as ``disparity_gt/``), measured by the project's own SGBM
+code (``depthloop.data.synthetic.sgbm.measure_disparity``), so its holes are real matcher
+failures: the left-border band, occlusions, textureless and uniqueness failures.
 
 Frames:
 
@@ -19,29 +19,13 @@ Frames:
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from depthloop.data.synthetic.sgbm import measure_disparity
-from depthloop.errors import DepthloopError
-from depthloop.io.cityscapes import (
-    Camera,
-    Frame,
-    encode_disparity,
-    frame_path,
-    write_frame_index,
-    write_png,
-)
-from depthloop.io.outputs import atomic_dir
-from depthloop.params import PARAMS_FILE
+from depthloop.io.cityscapes import Camera
 
-REAL_SPLIT = "test"  # a test set: no other split exists in the tree
-REAL_CITY = "middlebury"
-CITYSCAPES_FRAME_NUMBER = 19  # as the embedded data names its frames
 SGBM_STEP_PX = 16  # StereoSGBM's search range is a multiple of 16
 # scikit-image's calibration of its 4x-downsampled Motorcycle pair (stereo_motorcycle docstring)
 MOTORCYCLE_FX_PX = 994.978
@@ -116,44 +100,3 @@ REAL_FRAMES: dict[str, Callable[[], RealPair]] = {
 def search_range(disparity_gt: np.ndarray) -> int:
     """SGBM's search range for a pair: the smallest multiple of 16 above its largest disparity."""
     return int(np.floor(disparity_gt.max() / SGBM_STEP_PX) + 1) * SGBM_STEP_PX
-
-
-def write_real_tree(out_root: Path, names: list[str], block_size: int) -> dict:
-    """Write the real frames ``names`` as a Cityscapes test tree (atomically); return a summary
-    per frame: size, SGBM search range, hole share, SGBM error on its measured pixels."""
-    unknown = [name for name in names if name not in REAL_FRAMES]
-    if unknown or len(set(names)) != len(names):
-        raise DepthloopError(
-            f"{PARAMS_FILE}: real.frames {names} must name each of {list(REAL_FRAMES)} at most "
-            f"once; found {unknown or 'a repeated name'}"
-        )
-    summary = {}
-    with atomic_dir(out_root) as tmp:
-        frames = []
-        for index, name in enumerate(names):
-            pair = REAL_FRAMES[name]()
-            frame = Frame(REAL_SPLIT, REAL_CITY, index, CITYSCAPES_FRAME_NUMBER)
-            max_disparity = search_range(pair.disparity_gt)
-            disparity, valid = measure_disparity(pair.left, pair.right, max_disparity, block_size)
-            write_png(frame_path(tmp, "leftImg8bit", frame), pair.left)
-            write_png(frame_path(tmp, "rightImg8bit", frame), pair.right)
-            write_png(frame_path(tmp, "disparity", frame), encode_disparity(disparity, valid))
-            write_png(
-                frame_path(tmp, "disparity_gt", frame),
-                encode_disparity(pair.disparity_gt, pair.gt_valid),
-            )
-            camera_path = frame_path(tmp, "camera", frame)
-            camera_path.parent.mkdir(parents=True, exist_ok=True)
-            camera_path.write_text(json.dumps(pair.camera.to_dict(), indent=2) + "\n")
-            frames.append(frame)
-            scored = valid & pair.gt_valid
-            summary[name] = {
-                "frame": frame.stem,
-                "width": int(pair.left.shape[1]),
-                "height": int(pair.left.shape[0]),
-                "max_disparity": max_disparity,
-                "hole_pct": 100.0 * float((~valid).mean()),
-                "sgbm_mae_px": float(np.abs(disparity - pair.disparity_gt)[scored].mean()),
-            }
-        write_frame_index(tmp / "frames.csv", frames)
-    return summary

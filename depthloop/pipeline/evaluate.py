@@ -52,6 +52,8 @@ from depthloop.io.cityscapes import (
     read_disparity,
     read_frame_index,
     read_rgb,
+    resize_disparity,
+    resize_rgb,
     write_png,
 )
 from depthloop.io.outputs import atomic_dir
@@ -333,16 +335,23 @@ def method_panel(
 
 
 PANEL_COLUMNS = 4  # tiles per row of a frame's panel of every method
+PANEL_TILE_WIDTH = 480  # wider frames are drawn smaller (nearest), so a panel stays ~1 MB
 
 
 def all_methods_panel(
     rgb: np.ndarray, measured: np.ndarray, base: FrameInputs, fills: dict[str, np.ndarray]
 ) -> np.ndarray:
     """RGB, measured, every method's fill and the ground truth of one frame, in rows of
-    PANEL_COLUMNS tiles, all coloured by the measured range."""
+    PANEL_COLUMNS tiles at most PANEL_TILE_WIDTH wide, all coloured by the measured range."""
     maps = {"measured": measured} | fills
     if base.ground_truth is not None:
         maps["ground truth"] = encode_disparity(base.ground_truth, base.ground_truth_valid)
+    height, width = measured.shape
+    if width > PANEL_TILE_WIDTH:
+        size = (PANEL_TILE_WIDTH, round(height * PANEL_TILE_WIDTH / width))
+        rgb = resize_rgb(rgb, *size)
+        maps = {name: resize_disparity(codes, *size) for name, codes in maps.items()}
+        measured = maps["measured"]
     vmax = colour_range(measured)
     tiles = [panel(rgb, {}, vmax)] + [
         panel(rgb, {name: codes}, vmax)[:, rgb.shape[1] :] for name, codes in maps.items()

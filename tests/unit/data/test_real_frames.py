@@ -12,7 +12,6 @@ from depthloop.data.real_frames import (
     mirrored,
     right_view_disparity,
     search_range,
-    write_real_tree,
 )
 from depthloop.errors import DepthloopError
 from depthloop.evaluation.metrics import calibration, left_border_band
@@ -24,6 +23,7 @@ from depthloop.io.cityscapes import (
     read_frame_index,
     read_rgb,
 )
+from depthloop.pipeline.real_frames import write_real_tree
 
 
 def test_right_view_disparity_keeps_the_nearest_surface():

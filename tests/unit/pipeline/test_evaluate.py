@@ -322,3 +322,27 @@ def test_main_writes_one_entry_and_one_panel_per_method(tree, tmp_path, monkeypa
     assert panels == sorted(f"{name}.png" for name in METHODS)
     image = read_rgb(tmp_path / "metrics/panels/evaluate/completion.png")
     assert image.shape[1] == 4 * WIDTH  # RGB | measured | fill | ground truth
+
+
+def test_frame_panel_draws_every_method_at_most_tile_width_wide():
+    from depthloop.evaluation.metrics import FrameInputs
+    from depthloop.io.cityscapes import Camera
+    from depthloop.pipeline.evaluate import PANEL_COLUMNS, PANEL_TILE_WIDTH, all_methods_panel
+
+    height, width = 120, 960
+    disparity = np.full((height, width), 8.0, np.float32)
+    valid = np.ones((height, width), bool)
+    valid[:, :40] = False
+    measured = encode_disparity(disparity, valid)
+    base = FrameInputs(
+        *(disparity, disparity, disparity, valid, disparity, valid),
+        camera=Camera(0.2, 500.0, 500.0, 480.0, 60.0),
+        ground_truth=disparity,
+        ground_truth_valid=np.ones_like(valid),
+    )
+    fills = {f"m{i}": encode_disparity(disparity) for i in range(3)}
+    image = all_methods_panel(np.zeros((height, width, 3), np.uint8), measured, base, fills)
+    # rgb, measured, 3 fills, ground truth: 6 tiles in rows of PANEL_COLUMNS, each shrunk 2x
+    rows = -(-6 // PANEL_COLUMNS)
+    assert image.shape[1] == PANEL_COLUMNS * PANEL_TILE_WIDTH and image.dtype == np.uint8
+    assert image.shape[0] == rows * (height // 2 + 18)
