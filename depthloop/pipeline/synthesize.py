@@ -65,6 +65,26 @@ def frame_seed(seed: int, split: str, index: int) -> int:
     return int(sequence.generate_state(1, dtype=np.uint32)[0])
 
 
+def planned_frames(
+    splits: dict[str, int], seed: int, prefix: str = "syn"
+) -> list[tuple[Frame, int]]:
+    """Every frame of a rendered tree with its scene seed, split by split, FRAMES_PER_CITY a
+    city, named as Cityscapes names its annotated frames."""
+    return [
+        (
+            Frame(
+                split,
+                city_name(split, k // FRAMES_PER_CITY, prefix),
+                k % FRAMES_PER_CITY,
+                CITYSCAPES_FRAME_NUMBER,
+            ),
+            frame_seed(seed, split, k),
+        )
+        for split, count in splits.items()
+        for k in range(count)
+    ]
+
+
 def _check(width: int, height: int, max_disparity: int, block_size: int) -> None:
     if max_disparity % 16 or max_disparity <= 0:
         raise DepthloopError(
@@ -179,23 +199,8 @@ def synthesize(
     camera = Camera(baseline_m, fx_px, fx_px, width / 2, height / 2)
     with atomic_dir(out_root) as tmp:
         jobs = [
-            _Job(
-                tmp,
-                Frame(
-                    split,
-                    city_name(split, k // FRAMES_PER_CITY),
-                    k % FRAMES_PER_CITY,
-                    CITYSCAPES_FRAME_NUMBER,
-                ),
-                frame_seed(seed, split, k),
-                width,
-                height,
-                camera,
-                max_disparity,
-                block_size,
-            )
-            for split, count in splits.items()
-            for k in range(count)
+            _Job(tmp, frame, scene_seed, width, height, camera, max_disparity, block_size)
+            for frame, scene_seed in planned_frames(splits, seed)
         ]
         counts = run_jobs(_render, jobs, workers, "synthesize")
         # the frame index prepare writes too: the tree can be scored as it is, at native size

@@ -23,10 +23,7 @@ from depthloop.io.cityscapes import Frame, write_frame_index
 from depthloop.io.outputs import atomic_dir
 from depthloop.params import PARAMS_FILE
 from depthloop.pipeline.synthesize import (
-    CITYSCAPES_FRAME_NUMBER,
-    FRAMES_PER_CITY,
-    city_name,
-    frame_seed,
+    planned_frames,
     run_jobs,
     summarise,
     write_stereo_frame,
@@ -108,23 +105,8 @@ def synthesize_randomised(
     _check(width, height, ranges, search_margin_px, block_size)
     with atomic_dir(out_root) as tmp:
         jobs = [
-            _Job(
-                tmp,
-                Frame(
-                    split,
-                    city_name(split, k // FRAMES_PER_CITY, CITY_PREFIX),
-                    k % FRAMES_PER_CITY,
-                    CITYSCAPES_FRAME_NUMBER,
-                ),
-                frame_seed(seed, split, k),
-                width,
-                height,
-                ranges,
-                search_margin_px,
-                block_size,
-            )
-            for split, count in splits.items()
-            for k in range(count)
+            _Job(tmp, frame, scene_seed, width, height, ranges, search_margin_px, block_size)
+            for frame, scene_seed in planned_frames(splits, seed, CITY_PREFIX)
         ]
         counts = run_jobs(_render, jobs, workers, "synthesize_randomised")
         write_frame_index(tmp / "frames.csv", [job.frame for job in jobs])
