@@ -358,10 +358,12 @@ stages:
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
+      - depthloop/fill/runtime.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
+      - depthloop/network/export.py
       - depthloop/network/guided_encoding.py
       - depthloop/network/unet.py
       - depthloop/pipeline/fill_guided.py
@@ -394,11 +396,13 @@ stages:
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
+      - depthloop/fill/runtime.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
+      - depthloop/network/export.py
       - depthloop/network/guided_encoding.py
       - depthloop/network/unet.py
       - depthloop/params.py
@@ -439,11 +443,13 @@ stages:
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
+      - depthloop/fill/runtime.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
+      - depthloop/network/export.py
       - depthloop/network/guided_encoding.py
       - depthloop/network/unet.py
       - depthloop/params.py
@@ -484,11 +490,13 @@ stages:
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
+      - depthloop/fill/runtime.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
+      - depthloop/network/export.py
       - depthloop/network/guided_encoding.py
       - depthloop/network/unet.py
       - depthloop/params.py

@@ -195,43 +195,70 @@ def fill_ip_basic(
     return ip_basic_steps(disparity, valid, prefer_background)["filled"]
 
 
-def _line_neighbour(valid: np.ndarray, before: bool, axis: int) -> np.ndarray:
-    """Index along ``axis`` of the nearest valid pixel before (or after) each pixel on its line
-    (a row for axis 1, a column for axis 0); -1 where there is none."""
-    length = valid.shape[axis]
-    shape = [1, 1]
-    shape[axis] = length
-    index = np.broadcast_to(np.arange(length).reshape(shape), valid.shape)
+def _row_neighbour(valid: np.ndarray, before: bool) -> np.ndarray:
+    """Column (int32) of the nearest valid pixel before (or after) each pixel on its row; -1
+    where there is none."""
+    width = valid.shape[1]
+    index = np.arange(width, dtype=np.int32)[None, :]
     if before:
-        # running maximum of the valid indices seen so far
-        return np.maximum.accumulate(np.where(valid, index, -1), axis=axis)
-    # the same from the other end: running minimum over the flipped line
-    flipped = np.flip(np.where(valid, index, length), axis=axis)
-    nearest = np.flip(np.minimum.accumulate(flipped, axis=axis), axis=axis)
-    return np.where(nearest == length, -1, nearest)
+        # running maximum of the valid columns seen so far
+        return np.maximum.accumulate(np.where(valid, index, np.int32(-1)), axis=1)
+    # the same from the other end: running minimum over the reversed row
+    reversed_ = np.where(valid, index, np.int32(width))[:, ::-1]
+    nearest = np.minimum.accumulate(reversed_, axis=1)[:, ::-1]
+    return np.where(nearest == width, np.int32(-1), nearest)
 
 
-def _line_sides(
+def line_sides(
     disparity: np.ndarray, valid: np.ndarray, axis: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(index before, value before, index after, value after) of each pixel's nearest valid
-    neighbours on its line; the index is -1 and the value NaN where a side has none."""
+    neighbours on its line (a row for ``axis`` 1, a column for ``axis`` 0); the index is -1
+    and the value NaN where a side has none."""
+    if axis == 0:
+        # columns as contiguous rows: the running scans are several times faster along rows
+        sides = line_sides(np.ascontiguousarray(disparity.T), np.ascontiguousarray(valid.T), 1)
+        return tuple(np.ascontiguousarray(side.T) for side in sides)
+    rows = (np.arange(valid.shape[0], dtype=np.int64) * valid.shape[1])[:, None]
+    flat = disparity.ravel()
     sides = []
     for before in (True, False):
-        index = _line_neighbour(valid, before, axis)
-        value = np.take_along_axis(disparity, np.maximum(index, 0), axis=axis)
+        index = _row_neighbour(valid, before)
+        value = flat.take(rows + np.maximum(index, 0))
         sides += [index, np.where(index >= 0, value, np.float32(np.nan))]
     return tuple(sides)
 
 
 def _fill_empty_lines(
-    filled: np.ndarray, disparity: np.ndarray, valid: np.ndarray, axis: int
+    filled: np.ndarray,
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    axis: int,
+    nearest: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Lines (along ``axis``) with no measurement at all take the nearest valid pixel in 2-D."""
+    """Lines (along ``axis``) with no measurement at all take the nearest valid pixel in 2-D
+    (``nearest``: the frame's nearest fill, when the caller has it already)."""
     empty = ~valid.any(axis=axis, keepdims=True)
     if not empty.any():
         return filled
-    return np.where(empty, _nearest_filled(disparity, valid), filled)
+    if nearest is None:
+        nearest = _nearest_filled(disparity, valid)
+    return np.where(empty, nearest, filled)
+
+
+def background_from_sides(
+    sides: tuple[np.ndarray, ...],
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    axis: int,
+    nearest: np.ndarray | None = None,
+) -> np.ndarray:
+    """``fill_background`` from the line sides ``line_sides(disparity, valid, axis)``."""
+    _, before, _, after = sides
+    # fmin ignores a missing (NaN) side; both missing only on empty lines, filled below
+    background = np.fmin(before, after)
+    background = _fill_empty_lines(background, disparity, valid, axis, nearest)
+    return np.where(valid, disparity, background).astype(np.float32)
 
 
 def fill_background(disparity: np.ndarray, valid: np.ndarray, axis: int = 1) -> np.ndarray:
@@ -243,11 +270,23 @@ def fill_background(disparity: np.ndarray, valid: np.ndarray, axis: int = 1) -> 
     falls back to the nearest valid pixel in 2-D.
     """
     _check_inputs(disparity, valid)
-    _, before, _, after = _line_sides(disparity, valid, axis)
-    # fmin ignores a missing (NaN) side; both missing only on empty lines, filled below
-    background = np.fmin(before, after)
-    background = _fill_empty_lines(background, disparity, valid, axis)
-    return np.where(valid, disparity, background).astype(np.float32)
+    return background_from_sides(line_sides(disparity, valid, axis), disparity, valid, axis)
+
+
+def interpolation_from_sides(
+    sides: tuple[np.ndarray, ...],
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    nearest: np.ndarray | None = None,
+) -> np.ndarray:
+    """``fill_row_interpolation`` from the row sides ``line_sides(disparity, valid, 1)``."""
+    left_col, left, right_col, right = sides
+    columns = np.arange(disparity.shape[1], dtype=np.float32)[None, :]
+    weight = (columns - left_col) / np.maximum(right_col - left_col, 1).astype(np.float32)
+    between = left + (right - left) * weight
+    interpolated = np.where(np.isnan(left), right, np.where(np.isnan(right), left, between))
+    interpolated = _fill_empty_lines(interpolated, disparity, valid, 1, nearest)
+    return np.where(valid, disparity, interpolated).astype(np.float32)
 
 
 def fill_row_interpolation(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -255,13 +294,7 @@ def fill_row_interpolation(disparity: np.ndarray, valid: np.ndarray) -> np.ndarr
     side only: that one's value): right for slanted and textureless surfaces, wrong across
     an occlusion."""
     _check_inputs(disparity, valid)
-    left_col, left, right_col, right = _line_sides(disparity, valid, axis=1)
-    columns = np.arange(disparity.shape[1], dtype=np.float32)[None, :]
-    weight = (columns - left_col) / np.maximum(right_col - left_col, 1).astype(np.float32)
-    between = left + (right - left) * weight
-    interpolated = np.where(np.isnan(left), right, np.where(np.isnan(right), left, between))
-    interpolated = _fill_empty_lines(interpolated, disparity, valid, axis=1)
-    return np.where(valid, disparity, interpolated).astype(np.float32)
+    return interpolation_from_sides(line_sides(disparity, valid, axis=1), disparity, valid)
 
 
 def fill_weighted_median(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:

@@ -10,36 +10,35 @@ guarantees.
 from __future__ import annotations
 
 import argparse
-import contextlib
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-from tqdm import tqdm
-
-from depthloop.device import pick_device
-from depthloop.errors import DepthloopError, Incomplete, file_error, run_stage
+from depthloop.errors import DepthloopError, file_error, run_stage
 from depthloop.fill.filler import (
     CLASSICAL_FILLS,
     Filler,
-    NoMeasuredPixel,
-    classical_filler,
-    encode_confidence,
-    load_filler,
+    make_filler,
 )
-from depthloop.fill.inference import predict_native
+from depthloop.fill.runtime import RUNTIMES
 from depthloop.io.cityscapes import (
     SUFFIX,
-    discover_frames,
-    frame_path,
-    is_hidden,
-    read_disparity,
-    read_rgb,
-    write_png,
 )
-from depthloop.io.outputs import atomic_dir, atomic_file, check_output
-from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND, load_checkpoint
+from depthloop.io.outputs import check_output
+from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.params import PARAMS_FILE, load_params
+from depthloop.pipeline.cluster import (
+    WorkerTask,
+    fill_function,
+    predict_function,
+    write_jobs_on_cluster,
+)
+from depthloop.pipeline.frame_jobs import (
+    FrameFunction,
+    Job,
+    parse_shard,
+    shard_jobs,
+    tree_jobs,
+    write_jobs,
+)
 
 PROG = "depthloop"
 DESCRIPTION = "Fill disparity holes, predict disparity and export ONNX, at native resolution."
@@ -60,142 +59,6 @@ METHODS = (*NETWORK_METHODS, *CLASSICAL_FILLS)
 DEFAULT_METHOD = "background"
 
 
-@dataclass(frozen=True)
-class Job:
-    """One frame to process: its input files and its output path relative to the output."""
-
-    disparity: Path | None
-    rgb: Path | None
-    output: Path
-
-
-def read_inputs(job: Job) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Read a job's disparity codes and RGB image; their sizes must agree."""
-    codes = None if job.disparity is None else read_disparity(job.disparity)
-    rgb = None if job.rgb is None else read_rgb(job.rgb)
-    if codes is not None and rgb is not None and rgb.shape[:2] != codes.shape:
-        raise file_error(
-            job.disparity,
-            f"size {codes.shape[1]}x{codes.shape[0]} does not match its RGB image {job.rgb} "
-            f"({rgb.shape[1]}x{rgb.shape[0]})",
-        )
-    return codes, rgb
-
-
-def found_splits(root: Path) -> list[str]:
-    """The split folders under ``root/leftImg8bit`` (none if the folder is absent)."""
-    images = root / "leftImg8bit"
-    splits = (
-        sorted(p.name for p in images.iterdir() if p.is_dir() and not is_hidden(Path(p.name)))
-        if images.is_dir()
-        else []
-    )
-    if images.is_dir() and not splits:
-        raise file_error(images, "holds no split folders (e.g. train/, val/, test/)")
-    return splits
-
-
-def tree_jobs(root: Path, splits: list[str] | None, disparity: bool, rgb: bool) -> list[Job]:
-    """One job per frame of a Cityscapes tree; every frame must have the files it needs."""
-    kinds = ("disparity",) * disparity + ("leftImg8bit",) * rgb
-    twice = sorted({split for split in splits or [] if splits.count(split) > 1})
-    if twice:
-        raise file_error(
-            root / "leftImg8bit", f"--splits lists {', '.join(twice)} twice; give each split once"
-        )
-    splits = splits or found_splits(root)
-    frames = discover_frames(root, splits, kinds)
-    if disparity:
-        # frames are listed by their left images; a disparity map without one would go unfilled
-        listed = {frame_path(root, "disparity", frame) for frame in frames}
-        for split in splits:
-            folder = root / "disparity" / split
-            for path in sorted(folder.glob(f"*/*{SUFFIX['disparity']}")):
-                if path not in listed and not is_hidden(path.relative_to(folder)):
-                    raise file_error(path, "no left image beside it in leftImg8bit/ (restore it)")
-    return [
-        Job(
-            frame_path(root, "disparity", frame) if disparity else None,
-            frame_path(root, "leftImg8bit", frame) if rgb else None,
-            frame_path(Path(), "disparity", frame),
-        )
-        for frame in frames
-    ]
-
-
-def run_jobs(
-    jobs: list[Job],
-    output: Path,
-    fn,
-    description: str,
-    folder: bool,
-    replace: bool,
-    confidence: Path | None = None,
-):
-    """Write ``fn(codes, rgb)`` of each job under the ``output`` folder, or of the one job to the
-    ``output`` file, atomically: an error leaves no output. ``fn`` returns codes or a
-    ``FilledFrame``; with ``confidence``, its confidence goes to the same relative path there.
-    ``replace``: an existing output (for a folder, one depthloop wrote) may be replaced;
-    otherwise the run fails and keeps it. A frame of a tree with no measured pixel is skipped:
-    the others are written, then ``Incomplete`` names the skipped ones."""
-    with contextlib.ExitStack() as stack:
-        if not folder:
-            tmp = stack.enter_context(atomic_file(output, replace=replace))
-            confidence_tmp = (
-                None
-                if confidence is None
-                else stack.enter_context(atomic_file(confidence, replace=replace))
-            )
-            (job,) = jobs
-            try:
-                result = fn(*read_inputs(job))
-            except NoMeasuredPixel as error:
-                raise file_error(job.disparity, f"{error}; give a map with measurements") from None
-            _write_frame(result, tmp, confidence_tmp)
-            return
-        tmp = stack.enter_context(atomic_dir(output, replace=replace, marker=True))
-        confidence_tmp = (
-            None
-            if confidence is None
-            else stack.enter_context(atomic_dir(confidence, replace=replace, marker=True))
-        )
-        skipped = []
-        for job in tqdm(jobs, desc=description, unit="frame"):
-            try:
-                result = fn(*read_inputs(job))
-            except NoMeasuredPixel:
-                skipped.append(job.disparity)
-                continue
-            _write_frame(
-                result,
-                tmp / job.output,
-                None if confidence_tmp is None else confidence_tmp / job.output,
-            )
-        expected = len(jobs) - len(skipped)
-        written = sum(1 for _ in tmp.rglob(f"*{SUFFIX['disparity']}"))
-        if written != expected:  # never report a success that is not on disk
-            missing = expected - written
-            raise file_error(output, f"{missing} of {expected} frames were not written; none kept")
-    if skipped:
-        others = (
-            ""
-            if len(skipped) == 1
-            else f" (and {len(skipped) - 1} more: " + ", ".join(map(str, skipped[1:])) + ")"
-        )
-        raise Incomplete(
-            f"{skipped[0]}: has no measured pixel, so nothing was written for it{others}; "
-            f"the other {expected} frame(s) were written to {output}; re-measure or remove "
-            "those maps"
-        )
-
-
-def _write_frame(result, path: Path, confidence_path: Path | None) -> None:
-    """Write a frame's codes (or a ``FilledFrame``'s) and, when asked, its confidence."""
-    write_png(path, getattr(result, "disparity", result))
-    if confidence_path is not None:
-        write_png(confidence_path, encode_confidence(result.confidence))
-
-
 def default_checkpoint(method: str, params_path: Path = Path(PARAMS_FILE)) -> tuple[Path, str]:
     """Where the pipeline writes network ``method``'s checkpoint, and where that path came from.
 
@@ -213,8 +76,9 @@ def default_checkpoint(method: str, params_path: Path = Path(PARAMS_FILE)) -> tu
     return Path(NETWORK_METHODS[method][1].format(default=default, final=final)), source
 
 
-def pick_filler(args: argparse.Namespace) -> tuple[Filler, Path | None]:
-    """The filler ``fill`` runs, and its checkpoint (None for a classical fill).
+def filler_recipe(args: argparse.Namespace) -> tuple[tuple, Path | None]:
+    """The ``make_filler`` arguments of the filler ``fill`` runs, and its checkpoint (None for
+    a classical fill).
 
     ``--model`` runs whatever network its checkpoint holds (``--method`` names which kind it
     must be, if given); ``--loop-model`` a loop checkpoint; otherwise ``--method`` (default
@@ -223,17 +87,18 @@ def pick_filler(args: argparse.Namespace) -> tuple[Filler, Path | None]:
     method = args.method
     if method is None and args.model is None and args.loop_model is None:
         method = DEFAULT_METHOD
+    network = (args.device, args.resize)
     if args.loop_model is not None:
         if method not in (None, "loop"):
             raise DepthloopError(f"--loop-model runs the loop model; drop --method {method}")
-        return load_filler(args.loop_model, args.device, args.resize, LOOP_KIND), args.loop_model
+        return ("loop", args.loop_model, *network, LOOP_KIND, args.runtime), args.loop_model
     if method in CLASSICAL_FILLS:
         if args.model is not None:
             raise file_error(args.model, f"--method {method} is a classical fill; drop --model")
-        return classical_filler(method), None
+        return (method, None), None
     if args.model is not None:
         kind = None if method is None else NETWORK_METHODS[method][0]
-        return load_filler(args.model, args.device, args.resize, kind), args.model
+        return (method, args.model, *network, kind, args.runtime), args.model
     kind = NETWORK_METHODS[method][0]
     checkpoint, source = default_checkpoint(method)
     if not checkpoint.is_file():
@@ -242,11 +107,48 @@ def pick_filler(args: argparse.Namespace) -> tuple[Filler, Path | None]:
             f"missing: --method {method} reads the checkpoint the pipeline "
             f"writes here ({source}); run dvc repro in the project, or pass --model PATH",
         )
-    return load_filler(checkpoint, args.device, args.resize, kind), checkpoint
+    return (method, checkpoint, *network, kind, args.runtime), checkpoint
+
+
+def pick_filler(args: argparse.Namespace) -> tuple[Filler, Path | None]:
+    """The filler ``fill`` runs (``filler_recipe``), and its checkpoint."""
+    recipe, checkpoint = filler_recipe(args)
+    return make_filler(*recipe), checkpoint
+
+
+def refuse_tree_flags(args: argparse.Namespace) -> None:
+    """``--shard`` and ``--cluster`` split a tree: refused for a single INPUT file."""
+    for flag, value in (("--shard", args.shard), ("--cluster", args.cluster)):
+        if value is not None:
+            raise file_error(args.input, f"{flag} splits a tree; INPUT is one file")
+
+
+def command_jobs(args: argparse.Namespace, disparity: bool, rgb: bool) -> list[Job]:
+    """The jobs of a tree INPUT, or of its ``--shard``."""
+    jobs = tree_jobs(args.input, args.splits, disparity=disparity, rgb=rgb)
+    return jobs if args.shard is None else shard_jobs(jobs, *parse_shard(args.shard))
+
+
+def write_command_jobs(
+    args: argparse.Namespace,
+    jobs: list[Job],
+    task: WorkerTask,
+    fn: FrameFunction,
+    description: str,
+    folder: bool,
+    confidence: Path | None = None,
+) -> None:
+    """``write_jobs`` here, or on the Dask cluster at ``--cluster`` (``task`` rebuilds ``fn``
+    on each worker)."""
+    if args.cluster is None:
+        write_jobs(jobs, args.output, fn, description, folder, args.overwrite, confidence)
+    else:
+        write_jobs_on_cluster(args.cluster, jobs, args.output, task, args.overwrite, confidence)
 
 
 def fill_command(args: argparse.Namespace) -> str:
-    filler, checkpoint = pick_filler(args)
+    recipe, checkpoint = filler_recipe(args)
+    filler = make_filler(*recipe)
     if args.rgb is not None and not filler.needs_rgb:
         raise file_error(
             args.rgb,
@@ -263,7 +165,7 @@ def fill_command(args: argparse.Namespace) -> str:
     if folder:
         if args.rgb is not None:
             raise file_error(args.rgb, "--rgb is for one disparity file; a tree has leftImg8bit/")
-        jobs = tree_jobs(args.input, args.splits, disparity=True, rgb=filler.needs_rgb)
+        jobs = command_jobs(args, disparity=True, rgb=filler.needs_rgb)
     else:
         if not args.input.is_file():
             raise file_error(
@@ -273,6 +175,7 @@ def fill_command(args: argparse.Namespace) -> str:
             raise file_error(
                 args.input, f"the {filler.name} filler reads the RGB image; pass --rgb PATH"
             )
+        refuse_tree_flags(args)
         jobs = [Job(args.input, args.rgb, Path())]
     check_output(args.output, inputs, overwrite=args.overwrite, folder=folder, suffix=suffix)
     if args.confidence is not None:
@@ -280,15 +183,8 @@ def fill_command(args: argparse.Namespace) -> str:
         check_output(
             args.confidence, outputs, overwrite=args.overwrite, folder=folder, suffix=suffix
         )
-    run_jobs(
-        jobs,
-        args.output,
-        filler.fill,
-        "fill",
-        folder=folder,
-        replace=args.overwrite,
-        confidence=args.confidence,
-    )
+    task = WorkerTask(fill_function, recipe)
+    write_command_jobs(args, jobs, task, filler.fill, "fill", folder, args.confidence)
     confidence = f" and its confidence into {args.confidence}" if args.confidence else ""
     return f"filled {len(jobs)} frame(s) with {filler.name} into {args.output}{confidence}"
 
@@ -298,24 +194,17 @@ def predict_command(args: argparse.Namespace) -> str:
     folder = args.input.is_dir()
     if folder:
         check_output(args.output, inputs, overwrite=args.overwrite, folder=True)
-        jobs = tree_jobs(args.input, args.splits, disparity=False, rgb=True)
+        jobs = command_jobs(args, disparity=False, rgb=True)
     else:
         if not args.input.is_file():
             raise file_error(
                 args.input, "missing; check the path (an RGB PNG or a Cityscapes root)"
             )
+        refuse_tree_flags(args)
         check_output(args.output, inputs, overwrite=args.overwrite, folder=False, suffix=".png")
         jobs = [Job(None, args.input, Path())]
-    loaded = load_checkpoint(args.loop_model, LOOP_KIND)
-    device = pick_device(args.device, "--device")
-    run_jobs(
-        jobs,
-        args.output,
-        lambda _, rgb: predict_native(loaded, None, rgb, device),
-        "predict",
-        folder=folder,
-        replace=args.overwrite,
-    )
+    task = WorkerTask(predict_function, (args.loop_model, args.device))
+    write_command_jobs(args, jobs, task, task.function(), "predict", folder)
     return f"predicted {len(jobs)} frame(s) into {args.output}"
 
 
@@ -365,6 +254,19 @@ def build_parser() -> argparse.ArgumentParser:
         )
         sub.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")
         sub.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+        sub.add_argument(
+            "--shard",
+            metavar="I/N",
+            help="process shard I of N of a tree (0 <= I < N; frames I, I+N, ... in sorted "
+            "order): one per array job of a scheduler, each with its own OUTPUT",
+        )
+        sub.add_argument(
+            "--cluster",
+            metavar="ADDRESS",
+            help="process a tree on the Dask scheduler at ADDRESS (e.g. tcp://host:8786; "
+            "pip install 'depthloop[cluster]'); INPUT and OUTPUT on a file system every "
+            "worker sees",
+        )
 
     fill = commands.add_parser(
         "fill",
@@ -403,6 +305,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=RESIZE_MODES,
         default="nearest",
         help="how disparity is shrunk to the model size (nearest, as prepare does by default)",
+    )
+    fill.add_argument(
+        "--runtime",
+        choices=RUNTIMES,
+        default="auto",
+        help="runs the guided filler's network (auto: onnxruntime on CPU, torch on CUDA)",
     )
     common(fill, "leftImg8bit")
     fill.set_defaults(run=fill_command)

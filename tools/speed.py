@@ -3,6 +3,11 @@ nearest fill, predict+fill, the completion network and the guided filler, in tor
 ONNX Runtime, in one run. ``--out`` writes the rows and the batch-1 summary (``guided_ms``,
 ``completion_ms``, ``predict_fill_ms``, ``nearest_ms``; ONNX Runtime for the networks).
 
+It then fills a tree of 2048x1024 frames through ``depthloop fill`` (``tools.native``): the
+guided filler and the nearest fill, per frame without start-up and with peak memory
+(``guided_native_s_per_frame``, ``guided_native_peak_rss_mb``, the same for ``nearest``), and
+the guided fill on a local Dask cluster of 1 and 2 workers (``cluster_*``).
+
 Weights are random: the time of a forward pass does not depend on them. ``--tradeoff`` times a
 list of completion designs and, given the pipeline's data, trains and scores each one.
 
@@ -17,6 +22,7 @@ import argparse
 import copy
 import dataclasses
 import functools
+import importlib.util
 import os
 import platform
 import statistics
@@ -31,17 +37,24 @@ import onnxruntime as ort
 import torch
 
 from depthloop.classical import fill_nearest
+from depthloop.cli import default_checkpoint
 from depthloop.errors import DepthloopError, run_stage
 from depthloop.evaluation.timing import WARMUP_RUNS
-from depthloop.fill.guided import guided_result, residual_fraction_of
+from depthloop.fill.guided import guided_result, network_input, residual_fraction_of
 from depthloop.fill.holes import fill_holes
 from depthloop.fill.inference import run_network
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.io.outputs import check_stage_outputs, write_json
-from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND, LoadedModel
+from depthloop.network.checkpoint import (
+    COMPLETION_KIND,
+    GUIDED_KIND,
+    LOOP_KIND,
+    LoadedModel,
+    save_checkpoint,
+)
 from depthloop.network.encodings import completion_input, input_channels, rgb_input
 from depthloop.network.export import export_onnx, ort_session, run_onnx, run_onnx_raw
-from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS, guided_input
+from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 from depthloop.params import load_params
 from depthloop.pipeline.completion import (
@@ -49,6 +62,7 @@ from depthloop.pipeline.completion import (
     score_completion,
     train_completion_unet,
 )
+from tools.native import NATIVE_FRAMES, NATIVE_SIZE, cluster_rows, native_rows
 
 WIDTH, HEIGHT = 480, 320  # the paper's model resolution
 TORCH_THREADS = 2  # the 2-core budget the speed targets are set for
@@ -173,11 +187,11 @@ def guided_filler(loaded: LoadedModel, backend: str, session: ort.InferenceSessi
     residual_fraction = residual_fraction_of(loaded)
 
     def fill_frames(frames: list) -> list[np.ndarray]:
-        inputs = [guided_input(*decode_disparity(measured), rgb) for measured, rgb in frames]
-        raw = network(np.stack([x for x, _ in inputs]))
+        inputs = [network_input(*decode_disparity(measured), rgb, 1) for measured, rgb in frames]
+        raw = network(np.stack([x for x, _, _ in inputs]))
         return [
-            guided_result(measured, x, out, scale, residual_fraction)[0]
-            for (measured, _), (x, scale), out in zip(frames, inputs, raw, strict=True)
+            guided_result(measured, candidates, out, scale, residual_fraction)[0]
+            for (measured, _), (_, candidates, scale), out in zip(frames, inputs, raw, strict=True)
         ]
 
     return fill_frames
@@ -574,6 +588,37 @@ def training_data(args: argparse.Namespace) -> TrainingData | None:
     return TrainingData(args.prepared, args.gen0, args.target, args.loop_model, args.train_epochs)
 
 
+def native_report(frames: int, size: tuple[int, int]) -> dict:
+    """The guided filler and the nearest fill through ``depthloop fill`` on a tree of
+    ``frames`` frames at ``size`` (``tools.native``), and the guided fill on a local Dask
+    cluster of 1 and 2 workers when Dask is installed. The guided filler is the pipeline's
+    checkpoint when it exists, else random weights (speed does not depend on them)."""
+    with tempfile.TemporaryDirectory(prefix="native-model-") as work:
+        checkpoint, _ = default_checkpoint("guided")
+        if not checkpoint.is_file():
+            checkpoint = Path(work) / "guided.pt"
+            _, _, guided_args = designs_from_params()
+            loaded = random_model(GUIDED_KIND, guided_args, extra={"residual_fraction": 0.25})
+            save_checkpoint(
+                checkpoint,
+                loaded.model,
+                kind=GUIDED_KIND,
+                model_args=loaded.model_args,
+                target_scale=loaded.target_scale,
+                input_size=loaded.input_size,
+                params={},
+                extra=loaded.extra,
+            )
+        guided = ["--method", "guided", "--model", str(checkpoint)]
+        methods = {"guided": guided, "nearest": ["--method", "nearest"]}
+        report = {"native_size": f"{size[0]}x{size[1]}", "native_frames": frames}
+        report |= {"native_guided_checkpoint": str(checkpoint)}
+        report |= native_rows(methods, frames, size)
+        if importlib.util.find_spec("distributed") is not None:
+            report |= cluster_rows(guided, frames, size)
+    return report
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, help="also write the results as JSON")
@@ -584,6 +629,21 @@ def main() -> None:
     parser.add_argument("--target", type=Path, help="generation K the designs learn")
     parser.add_argument("--loop-model", type=Path, help="loop model K (score_completion)")
     parser.add_argument("--train-epochs", type=int, default=3)
+    parser.add_argument(
+        "--native-frames",
+        type=int,
+        default=NATIVE_FRAMES,
+        help=f"frames of the native-size tree filled through depthloop fill (default "
+        f"{NATIVE_FRAMES}; 0 skips it)",
+    )
+    parser.add_argument(
+        "--native-size",
+        type=int,
+        nargs=2,
+        default=NATIVE_SIZE,
+        metavar=("WIDTH", "HEIGHT"),
+        help=f"size of the native-size tree (default {NATIVE_SIZE[0]} {NATIVE_SIZE[1]})",
+    )
     parser.add_argument(
         "--size",
         type=int,
@@ -610,6 +670,10 @@ def main() -> None:
         rows = benchmark(args.runs, size)
         print(format_rows(rows))
         report = summary(rows) | {"rows": [row.as_dict() for row in rows]}
+        if args.native_frames:
+            native = native_report(args.native_frames, tuple(args.native_size))
+            print("\n".join(f"{key}: {value}" for key, value in native.items()))
+            report |= native
     print(f"at end: {load_average()}")
     if args.out is not None:
         write_json(args.out, {"setup": setup, "end": load_average(), "runs": args.runs} | report)

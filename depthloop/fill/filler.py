@@ -21,6 +21,7 @@ from depthloop.device import pick_device
 from depthloop.errors import DepthloopError, file_error
 from depthloop.fill.guided import guided_fill
 from depthloop.fill.inference import fill_native, needs_rgb
+from depthloop.fill.runtime import NetworkRunner
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
@@ -91,15 +92,19 @@ class Filler:
         return FilledFrame(*result) if self.gives_confidence else FilledFrame(result)
 
 
-def network_filler(loaded: LoadedModel, device: torch.device, resize: str = "nearest") -> Filler:
-    """The filler of a loaded checkpoint: the guided filler runs at the frame's own size, the
-    paper's networks at their input size (disparity resized by ``resize``, output rescaled)."""
+def network_filler(
+    loaded: LoadedModel, device: torch.device, resize: str = "nearest", runtime: str = "auto"
+) -> Filler:
+    """The filler of a loaded checkpoint: the guided filler runs at the frame's own size (in
+    ``runtime``: ``depthloop.fill.runtime``), the paper's networks at their input size
+    (disparity resized by ``resize``, output rescaled)."""
     if loaded.kind == GUIDED_KIND:
+        network = NetworkRunner(loaded.model, device, runtime)
         return Filler(
             "guided",
             needs_rgb=True,
             gives_confidence=True,
-            run=lambda codes, rgb: guided_fill(loaded, codes, rgb, device),
+            run=lambda codes, rgb: guided_fill(loaded, codes, rgb, network),
         )
     name = "completion" if loaded.kind == COMPLETION_KIND else "loop"
     return Filler(
@@ -111,13 +116,33 @@ def network_filler(loaded: LoadedModel, device: torch.device, resize: str = "nea
 
 
 def load_filler(
-    path: str | Path, device: str = "auto", resize: str = "nearest", kind: str | None = None
+    path: str | Path,
+    device: str = "auto",
+    resize: str = "nearest",
+    kind: str | None = None,
+    runtime: str = "auto",
 ) -> Filler:
-    """The filler a checkpoint holds (guided, completion or loop; ``kind`` to require one)."""
+    """The filler a checkpoint holds (guided, completion or loop; ``kind`` to require one);
+    ``runtime`` runs the guided filler's network (``depthloop.fill.runtime.RUNTIMES``)."""
     if resize not in ("nearest", "linear"):
         raise file_error(path, f"resize must be 'nearest' or 'linear', found {resize!r}")
     loaded = load_any_checkpoint(path, FILLER_KINDS if kind is None else (kind,))
-    return network_filler(loaded, pick_device(device), resize)
+    return network_filler(loaded, pick_device(device), resize, runtime)
+
+
+def make_filler(
+    name: str,
+    checkpoint: str | Path | None,
+    device: str = "auto",
+    resize: str = "nearest",
+    kind: str | None = None,
+    runtime: str = "auto",
+) -> Filler:
+    """The classical fill ``name`` (no ``checkpoint``), or ``load_filler`` of ``checkpoint``:
+    one recipe in plain values, so a worker process can build the same filler."""
+    if checkpoint is None:
+        return classical_filler(name)
+    return load_filler(checkpoint, device, resize, kind, runtime)
 
 
 def classical_filler(name: str) -> Filler:

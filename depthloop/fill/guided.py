@@ -8,53 +8,125 @@ distribution the network can only choose among (and slightly between) classical 
 paint an arbitrary value. With ``residual_fraction`` 0 it is a pure per-pixel choice.
 
 Every frame is normalised by its own disparity unit (``frame_scale``: the median measured
-disparity), so the network sees the same numbers on any dataset, resolution and camera, and
-runs at the frame's native resolution (it is fully convolutional). Measured pixels are copied
-back bit-exact, as in every fill. Its input encoding (``guided_input``) and output head
-(``guided_prediction``) live in ``depthloop.network.encodings``, shared with its dataset.
+disparity), so the network sees the same numbers on any dataset, resolution and camera. The
+fill is at the frame's native resolution: the network (fully convolutional) sees frames up to
+``NETWORK_MAX_WIDTH`` as they are and wider ones subsampled, and its output mixes the
+candidates at full resolution. Measured pixels are copied back bit-exact, as in every fill.
+Its input encoding and output head live in ``depthloop.network.guided_encoding``, shared with
+its dataset.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
+import cv2
 import numpy as np
 import torch
 
-from depthloop.fill.holes import fill_holes
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import LoadedModel
-from depthloop.network.guided_encoding import confidence_from_scale, guided_input, guided_prediction
+from depthloop.network.guided_encoding import (
+    candidate_fills,
+    confidence_from_scale,
+    frame_scale,
+    guided_channels,
+    left_band,
+    mixture_prediction,
+)
+
+# frames wider than this are seen by the network subsampled to at most this width: a 2048 px
+# Cityscapes frame at 1/3 (683 px, near the 480 px the filler is trained at). On the test
+# frames upscaled to 2048x1024 the hole error is the same or lower at 1/2 .. 1/4 as at full
+# size (docs/speed.md); every frame the pipeline scores (<= 741 px) runs at full size.
+NETWORK_MAX_WIDTH = 768
 
 
 def guided_result(
-    codes: np.ndarray, x: np.ndarray, raw: np.ndarray, scale: float, residual_fraction: float
+    codes: np.ndarray,
+    candidates: np.ndarray,
+    raw: np.ndarray,
+    scale: float,
+    residual_fraction: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One frame's (filled codes, confidence) from its input ``x`` (GUIDED_CHANNELS, H, W) and
-    the network's raw output (GUIDED_OUTPUTS, H, W), whichever runtime produced it. Measured
-    pixels keep their code bit-exact and confidence 1."""
-    predicted, log_scale = guided_prediction(
-        torch.from_numpy(raw[None]), torch.from_numpy(x[None]), residual_fraction
+    """One frame's (filled codes, confidence) from its candidate fills (len(CANDIDATES), H, W)
+    in px and the network's raw output (GUIDED_OUTPUTS, H, W), whichever runtime produced it.
+
+    The mixture is evaluated at the hole pixels only; measured pixels keep their code
+    bit-exact and confidence 1.
+    """
+    holes = codes == 0
+    unit = np.float32(scale)
+    hole_candidates = torch.from_numpy(candidates[:, holes] / unit)[None]
+    predicted, log_scale = mixture_prediction(
+        torch.from_numpy(raw[:, holes])[None], hole_candidates, residual_fraction
     )
-    predicted_px = np.maximum(predicted[0, 0].numpy() * np.float32(scale), 0)
-    scale_px = np.exp(log_scale[0, 0].numpy()) * np.float32(scale)
-    filled = fill_holes(codes, encode_disparity(predicted_px))
-    confidence = np.where(codes > 0, np.float32(1.0), confidence_from_scale(scale_px))
-    return filled, confidence.astype(np.float32)
+    filled = codes.copy()
+    filled[holes] = encode_disparity(np.maximum(predicted[0, 0].numpy() * unit, 0))
+    confidence = np.ones(codes.shape, np.float32)
+    confidence[holes] = confidence_from_scale(np.exp(log_scale[0, 0].numpy()) * unit)
+    return filled, confidence
+
+
+def network_stride(width: int, max_width: int | None) -> int:
+    """The subsampling that brings a frame ``width`` px wide to at most ``max_width`` for the
+    network (1: native; None: no limit)."""
+    return 1 if max_width is None else max(1, -(-width // max_width))
+
+
+def upsampled(raw: np.ndarray, height: int, width: int) -> np.ndarray:
+    """The network's coarse raw output (C, h, w) bilinearly resized to (C, height, width)
+    (pixel centres aligned, as ``network_input`` samples them)."""
+    if raw.shape[1:] == (height, width):
+        return raw
+    return np.stack(
+        [cv2.resize(channel, (width, height), interpolation=cv2.INTER_LINEAR) for channel in raw]
+    )
+
+
+def network_input(
+    disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray, stride: int
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """(network input, candidate fills in px at full resolution, disparity unit) of a frame.
+
+    With ``stride`` > 1 the network sees every ``stride``-th pixel (the one at the centre of
+    each block), with the distance in those coarse pixels; the candidates stay at full size.
+    """
+    scale = frame_scale(disparity, valid)
+    candidates, distance = candidate_fills(disparity, valid)
+    band = left_band(valid)
+    start = (stride - 1) // 2
+    rows = cols = slice(start, None, stride)
+    x = guided_channels(
+        disparity[rows, cols],
+        valid[rows, cols],
+        rgb[rows, cols],
+        candidates[:, rows, cols],
+        distance[rows, cols] / np.float32(stride),
+        band[rows, cols],
+        scale,
+    )
+    return x, candidates, float(np.float32(scale))
 
 
 def guided_fill(
-    loaded: LoadedModel, codes: np.ndarray, rgb: np.ndarray, device: torch.device
+    loaded: LoadedModel,
+    codes: np.ndarray,
+    rgb: np.ndarray,
+    network: Callable[[np.ndarray], np.ndarray],
+    max_width: int | None = NETWORK_MAX_WIDTH,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Fill one frame at its own resolution: (filled uint16 codes, float32 confidence)."""
-    x, scale = guided_input(*decode_disparity(codes), rgb)
-    batch = torch.from_numpy(x[None]).to(device)
-    model = loaded.model.to(device)
-    if device.type == "cpu":
-        # channels_last runs the convolutions about 2x faster on CPU
-        model = model.to(memory_format=torch.channels_last)
-        batch = batch.contiguous(memory_format=torch.channels_last)
-    with torch.inference_mode():
-        raw = model(batch).float()[0].cpu().numpy()
-    return guided_result(codes, x, raw, scale, residual_fraction_of(loaded))
+    """Fill one frame at its own resolution: (filled uint16 codes, float32 confidence).
+
+    ``network(x)`` is the raw output of ``loaded``'s network for one input (a
+    ``NetworkRunner``). A frame wider than ``max_width`` is seen by the network subsampled
+    (``network_input``); its output is resized back and mixes the candidate fills at full
+    resolution, so every hole pixel gets a value from its own neighbourhood.
+    """
+    stride = network_stride(codes.shape[1], max_width)
+    x, candidates, scale = network_input(*decode_disparity(codes), rgb, stride)
+    raw = upsampled(network(x), *codes.shape)
+    return guided_result(codes, candidates, raw, scale, residual_fraction_of(loaded))
 
 
 def residual_fraction_of(loaded: LoadedModel) -> float:

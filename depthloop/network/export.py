@@ -8,6 +8,7 @@ kind, target scale and sizes as ONNX metadata, so a runtime needs nothing else t
 from __future__ import annotations
 
 import copy
+import io
 import json
 import warnings
 from pathlib import Path
@@ -62,13 +63,18 @@ def read_metadata(path: str | Path) -> dict[str, str]:
     return {prop.key: prop.value for prop in model.metadata_props}
 
 
-def ort_session(path: str | Path, threads: int | None = None) -> ort.InferenceSession:
-    """A CPU onnxruntime session; ``threads`` sets the intra-op pool (None: runtime default)."""
+def ort_session(model: str | Path | bytes, threads: int | None = None) -> ort.InferenceSession:
+    """A CPU onnxruntime session of an ONNX file or its bytes; ``threads`` sets the intra-op
+    pool (None: runtime default)."""
     options = ort.SessionOptions()
     if threads is not None:
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    return ort.InferenceSession(
+        model if isinstance(model, bytes) else str(model),
+        options,
+        providers=["CPUExecutionProvider"],
+    )
 
 
 def run_onnx_raw(session: ort.InferenceSession, batch: np.ndarray) -> np.ndarray:
@@ -80,6 +86,27 @@ def run_onnx_raw(session: ort.InferenceSession, batch: np.ndarray) -> np.ndarray
 def run_onnx(session: ort.InferenceSession, batch: np.ndarray, target_scale: float) -> np.ndarray:
     """Network output for a float32 (N, C, H, W) batch, in disparity pixels (N, H, W)."""
     return run_onnx_raw(session, batch)[:, 0] * np.float32(target_scale)
+
+
+def onnx_bytes(model: torch.nn.Module, shape: tuple[int, ...]) -> bytes:
+    """``model`` traced to an ONNX graph (opset ``OPSET``) for (N, *shape) inputs, N dynamic."""
+    model = copy.deepcopy(model).cpu().to(memory_format=torch.contiguous_format).eval()
+    buffer = io.BytesIO()
+    with warnings.catch_warnings():
+        # the fixed-size trace is intended (see the module docstring); say nothing about it
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(
+            model,
+            (torch.zeros((1, *shape)),),
+            buffer,
+            dynamo=False,
+            opset_version=OPSET,
+            input_names=[INPUT_NAME],
+            output_names=[OUTPUT_NAME],
+            dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
+        )
+    return buffer.getvalue()
 
 
 def _torch_reference(model: torch.nn.Module, batch: np.ndarray) -> np.ndarray:
@@ -102,20 +129,7 @@ def export_onnx(
     generator = np.random.default_rng(CHECK_SEED)
     sample = generator.random((CHECK_BATCH, channels, height, width), dtype=np.float32)
     with atomic_file(path, replace=replace) as tmp:
-        with warnings.catch_warnings():
-            # the fixed-size trace is intended (see the module docstring); say nothing about it
-            warnings.simplefilter("ignore", torch.jit.TracerWarning)
-            warnings.simplefilter("ignore", DeprecationWarning)
-            torch.onnx.export(
-                model,
-                (torch.from_numpy(sample[:1]),),
-                str(tmp),
-                dynamo=False,
-                opset_version=OPSET,
-                input_names=[INPUT_NAME],
-                output_names=[OUTPUT_NAME],
-                dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
-            )
+        tmp.write_bytes(onnx_bytes(model, sample.shape[1:]))
         graph = onnx.load(str(tmp))
         onnx.helper.set_model_props(graph, metadata(loaded, width, height))
         onnx.checker.check_model(graph)

@@ -9,11 +9,11 @@ error), read by ``guided_prediction``.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import torch
-from scipy import ndimage
 
-from depthloop.classical import fill_background, fill_row_interpolation
+from depthloop.classical import background_from_sides, interpolation_from_sides, line_sides
 
 # the classical fills the network mixes, in channel order: the nearest measurement (2-D), the
 # farther of the row neighbours (occlusions), the farther of the column neighbours, and the
@@ -21,7 +21,8 @@ from depthloop.classical import fill_background, fill_row_interpolation
 CANDIDATES = ("nearest", "background", "background_columns", "row_interpolation")
 # input channels: measured / s (0 at holes), mask, the candidates / s, distance, left band, RGB
 CANDIDATE_CHANNEL = 2  # first candidate channel
-GUIDED_CHANNELS = CANDIDATE_CHANNEL + len(CANDIDATES) + 2 + 3
+DISTANCE_CHANNEL = CANDIDATE_CHANNEL + len(CANDIDATES)  # log1p(px) / DISTANCE_NORM
+GUIDED_CHANNELS = DISTANCE_CHANNEL + 2 + 3
 # output channels: one weight logit per candidate, the residual, the log Laplace scale
 GUIDED_OUTPUTS = len(CANDIDATES) + 2
 MIN_FRAME_SCALE_PX = 0.25  # a frame measured at ~0 px (all sky) still gets a usable unit
@@ -38,19 +39,70 @@ def frame_scale(disparity: np.ndarray, valid: np.ndarray) -> float:
     return max(float(np.median(disparity[valid])), MIN_FRAME_SCALE_PX)
 
 
+def nearest_measurement(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each pixel's nearest measured disparity and its distance (px) to it.
+
+    OpenCV's labelled distance transform (5x5 Euclidean metric) is about 10x faster than
+    SciPy's exact one at 2048x1024. It takes another measurement than ``fill_nearest`` at
+    about 3 % of the hole pixels (near-ties), 0.02 px apart on average; its distance is
+    within 1 px of the exact one.
+    """
+    holes = np.where(valid, np.uint8(0), np.uint8(255))
+    distance, labels = cv2.distanceTransformWithLabels(
+        holes, cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    # DIST_LABEL_PIXEL numbers the measured pixels 1, 2, ... in raster order
+    nearest = np.concatenate([np.zeros(1, np.float32), disparity[valid]]).take(labels)
+    return nearest, distance
+
+
 def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The ``CANDIDATES`` fills of a frame, float32 (len(CANDIDATES), H, W) in px, and the
-    distance (px) of every pixel to its nearest measurement."""
-    # one distance transform gives both the nearest fill and the distance to the nearest
-    # measurement: the same values as fill_nearest, at half the cost
-    distance, (rows, cols) = ndimage.distance_transform_edt(~valid, return_indices=True)
+    distance (px) of every pixel to its nearest measurement.
+
+    The classical functions' values, each computed once: the nearest measurement
+    (``nearest_measurement``) also fills lines without a measurement, one pass over the rows
+    gives both row fills, and the column fill runs along the rows of the transposed frame.
+    """
+    nearest, distance = nearest_measurement(disparity, valid)
+    row_sides = line_sides(disparity, valid, axis=1)
+    across = np.ascontiguousarray(disparity.T), np.ascontiguousarray(valid.T)
+    columns = background_from_sides(line_sides(*across, axis=1), *across, 1, nearest.T)
     fills = [
-        disparity[rows, cols],
-        fill_background(disparity, valid),
-        fill_background(disparity, valid, axis=0),
-        fill_row_interpolation(disparity, valid),
+        nearest,
+        background_from_sides(row_sides, disparity, valid, 1, nearest),
+        columns.T,
+        interpolation_from_sides(row_sides, disparity, valid, nearest),
     ]
-    return np.stack(fills).astype(np.float32), distance.astype(np.float32)
+    return np.stack(fills), distance
+
+
+def left_band(valid: np.ndarray) -> np.ndarray:
+    """Holes with no measurement left of them on their row: the matcher's left-border band."""
+    return ~np.maximum.accumulate(valid, axis=1)
+
+
+def guided_channels(
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    rgb: np.ndarray,
+    candidates: np.ndarray,
+    distance: np.ndarray,
+    band: np.ndarray,
+    scale: float,
+) -> np.ndarray:
+    """The float32 (GUIDED_CHANNELS, H, W) network input from a frame's pieces, all the same
+    size (a frame, or every ``stride``-th pixel of one with the distance in those pixels)."""
+    unit = np.float32(scale)
+    x = np.empty((GUIDED_CHANNELS, *valid.shape), np.float32)
+    x[0] = np.where(valid, disparity, np.float32(0)) / unit
+    x[1] = valid
+    np.divide(candidates, unit, out=x[CANDIDATE_CHANNEL:DISTANCE_CHANNEL])
+    x[DISTANCE_CHANNEL] = np.log1p(distance) / np.float32(DISTANCE_NORM)
+    x[DISTANCE_CHANNEL + 1] = band
+    x[DISTANCE_CHANNEL + 2 :] = rgb.transpose(2, 0, 1)
+    x[DISTANCE_CHANNEL + 2 :] /= np.float32(255.0)
+    return x
 
 
 def guided_input(
@@ -60,33 +112,23 @@ def guided_input(
 
     ``disparity`` float32 px, ``valid`` bool, ``rgb`` uint8 (H, W, 3), all the same size.
     """
-    scale = np.float32(frame_scale(disparity, valid))
+    scale = frame_scale(disparity, valid)
     candidates, distance = candidate_fills(disparity, valid)
-    # holes with no measurement left of them on their row: the matcher's left-border band
-    band = ~np.maximum.accumulate(valid, axis=1)
-    channels = [
-        (np.where(valid, disparity, np.float32(0)) / scale)[None],
-        valid[None].astype(np.float32),
-        candidates / scale,
-        (np.log1p(distance) / np.float32(DISTANCE_NORM))[None],
-        band[None].astype(np.float32),
-        rgb.transpose(2, 0, 1).astype(np.float32) / np.float32(255.0),
-    ]
-    return np.concatenate(channels).astype(np.float32), float(scale)
+    x = guided_channels(disparity, valid, rgb, candidates, distance, left_band(valid), scale)
+    return x, float(np.float32(scale))
 
 
-def guided_prediction(
-    raw: torch.Tensor, x: torch.Tensor, residual_fraction: float
+def mixture_prediction(
+    raw: torch.Tensor, candidates: torch.Tensor, residual_fraction: float
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Network output (N, GUIDED_OUTPUTS, H, W) -> disparity and log Laplace scale, both in
-    frame units (N, 1, H, W).
+    """Network output (N, GUIDED_OUTPUTS, ...) and the candidates (N, len(CANDIDATES), ...)
+    in frame units -> disparity and log Laplace scale, both in frame units (N, 1, ...).
 
-    The disparity is the softmax-weighted mixture of the candidate channels of ``x`` plus
+    The disparity is the softmax-weighted mixture of the candidates plus
     ``tanh(residual) * residual_fraction * spread``, ``spread`` the candidates' max - min at
     the pixel: where the classical fills agree the network cannot move away from them.
     """
     count = len(CANDIDATES)
-    candidates = x[:, CANDIDATE_CHANNEL : CANDIDATE_CHANNEL + count]
     weights = torch.softmax(raw[:, :count], dim=1)
     disparity = (weights * candidates).sum(1, keepdim=True)
     if residual_fraction > 0:
@@ -94,6 +136,14 @@ def guided_prediction(
         disparity = disparity + torch.tanh(raw[:, count : count + 1]) * residual_fraction * spread
     log_scale = raw[:, count + 1 : count + 2].clamp(LOG_SCALE_MIN, LOG_SCALE_MAX)
     return disparity, log_scale
+
+
+def guided_prediction(
+    raw: torch.Tensor, x: torch.Tensor, residual_fraction: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``mixture_prediction`` of the candidate channels of the network input ``x``."""
+    candidates = x[:, CANDIDATE_CHANNEL:DISTANCE_CHANNEL]
+    return mixture_prediction(raw, candidates, residual_fraction)
 
 
 def confidence_from_scale(scale_px: np.ndarray) -> np.ndarray:

@@ -561,12 +561,12 @@ def run_in_process(argv: list) -> int:
 )
 def test_write_failure_names_the_output_and_the_cause(work, monkeypatch, capsys, code, words):
     """A full disk or a read-only file system (simulated: neither can be made here)."""
-    import depthloop.cli
+    import depthloop.pipeline.frame_jobs
 
     def failing_write(path, image):
         raise OSError(code, os.strerror(code), str(path))
 
-    monkeypatch.setattr(depthloop.cli, "write_png", failing_write)
+    monkeypatch.setattr(depthloop.pipeline.frame_jobs, "write_png", failing_write)
     out = work / "filled"
     before = snapshot(work)
     assert run_in_process(["fill", tree(work), out, "--model", model(work)]) == 2

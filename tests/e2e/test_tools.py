@@ -18,8 +18,24 @@ def test_speed_times_every_row_at_a_tiny_size(tmp_path, monkeypatch, capsys):
     from tools import speed
 
     out = tmp_path / "bench.json"
-    run_tool(speed.main, ["--runs", "1", "--size", "32", "16", "--out", out], monkeypatch)
+    argv = [
+        "--runs",
+        "1",
+        "--size",
+        "32",
+        "16",
+        "--native-frames",
+        "2",
+        "--native-size",
+        "64",
+        "32",
+    ]
+    run_tool(speed.main, [*argv, "--out", out], monkeypatch)
     report = json.loads(out.read_text())
+    for method in ("guided", "nearest"):
+        assert report[f"{method}_native_peak_rss_mb"] > 0
+        assert f"{method}_native_s_per_frame" in report
+    assert report["native_size"] == "64x32" and report["cluster_2_fill_s"] > 0
     assert report["setup"].startswith("32x16,") and report["runs"] == 1
     rows = {(row["method"], row["backend"]) for row in report["rows"]}
     assert (speed.NEAREST_ROW, "scipy") in rows and any(n.startswith("guided") for n, _ in rows)

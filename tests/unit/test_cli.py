@@ -332,3 +332,55 @@ def test_default_checkpoints_follow_params(tree, tmp_path, monkeypatch, capsys):
     assert run(["fill", tree, tmp_path / "filled", "--method", "guided"]) == 2
     err = capsys.readouterr().err
     assert "models/guided/self.pt: missing" in err and "guided.default self" in err
+
+
+def tree_files(root: Path) -> dict[str, bytes]:
+    """Every PNG under ``root`` by relative path, with its bytes."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*.png"))}
+
+
+def test_shards_split_a_tree_into_disjoint_parts_that_make_up_the_whole(tree, tmp_path):
+    guided = tiny_guided(tmp_path / "g.pt")
+    options = ["--model", guided, "--confidence"]
+    assert run(["fill", tree, tmp_path / "all", *options, tmp_path / "all_conf"]) == 0
+    parts: dict[str, bytes] = {}
+    for index in range(2):
+        out = tmp_path / f"shard_{index}"
+        argv = ["fill", tree, out, *options, tmp_path / f"conf_{index}", "--shard", f"{index}/2"]
+        assert run(argv) == 0
+        files = tree_files(out)
+        assert len(files) == 1 and not set(files) & set(parts)  # one of the two frames each
+        parts |= files
+    assert parts == tree_files(tmp_path / "all")
+
+
+@pytest.mark.parametrize("shard", ["2/2", "1", "a/2", "-1/2", "0/0"])
+def test_a_bad_shard_is_refused_before_any_output(tree, tmp_path, capsys, shard):
+    assert run(["fill", tree, tmp_path / "out", "--shard", shard]) == 2
+    assert "--shard" in capsys.readouterr().err and not (tmp_path / "out").exists()
+
+
+def test_shard_and_cluster_are_for_trees(tree, tmp_path, capsys):
+    source = disparity(tree, FRAMES[0])
+    for flag, value in (("--shard", "0/2"), ("--cluster", "tcp://127.0.0.1:1")):
+        assert run(["fill", source, tmp_path / "one.png", "--method", "nearest", flag, value]) == 2
+        assert f"{flag} splits a tree; INPUT is one file" in capsys.readouterr().err
+    assert not (tmp_path / "one.png").exists()
+
+
+def test_onnxruntime_and_torch_fill_a_tree_within_one_code(tree, tmp_path):
+    guided = tiny_guided(tmp_path / "g.pt")
+    fills = {}
+    for runtime in ("torch", "onnxruntime"):
+        assert run(["fill", tree, tmp_path / runtime, "--model", guided, "--runtime", runtime]) == 0
+        fills[runtime] = tree_files(tmp_path / runtime)
+    for name, png in fills["torch"].items():
+        a = read_disparity_bytes(png)
+        b = read_disparity_bytes(fills["onnxruntime"][name])
+        assert int(np.abs(a.astype(int) - b.astype(int)).max()) <= 1  # the 1/256 px step
+
+
+def read_disparity_bytes(png: bytes) -> np.ndarray:
+    import cv2
+
+    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)

@@ -6,18 +6,26 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from scipy import ndimage
 
-from depthloop.classical import fill_background, fill_nearest, fill_weighted_median
+from depthloop.classical import (
+    fill_background,
+    fill_row_interpolation,
+    fill_weighted_median,
+)
 from depthloop.data.guided_dataset import GuidedDataset, grow_sideways, hide_like_holes
 from depthloop.errors import DepthloopError
 from depthloop.evaluation.metrics import sparsification
 from depthloop.fill.filler import decode_confidence
-from depthloop.fill.guided import guided_fill
+from depthloop.fill.guided import guided_fill, network_input, network_stride
+from depthloop.fill.runtime import NetworkRunner, resolve_runtime
 from depthloop.io.cityscapes import encode_disparity, frame_path, read_disparity, read_frame_index
 from depthloop.network.checkpoint import GUIDED_KIND, LoadedModel, load_checkpoint, save_checkpoint
 from depthloop.network.guided_encoding import (
     CANDIDATE_CHANNEL,
     CANDIDATES,
+    DISTANCE_CHANNEL,
+    DISTANCE_NORM,
     GUIDED_CHANNELS,
     GUIDED_OUTPUTS,
     candidate_fills,
@@ -63,28 +71,82 @@ def test_input_is_the_same_for_a_frame_at_any_disparity_scale():
     assert scale2 == pytest.approx(3 * scale1)
     np.testing.assert_allclose(x1, x2, rtol=1e-5, atol=1e-6)
     assert np.all(x1[0][~valid] == 0) and np.array_equal(x1[1] > 0, valid)
-    np.testing.assert_allclose(x1[2] * scale1, fill_nearest(disparity, valid), rtol=1e-6)
     np.testing.assert_allclose(x1[3] * scale1, fill_background(disparity, valid), rtol=1e-6)
 
 
 def test_candidates_are_classical_fills_that_keep_measured_pixels():
     disparity, valid, _ = plane()
+    valid[3] = False  # a row and a column without a measurement take the 2-D nearest pixel
+    valid[:, 5] = False
     candidates, distance = candidate_fills(disparity, valid)
     assert candidates.shape == (len(CANDIDATES), *disparity.shape)
     assert np.all(candidates[:, valid] == disparity[valid]) and np.isfinite(candidates).all()
+    for candidate, classical in zip(
+        candidates[1:],
+        [
+            fill_background(disparity, valid),
+            fill_background(disparity, valid, axis=0),
+            fill_row_interpolation(disparity, valid),
+        ],
+        strict=True,
+    ):
+        empty_line = (~valid.any(1, keepdims=True)) | (~valid.any(0, keepdims=True))
+        np.testing.assert_array_equal(candidate[~empty_line], classical[~empty_line])
+    # OpenCV's nearest measurement: the nearest and its distance, up to its metric's 1 px
+    exact_distance = ndimage.distance_transform_edt(~valid)
+    points = np.indices(valid.shape).reshape(2, -1).T
+    measured = np.argwhere(valid)
+    gaps = np.hypot(*(points[:, None] - measured[None]).transpose(2, 0, 1))  # pixel x measured
+    same_value = candidates[0].reshape(-1, 1) == disparity[valid][None]
+    taken = np.where(same_value, gaps, np.inf).min(1).reshape(valid.shape)
+    assert np.all(taken <= exact_distance + 1.0)  # a nearest measurement, up to near-ties
+    np.testing.assert_allclose(distance, exact_distance, atol=1.0)
     assert np.all(distance[valid] == 0) and np.all(distance[~valid] >= 1)
+
+
+def test_network_input_subsamples_the_full_size_input():
+    disparity, valid, rgb = plane(30, 45)
+    full, scale = guided_input(disparity, valid, rgb)
+    x, candidates, coarse_scale = network_input(disparity, valid, rgb, stride=3)
+    assert coarse_scale == scale and candidates.shape == (len(CANDIDATES), 30, 45)
+    expected = full[:, 1::3, 1::3].copy()
+    distance = np.expm1(expected[DISTANCE_CHANNEL] * DISTANCE_NORM) / 3
+    expected[DISTANCE_CHANNEL] = np.log1p(distance) / DISTANCE_NORM
+    np.testing.assert_allclose(x, expected, rtol=1e-5, atol=1e-6)
+    assert network_stride(2048, 768) == 3 and network_stride(741, 768) == 1
+    assert network_stride(2048, None) == 1
 
 
 @pytest.mark.parametrize("size", [(24, 40), (17, 33)])
 def test_fill_keeps_measured_codes_and_gives_a_confidence_everywhere(size):
     disparity, valid, rgb = plane(*size)
     codes = encode_disparity(disparity, valid)
-    filled, confidence = guided_fill(tiny_guided(), codes, rgb, torch.device("cpu"))
+    loaded = tiny_guided()
+    runner = NetworkRunner(loaded.model, torch.device("cpu"), "torch")
+    filled, confidence = guided_fill(loaded, codes, rgb, runner, max_width=size[1] // 2)
     assert filled.shape == codes.shape and filled.dtype == np.uint16
     np.testing.assert_array_equal(filled[valid], codes[valid])
     assert (filled > 0).all()  # predictions are clamped at 0 px, a valid code
     assert confidence.dtype == np.float32 and np.all(confidence[valid] == 1.0)
     assert np.all((confidence[~valid] > 0) & (confidence[~valid] < 1))
+
+
+def test_onnxruntime_fills_as_torch_does_within_one_code():
+    disparity, valid, rgb = plane(33, 50)
+    codes = encode_disparity(disparity, valid)
+    loaded = tiny_guided()
+    fills = {
+        runtime: guided_fill(loaded, codes, rgb, NetworkRunner(loaded.model, cpu, runtime), None)
+        for runtime, cpu in (("torch", torch.device("cpu")), ("onnxruntime", torch.device("cpu")))
+    }
+    torch_fill, ort_fill = fills["torch"], fills["onnxruntime"]
+    # the encoding's step is 1/256 px: the runtimes round the same mixture to codes 1 apart
+    assert int(np.abs(torch_fill[0].astype(int) - ort_fill[0].astype(int)).max()) <= 1
+    np.testing.assert_allclose(torch_fill[1], ort_fill[1], atol=1e-4)
+    assert resolve_runtime("auto", torch.device("cpu")) == "onnxruntime"
+    assert resolve_runtime("auto", torch.device("cuda")) == "torch"
+    with pytest.raises(ValueError, match="CPU"):
+        resolve_runtime("onnxruntime", torch.device("cuda"))
 
 
 def test_prediction_mixes_the_candidates_within_a_bounded_residual():

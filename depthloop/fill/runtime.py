@@ -1,0 +1,61 @@
+"""Run a network on one input array at a time: ONNX Runtime on CPU where it is installed (the
+faster CPU runtime, ``docs/speed.md``), torch otherwise and on CUDA.
+
+ONNX graphs of the U-Net hold one input size (``depthloop.network.export``), so a session is
+traced for each size it meets and kept; a tree of same-size frames traces once.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import torch
+
+RUNTIMES = ("auto", "torch", "onnxruntime")
+
+
+def resolve_runtime(runtime: str, device: torch.device) -> str:
+    """The runtime ``auto`` stands for on ``device``, or ``runtime`` itself, checked."""
+    if runtime not in RUNTIMES:
+        raise ValueError(f"runtime must be one of {RUNTIMES}, found {runtime!r}")
+    if runtime == "auto":
+        available = importlib.util.find_spec("onnxruntime") is not None
+        return "onnxruntime" if device.type == "cpu" and available else "torch"
+    if runtime == "onnxruntime" and device.type != "cpu":
+        raise ValueError(f"the onnxruntime runtime runs on the CPU; found device {device}")
+    return runtime
+
+
+class NetworkRunner:
+    """``runner(x)``: the raw output (C_out, H, W) of ``model`` for one float32 input (C, H, W)."""
+
+    def __init__(self, model: torch.nn.Module, device: torch.device, runtime: str = "auto"):
+        self.device = device
+        self.runtime = resolve_runtime(runtime, device)
+        self.model = model.eval().to(device)
+        if device.type == "cpu" and self.runtime == "torch":
+            # channels_last runs the convolutions about 2x faster on CPU
+            self.model = self.model.to(memory_format=torch.channels_last)
+        self._sessions: dict[tuple[int, ...], object] = {}
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        if self.runtime == "onnxruntime":
+            from depthloop.network.export import INPUT_NAME, OUTPUT_NAME
+
+            session = self._sessions.get(x.shape) or self._trace(x)
+            batch = np.ascontiguousarray(x[None], np.float32)
+            return session.run([OUTPUT_NAME], {INPUT_NAME: batch})[0][0]
+        batch = torch.from_numpy(np.ascontiguousarray(x[None])).to(self.device)
+        if self.device.type == "cpu":
+            batch = batch.contiguous(memory_format=torch.channels_last)
+        with torch.inference_mode():
+            return self.model(batch).float()[0].cpu().numpy()
+
+    def _trace(self, x: np.ndarray):
+        # imported here: onnx and onnxruntime take about a second to import
+        from depthloop.network.export import onnx_bytes, ort_session
+
+        session = ort_session(onnx_bytes(self.model, x.shape), threads=torch.get_num_threads())
+        self._sessions[x.shape] = session
+        return session

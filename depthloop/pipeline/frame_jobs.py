@@ -1,0 +1,207 @@
+"""The frames a command processes, and writing their results: one job per frame of a
+Cityscapes tree (or one file), an interleaved share of them for ``--shard I/N``, and the
+atomic, pipelined writing of what a function makes of each (``write_jobs``)."""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from depthloop.errors import DepthloopError, Incomplete, file_error
+from depthloop.fill.filler import NoMeasuredPixel, encode_confidence
+from depthloop.io.cityscapes import (
+    SUFFIX,
+    discover_frames,
+    frame_path,
+    is_hidden,
+    read_disparity,
+    read_rgb,
+    write_png,
+)
+from depthloop.io.outputs import atomic_dir, atomic_file
+from depthloop.io.streams import BackgroundWriter, prefetched
+
+# what a command does to one frame: (disparity codes, RGB) -> codes or a FilledFrame
+FrameFunction = Callable[[np.ndarray | None, np.ndarray | None], object]
+
+
+@dataclass(frozen=True)
+class Job:
+    """One frame to process: its input files and its output path relative to the output."""
+
+    disparity: Path | None
+    rgb: Path | None
+    output: Path
+
+
+def read_inputs(job: Job) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Read a job's disparity codes and RGB image; their sizes must agree."""
+    codes = None if job.disparity is None else read_disparity(job.disparity)
+    rgb = None if job.rgb is None else read_rgb(job.rgb)
+    if codes is not None and rgb is not None and rgb.shape[:2] != codes.shape:
+        raise file_error(
+            job.disparity,
+            f"size {codes.shape[1]}x{codes.shape[0]} does not match its RGB image {job.rgb} "
+            f"({rgb.shape[1]}x{rgb.shape[0]})",
+        )
+    return codes, rgb
+
+
+def found_splits(root: Path) -> list[str]:
+    """The split folders under ``root/leftImg8bit`` (none if the folder is absent)."""
+    images = root / "leftImg8bit"
+    splits = (
+        sorted(p.name for p in images.iterdir() if p.is_dir() and not is_hidden(Path(p.name)))
+        if images.is_dir()
+        else []
+    )
+    if images.is_dir() and not splits:
+        raise file_error(images, "holds no split folders (e.g. train/, val/, test/)")
+    return splits
+
+
+def tree_jobs(root: Path, splits: list[str] | None, disparity: bool, rgb: bool) -> list[Job]:
+    """One job per frame of a Cityscapes tree; every frame must have the files it needs."""
+    kinds = ("disparity",) * disparity + ("leftImg8bit",) * rgb
+    twice = sorted({split for split in splits or [] if splits.count(split) > 1})
+    if twice:
+        raise file_error(
+            root / "leftImg8bit", f"--splits lists {', '.join(twice)} twice; give each split once"
+        )
+    splits = splits or found_splits(root)
+    frames = discover_frames(root, splits, kinds)
+    if disparity:
+        # frames are listed by their left images; a disparity map without one would go unfilled
+        listed = {frame_path(root, "disparity", frame) for frame in frames}
+        for split in splits:
+            folder = root / "disparity" / split
+            for path in sorted(folder.glob(f"*/*{SUFFIX['disparity']}")):
+                if path not in listed and not is_hidden(path.relative_to(folder)):
+                    raise file_error(path, "no left image beside it in leftImg8bit/ (restore it)")
+    return [
+        Job(
+            frame_path(root, "disparity", frame) if disparity else None,
+            frame_path(root, "leftImg8bit", frame) if rgb else None,
+            frame_path(Path(), "disparity", frame),
+        )
+        for frame in frames
+    ]
+
+
+def write_jobs(
+    jobs: list[Job],
+    output: Path,
+    fn: FrameFunction,
+    description: str,
+    folder: bool,
+    replace: bool,
+    confidence: Path | None = None,
+) -> None:
+    """Write ``fn(codes, rgb)`` of each job under the ``output`` folder, or of the one job to the
+    ``output`` file, atomically: an error leaves no output. ``fn`` returns codes or a
+    ``FilledFrame``; with ``confidence``, its confidence goes to the same relative path there.
+    ``replace``: an existing output (for a folder, one depthloop wrote) may be replaced;
+    otherwise the run fails and keeps it. A frame of a tree with no measured pixel is skipped:
+    the others are written, then ``Incomplete`` names the skipped ones."""
+    if folder:
+        process = functools.partial(write_pipelined, jobs, fn, description)
+        write_tree(len(jobs), output, replace, confidence, process)
+        return
+    with contextlib.ExitStack() as stack:
+        tmp = stack.enter_context(atomic_file(output, replace=replace))
+        confidence_tmp = (
+            None
+            if confidence is None
+            else stack.enter_context(atomic_file(confidence, replace=replace))
+        )
+        (job,) = jobs
+        try:
+            result = fn(*read_inputs(job))
+        except NoMeasuredPixel as error:
+            raise file_error(job.disparity, f"{error}; give a map with measurements") from None
+        write_frame(result, tmp, confidence_tmp)
+
+
+def write_pipelined(
+    jobs: list[Job], fn: FrameFunction, description: str, tmp: Path, confidence_tmp: Path | None
+) -> list[Path]:
+    """Write ``fn`` of each job under ``tmp`` (its confidence under ``confidence_tmp``) while
+    the next frames are read and the last ones written; return the skipped frames' maps."""
+    skipped = []
+    with BackgroundWriter() as writer, contextlib.closing(prefetched(jobs, read_inputs)) as frames:
+        for job, inputs in tqdm(frames, total=len(jobs), desc=description, unit="frame"):
+            try:
+                result = fn(*inputs.result())
+            except NoMeasuredPixel:
+                skipped.append(job.disparity)
+                continue
+            confidence_path = None if confidence_tmp is None else confidence_tmp / job.output
+            writer.submit(write_frame, result, tmp / job.output, confidence_path)
+        writer.close()
+    return skipped
+
+
+def write_tree(
+    count: int,
+    output: Path,
+    replace: bool,
+    confidence: Path | None,
+    process: Callable[[Path, Path | None], list[Path]],
+) -> None:
+    """Run ``process(tmp, confidence_tmp)`` (which writes ``count`` frames' results there and
+    returns the maps it skipped) into temporary folders, then commit them as ``output`` and
+    ``confidence`` together: an error leaves neither."""
+    with contextlib.ExitStack() as stack:
+        tmp = stack.enter_context(atomic_dir(output, replace=replace, marker=True))
+        confidence_tmp = (
+            None
+            if confidence is None
+            else stack.enter_context(atomic_dir(confidence, replace=replace, marker=True))
+        )
+        skipped = process(tmp, confidence_tmp)
+        expected = count - len(skipped)
+        written = sum(1 for _ in tmp.rglob(f"*{SUFFIX['disparity']}"))
+        if written != expected:  # never report a success that is not on disk
+            missing = expected - written
+            raise file_error(output, f"{missing} of {expected} frames were not written; none kept")
+    if skipped:
+        others = (
+            ""
+            if len(skipped) == 1
+            else f" (and {len(skipped) - 1} more: " + ", ".join(map(str, skipped[1:])) + ")"
+        )
+        raise Incomplete(
+            f"{skipped[0]}: has no measured pixel, so nothing was written for it{others}; "
+            f"the other {expected} frame(s) were written to {output}; re-measure or remove "
+            "those maps"
+        )
+
+
+def write_frame(result, path: Path, confidence_path: Path | None) -> None:
+    """Write a frame's codes (or a ``FilledFrame``'s) and, when asked, its confidence."""
+    write_png(path, getattr(result, "disparity", result))
+    if confidence_path is not None:
+        write_png(confidence_path, encode_confidence(result.confidence))
+
+
+def parse_shard(text: str) -> tuple[int, int]:
+    """``"I/N"`` -> (I, N), 0 <= I < N: shard I of N (0-based, as SLURM array and Kubernetes
+    indexed-job indices are)."""
+    index, slash, count = text.partition("/")
+    if not (slash and index.isdigit() and count.isdigit()) or not int(index) < int(count):
+        raise DepthloopError(
+            f"--shard {text}: give I/N with 0 <= I < N, e.g. --shard 0/4 for the first of 4"
+        )
+    return int(index), int(count)
+
+
+def shard_jobs(jobs: list[Job], index: int, count: int) -> list[Job]:
+    """Shard ``index`` of ``count`` of a tree's jobs: frames index, index + count, ... in the
+    tree's sorted order, so the shards are disjoint and together hold every frame."""
+    return jobs[index::count]

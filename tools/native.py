@@ -1,0 +1,153 @@
+"""Time ``depthloop fill`` on a tree of native-size frames, end to end through the command:
+reading, filling and writing each frame, per frame and with its peak memory; and the same
+tree filled on a local Dask cluster of 1 and 2 workers.
+
+Frames are the embedded test split upscaled to the size (disparity scaled with the width,
+nearest-neighbour, so the holes keep their shapes), or random frames without the pipeline's
+data. Each method runs on a tree of one frame and of ``frames`` frames in a fresh process;
+the difference, divided by ``frames - 1``, is the time per frame without start-up (imports,
+loading the filler, tracing its ONNX graph) and the first frame's warm-up. Peak memory is
+the larger tree's process maximum RSS. Used by ``tools.speed`` (``--native-frames``).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from depthloop.io.cityscapes import (
+    Frame,
+    decode_disparity,
+    encode_disparity,
+    frame_path,
+    read_disparity,
+    read_frame_index,
+    read_rgb,
+    write_png,
+)
+
+NATIVE_SIZE = (2048, 1024)  # Cityscapes
+NATIVE_FRAMES = 8
+SOURCE_SPLIT = "test"
+
+
+def source_frames(
+    count: int, prepared: Path, gen0: Path, seed: int = 0
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``count`` (measured codes, RGB) of the embedded test split, or random ones without it."""
+    index = prepared / "frames.csv"
+    if index.is_file() and gen0.is_dir():
+        frames = [f for f in read_frame_index(index) if f.split == SOURCE_SPLIT][:count]
+        return [
+            (
+                read_disparity(frame_path(gen0, "disparity", frame)),
+                read_rgb(frame_path(prepared, "leftImg8bit", frame)),
+            )
+            for frame in frames
+        ]
+    rng = np.random.default_rng(seed)
+    return [
+        (
+            encode_disparity(rng.uniform(1, 64, (240, 480)), rng.random((240, 480)) > 0.5),
+            rng.integers(0, 256, (240, 480, 3), dtype=np.uint8),
+        )
+        for _ in range(count)
+    ]
+
+
+def upscaled(codes: np.ndarray, rgb: np.ndarray, size: tuple[int, int]) -> tuple:
+    """A frame at ``size`` (width, height): holes and disparities nearest-neighbour, the
+    disparity scaled with the width, RGB bilinear."""
+    disparity, valid = decode_disparity(codes)
+    factor = np.float32(size[0] / codes.shape[1])
+    near = cv2.INTER_NEAREST
+    big = cv2.resize(disparity, size, interpolation=near) * factor
+    measured = cv2.resize(valid.astype(np.uint8), size, interpolation=near) > 0
+    return encode_disparity(big, measured), cv2.resize(rgb, size, interpolation=cv2.INTER_LINEAR)
+
+
+def write_tree(root: Path, frames: list[tuple], size: tuple[int, int]) -> None:
+    """A Cityscapes tree of ``frames`` upscaled to ``size`` under ``root``."""
+    for number, (codes, rgb) in enumerate(frames):
+        frame = Frame(SOURCE_SPLIT, "native", 0, number)
+        big_codes, big_rgb = upscaled(codes, rgb, size)
+        write_png(frame_path(root, "disparity", frame), big_codes)
+        write_png(frame_path(root, "leftImg8bit", frame), big_rgb)
+
+
+def run_fill(tree: Path, output: Path, options: list[str]) -> tuple[float, float]:
+    """(wall seconds, peak RSS MB) of ``depthloop fill tree output *options`` in a fresh
+    process."""
+    command = [sys.executable, "-m", "depthloop.cli", "fill", str(tree), str(output), *options]
+    start = time.perf_counter()
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(process.pid, 0)
+    seconds = time.perf_counter() - start
+    process.returncode = os.waitstatus_to_exitcode(status)
+    error = process.stderr.read().decode() if process.stderr else ""
+    if process.returncode != 0:
+        raise RuntimeError(f"{' '.join(command)} failed ({process.returncode}): {error[-2000:]}")
+    return seconds, usage.ru_maxrss / 1024  # Linux reports KiB
+
+
+def native_rows(
+    methods: dict[str, list[str]],
+    frames: int = NATIVE_FRAMES,
+    size: tuple[int, int] = NATIVE_SIZE,
+    prepared: Path = Path("data/prepared"),
+    gen0: Path = Path("data/gen_0"),
+) -> dict[str, float]:
+    """``<name>_native_s_per_frame`` and ``<name>_native_peak_rss_mb`` for each method
+    (name -> ``depthloop fill`` options), on trees of 1 and ``frames`` frames at ``size``."""
+    if frames < 2:
+        raise ValueError(f"native timing needs at least 2 frames, got {frames}")
+    report: dict[str, float] = {}
+    with tempfile.TemporaryDirectory(prefix="native-") as work:
+        trees = {count: Path(work) / f"tree_{count}" for count in (1, frames)}
+        source = source_frames(frames, prepared, gen0)
+        for count, tree in trees.items():
+            write_tree(tree, source[:count], size)
+        for name, options in methods.items():
+            times = {}
+            for count, tree in trees.items():
+                times[count], peak = run_fill(tree, Path(work) / f"out_{name}_{count}", options)
+            report[f"{name}_native_s_per_frame"] = (times[frames] - times[1]) / (frames - 1)
+            report[f"{name}_native_startup_s"] = times[1] - report[f"{name}_native_s_per_frame"]
+            report[f"{name}_native_peak_rss_mb"] = peak
+    return report
+
+
+def cluster_rows(
+    options: list[str],
+    frames: int = NATIVE_FRAMES,
+    size: tuple[int, int] = NATIVE_SIZE,
+    prepared: Path = Path("data/prepared"),
+    gen0: Path = Path("data/gen_0"),
+) -> dict[str, float]:
+    """Wall time of filling the ``frames`` tree on a local Dask cluster of 1 and of 2 worker
+    processes (one thread each), the cluster's own start-up measured apart."""
+    from distributed import LocalCluster
+
+    report: dict[str, float] = {}
+    with tempfile.TemporaryDirectory(prefix="cluster-") as work:
+        tree = Path(work) / "tree"
+        write_tree(tree, source_frames(frames, prepared, gen0), size)
+        for workers in (1, 2):
+            start = time.perf_counter()
+            with LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+            ) as cluster:
+                report[f"cluster_{workers}_startup_s"] = time.perf_counter() - start
+                output = Path(work) / f"out_{workers}"
+                seconds, _ = run_fill(
+                    tree, output, [*options, "--cluster", cluster.scheduler_address]
+                )
+                report[f"cluster_{workers}_fill_s"] = seconds
+    return report
