@@ -151,3 +151,76 @@ def cluster_rows(
                 )
                 report[f"cluster_{workers}_fill_s"] = seconds
     return report
+
+
+def guided_pieces(
+    checkpoint: Path,
+    size: tuple[int, int] = NATIVE_SIZE,
+    runs: int = 3,
+    prepared: Path = Path("data/prepared"),
+    gen0: Path = Path("data/gen_0"),
+) -> dict[str, float]:
+    """Milliseconds (median of ``runs``) of each piece of the guided fill of one frame at
+    ``size``, in this process, as ``depthloop fill`` runs them."""
+    import statistics
+
+    import torch
+
+    from depthloop.classical import background_from_sides, interpolation_from_sides, line_sides
+    from depthloop.fill.filler import encode_confidence
+    from depthloop.fill.guided import (
+        NETWORK_MAX_WIDTH,
+        guided_result,
+        network_input,
+        network_stride,
+        residual_fraction_of,
+        upsampled,
+    )
+    from depthloop.fill.runtime import NetworkRunner
+    from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint
+    from depthloop.network.guided_encoding import nearest_measurement
+
+    codes, rgb = upscaled(*source_frames(1, prepared, gen0)[0], size)
+    loaded = load_checkpoint(checkpoint, GUIDED_KIND)
+    network = NetworkRunner(loaded.model, torch.device("cpu"))
+    disparity, valid = decode_disparity(codes)
+    stride = network_stride(size[0], NETWORK_MAX_WIDTH)
+    x, candidates, scale = network_input(disparity, valid, rgb, stride)
+    coarse = network(x)
+    raw = upsampled(coarse, *codes.shape)
+    filled, confidence = guided_result(codes, candidates, raw, scale, residual_fraction_of(loaded))
+    across = np.ascontiguousarray(disparity.T), np.ascontiguousarray(valid.T)
+    sides = line_sides(disparity, valid, 1)
+    with tempfile.TemporaryDirectory(prefix="pieces-") as work:
+        pieces = {
+            "decode": lambda: decode_disparity(codes),
+            "nearest_measurement": lambda: nearest_measurement(disparity, valid),
+            "row_scans": lambda: line_sides(disparity, valid, 1),
+            "column_fill": lambda: background_from_sides(
+                line_sides(*across, axis=1), *across, 1, disparity.T
+            ),
+            "row_fills_from_scans": lambda: (
+                background_from_sides(sides, disparity, valid, 1),
+                interpolation_from_sides(sides, disparity, valid),
+            ),
+            "network_input_total": lambda: network_input(disparity, valid, rgb, stride),
+            f"network_1/{stride}": lambda: network(x),
+            "upsample": lambda: upsampled(coarse, *codes.shape),
+            "mixture_at_holes": lambda: guided_result(
+                codes, candidates, raw, scale, residual_fraction_of(loaded)
+            ),
+            "write_png_pair": lambda: (
+                write_png(Path(work) / "d.png", filled),
+                write_png(Path(work) / "c.png", encode_confidence(confidence)),
+            ),
+        }
+        times = {}
+        for name, piece in pieces.items():
+            piece()
+            samples = []
+            for _ in range(runs):
+                start = time.perf_counter()
+                piece()
+                samples.append((time.perf_counter() - start) * 1000)
+            times[name] = statistics.median(samples)
+    return times

@@ -62,7 +62,7 @@ from depthloop.pipeline.completion import (
     score_completion,
     train_completion_unet,
 )
-from tools.native import NATIVE_FRAMES, NATIVE_SIZE, cluster_rows, native_rows
+from tools.native import NATIVE_FRAMES, NATIVE_SIZE, cluster_rows, guided_pieces, native_rows
 
 WIDTH, HEIGHT = 480, 320  # the paper's model resolution
 TORCH_THREADS = 2  # the 2-core budget the speed targets are set for
@@ -588,7 +588,7 @@ def training_data(args: argparse.Namespace) -> TrainingData | None:
     return TrainingData(args.prepared, args.gen0, args.target, args.loop_model, args.train_epochs)
 
 
-def native_report(frames: int, size: tuple[int, int]) -> dict:
+def native_report(frames: int, size: tuple[int, int], cluster: bool = True) -> dict:
     """The guided filler and the nearest fill through ``depthloop fill`` on a tree of
     ``frames`` frames at ``size`` (``tools.native``), and the guided fill on a local Dask
     cluster of 1 and 2 workers when Dask is installed. The guided filler is the pipeline's
@@ -614,7 +614,8 @@ def native_report(frames: int, size: tuple[int, int]) -> dict:
         report = {"native_size": f"{size[0]}x{size[1]}", "native_frames": frames}
         report |= {"native_guided_checkpoint": str(checkpoint)}
         report |= native_rows(methods, frames, size)
-        if importlib.util.find_spec("distributed") is not None:
+        report["guided_native_pieces_ms"] = guided_pieces(checkpoint, size)
+        if cluster and importlib.util.find_spec("distributed") is not None:
             report |= cluster_rows(guided, frames, size)
     return report
 
@@ -635,6 +636,9 @@ def main() -> None:
         default=NATIVE_FRAMES,
         help=f"frames of the native-size tree filled through depthloop fill (default "
         f"{NATIVE_FRAMES}; 0 skips it)",
+    )
+    parser.add_argument(
+        "--skip-cluster", action="store_true", help="skip the local Dask cluster rows"
     )
     parser.add_argument(
         "--native-size",
@@ -671,7 +675,8 @@ def main() -> None:
         print(format_rows(rows))
         report = summary(rows) | {"rows": [row.as_dict() for row in rows]}
         if args.native_frames:
-            native = native_report(args.native_frames, tuple(args.native_size))
+            size = tuple(args.native_size)
+            native = native_report(args.native_frames, size, not args.skip_cluster)
             print("\n".join(f"{key}: {value}" for key, value in native.items()))
             report |= native
     print(f"at end: {load_average()}")

@@ -86,6 +86,24 @@ def test_cluster_fill_reports_skipped_frames_and_refuses_what_the_local_fill_ref
     assert run(["fill", tree, tree / "disparity" / "x", "--cluster", cluster]) == 2
 
 
+def test_cluster_predict_is_the_local_predict_byte_for_byte(cluster, tmp_path):
+    import torch
+
+    from depthloop.network.checkpoint import LOOP_KIND
+    from depthloop.network.unet import UNet
+    from tests.helpers import save_tiny_checkpoint
+
+    torch.manual_seed(0)
+    args = {"in_channels": 3, "out_channels": 1, "base_width": 4, "depth": 2, "separable": False}
+    loop = save_tiny_checkpoint(
+        tmp_path / "u.pt", UNet(**args).eval(), LOOP_KIND, args, (32, 16), 32.0
+    )
+    tree = write_tree(tmp_path / "tree")
+    for name, where in (("local", []), ("remote", ["--cluster", cluster])):
+        assert run(["predict", tree, tmp_path / name, "--loop-model", loop, *where]) == 0
+    assert tree_files(tmp_path / "remote") == tree_files(tmp_path / "local") != {}
+
+
 def test_a_wrong_cluster_address_is_a_clear_error(tmp_path, capsys):
     tree = write_tree(tmp_path / "tree", FRAMES[:1])
     assert run(["fill", tree, tmp_path / "out", "--cluster", "tcp://127.0.0.1:9"]) == 2

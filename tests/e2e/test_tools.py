@@ -35,7 +35,7 @@ def test_speed_times_every_row_at_a_tiny_size(tmp_path, monkeypatch, capsys):
     for method in ("guided", "nearest"):
         assert report[f"{method}_native_peak_rss_mb"] > 0
         assert f"{method}_native_s_per_frame" in report
-    assert report["native_size"] == "64x32" and report["cluster_2_fill_s"] > 0
+    assert report["native_size"] == "64x32" and report["guided_native_pieces_ms"]["decode"] > 0
     assert report["setup"].startswith("32x16,") and report["runs"] == 1
     rows = {(row["method"], row["backend"]) for row in report["rows"]}
     assert (speed.NEAREST_ROW, "scipy") in rows and any(n.startswith("guided") for n, _ in rows)
