@@ -25,6 +25,7 @@ from depthloop.network.checkpoint import LOOP_KIND, load_checkpoint
 from depthloop.pipeline.frame_jobs import FrameFunction, Job, read_inputs, write_frame, write_tree
 
 CLUSTER_EXTRA = "pip install 'depthloop[cluster]'  # Dask distributed"
+CONNECT_TIMEOUT_S = 30  # how long to wait for the scheduler before giving up
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,7 @@ def connect(address: str):
     except ImportError:
         raise DepthloopError(f"--cluster needs Dask distributed: {CLUSTER_EXTRA}") from None
     try:
-        return Client(address, timeout="30s")
+        return Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
     except OSError as error:
         raise DepthloopError(f"--cluster {address}: no Dask scheduler there ({error})") from None
 

@@ -32,16 +32,35 @@ def test_speed_times_every_row_at_a_tiny_size(tmp_path, monkeypatch, capsys):
     ]
     run_tool(speed.main, [*argv, "--out", out], monkeypatch)
     report = json.loads(out.read_text())
-    for method in ("guided", "nearest"):
-        assert report[f"{method}_native_peak_rss_mb"] > 0
-        assert f"{method}_native_s_per_frame" in report
-    assert report["native_size"] == "64x32" and report["guided_native_pieces_ms"]["decode"] > 0
     assert report["setup"].startswith("32x16,") and report["runs"] == 1
     rows = {(row["method"], row["backend"]) for row in report["rows"]}
     assert (speed.NEAREST_ROW, "scipy") in rows and any(n.startswith("guided") for n, _ in rows)
     for key in ("guided_ms", "completion_ms", "predict_fill_ms", "nearest_ms"):
         assert report[key] > 0, key
     assert "guided filler" in capsys.readouterr().out
+
+
+def test_native_rows_time_depthloop_fill_on_a_tree(tmp_path, monkeypatch):
+    from tools import native, speed
+
+    monkeypatch.chdir(ROOT)
+    rows = native.native_rows({"nearest": ["--method", "nearest"]}, frames=2, size=(64, 32))
+    assert rows["nearest_native_peak_rss_mb"] > 0 and "nearest_native_s_per_frame" in rows
+    _, _, guided_args = speed.designs_from_params()
+    loaded = speed.random_model("guided_filler", guided_args, extra={"residual_fraction": 0.25})
+    checkpoint = tmp_path / "guided.pt"
+    speed.save_checkpoint(
+        checkpoint,
+        loaded.model,
+        kind=loaded.kind,
+        model_args=loaded.model_args,
+        target_scale=loaded.target_scale,
+        input_size=loaded.input_size,
+        params={},
+        extra=loaded.extra,
+    )
+    pieces = native.guided_pieces(checkpoint, size=(64, 32), runs=1)
+    assert pieces["network_1/1"] > 0 and pieces["mixture_at_holes"] > 0
 
 
 def test_speed_reads_the_target_scale_from_params(monkeypatch):
