@@ -8,6 +8,7 @@ traced for each size it meets and kept; a tree of same-size frames traces once.
 from __future__ import annotations
 
 import importlib.util
+from typing import Any
 
 import numpy as np
 import torch
@@ -36,8 +37,8 @@ class NetworkRunner:
         self.model = model.eval().to(device)
         if device.type == "cpu" and self.runtime == "torch":
             # channels_last runs the convolutions about 2x faster on CPU
-            self.model = self.model.to(memory_format=torch.channels_last)
-        self._sessions: dict[tuple[int, ...], object] = {}
+            self.model = self.model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        self._sessions: dict[tuple[int, ...], Any] = {}  # input shape -> onnxruntime session
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         if self.runtime == "onnxruntime":
@@ -46,13 +47,13 @@ class NetworkRunner:
             session = self._sessions.get(x.shape) or self._trace(x)
             batch = np.ascontiguousarray(x[None], np.float32)
             return session.run([OUTPUT_NAME], {INPUT_NAME: batch})[0][0]
-        batch = torch.from_numpy(np.ascontiguousarray(x[None])).to(self.device)
+        tensor = torch.from_numpy(np.ascontiguousarray(x[None])).to(self.device)
         if self.device.type == "cpu":
-            batch = batch.contiguous(memory_format=torch.channels_last)
+            tensor = tensor.contiguous(memory_format=torch.channels_last)
         with torch.inference_mode():
-            return self.model(batch).float()[0].cpu().numpy()
+            return self.model(tensor).float()[0].cpu().numpy()
 
-    def _trace(self, x: np.ndarray):
+    def _trace(self, x: np.ndarray) -> Any:
         # imported here: onnx and onnxruntime take about a second to import
         from depthloop.network.export import onnx_bytes, ort_session
 

@@ -8,7 +8,7 @@ bounded on a tree of any size; results come in the order of the inputs.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, TypeVar
 
@@ -19,7 +19,7 @@ DEPTH = 2  # frames read ahead / writes pending
 
 def prefetched(
     items: Iterable[Item], load: Callable[[Item], Loaded], depth: int = DEPTH
-) -> Iterator[tuple[Item, Future[Loaded]]]:
+) -> Generator[tuple[Item, Future[Loaded]], None, None]:
     """Yield ``(item, future of load(item))`` in order while the next ``depth`` items load in
     a background thread; ``future.result()`` gives the value or raises the load's error."""
     with ThreadPoolExecutor(1, thread_name_prefix="read") as pool:

@@ -52,8 +52,9 @@ def nearest_measurement(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.nd
         holes, cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
     )
     # DIST_LABEL_PIXEL numbers the measured pixels 1, 2, ... in raster order
+    labels = np.asarray(labels, np.int32)
     nearest = np.concatenate([np.zeros(1, np.float32), disparity[valid]]).take(labels)
-    return nearest, distance
+    return nearest, np.asarray(distance, np.float32)
 
 
 def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

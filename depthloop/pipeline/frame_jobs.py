@@ -28,7 +28,7 @@ from depthloop.io.outputs import atomic_dir, atomic_file
 from depthloop.io.streams import BackgroundWriter, prefetched
 
 # what a command does to one frame: (disparity codes, RGB) -> codes or a FilledFrame
-FrameFunction = Callable[[np.ndarray | None, np.ndarray | None], object]
+FrameFunction = Callable[..., object]
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ def read_inputs(job: Job) -> tuple[np.ndarray | None, np.ndarray | None]:
     rgb = None if job.rgb is None else read_rgb(job.rgb)
     if codes is not None and rgb is not None and rgb.shape[:2] != codes.shape:
         raise file_error(
-            job.disparity,
+            str(job.disparity),
             f"size {codes.shape[1]}x{codes.shape[0]} does not match its RGB image {job.rgb} "
             f"({rgb.shape[1]}x{rgb.shape[0]})",
         )
@@ -69,7 +69,8 @@ def found_splits(root: Path) -> list[str]:
 def tree_jobs(root: Path, splits: list[str] | None, disparity: bool, rgb: bool) -> list[Job]:
     """One job per frame of a Cityscapes tree; every frame must have the files it needs."""
     kinds = ("disparity",) * disparity + ("leftImg8bit",) * rgb
-    twice = sorted({split for split in splits or [] if splits.count(split) > 1})
+    listed_splits = splits or []
+    twice = sorted({split for split in listed_splits if listed_splits.count(split) > 1})
     if twice:
         raise file_error(
             root / "leftImg8bit", f"--splits lists {', '.join(twice)} twice; give each split once"
@@ -124,7 +125,7 @@ def write_jobs(
         try:
             result = fn(*read_inputs(job))
         except NoMeasuredPixel as error:
-            raise file_error(job.disparity, f"{error}; give a map with measurements") from None
+            raise file_error(str(job.disparity), f"{error}; give a map with measurements") from None
         write_frame(result, tmp, confidence_tmp)
 
 
