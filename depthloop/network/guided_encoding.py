@@ -52,8 +52,8 @@ def nearest_measurement(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.nd
         holes, cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
     )
     # DIST_LABEL_PIXEL numbers the measured pixels 1, 2, ... in raster order
-    labels = np.asarray(labels, np.int32)
-    nearest = np.concatenate([np.zeros(1, np.float32), disparity[valid]]).take(labels)
+    label_index: np.ndarray = np.asarray(labels, np.int32)
+    nearest = np.concatenate([np.zeros(1, np.float32), disparity[valid]]).take(label_index)
     return nearest, np.asarray(distance, np.float32)
 
 
