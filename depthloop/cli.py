@@ -10,6 +10,7 @@ guarantees.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 
 from depthloop.errors import DepthloopError, file_error, run_stage
@@ -137,11 +138,12 @@ def write_command_jobs(
     description: str,
     folder: bool,
     confidence: Path | None = None,
+    start: Callable[..., tuple] | None = None,
 ) -> None:
-    """``write_jobs`` here, or on the Dask cluster at ``--cluster`` (``task`` rebuilds ``fn``
-    on each worker)."""
+    """``write_jobs`` here (``fn(start(...))`` when given ``start``), or on the Dask cluster
+    at ``--cluster`` (``task`` rebuilds the whole frame function on each worker)."""
     if args.cluster is None:
-        write_jobs(jobs, args.output, fn, description, folder, args.overwrite, confidence)
+        write_jobs(jobs, args.output, fn, description, folder, args.overwrite, confidence, start)
     else:
         write_jobs_on_cluster(args.cluster, jobs, args.output, task, args.overwrite, confidence)
 
@@ -184,7 +186,9 @@ def fill_command(args: argparse.Namespace) -> str:
             args.confidence, outputs, overwrite=args.overwrite, folder=folder, suffix=suffix
         )
     task = WorkerTask(fill_function, recipe)
-    write_command_jobs(args, jobs, task, filler.fill, "fill", folder, args.confidence)
+    write_command_jobs(
+        args, jobs, task, filler.finish, "fill", folder, args.confidence, filler.start
+    )
     confidence = f" and its confidence into {args.confidence}" if args.confidence else ""
     return f"filled {len(jobs)} frame(s) with {filler.name} into {args.output}{confidence}"
 

@@ -4,15 +4,14 @@ tree filled on a local Dask cluster of 1 and 2 workers.
 
 Frames are the embedded test split upscaled to the size (disparity scaled with the width,
 nearest-neighbour, so the holes keep their shapes), or random frames without the pipeline's
-data. Each method runs on a tree of one frame and of ``frames`` frames in a fresh process;
-the difference, divided by ``frames - 1``, is the time per frame without start-up (imports,
-loading the filler, tracing its ONNX graph) and the first frame's warm-up. Peak memory is
-the larger tree's process maximum RSS. Used by ``tools.speed`` (``--native-frames``).
+data. Each method fills the tree in a fresh process that notes when each frame's result is
+written: from the first to the last, over ``frames - 1``, is the time per frame without
+start-up (imports, loading the filler, tracing its ONNX graph) and the first frame. Peak
+memory is the process's maximum RSS. Used by ``tools.speed`` (``--native-frames``).
 """
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import tempfile
@@ -82,19 +81,38 @@ def write_tree(root: Path, frames: list[tuple], size: tuple[int, int]) -> None:
         write_png(frame_path(root, "leftImg8bit", frame), big_rgb)
 
 
-def run_fill(tree: Path, output: Path, options: list[str]) -> tuple[float, float]:
-    """(wall seconds, peak RSS MB) of ``depthloop fill tree output *options`` in a fresh
-    process."""
-    command = [sys.executable, "-m", "depthloop.cli", "fill", str(tree), str(output), *options]
-    start = time.perf_counter()
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(process.pid, 0)
-    seconds = time.perf_counter() - start
-    process.returncode = os.waitstatus_to_exitcode(status)
-    error = process.stderr.read().decode() if process.stderr else ""
-    if process.returncode != 0:
-        raise RuntimeError(f"{' '.join(command)} failed ({process.returncode}): {error[-2000:]}")
-    return seconds, usage.ru_maxrss / 1024  # Linux reports KiB
+# runs the command, noting when each frame's result is written, then prints those times and
+# the process's peak RSS (VmHWM, reset by exec, unlike getrusage's maxrss, which a child
+# forked from a large parent inherits)
+REPORTER = """
+import sys, time
+import depthloop.pipeline.frame_jobs as jobs
+from depthloop.cli import main
+written, write = [], jobs.write_frame
+def timed_write(*args):
+    write(*args)
+    written.append(time.perf_counter())
+jobs.write_frame = timed_write
+start = time.perf_counter()
+try:
+    main(sys.argv[1:])
+finally:
+    with open("/proc/self/status") as status:
+        peak = next(l for l in status if l.startswith("VmHWM:")).split()[1]
+    times = " ".join(str(t - start) for t in written)
+    sys.stderr.write(f"\\nREPORT {peak} {times}\\n")
+"""
+
+
+def run_fill(tree: Path, output: Path, options: list[str]) -> tuple[list[float], float]:
+    """(seconds from the start of the command to each frame's result being written, peak RSS
+    MB) of ``depthloop fill tree output *options`` in a fresh process."""
+    command = [sys.executable, "-c", REPORTER, "fill", str(tree), str(output), *options]
+    result = subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(f"depthloop fill {options} failed: {result.stderr[-2000:]}")
+    peak_kib, *written = result.stderr.rsplit("REPORT ", 1)[1].split()
+    return sorted(map(float, written)), int(peak_kib) / 1024
 
 
 def native_rows(
@@ -104,22 +122,20 @@ def native_rows(
     prepared: Path = Path("data/prepared"),
     gen0: Path = Path("data/gen_0"),
 ) -> dict[str, float]:
-    """``<name>_native_s_per_frame`` and ``<name>_native_peak_rss_mb`` for each method
-    (name -> ``depthloop fill`` options), on trees of 1 and ``frames`` frames at ``size``."""
+    """``<name>_native_s_per_frame`` (from the first frame written to the last, over
+    ``frames - 1``), ``<name>_native_startup_s`` (to the first frame written) and
+    ``<name>_native_peak_rss_mb`` for each method (name -> ``depthloop fill`` options) on a
+    tree of ``frames`` frames at ``size``."""
     if frames < 2:
         raise ValueError(f"native timing needs at least 2 frames, got {frames}")
     report: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="native-") as work:
-        trees = {count: Path(work) / f"tree_{count}" for count in (1, frames)}
-        source = source_frames(frames, prepared, gen0)
-        for count, tree in trees.items():
-            write_tree(tree, source[:count], size)
+        tree = Path(work) / "tree"
+        write_tree(tree, source_frames(frames, prepared, gen0), size)
         for name, options in methods.items():
-            times = {}
-            for count, tree in trees.items():
-                times[count], peak = run_fill(tree, Path(work) / f"out_{name}_{count}", options)
-            report[f"{name}_native_s_per_frame"] = (times[frames] - times[1]) / (frames - 1)
-            report[f"{name}_native_startup_s"] = times[1] - report[f"{name}_native_s_per_frame"]
+            written, peak = run_fill(tree, Path(work) / f"out_{name}", options)
+            report[f"{name}_native_s_per_frame"] = (written[-1] - written[0]) / (frames - 1)
+            report[f"{name}_native_startup_s"] = written[0]
             report[f"{name}_native_peak_rss_mb"] = peak
     return report
 

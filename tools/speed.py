@@ -611,6 +611,7 @@ def native_report(frames: int, size: tuple[int, int], cluster: bool = True) -> d
             )
         guided = ["--method", "guided", "--model", str(checkpoint)]
         methods = {"guided": guided, "nearest": ["--method", "nearest"]}
+        methods["background"] = ["--method", "background"]  # the command's default
         report = {"native_size": f"{size[0]}x{size[1]}", "native_frames": frames}
         report |= {"native_guided_checkpoint": str(checkpoint)}
         report |= native_rows(methods, frames, size)

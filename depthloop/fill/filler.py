@@ -9,6 +9,7 @@ names a classical fill. The ``depthloop`` command is a thin layer over these fun
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +20,7 @@ import torch
 from depthloop.classical import BASELINES, GUIDED_BASELINES
 from depthloop.device import pick_device
 from depthloop.errors import DepthloopError, file_error
-from depthloop.fill.guided import guided_fill
+from depthloop.fill.guided import guided_finish, guided_prepare
 from depthloop.fill.inference import fill_native, needs_rgb
 from depthloop.fill.runtime import NetworkRunner
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
@@ -64,16 +65,19 @@ class Filler:
     """A way of filling holes at the input's native resolution.
 
     ``run(codes, rgb)`` returns the filled codes, or (codes, confidence) when ``gives_confidence``;
-    ``fill`` checks the inputs and wraps the result.
+    ``fill`` checks the inputs and wraps the result. A filler with a ``prepare`` step runs as
+    ``run(*prepare(codes, rgb))``: ``start`` and ``finish`` are the two halves of ``fill``, so
+    a tree's next frame can be prepared in another thread while this one runs the network.
     """
 
     name: str
     needs_rgb: bool  # whether ``fill`` needs the left RGB image
     gives_confidence: bool
-    run: Callable[[np.ndarray, np.ndarray | None], object]
+    run: Callable[..., object]
+    prepare: Callable[[np.ndarray, np.ndarray | None], tuple] | None = None
 
-    def fill(self, disparity: np.ndarray, rgb: np.ndarray | None = None) -> FilledFrame:
-        """Fill the holes of ``disparity`` (uint16 codes); ``rgb`` is the left image, if read."""
+    def start(self, disparity: np.ndarray, rgb: np.ndarray | None = None) -> tuple:
+        """Check the inputs and do the ``prepare`` step: what ``finish`` takes."""
         if disparity.dtype != np.uint16 or disparity.ndim != 2:
             raise DepthloopError(
                 f"expected uint16 disparity codes (H, W), found {disparity.dtype} "
@@ -88,8 +92,23 @@ class Filler:
                 f"RGB {rgb.shape[1]}x{rgb.shape[0]} and disparity "
                 f"{disparity.shape[1]}x{disparity.shape[0]} differ in size"
             )
-        result = self.run(disparity, rgb if self.needs_rgb else None)
+        inputs = (disparity, rgb if self.needs_rgb else None)
+        return inputs if self.prepare is None else self.prepare(*inputs)
+
+    def result(self, disparity: np.ndarray, rgb: np.ndarray | None = None) -> object:
+        """``run`` on unchecked inputs (a pipeline that checked them): codes, or (codes,
+        confidence) when ``gives_confidence``."""
+        inputs = (disparity, rgb if self.needs_rgb else None)
+        return self.run(*(inputs if self.prepare is None else self.prepare(*inputs)))
+
+    def finish(self, prepared: tuple) -> FilledFrame:
+        """The filled frame from what ``start`` returned."""
+        result = self.run(*prepared)
         return FilledFrame(*result) if self.gives_confidence else FilledFrame(result)
+
+    def fill(self, disparity: np.ndarray, rgb: np.ndarray | None = None) -> FilledFrame:
+        """Fill the holes of ``disparity`` (uint16 codes); ``rgb`` is the left image, if read."""
+        return self.finish(self.start(disparity, rgb))
 
 
 def network_filler(
@@ -104,7 +123,8 @@ def network_filler(
             "guided",
             needs_rgb=True,
             gives_confidence=True,
-            run=lambda codes, rgb: guided_fill(loaded, codes, rgb, network),
+            run=functools.partial(guided_finish, loaded, network),
+            prepare=guided_prepare,
         )
     name = "completion" if loaded.kind == COMPLETION_KIND else "loop"
     return Filler(

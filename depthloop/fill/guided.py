@@ -109,6 +109,29 @@ def network_input(
     return x, candidates, float(np.float32(scale))
 
 
+def guided_prepare(
+    codes: np.ndarray, rgb: np.ndarray, max_width: int | None = NETWORK_MAX_WIDTH
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Everything of a frame's guided fill before the network: (codes, network input,
+    candidate fills at full size, disparity unit); ``network_input`` at the frame's stride."""
+    stride = network_stride(codes.shape[1], max_width)
+    return (codes, *network_input(*decode_disparity(codes), rgb, stride))
+
+
+def guided_finish(
+    loaded: LoadedModel,
+    network: Callable[[np.ndarray], np.ndarray],
+    codes: np.ndarray,
+    x: np.ndarray,
+    candidates: np.ndarray,
+    scale: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The network on ``guided_prepare``'s input, its output resized to the frame, and the
+    mixture: (filled uint16 codes, float32 confidence)."""
+    raw = upsampled(network(x), *codes.shape)
+    return guided_result(codes, candidates, raw, scale, residual_fraction_of(loaded))
+
+
 def guided_fill(
     loaded: LoadedModel,
     codes: np.ndarray,
@@ -123,10 +146,7 @@ def guided_fill(
     (``network_input``); its output is resized back and mixes the candidate fills at full
     resolution, so every hole pixel gets a value from its own neighbourhood.
     """
-    stride = network_stride(codes.shape[1], max_width)
-    x, candidates, scale = network_input(*decode_disparity(codes), rgb, stride)
-    raw = upsampled(network(x), *codes.shape)
-    return guided_result(codes, candidates, raw, scale, residual_fraction_of(loaded))
+    return guided_finish(loaded, network, *guided_prepare(codes, rgb, max_width))
 
 
 def residual_fraction_of(loaded: LoadedModel) -> float:

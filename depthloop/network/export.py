@@ -67,6 +67,9 @@ def ort_session(model: str | Path | bytes, threads: int | None = None) -> ort.In
     """A CPU onnxruntime session of an ONNX file or its bytes; ``threads`` sets the intra-op
     pool (None: runtime default)."""
     options = ort.SessionOptions()
+    # no busy-waiting between runs: the threads that read, prepare and write frames need the
+    # cores while the network is idle
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     if threads is not None:
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1

@@ -91,7 +91,7 @@ class Method:
 
 def baseline_methods() -> dict[str, Method]:
     """The classical fills, each judged on its own fill."""
-    return {name: Method(fill=classical_filler(name).run) for name in CLASSICAL_FILLS}
+    return {name: Method(fill=classical_filler(name).result) for name in CLASSICAL_FILLS}
 
 
 def network_methods(
@@ -106,12 +106,12 @@ def network_methods(
     return {
         "loop_final": Method(
             kind=PAPER,
-            fill=network_filler(loop, device).run,
+            fill=network_filler(loop, device).result,
             output=output(loop),
             stored=final,
         ),
         "completion": Method(
-            kind=PAPER, fill=network_filler(completion, device).run, output=output(completion)
+            kind=PAPER, fill=network_filler(completion, device).result, output=output(completion)
         ),
     }
 
@@ -122,8 +122,8 @@ def guided_methods(models: dict[str, LoadedModel], device: torch.device) -> dict
     def method(filler: Filler) -> Method:
         return Method(
             kind=LEARNED,
-            fill=lambda measured, rgb: filler.run(measured, rgb)[0],
-            confident_fill=filler.run,
+            fill=lambda measured, rgb: filler.result(measured, rgb)[0],
+            confident_fill=filler.result,
         )
 
     return {f"guided_{name}": method(network_filler(m, device)) for name, m in models.items()}

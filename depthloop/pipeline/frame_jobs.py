@@ -103,15 +103,18 @@ def write_jobs(
     folder: bool,
     replace: bool,
     confidence: Path | None = None,
+    start: Callable[..., tuple] | None = None,
 ) -> None:
     """Write ``fn(codes, rgb)`` of each job under the ``output`` folder, or of the one job to the
     ``output`` file, atomically: an error leaves no output. ``fn`` returns codes or a
     ``FilledFrame``; with ``confidence``, its confidence goes to the same relative path there.
+    With ``start``, the result is ``fn(start(codes, rgb))`` and, in a tree, ``start`` runs for
+    the next frames in the reading thread (a filler's ``start`` and ``finish``).
     ``replace``: an existing output (for a folder, one depthloop wrote) may be replaced;
     otherwise the run fails and keeps it. A frame of a tree with no measured pixel is skipped:
     the others are written, then ``Incomplete`` names the skipped ones."""
     if folder:
-        process = functools.partial(write_pipelined, jobs, fn, description)
+        process = functools.partial(write_pipelined, jobs, fn, description, start)
         write_tree(len(jobs), output, replace, confidence, process)
         return
     with contextlib.ExitStack() as stack:
@@ -123,25 +126,44 @@ def write_jobs(
         )
         (job,) = jobs
         try:
-            result = fn(*read_inputs(job))
+            inputs = read_inputs(job)
+            result = fn(*inputs) if start is None else fn(start(*inputs))
         except NoMeasuredPixel as error:
             raise file_error(str(job.disparity), f"{error}; give a map with measurements") from None
         write_frame(result, tmp, confidence_tmp)
 
 
 def write_pipelined(
-    jobs: list[Job], fn: FrameFunction, description: str, tmp: Path, confidence_tmp: Path | None
+    jobs: list[Job],
+    fn: FrameFunction,
+    description: str,
+    start: Callable[..., tuple] | None,
+    tmp: Path,
+    confidence_tmp: Path | None,
 ) -> list[Path]:
     """Write ``fn`` of each job under ``tmp`` (its confidence under ``confidence_tmp``) while
-    the next frames are read and the last ones written; return the skipped frames' maps."""
+    the next frames are read (and ``start``ed) and the last ones written; return the skipped
+    frames' maps."""
+
+    def load(job: Job) -> tuple:
+        inputs = read_inputs(job)
+        return inputs if start is None else (start(*inputs),)
+
     skipped = []
-    with BackgroundWriter() as writer, contextlib.closing(prefetched(jobs, read_inputs)) as frames:
-        for job, inputs in tqdm(frames, total=len(jobs), desc=description, unit="frame"):
+    with (
+        BackgroundWriter() as writer,
+        contextlib.closing(prefetched(jobs, load)) as frames,
+        # closed first on an error, so the bar's line ends before the error's line
+        tqdm(total=len(jobs), desc=description, unit="frame") as progress,
+    ):
+        for job, inputs in frames:
             try:
                 result = fn(*inputs.result())
             except NoMeasuredPixel:
                 skipped.append(job.disparity)
                 continue
+            finally:
+                progress.update()
             confidence_path = None if confidence_tmp is None else confidence_tmp / job.output
             writer.submit(write_frame, result, tmp / job.output, confidence_path)
         writer.close()
