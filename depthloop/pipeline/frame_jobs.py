@@ -149,7 +149,7 @@ def write_pipelined(
         inputs = read_inputs(job)
         return inputs if start is None else (start(*inputs),)
 
-    skipped = []
+    skipped: list[Path] = []
     with (
         BackgroundWriter() as writer,
         contextlib.closing(prefetched(jobs, load)) as frames,
@@ -160,7 +160,8 @@ def write_pipelined(
             try:
                 result = fn(*inputs.result())
             except NoMeasuredPixel:
-                skipped.append(job.disparity)
+                if job.disparity is not None:  # always: only a disparity map can lack one
+                    skipped.append(job.disparity)
                 continue
             finally:
                 progress.update()
