@@ -93,9 +93,8 @@ def run_stage(name: str, main: Callable[[], None]) -> None:
         print(f"{name}: error: {error}", file=sys.stderr)
         raise SystemExit(error.exit_code) from None
     except Interrupted as interrupt:
-        # on a line of its own: a stop signal can cut a progress bar's line short
         print(
-            f"\n{name}: interrupted by {interrupt}; unfinished outputs were removed",
+            f"{name}: interrupted by {interrupt}; unfinished outputs were removed",
             file=sys.stderr,
         )
         raise SystemExit(SIGNAL_EXIT_BASE + interrupt.signum) from None

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -150,24 +151,28 @@ def write_pipelined(
         return inputs if start is None else (start(*inputs),)
 
     skipped: list[Path] = []
-    with (
-        BackgroundWriter() as writer,
-        contextlib.closing(prefetched(jobs, load)) as frames,
-        # closed first on an error, so the bar's line ends before the error's line
-        tqdm(total=len(jobs), desc=description, unit="frame") as progress,
-    ):
-        for job, inputs in frames:
-            try:
-                result = fn(*inputs.result())
-            except NoMeasuredPixel:
-                if job.disparity is not None:  # always: only a disparity map can lack one
-                    skipped.append(job.disparity)
-                continue
-            finally:
-                progress.update()
-            confidence_path = None if confidence_tmp is None else confidence_tmp / job.output
-            writer.submit(write_frame, result, tmp / job.output, confidence_path)
-        writer.close()
+    try:
+        with (
+            BackgroundWriter() as writer,
+            contextlib.closing(prefetched(jobs, load)) as frames,
+            tqdm(total=len(jobs), desc=description, unit="frame") as progress,
+        ):
+            for job, inputs in frames:
+                try:
+                    result = fn(*inputs.result())
+                except NoMeasuredPixel:
+                    if job.disparity is not None:  # always: only a disparity map can lack one
+                        skipped.append(job.disparity)
+                    continue
+                finally:
+                    progress.update()
+                confidence_path = None if confidence_tmp is None else confidence_tmp / job.output
+                writer.submit(write_frame, result, tmp / job.output, confidence_path)
+            writer.close()
+    except BaseException:
+        # the error's line after the bar's, also when a stop signal cut the bar short
+        sys.stderr.write("\n")
+        raise
     return skipped
 
 
