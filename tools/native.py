@@ -162,10 +162,9 @@ def cluster_rows(
             ) as cluster:
                 report[f"cluster_{workers}_startup_s"] = time.perf_counter() - start
                 output = Path(work) / f"out_{workers}"
-                seconds, _ = run_fill(
-                    tree, output, [*options, "--cluster", cluster.scheduler_address]
-                )
-                report[f"cluster_{workers}_fill_s"] = seconds
+                start = time.perf_counter()  # the whole command: the workers write the frames
+                run_fill(tree, output, [*options, "--cluster", cluster.scheduler_address])
+                report[f"cluster_{workers}_fill_s"] = time.perf_counter() - start
     return report
 
 
@@ -207,17 +206,18 @@ def guided_pieces(
     filled, confidence = guided_result(codes, candidates, raw, scale, residual_fraction_of(loaded))
     across = np.ascontiguousarray(disparity.T), np.ascontiguousarray(valid.T)
     sides = line_sides(disparity, valid, 1)
+    nearest, _ = nearest_measurement(disparity, valid)
     with tempfile.TemporaryDirectory(prefix="pieces-") as work:
         pieces = {
             "decode": lambda: decode_disparity(codes),
             "nearest_measurement": lambda: nearest_measurement(disparity, valid),
             "row_scans": lambda: line_sides(disparity, valid, 1),
             "column_fill": lambda: background_from_sides(
-                line_sides(*across, axis=1), *across, 1, disparity.T
+                line_sides(*across, axis=1), *across, 1, nearest.T
             ),
             "row_fills_from_scans": lambda: (
-                background_from_sides(sides, disparity, valid, 1),
-                interpolation_from_sides(sides, disparity, valid),
+                background_from_sides(sides, disparity, valid, 1, nearest),
+                interpolation_from_sides(sides, disparity, valid, nearest),
             ),
             "network_input_total": lambda: network_input(disparity, valid, rgb, stride),
             f"network_1/{stride}": lambda: network(x),
