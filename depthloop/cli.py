@@ -4,7 +4,8 @@ Inputs are one PNG or a Cityscapes tree (``leftImg8bit/``, ``disparity/``); outp
 Cityscapes uint16 encoding and layout, and appear complete or not at all. ``fill`` runs any
 filler of ``depthloop.fill.filler``: the background fill by default (the best on real stereo
 frames), the guided filler, the paper's networks, or another classical fill, with the same
-guarantees.
+guarantees. A tree can be split with ``--shard I/N`` or filled on a Dask cluster with
+``--cluster ADDRESS`` (``depthloop.pipeline.frame_jobs``, ``depthloop.pipeline.cluster``).
 """
 
 from __future__ import annotations
