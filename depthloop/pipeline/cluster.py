@@ -24,7 +24,7 @@ from depthloop.fill.inference import predict_native
 from depthloop.network.checkpoint import LOOP_KIND, load_checkpoint
 from depthloop.pipeline.frame_jobs import FrameFunction, Job, read_inputs, write_frame, write_tree
 
-CLUSTER_EXTRA = "pip install 'depthloop[cluster]'  # Dask distributed"
+CLUSTER_EXTRA = "pip install 'depthloop[cluster]' (Dask distributed)"
 CONNECT_TIMEOUT_S = 30  # how long to wait for the scheduler before giving up
 
 
