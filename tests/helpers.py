@@ -47,6 +47,36 @@ def save_tiny_checkpoint(
     return path
 
 
+def tiny_guided_checkpoint(path: Path, input_size: tuple = (32, 16)) -> Path:
+    """A random tiny guided filler (seed 0), saved as train_guided saves one."""
+    import torch
+
+    from depthloop.network.checkpoint import GUIDED_KIND
+    from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+    from depthloop.network.unet import UNet
+
+    torch.manual_seed(0)
+    args = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS, "base_width": 4}
+    args |= {"depth": 2, "separable": True}
+    return save_tiny_checkpoint(path, UNet(**args).eval(), GUIDED_KIND, args, input_size, 1.0)
+
+
+def run_cli(argv: list) -> int:
+    """The exit code of ``depthloop`` with ``argv``, run in this process (0 when it returns)."""
+    from depthloop.cli import main
+
+    try:
+        main([str(arg) for arg in argv])
+    except SystemExit as exit_:
+        return int(exit_.code or 0)
+    return 0
+
+
+def tree_files(root: Path) -> dict[str, bytes]:
+    """Every PNG under ``root`` by relative path, with its bytes."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*.png"))}
+
+
 def tiny_frame_arrays(seed: int, width: int = TINY_WIDTH, height: int = TINY_HEIGHT):
     """RGB, measured codes (about half holes) and ground-truth codes of a sloped plane."""
     rng = np.random.default_rng(seed)

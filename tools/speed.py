@@ -588,6 +588,23 @@ def training_data(args: argparse.Namespace) -> TrainingData | None:
     return TrainingData(args.prepared, args.gen0, args.target, args.loop_model, args.train_epochs)
 
 
+def save_random_guided(path: Path) -> Path:
+    """A guided filler of the params' design with random weights, saved to ``path``."""
+    _, _, guided_args = designs_from_params()
+    loaded = random_model(GUIDED_KIND, guided_args, extra={"residual_fraction": 0.25})
+    save_checkpoint(
+        path,
+        loaded.model,
+        kind=GUIDED_KIND,
+        model_args=loaded.model_args,
+        target_scale=loaded.target_scale,
+        input_size=loaded.input_size,
+        params={},
+        extra=loaded.extra,
+    )
+    return path
+
+
 def native_report(frames: int, size: tuple[int, int], cluster: bool = True) -> dict:
     """The guided filler and the nearest fill through ``depthloop fill`` on a tree of
     ``frames`` frames at ``size`` (``tools.native``), and the guided fill on a local Dask
@@ -596,19 +613,7 @@ def native_report(frames: int, size: tuple[int, int], cluster: bool = True) -> d
     with tempfile.TemporaryDirectory(prefix="native-model-") as work:
         checkpoint, _ = default_checkpoint("guided")
         if not checkpoint.is_file():
-            checkpoint = Path(work) / "guided.pt"
-            _, _, guided_args = designs_from_params()
-            loaded = random_model(GUIDED_KIND, guided_args, extra={"residual_fraction": 0.25})
-            save_checkpoint(
-                checkpoint,
-                loaded.model,
-                kind=GUIDED_KIND,
-                model_args=loaded.model_args,
-                target_scale=loaded.target_scale,
-                input_size=loaded.input_size,
-                params={},
-                extra=loaded.extra,
-            )
+            checkpoint = save_random_guided(Path(work) / "guided.pt")
         guided = ["--method", "guided", "--model", str(checkpoint)]
         methods = {"guided": guided, "nearest": ["--method", "nearest"]}
         methods["background"] = ["--method", "background"]  # the command's default

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from depthloop.cli import main
 from depthloop.io.cityscapes import Frame, frame_path, write_png
-from tests.helpers import tiny_frame_arrays
+from tests.helpers import run_cli as run
+from tests.helpers import tiny_frame_arrays, tiny_guided_checkpoint, tree_files
 
 distributed = pytest.importorskip("distributed")
 
@@ -32,38 +32,12 @@ def write_tree(root, frames=FRAMES, empty=()):
     return root
 
 
-def tree_files(root):
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*.png"))}
-
-
-def run(argv) -> int:
-    try:
-        main([str(a) for a in argv])
-    except SystemExit as exit_:
-        return int(exit_.code)
-    return 0
-
-
-def tiny_guided(path):
-    import torch
-
-    from depthloop.network.checkpoint import GUIDED_KIND
-    from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
-    from depthloop.network.unet import UNet
-    from tests.helpers import save_tiny_checkpoint
-
-    torch.manual_seed(0)
-    args = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS, "base_width": 4}
-    args |= {"depth": 2, "separable": True}
-    return save_tiny_checkpoint(path, UNet(**args).eval(), GUIDED_KIND, args, (32, 16), 1.0)
-
-
 @pytest.mark.parametrize("method", ["guided", "background"])
 def test_cluster_fill_is_the_local_fill_byte_for_byte(cluster, tmp_path, method):
     tree = write_tree(tmp_path / "tree")
     options = ["--method", method]
     if method == "guided":
-        options += ["--model", tiny_guided(tmp_path / "g.pt")]
+        options += ["--model", tiny_guided_checkpoint(tmp_path / "g.pt")]
     for name, where in (("local", []), ("remote", ["--cluster", cluster])):
         confidence = ["--confidence", tmp_path / f"{name}_conf"] if method == "guided" else []
         assert run(["fill", tree, tmp_path / name, *options, *confidence, *where]) == 0

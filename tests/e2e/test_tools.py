@@ -46,19 +46,7 @@ def test_native_rows_time_depthloop_fill_on_a_tree(tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)
     rows = native.native_rows({"nearest": ["--method", "nearest"]}, frames=2, size=(64, 32))
     assert rows["nearest_native_peak_rss_mb"] > 0 and "nearest_native_s_per_frame" in rows
-    _, _, guided_args = speed.designs_from_params()
-    loaded = speed.random_model("guided_filler", guided_args, extra={"residual_fraction": 0.25})
-    checkpoint = tmp_path / "guided.pt"
-    speed.save_checkpoint(
-        checkpoint,
-        loaded.model,
-        kind=loaded.kind,
-        model_args=loaded.model_args,
-        target_scale=loaded.target_scale,
-        input_size=loaded.input_size,
-        params={},
-        extra=loaded.extra,
-    )
+    checkpoint = speed.save_random_guided(tmp_path / "guided.pt")
     pieces = native.guided_pieces(checkpoint, size=(64, 32), runs=1)
     assert pieces["network_1/1"] > 0 and pieces["mixture_at_holes"] > 0
 

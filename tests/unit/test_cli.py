@@ -14,7 +14,6 @@ import torch
 import yaml
 
 from depthloop.classical import fill_background
-from depthloop.cli import main
 from depthloop.io.cityscapes import (
     Frame,
     decode_disparity,
@@ -24,10 +23,17 @@ from depthloop.io.cityscapes import (
     write_png,
 )
 from depthloop.io.outputs import MARKER
-from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
-from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
-from tests.helpers import ROOT, TINY_CAMERA, save_tiny_checkpoint, tiny_frame_arrays
+from tests.helpers import (
+    ROOT,
+    TINY_CAMERA,
+    save_tiny_checkpoint,
+    tiny_frame_arrays,
+    tiny_guided_checkpoint,
+    tree_files,
+)
+from tests.helpers import run_cli as run
 
 NATIVE_W, NATIVE_H = 64, 32  # twice the model size: resizing both ways is exercised
 MODEL_SIZE = (32, 16)
@@ -73,15 +79,6 @@ def models(tmp_path) -> dict[str, Path]:
         "loop": tiny_checkpoint(folder / "unet.pt", LOOP_KIND, 3),
         "loop_constant": tiny_checkpoint(folder / "unet_c.pt", LOOP_KIND, 3, CONSTANT),
     }
-
-
-def run(argv: list[str]) -> int:
-    """``main(argv)``'s exit code (0 when it returns)."""
-    try:
-        main([str(arg) for arg in argv])
-    except SystemExit as exit_:
-        return exit_.code
-    return 0
 
 
 def disparity(root: Path, frame: Frame) -> Path:
@@ -254,14 +251,6 @@ def test_installed_script_reports_error_and_exit_code(tree, tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def tiny_guided(path: Path) -> Path:
-    """A random tiny guided filler."""
-    torch.manual_seed(0)
-    args = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS, "base_width": 4}
-    args |= {"depth": 2, "separable": True}
-    return save_tiny_checkpoint(path, UNet(**args).eval(), GUIDED_KIND, args, MODEL_SIZE, 1.0)
-
-
 def test_default_method_is_the_background_fill(tree, tmp_path, capsys):
     assert run(["fill", tree, tmp_path / "filled"]) == 0  # no checkpoint needed
     assert "with background" in capsys.readouterr().out
@@ -274,7 +263,7 @@ def test_default_method_is_the_background_fill(tree, tmp_path, capsys):
 
 def test_guided_method_fills_with_its_confidence(tree, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # the guided checkpoint is where the pipeline writes it
-    tiny_guided(tmp_path / "models/guided/gt.pt")
+    tiny_guided_checkpoint(tmp_path / "models/guided/gt.pt")
     args = ["fill", tree, tmp_path / "filled", "--method", "guided"]
     assert run([*args, "--confidence", tmp_path / "conf"]) == 0
     for frame in FRAMES:
@@ -301,7 +290,7 @@ def test_classical_method_fills_and_refuses_a_confidence(tree, tmp_path, capsys)
 
 
 def test_model_runs_the_kind_its_checkpoint_holds(tree, models, tmp_path, capsys):
-    guided = tiny_guided(tmp_path / "g.pt")
+    guided = tiny_guided_checkpoint(tmp_path / "g.pt")
     source, rgb = disparity(tree, FRAMES[0]), frame_path(tree, "leftImg8bit", FRAMES[0])
     assert run(["fill", source, tmp_path / "a.png", "--model", guided, "--rgb", rgb]) == 0
     assert "with guided" in capsys.readouterr().out
@@ -334,13 +323,8 @@ def test_default_checkpoints_follow_params(tree, tmp_path, monkeypatch, capsys):
     assert "models/guided/self.pt: missing" in err and "guided.default self" in err
 
 
-def tree_files(root: Path) -> dict[str, bytes]:
-    """Every PNG under ``root`` by relative path, with its bytes."""
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*.png"))}
-
-
 def test_shards_split_a_tree_into_disjoint_parts_that_make_up_the_whole(tree, tmp_path):
-    guided = tiny_guided(tmp_path / "g.pt")
+    guided = tiny_guided_checkpoint(tmp_path / "g.pt")
     options = ["--model", guided, "--confidence"]
     assert run(["fill", tree, tmp_path / "all", *options, tmp_path / "all_conf"]) == 0
     parts: dict[str, bytes] = {}
@@ -369,7 +353,7 @@ def test_shard_and_cluster_are_for_trees(tree, tmp_path, capsys):
 
 
 def test_onnxruntime_and_torch_fill_a_tree_within_one_code(tree, tmp_path):
-    guided = tiny_guided(tmp_path / "g.pt")
+    guided = tiny_guided_checkpoint(tmp_path / "g.pt")
     fills = {}
     for runtime in ("torch", "onnxruntime"):
         assert run(["fill", tree, tmp_path / runtime, "--model", guided, "--runtime", runtime]) == 0
