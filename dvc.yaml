@@ -352,6 +352,7 @@ stages:
       - stages/fill_guided.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
+      - depthloop/data/synthetic/sgbm.py
       - depthloop/device.py
       - depthloop/errors.py
       - depthloop/fill/filler.py
@@ -359,6 +360,7 @@ stages:
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
       - depthloop/fill/runtime.py
+      - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/network/checkpoint.py
@@ -388,6 +390,7 @@ stages:
       - depthloop/accuracy.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
+      - depthloop/data/synthetic/sgbm.py
       - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
@@ -397,6 +400,7 @@ stages:
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
       - depthloop/fill/runtime.py
+      - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
@@ -435,6 +439,7 @@ stages:
       - depthloop/accuracy.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
+      - depthloop/data/synthetic/sgbm.py
       - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
@@ -444,6 +449,7 @@ stages:
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
       - depthloop/fill/runtime.py
+      - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
@@ -482,6 +488,7 @@ stages:
       - depthloop/accuracy.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
+      - depthloop/data/synthetic/sgbm.py
       - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
@@ -491,6 +498,7 @@ stages:
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
       - depthloop/fill/runtime.py
+      - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/io/panels.py

@@ -2,10 +2,12 @@
 
 Inputs are one PNG or a Cityscapes tree (``leftImg8bit/``, ``disparity/``); outputs use the
 Cityscapes uint16 encoding and layout, and appear complete or not at all. ``fill`` runs any
-filler of ``depthloop.fill.filler``: the background fill by default (the best on real stereo
-frames), the guided filler, the paper's networks, or another classical fill, with the same
-guarantees. A tree can be split with ``--shard I/N`` or filled on a Dask cluster with
-``--cluster ADDRESS`` (``depthloop.pipeline.frame_jobs``, ``depthloop.pipeline.cluster``).
+filler of ``depthloop.fill.filler``: by default the background fill after the left-border band
+is matched again from the right view (the best on real stereo frames; the plain background fill
+where there is no right view), or the guided filler, the paper's networks, another classical
+fill, with the same guarantees. A tree can be split with ``--shard I/N`` or filled on a Dask
+cluster with ``--cluster ADDRESS`` (``depthloop.pipeline.frame_jobs``,
+``depthloop.pipeline.cluster``).
 """
 
 from __future__ import annotations
@@ -56,9 +58,11 @@ NETWORK_METHODS = {
 # values of the project's own params.yaml
 FALLBACK_DEFAULT, FALLBACK_FINAL = "gt", 5
 METHODS = (*NETWORK_METHODS, *CLASSICAL_FILLS)
-# the fill with the lowest hole error on the real stereo frames of evaluate_real (README); the
-# guided filler wins on the embedded renders only, so it is a choice, not the default
-DEFAULT_METHOD = "background"
+# the fill with the lowest hole error on the real stereo frames of evaluate_real (README), and
+# on every other test set too; it reads the right view (rightImg8bit/, or --right)
+DEFAULT_METHOD = "stereo_background"
+# the default where there is no right view: the best fill of the disparity map alone there
+DEFAULT_WITHOUT_RIGHT = "background"
 
 
 def default_checkpoint(method: str, params_path: Path = Path(PARAMS_FILE)) -> tuple[Path, str]:
@@ -78,17 +82,27 @@ def default_checkpoint(method: str, params_path: Path = Path(PARAMS_FILE)) -> tu
     return Path(NETWORK_METHODS[method][1].format(default=default, final=final)), source
 
 
+def has_right_views(args: argparse.Namespace) -> bool:
+    """Whether INPUT comes with right views: a tree's ``rightImg8bit/``, a file's ``--right``."""
+    return (args.input / "rightImg8bit").is_dir() if args.input.is_dir() else args.right is not None
+
+
+def default_method(args: argparse.Namespace) -> str:
+    """``DEFAULT_METHOD``, or ``DEFAULT_WITHOUT_RIGHT`` where INPUT has no right views."""
+    return DEFAULT_METHOD if has_right_views(args) else DEFAULT_WITHOUT_RIGHT
+
+
 def filler_recipe(args: argparse.Namespace) -> tuple[tuple, Path | None]:
     """The ``make_filler`` arguments of the filler ``fill`` runs, and its checkpoint (None for
     a classical fill).
 
     ``--model`` runs whatever network its checkpoint holds (``--method`` names which kind it
     must be, if given); ``--loop-model`` a loop checkpoint; otherwise ``--method`` (default
-    ``DEFAULT_METHOD``), a network with the checkpoint the pipeline writes for it.
+    ``default_method``), a network with the checkpoint the pipeline writes for it.
     """
     method = args.method
     if method is None and args.model is None and args.loop_model is None:
-        method = DEFAULT_METHOD
+        method = default_method(args)
     network = (args.device, args.resize)
     if args.loop_model is not None:
         if method not in (None, "loop"):
@@ -125,9 +139,11 @@ def refuse_tree_flags(args: argparse.Namespace) -> None:
             raise file_error(args.input, f"{flag} splits a tree; INPUT is one file")
 
 
-def command_jobs(args: argparse.Namespace, disparity: bool, rgb: bool) -> list[Job]:
+def command_jobs(
+    args: argparse.Namespace, disparity: bool, rgb: bool, right: bool = False
+) -> list[Job]:
     """The jobs of a tree INPUT, or of its ``--shard``."""
-    jobs = tree_jobs(args.input, args.splits, disparity=disparity, rgb=rgb)
+    jobs = tree_jobs(args.input, args.splits, disparity=disparity, rgb=rgb, right=right)
     return jobs if args.shard is None else shard_jobs(jobs, *parse_shard(args.shard))
 
 
@@ -162,13 +178,23 @@ def fill_command(args: argparse.Namespace) -> str:
             args.confidence,
             f"--confidence: the {filler.name} filler gives no confidence (the guided one does)",
         )
-    inputs = [args.input, checkpoint, args.rgb]
+    if args.right is not None and not filler.needs_right:
+        raise file_error(
+            args.right,
+            f"given with --right, but the {filler.name} filler does not read the right view; "
+            "drop --right",
+        )
+    inputs = [args.input, checkpoint, args.rgb, args.right]
     folder = args.input.is_dir()
     suffix = None if folder else ".png"
     if folder:
-        if args.rgb is not None:
-            raise file_error(args.rgb, "--rgb is for one disparity file; a tree has leftImg8bit/")
-        jobs = command_jobs(args, disparity=True, rgb=filler.needs_rgb)
+        for flag, value, kind in (
+            ("--rgb", args.rgb, "leftImg8bit"),
+            ("--right", args.right, "rightImg8bit"),
+        ):
+            if value is not None:
+                raise file_error(value, f"{flag} is for one disparity file; a tree has {kind}/")
+        jobs = command_jobs(args, disparity=True, rgb=filler.needs_rgb, right=filler.needs_right)
     else:
         if not args.input.is_file():
             raise file_error(
@@ -178,8 +204,12 @@ def fill_command(args: argparse.Namespace) -> str:
             raise file_error(
                 args.input, f"the {filler.name} filler reads the RGB image; pass --rgb PATH"
             )
+        if filler.needs_right and args.right is None:
+            raise file_error(
+                args.input, f"the {filler.name} filler reads the right view; pass --right PATH"
+            )
         refuse_tree_flags(args)
-        jobs = [Job(args.input, args.rgb, Path())]
+        jobs = [Job(args.input, args.rgb, Path(), args.right)]
     check_output(args.output, inputs, overwrite=args.overwrite, folder=folder, suffix=suffix)
     if args.confidence is not None:
         outputs = [*inputs, args.output]
@@ -191,7 +221,13 @@ def fill_command(args: argparse.Namespace) -> str:
         args, jobs, task, filler.finish, "fill", folder, args.confidence, filler.start
     )
     confidence = f" and its confidence into {args.confidence}" if args.confidence else ""
-    return f"filled {len(jobs)} frame(s) with {filler.name} into {args.output}{confidence}"
+    fallback = ""
+    if args.method is None and filler.name == DEFAULT_WITHOUT_RIGHT:
+        where = "rightImg8bit/ in INPUT" if folder else "--right"
+        fallback = f" (no right views ({where}): the default {DEFAULT_METHOD} needs them)"
+    return (
+        f"filled {len(jobs)} frame(s) with {filler.name} into {args.output}{confidence}{fallback}"
+    )
 
 
 def predict_command(args: argparse.Namespace) -> str:
@@ -305,6 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
         "for a tree (same layout as OUTPUT); uint16, 65535 = 1 = measured",
     )
     fill.add_argument("--rgb", type=_path, help="left RGB image of a single INPUT file")
+    fill.add_argument(
+        "--right", type=_path, help="right RGB image of a single INPUT file (stereo_background)"
+    )
     fill.add_argument(
         "--resize",
         choices=RESIZE_MODES,

@@ -63,7 +63,7 @@ def main() -> None:
         for name in params.guided.supervisions
     }
     methods = (
-        baseline_methods()
+        baseline_methods((args.prepared / "rightImg8bit").is_dir())
         | network_methods(
             load_checkpoint(args.loop_model, LOOP_KIND),
             load_checkpoint(args.completion_model, COMPLETION_KIND),

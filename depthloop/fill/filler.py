@@ -1,9 +1,9 @@
 """One interface for every way of filling a frame's holes: ``load_filler(path).fill(...)``.
 
 A filler takes a disparity map of any resolution as Cityscapes uint16 codes (``0`` a hole) and,
-when it reads one, the left RGB image of the same size; it returns the filled codes with every
-measured pixel bit-exact, and a per-pixel confidence when the method gives one (the guided
-filler). ``load_filler`` rebuilds a network filler from its checkpoint; ``classical_filler``
+when it reads them, the left and right RGB images of the same size; it returns the filled codes
+with every measured pixel bit-exact, and a per-pixel confidence when the method gives one (the
+guided filler). ``load_filler`` rebuilds a network filler from its checkpoint; ``classical_filler``
 names a classical fill. The ``depthloop`` command is a thin layer over these functions.
 """
 
@@ -23,6 +23,7 @@ from depthloop.errors import DepthloopError, file_error
 from depthloop.fill.guided import guided_finish, guided_prepare
 from depthloop.fill.inference import fill_native, needs_rgb
 from depthloop.fill.runtime import NetworkRunner
+from depthloop.fill.stereo import STEREO_FILLS
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
@@ -33,7 +34,7 @@ from depthloop.network.checkpoint import (
 )
 
 FILLER_KINDS = (GUIDED_KIND, COMPLETION_KIND, LOOP_KIND)  # checkpoints ``load_filler`` accepts
-CLASSICAL_FILLS = (*BASELINES, *GUIDED_BASELINES)  # names ``classical_filler`` accepts
+CLASSICAL_FILLS = (*BASELINES, *GUIDED_BASELINES, *STEREO_FILLS)  # ``classical_filler``'s names
 CONFIDENCE_MAX_CODE = 65535  # confidence PNG: uint16 code = round(confidence * 65535)
 
 
@@ -64,10 +65,11 @@ class NoMeasuredPixel(DepthloopError):
 class Filler:
     """A way of filling holes at the input's native resolution.
 
-    ``run(codes, rgb)`` returns the filled codes, or (codes, confidence) when ``gives_confidence``;
-    ``fill`` checks the inputs and wraps the result. A filler with a ``prepare`` step runs as
-    ``run(*prepare(codes, rgb))``: ``start`` and ``finish`` are the two halves of ``fill``, so
-    a tree's next frame can be prepared in another thread while this one runs the network.
+    ``run(codes, rgb)`` (``run(codes, rgb, right)`` when ``needs_right``) returns the filled
+    codes, or (codes, confidence) when ``gives_confidence``; ``fill`` checks the inputs and
+    wraps the result. A filler with a ``prepare`` step runs as ``run(*prepare(codes, rgb))``:
+    ``start`` and ``finish`` are the two halves of ``fill``, so a tree's next frame can be
+    prepared in another thread while this one runs the network.
     """
 
     name: str
@@ -75,8 +77,18 @@ class Filler:
     gives_confidence: bool
     run: Callable[..., object]
     prepare: Callable[[np.ndarray, np.ndarray | None], tuple] | None = None
+    needs_right: bool = False  # whether ``fill`` needs the right RGB image too
 
-    def start(self, disparity: np.ndarray, rgb: np.ndarray | None = None) -> tuple:
+    def inputs(
+        self, disparity: np.ndarray, rgb: np.ndarray | None, right: np.ndarray | None
+    ) -> tuple:
+        """What ``run`` (or ``prepare``) takes of the frame's images."""
+        inputs = (disparity, rgb if self.needs_rgb else None)
+        return (*inputs, right) if self.needs_right else inputs
+
+    def start(
+        self, disparity: np.ndarray, rgb: np.ndarray | None = None, right: np.ndarray | None = None
+    ) -> tuple:
         """Check the inputs and do the ``prepare`` step: what ``finish`` takes."""
         if disparity.dtype != np.uint16 or disparity.ndim != 2:
             raise DepthloopError(
@@ -87,18 +99,23 @@ class Filler:
             raise NoMeasuredPixel("the disparity map has no measured pixel: nothing to fill from")
         if self.needs_rgb and rgb is None:
             raise DepthloopError(f"the {self.name} filler reads the left RGB image; pass rgb")
-        if rgb is not None and rgb.shape[:2] != disparity.shape:
-            raise DepthloopError(
-                f"RGB {rgb.shape[1]}x{rgb.shape[0]} and disparity "
-                f"{disparity.shape[1]}x{disparity.shape[0]} differ in size"
-            )
-        inputs = (disparity, rgb if self.needs_rgb else None)
+        if self.needs_right and right is None:
+            raise DepthloopError(f"the {self.name} filler reads the right RGB image; pass right")
+        for view, image in (("RGB", rgb), ("right RGB", right)):
+            if image is not None and image.shape[:2] != disparity.shape:
+                raise DepthloopError(
+                    f"{view} {image.shape[1]}x{image.shape[0]} and disparity "
+                    f"{disparity.shape[1]}x{disparity.shape[0]} differ in size"
+                )
+        inputs = self.inputs(disparity, rgb, right)
         return inputs if self.prepare is None else self.prepare(*inputs)
 
-    def result(self, disparity: np.ndarray, rgb: np.ndarray | None = None) -> object:
+    def result(
+        self, disparity: np.ndarray, rgb: np.ndarray | None = None, right: np.ndarray | None = None
+    ) -> object:
         """``run`` on unchecked inputs (a pipeline that checked them): codes, or (codes,
         confidence) when ``gives_confidence``."""
-        inputs = (disparity, rgb if self.needs_rgb else None)
+        inputs = self.inputs(disparity, rgb, right)
         return self.run(*(inputs if self.prepare is None else self.prepare(*inputs)))
 
     def finish(self, prepared: tuple) -> FilledFrame:
@@ -106,9 +123,12 @@ class Filler:
         result = self.run(*prepared)
         return FilledFrame(*result) if self.gives_confidence else FilledFrame(result)
 
-    def fill(self, disparity: np.ndarray, rgb: np.ndarray | None = None) -> FilledFrame:
-        """Fill the holes of ``disparity`` (uint16 codes); ``rgb`` is the left image, if read."""
-        return self.finish(self.start(disparity, rgb))
+    def fill(
+        self, disparity: np.ndarray, rgb: np.ndarray | None = None, right: np.ndarray | None = None
+    ) -> FilledFrame:
+        """Fill the holes of ``disparity`` (uint16 codes); ``rgb`` and ``right`` are the left
+        and right images, if read."""
+        return self.finish(self.start(disparity, rgb, right))
 
 
 def network_filler(
@@ -167,6 +187,13 @@ def make_filler(
 
 def classical_filler(name: str) -> Filler:
     """A classical fill by name (``CLASSICAL_FILLS``), on codes."""
+    if name in STEREO_FILLS:
+        stereo = STEREO_FILLS[name]
+
+        def run_stereo(codes: np.ndarray, rgb: np.ndarray, right: np.ndarray) -> np.ndarray:
+            return encode_disparity(stereo(*decode_disparity(codes), rgb, right))
+
+        return Filler(name, True, gives_confidence=False, run=run_stereo, needs_right=True)
     if name in BASELINES:
         fn, uses_rgb = BASELINES[name], False
     elif name in GUIDED_BASELINES:

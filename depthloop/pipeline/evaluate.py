@@ -62,7 +62,8 @@ from depthloop.network.checkpoint import LoadedModel
 from depthloop.network.guided_encoding import scale_from_confidence
 from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
 
-CodesFn = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (measured codes, RGB) -> codes
+# (measured codes, RGB, right RGB or None) -> codes
+CodesFn = Callable[[np.ndarray, np.ndarray, np.ndarray | None], np.ndarray]
 
 # the hidden protocol reports the hole errors of ``summarise`` under these names
 HIDDEN_FIELDS = {
@@ -86,12 +87,19 @@ class Method:
     output: CodesFn | None = None  # raw output, Eq. 3's P^; None: the fill itself
     stored: Path | None = None  # a generation on disk holding the ground-truth protocol's fill
     # (codes, per-pixel confidence) in one pass, for a filler that gives a confidence
-    confident_fill: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    confident_fill: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
+    needs_right: bool = False  # reads the right view (rightImg8bit/ of the prepared tree)
 
 
-def baseline_methods() -> dict[str, Method]:
-    """The classical fills, each judged on its own fill."""
-    return {name: Method(fill=classical_filler(name).result) for name in CLASSICAL_FILLS}
+def baseline_methods(right_views: bool = True) -> dict[str, Method]:
+    """The classical fills, each judged on its own fill; those that read the right view only
+    with ``right_views``."""
+    fillers = [classical_filler(name) for name in CLASSICAL_FILLS]
+    return {
+        filler.name: Method(fill=filler.result, needs_right=filler.needs_right)
+        for filler in fillers
+        if right_views or not filler.needs_right
+    }
 
 
 def network_methods(
@@ -101,7 +109,7 @@ def network_methods(
     ``loop_final`` (generation K from ``final`` when given) and ``completion``."""
 
     def output(loaded: LoadedModel) -> CodesFn:  # Eq. 3's P^: the raw network output
-        return lambda measured, rgb: predict_native(loaded, measured, rgb, device)
+        return lambda measured, rgb, _right: predict_native(loaded, measured, rgb, device)
 
     return {
         "loop_final": Method(
@@ -122,7 +130,7 @@ def guided_methods(models: dict[str, LoadedModel], device: torch.device) -> dict
     def method(filler: Filler) -> Method:
         return Method(
             kind=LEARNED,
-            fill=lambda measured, rgb: filler.result(measured, rgb)[0],
+            fill=lambda measured, rgb, _right: filler.result(measured, rgb)[0],
             confident_fill=filler.result,
         )
 
@@ -196,20 +204,25 @@ def protocol_agreement(table: dict[str, dict[str, float]]) -> dict[str, float]:
     return dict(zip(AGREEMENT_FIELDS, (rho, ratio), strict=True))
 
 
-def _read_frame(prepared: Path, gen0: Path, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
-    """Measured codes and RGB of one frame, checked to match in size and to hold a measurement."""
+def _read_frame(
+    prepared: Path, gen0: Path, frame: Frame, right: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Measured codes, RGB and (with ``right``) right RGB of one frame, checked to match in
+    size and to hold a measurement."""
     path = frame_path(gen0, "disparity", frame)
     measured = read_disparity(path)
-    rgb = read_rgb(frame_path(prepared, "leftImg8bit", frame))
-    if rgb.shape[:2] != measured.shape:
-        raise file_error(
-            path,
-            f"size {measured.shape[1]}x{measured.shape[0]} does not match its RGB image "
-            f"({rgb.shape[1]}x{rgb.shape[0]})",
-        )
+    views = ("leftImg8bit", "rightImg8bit") if right else ("leftImg8bit",)
+    images = [read_rgb(frame_path(prepared, view, frame)) for view in views]
+    for image in images:
+        if image.shape[:2] != measured.shape:
+            raise file_error(
+                path,
+                f"size {measured.shape[1]}x{measured.shape[0]} does not match its RGB image "
+                f"({image.shape[1]}x{image.shape[0]})",
+            )
     if not (measured > 0).any():
         raise file_error(path, "has no measured pixel: no method has anything to fill from")
-    return measured, rgb
+    return measured, images[0], images[1] if right else None
 
 
 def evaluate(
@@ -249,6 +262,10 @@ def evaluate(
         raise DepthloopError(
             f"evaluate.panel_frame {panel_frame} is past the last of {count} {SCORED_SPLIT} frames"
         )
+    right = any(method.needs_right for method in methods.values())
+    if right and not (prepared / "rightImg8bit").is_dir():
+        names = ", ".join(name for name, method in methods.items() if method.needs_right)
+        raise file_error(prepared, f"has no rightImg8bit/, which {names} read")
     rows = {name: [] for name in methods}
     hidden_rows = {name: [] for name in methods}
     errors = {name: [] for name, method in methods.items() if method.confident_fill is not None}
@@ -256,7 +273,7 @@ def evaluate(
     hidden_pixels = measured_pixels = 0
     timing_inputs, panels = [], {}
     for index, frame in enumerate(tqdm(frames, desc="evaluate")):
-        measured, rgb = _read_frame(prepared, gen0, frame)
+        measured, rgb, right_rgb = _read_frame(prepared, gen0, frame, right)
         donor_frame = frames[(index + donor_offset) % count]
         donor = read_disparity(frame_path(gen0, "disparity", donor_frame))
         if donor.shape != measured.shape:
@@ -287,16 +304,16 @@ def evaluate(
             elif method.confident_fill is not None:
                 filled, confidence = method.confident_fill(measured, rgb)
             else:
-                filled = method.fill(measured, rgb)
+                filled = method.fill(measured, rgb, right_rgb)
             check_measured_kept(name, frame, measured, filled)
             if confidence is not None and base.ground_truth is not None:
                 scored = ~base.measured_valid & base.ground_truth_valid
                 error = decode_disparity(filled)[0][scored] - base.ground_truth[scored]
                 errors[name].append(np.abs(error))
                 confidences[name].append(confidence[scored])
-            predicted = filled if method.output is None else method.output(measured, rgb)
+            predicted = filled if method.output is None else method.output(measured, rgb, right_rgb)
             rows[name].append(score_frame(with_fill(base, predicted, filled)))
-            hidden_filled = method.fill(reduced, rgb)
+            hidden_filled = method.fill(reduced, rgb, right_rgb)
             check_measured_kept(name, frame, reduced, hidden_filled)
             hidden_rows[name].append(score_frame(hidden_inputs(base, reduced, hidden_filled)))
             fills[name] = filled
@@ -305,7 +322,7 @@ def evaluate(
         if frame_panels:
             panels[frame.stem] = all_methods_panel(rgb, measured, base, fills)
         if len(timing_inputs) < timing_frames:
-            timing_inputs.append((measured, rgb))
+            timing_inputs.append((measured, rgb, right_rgb))
     table = {}
     for name, method in methods.items():
         row = {"kind": method.kind} | summarise(rows[name]) | hidden_summary(hidden_rows[name])

@@ -28,7 +28,7 @@ from depthloop.io.cityscapes import (
 from depthloop.io.outputs import atomic_dir, atomic_file
 from depthloop.io.streams import BackgroundWriter, prefetched
 
-# what a command does to one frame: (disparity codes, RGB) -> codes or a FilledFrame
+# what a command does to one frame: (disparity codes, RGB[, right RGB]) -> codes or a FilledFrame
 FrameFunction = Callable[..., object]
 
 
@@ -39,19 +39,23 @@ class Job:
     disparity: Path | None
     rgb: Path | None
     output: Path
+    right: Path | None = None  # the right view, for a filler that reads it
 
 
-def read_inputs(job: Job) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Read a job's disparity codes and RGB image; their sizes must agree."""
+def read_inputs(job: Job) -> tuple[np.ndarray | None, ...]:
+    """Read a job's disparity codes and RGB image (and its right view, if the job has one:
+    then a third item); their sizes must agree."""
     codes = None if job.disparity is None else read_disparity(job.disparity)
     rgb = None if job.rgb is None else read_rgb(job.rgb)
-    if codes is not None and rgb is not None and rgb.shape[:2] != codes.shape:
-        raise file_error(
-            str(job.disparity),
-            f"size {codes.shape[1]}x{codes.shape[0]} does not match its RGB image {job.rgb} "
-            f"({rgb.shape[1]}x{rgb.shape[0]})",
-        )
-    return codes, rgb
+    right = None if job.right is None else read_rgb(job.right)
+    for path, image in ((job.rgb, rgb), (job.right, right)):
+        if codes is not None and image is not None and image.shape[:2] != codes.shape:
+            raise file_error(
+                str(job.disparity),
+                f"size {codes.shape[1]}x{codes.shape[0]} does not match its RGB image {path} "
+                f"({image.shape[1]}x{image.shape[0]})",
+            )
+    return (codes, rgb) if job.right is None else (codes, rgb, right)
 
 
 def found_splits(root: Path) -> list[str]:
@@ -67,9 +71,12 @@ def found_splits(root: Path) -> list[str]:
     return splits
 
 
-def tree_jobs(root: Path, splits: list[str] | None, disparity: bool, rgb: bool) -> list[Job]:
-    """One job per frame of a Cityscapes tree; every frame must have the files it needs."""
-    kinds = ("disparity",) * disparity + ("leftImg8bit",) * rgb
+def tree_jobs(
+    root: Path, splits: list[str] | None, disparity: bool, rgb: bool, right: bool = False
+) -> list[Job]:
+    """One job per frame of a Cityscapes tree; every frame must have the files it needs
+    (its right view in ``rightImg8bit/`` too, with ``right``)."""
+    kinds = ("disparity",) * disparity + ("leftImg8bit",) * rgb + ("rightImg8bit",) * right
     listed_splits = splits or []
     twice = sorted({split for split in listed_splits if listed_splits.count(split) > 1})
     if twice:
@@ -91,6 +98,7 @@ def tree_jobs(root: Path, splits: list[str] | None, disparity: bool, rgb: bool) 
             frame_path(root, "disparity", frame) if disparity else None,
             frame_path(root, "leftImg8bit", frame) if rgb else None,
             frame_path(Path(), "disparity", frame),
+            frame_path(root, "rightImg8bit", frame) if right else None,
         )
         for frame in frames
     ]

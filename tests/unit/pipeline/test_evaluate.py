@@ -14,6 +14,7 @@ import torch
 from depthloop.classical import BASELINES, GUIDED_BASELINES
 from depthloop.errors import DepthloopError
 from depthloop.fill.holes import fill_holes
+from depthloop.fill.stereo import STEREO_FILLS
 from depthloop.io.cityscapes import (
     Camera,
     Frame,
@@ -53,6 +54,7 @@ GUIDED = ["gt", "self"]  # the guided fillers of params.yaml's guided.supervisio
 METHODS = [
     *BASELINES,
     *GUIDED_BASELINES,
+    *STEREO_FILLS,
     "loop_final",
     "completion",
     *(f"guided_{n}" for n in GUIDED),
@@ -103,6 +105,7 @@ def write_tree(root: Path, with_ground_truth: bool = True) -> list[Frame]:
         measured = np.where(holes, np.uint16(0), truth)
         rgb = rng.integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8)
         write_png(frame_path(root, "leftImg8bit", frame), rgb)
+        write_png(frame_path(root, "rightImg8bit", frame), rgb)
         write_png(frame_path(root, "disparity", frame), measured)
         if with_ground_truth:
             write_png(frame_path(root, "disparity_gt", frame), truth)
@@ -188,14 +191,14 @@ def test_every_method_fills_every_hole_and_keeps_measured_pixels(tree):
     assert sorted(methods) == sorted(METHODS)
     assert (measured == 0).sum() > 100  # the frame has holes to fill
     for name, method in methods.items():
-        filled = method.fill(measured, rgb)
+        filled = method.fill(measured, rgb, rgb)
         assert filled.dtype == np.uint16 and filled.shape == measured.shape, name
         assert (filled > 0).all(), f"{name} left holes"
         np.testing.assert_array_equal(filled[measured > 0], measured[measured > 0], err_msg=name)
 
 
 def test_a_method_that_changes_a_measured_pixel_is_refused(tree):
-    def nudge(measured, rgb):
+    def nudge(measured, rgb, right):
         """Fill the holes with 500, and move the first measured pixel by one code."""
         filled = np.where(measured > 0, measured, np.uint16(500))
         first = np.flatnonzero(measured)[0]
@@ -226,7 +229,7 @@ def test_hidden_protocol_scores_only_the_hidden_pixels(tree):
     truth = ramp_codes()
     error_codes = np.uint16(1.5 * 256)
 
-    def off_by_1_5(measured, rgb):
+    def off_by_1_5(measured, rgb, right):
         return np.where(measured > 0, measured, truth + error_codes).astype(np.uint16)
 
     metrics, _ = run(tree, {"off": Method(fill=off_by_1_5)})
@@ -246,7 +249,9 @@ def test_planar_ramp_is_recovered_by_the_baselines(tree):
         assert row["hidden_mae_px"] < tolerance, (name, row["hidden_mae_px"])
         assert row["hole_unfilled_pct"] == 0.0
         assert row["measured_accuracy"] == pytest.approx(100.0)  # P^ is the fill: exact there
-    trivial = {"mean": Method(fill=lambda m, rgb: np.where(m > 0, m, np.uint16(m[m > 0].mean())))}
+    trivial = {
+        "mean": Method(fill=lambda m, rgb, right: np.where(m > 0, m, np.uint16(m[m > 0].mean())))
+    }
     assert run(tree, trivial)[0]["mean"]["hole_mae_px"] > TRIVIAL_FILL_MAE_PX
 
 

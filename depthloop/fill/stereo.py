@@ -1,0 +1,90 @@
+"""Fills that read the right view as well: the left-border band re-measured, then a classical
+fill of what is left.
+
+A matcher searching ``D`` disparities leaves the first columns of every row unmeasured: OpenCV's
+StereoSGBM gives no disparity at a column below its search range, whatever the scene. Yet a
+pixel at column ``x`` whose disparity ``d`` is at most ``x`` is visible in the right view, at
+``x - d``: only the matcher's window of candidates fell off the image. ``remeasure_band``
+matches the band again with the project's SGBM (``depthloop.data.synthetic.sgbm``) on the pair
+padded on the left by the search range, and keeps a new disparity only where its match lies
+inside the right image and SGBM's own checks (uniqueness, left-right, texture) pass. The rest
+of the band (surfaces the right camera does not see) and every other hole are left to the
+classical fill.
+
+On the real frames of ``evaluate_real`` this re-measures about two thirds of the band at about
+half the background fill's error there (README, Real frames).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+
+from depthloop.classical import fill_background
+from depthloop.data.synthetic.sgbm import measure_disparity
+from depthloop.network.guided_encoding import left_band
+
+StereoFill = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+SEARCH_STEP_PX = 16  # StereoSGBM's search range is a multiple of 16
+# the search range: the frame's largest measured disparity plus this, rounded up to the step
+SEARCH_MARGIN_PX = 2.0
+MATCH_BLOCK_SIZE = 5  # the SGBM window of the project's own measurement
+# SGBM's paths run along the rows: the band is matched on a crop this far past its widest row,
+# so the crop's right edge does not reach back into the band
+CROP_MARGIN_PX = 32
+
+
+def search_range(disparity: np.ndarray, valid: np.ndarray) -> int:
+    """The SGBM search range (px, a multiple of 16) for a frame: its largest measured disparity
+    plus ``SEARCH_MARGIN_PX``, rounded up."""
+    largest = float(disparity[valid].max()) + SEARCH_MARGIN_PX
+    return SEARCH_STEP_PX * max(1, int(np.ceil(largest / SEARCH_STEP_PX)))
+
+
+def remeasure_band(
+    disparity: np.ndarray, valid: np.ndarray, left: np.ndarray, right: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The frame's (disparity, valid) with its left-border band matched again from the pair.
+
+    ``disparity`` float32 px, ``valid`` bool (at least one pixel), ``left`` / ``right`` the
+    rectified uint8 (H, W, 3) views of the same size. Only band pixels (holes with no
+    measurement left of them on their row) change; a re-measured one is valid with SGBM's
+    disparity, which is at most its column (its match lies inside the right image).
+    """
+    band = left_band(valid)  # a prefix of every row
+    widest = int(band.sum(axis=1).max())
+    if widest == 0:
+        return disparity, valid
+    pad = search_range(disparity, valid)
+    columns = min(valid.shape[1], widest + CROP_MARGIN_PX)
+    # the pad repeats each row's first column: nothing in it for SGBM to match
+    padded = [
+        cv2.copyMakeBorder(
+            np.ascontiguousarray(view[:, :columns]), 0, 0, pad, 0, cv2.BORDER_REPLICATE
+        )
+        for view in (left, right)
+    ]
+    matched, matched_valid = measure_disparity(*padded, pad, MATCH_BLOCK_SIZE)
+    matched, matched_valid = matched[:, pad:], matched_valid[:, pad:]
+    visible = matched <= np.arange(columns, dtype=np.float32)[None, :]
+    found = np.zeros_like(valid)
+    found[:, :columns] = band[:, :columns] & matched_valid & visible
+    remeasured = disparity.copy()
+    remeasured[:, :columns] = np.where(found[:, :columns], matched, disparity[:, :columns])
+    return remeasured.astype(np.float32), valid | found
+
+
+def fill_stereo_background(
+    disparity: np.ndarray, valid: np.ndarray, left: np.ndarray, right: np.ndarray
+) -> np.ndarray:
+    """``fill_background`` of the map whose left-border band ``remeasure_band`` matched again:
+    measured pixels bit-exact, re-measured band pixels SGBM's disparity, every other hole the
+    farther of its row neighbours."""
+    return fill_background(*remeasure_band(disparity, valid, left, right))
+
+
+# fills of (disparity, valid, left RGB, right RGB), by the name ``depthloop fill`` knows them by
+STEREO_FILLS: dict[str, StereoFill] = {"stereo_background": fill_stereo_background}
