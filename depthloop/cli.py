@@ -178,7 +178,7 @@ def fill_command(args: argparse.Namespace) -> str:
             args.confidence,
             f"--confidence: the {filler.name} filler gives no confidence (the guided one does)",
         )
-    if args.right is not None and not filler.needs_right:
+    if args.right is not None and not (filler.needs_right or filler.reads_right):
         raise file_error(
             args.right,
             f"given with --right, but the {filler.name} filler does not read the right view; "
@@ -194,7 +194,9 @@ def fill_command(args: argparse.Namespace) -> str:
         ):
             if value is not None:
                 raise file_error(value, f"{flag} is for one disparity file; a tree has {kind}/")
-        jobs = command_jobs(args, disparity=True, rgb=filler.needs_rgb, right=filler.needs_right)
+        # a filler that reads the right view when there is one (guided) reads the tree's
+        right = filler.needs_right or (filler.reads_right and has_right_views(args))
+        jobs = command_jobs(args, disparity=True, rgb=filler.needs_rgb, right=right)
     else:
         if not args.input.is_file():
             raise file_error(

@@ -39,8 +39,9 @@ SOURCE_SPLIT = "test"
 
 def source_frames(
     count: int, prepared: Path, gen0: Path, seed: int = 0
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``count`` (measured codes, RGB) of the embedded test split, or random ones without it."""
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """``count`` (measured codes, RGB, right RGB) of the embedded test split, or random ones
+    without it (the right view then the left one moved 8 px)."""
     index = prepared / "frames.csv"
     if index.is_file() and gen0.is_dir():
         frames = [f for f in read_frame_index(index) if f.split == SOURCE_SPLIT][:count]
@@ -48,17 +49,17 @@ def source_frames(
             (
                 read_disparity(frame_path(gen0, "disparity", frame)),
                 read_rgb(frame_path(prepared, "leftImg8bit", frame)),
+                read_rgb(frame_path(prepared, "rightImg8bit", frame)),
             )
             for frame in frames
         ]
     rng = np.random.default_rng(seed)
-    return [
-        (
-            encode_disparity(rng.uniform(1, 64, (240, 480)), rng.random((240, 480)) > 0.5),
-            rng.integers(0, 256, (240, 480, 3), dtype=np.uint8),
-        )
-        for _ in range(count)
-    ]
+    randoms = []
+    for _ in range(count):
+        rgb = rng.integers(0, 256, (240, 480, 3), dtype=np.uint8)
+        codes = encode_disparity(rng.uniform(1, 64, (240, 480)), rng.random((240, 480)) > 0.5)
+        randoms.append((codes, rgb, np.roll(rgb, -8, axis=1)))
+    return randoms
 
 
 def upscaled(codes: np.ndarray, rgb: np.ndarray, size: tuple[int, int]) -> tuple:
@@ -73,12 +74,14 @@ def upscaled(codes: np.ndarray, rgb: np.ndarray, size: tuple[int, int]) -> tuple
 
 
 def write_tree(root: Path, frames: list[tuple], size: tuple[int, int]) -> None:
-    """A Cityscapes tree of ``frames`` upscaled to ``size`` under ``root``."""
-    for number, (codes, rgb) in enumerate(frames):
+    """A Cityscapes tree of ``frames`` upscaled to ``size`` under ``root`` (both views)."""
+    for number, (codes, rgb, right) in enumerate(frames):
         frame = Frame(SOURCE_SPLIT, "native", 0, number)
         big_codes, big_rgb = upscaled(codes, rgb, size)
         write_png(frame_path(root, "disparity", frame), big_codes)
         write_png(frame_path(root, "leftImg8bit", frame), big_rgb)
+        big_right = cv2.resize(right, size, interpolation=cv2.INTER_LINEAR)
+        write_png(frame_path(root, "rightImg8bit", frame), big_right)
 
 
 # runs the command, noting when each frame's result is written, then prints those times and
@@ -195,7 +198,7 @@ def guided_pieces(
     from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint
     from depthloop.network.guided_encoding import nearest_measurement
 
-    codes, rgb = upscaled(*source_frames(1, prepared, gen0)[0], size)
+    codes, rgb = upscaled(*source_frames(1, prepared, gen0)[0][:2], size)
     loaded = load_checkpoint(checkpoint, GUIDED_KIND)
     network = NetworkRunner(loaded.model, torch.device("cpu"))
     disparity, valid = decode_disparity(codes)

@@ -606,7 +606,7 @@ def save_random_guided(path: Path) -> Path:
 
 
 def native_report(frames: int, size: tuple[int, int], cluster: bool = True) -> dict:
-    """The guided filler and the nearest fill through ``depthloop fill`` on a tree of
+    """The guided filler and the classical fills through ``depthloop fill`` on a tree of
     ``frames`` frames at ``size`` (``tools.native``), and the guided fill on a local Dask
     cluster of 1 and 2 workers when Dask is installed. The guided filler is the pipeline's
     checkpoint when it exists, else random weights (speed does not depend on them)."""
@@ -616,7 +616,8 @@ def native_report(frames: int, size: tuple[int, int], cluster: bool = True) -> d
             checkpoint = save_random_guided(Path(work) / "guided.pt")
         guided = ["--method", "guided", "--model", str(checkpoint)]
         methods = {"guided": guided, "nearest": ["--method", "nearest"]}
-        methods["background"] = ["--method", "background"]  # the command's default
+        methods["background"] = ["--method", "background"]  # the default without right views
+        methods["stereo_background"] = ["--method", "stereo_background"]  # the default
         report = {"native_size": f"{size[0]}x{size[1]}", "native_frames": frames}
         report |= {"native_guided_checkpoint": str(checkpoint)}
         report |= native_rows(methods, frames, size)

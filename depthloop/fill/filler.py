@@ -65,7 +65,7 @@ class NoMeasuredPixel(DepthloopError):
 class Filler:
     """A way of filling holes at the input's native resolution.
 
-    ``run(codes, rgb)`` (``run(codes, rgb, right)`` when ``needs_right``) returns the filled
+    ``run(codes, rgb)`` (``run(codes, rgb, right)`` when it reads the right view) returns the filled
     codes, or (codes, confidence) when ``gives_confidence``; ``fill`` checks the inputs and
     wraps the result. A filler with a ``prepare`` step runs as ``run(*prepare(codes, rgb))``:
     ``start`` and ``finish`` are the two halves of ``fill``, so a tree's next frame can be
@@ -78,13 +78,14 @@ class Filler:
     run: Callable[..., object]
     prepare: Callable[[np.ndarray, np.ndarray | None], tuple] | None = None
     needs_right: bool = False  # whether ``fill`` needs the right RGB image too
+    reads_right: bool = False  # whether ``fill`` uses the right RGB image when it is given
 
     def inputs(
         self, disparity: np.ndarray, rgb: np.ndarray | None, right: np.ndarray | None
     ) -> tuple:
         """What ``run`` (or ``prepare``) takes of the frame's images."""
         inputs = (disparity, rgb if self.needs_rgb else None)
-        return (*inputs, right) if self.needs_right else inputs
+        return (*inputs, right) if self.needs_right or self.reads_right else inputs
 
     def start(
         self, disparity: np.ndarray, rgb: np.ndarray | None = None, right: np.ndarray | None = None
@@ -135,7 +136,8 @@ def network_filler(
     loaded: LoadedModel, device: torch.device, resize: str = "nearest", runtime: str = "auto"
 ) -> Filler:
     """The filler of a loaded checkpoint: the guided filler runs at the frame's own size (in
-    ``runtime``: ``depthloop.fill.runtime``), the paper's networks at their input size
+    ``runtime``: ``depthloop.fill.runtime``; its left-border band matched again when it is given
+    the right view), the paper's networks at their input size
     (disparity resized by ``resize``, output rescaled)."""
     if loaded.kind == GUIDED_KIND:
         network = NetworkRunner(loaded.model, device, runtime)
@@ -145,6 +147,7 @@ def network_filler(
             gives_confidence=True,
             run=functools.partial(guided_finish, loaded, network),
             prepare=guided_prepare,
+            reads_right=True,
         )
     name = "completion" if loaded.kind == COMPLETION_KIND else "loop"
     return Filler(

@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 import torch
 
+from depthloop.fill.stereo import remeasure_band
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import LoadedModel
 from depthloop.network.guided_encoding import (
@@ -110,12 +111,22 @@ def network_input(
 
 
 def guided_prepare(
-    codes: np.ndarray, rgb: np.ndarray, max_width: int | None = NETWORK_MAX_WIDTH
+    codes: np.ndarray,
+    rgb: np.ndarray,
+    right: np.ndarray | None = None,
+    max_width: int | None = NETWORK_MAX_WIDTH,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Everything of a frame's guided fill before the network: (codes, network input,
-    candidate fills at full size, disparity unit); ``network_input`` at the frame's stride."""
+    candidate fills at full size, disparity unit); ``network_input`` at the frame's stride.
+
+    With the ``right`` view, the left-border band is matched again first
+    (``depthloop.fill.stereo.remeasure_band``): the network sees the re-measured pixels as
+    measured, and every candidate, so the mixture, takes their disparity there."""
+    disparity, valid = decode_disparity(codes)
+    if right is not None:
+        disparity, valid = remeasure_band(disparity, valid, rgb, right)
     stride = network_stride(codes.shape[1], max_width)
-    return (codes, *network_input(*decode_disparity(codes), rgb, stride))
+    return (codes, *network_input(disparity, valid, rgb, stride))
 
 
 def guided_finish(
@@ -138,15 +149,17 @@ def guided_fill(
     rgb: np.ndarray,
     network: Callable[[np.ndarray], np.ndarray],
     max_width: int | None = NETWORK_MAX_WIDTH,
+    right: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fill one frame at its own resolution: (filled uint16 codes, float32 confidence).
+    With the ``right`` view its left-border band is matched again first (``guided_prepare``).
 
     ``network(x)`` is the raw output of ``loaded``'s network for one input (a
     ``NetworkRunner``). A frame wider than ``max_width`` is seen by the network subsampled
     (``network_input``); its output is resized back and mixes the candidate fills at full
     resolution, so every hole pixel gets a value from its own neighbourhood.
     """
-    return guided_finish(loaded, network, *guided_prepare(codes, rgb, max_width))
+    return guided_finish(loaded, network, *guided_prepare(codes, rgb, right, max_width))
 
 
 def residual_fraction_of(loaded: LoadedModel) -> float:

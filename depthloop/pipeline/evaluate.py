@@ -125,12 +125,13 @@ def network_methods(
 
 
 def guided_methods(models: dict[str, LoadedModel], device: torch.device) -> dict[str, Method]:
-    """One ``guided_<name>`` row per guided filler, with its confidence."""
+    """One ``guided_<name>`` row per guided filler, with its confidence (it reads the right
+    view where the tree has one)."""
 
     def method(filler: Filler) -> Method:
         return Method(
             kind=LEARNED,
-            fill=lambda measured, rgb, _right: filler.result(measured, rgb)[0],
+            fill=lambda measured, rgb, right: filler.result(measured, rgb, right)[0],
             confident_fill=filler.result,
         )
 
@@ -262,8 +263,8 @@ def evaluate(
         raise DepthloopError(
             f"evaluate.panel_frame {panel_frame} is past the last of {count} {SCORED_SPLIT} frames"
         )
-    right = any(method.needs_right for method in methods.values())
-    if right and not (prepared / "rightImg8bit").is_dir():
+    right = (prepared / "rightImg8bit").is_dir()  # read where there: the guided filler uses it
+    if not right and any(method.needs_right for method in methods.values()):
         names = ", ".join(name for name, method in methods.items() if method.needs_right)
         raise file_error(prepared, f"has no rightImg8bit/, which {names} read")
     rows = {name: [] for name in methods}
@@ -302,7 +303,7 @@ def evaluate(
             if method.stored is not None:
                 filled = read_disparity(frame_path(method.stored, "disparity", frame))
             elif method.confident_fill is not None:
-                filled, confidence = method.confident_fill(measured, rgb)
+                filled, confidence = method.confident_fill(measured, rgb, right_rgb)
             else:
                 filled = method.fill(measured, rgb, right_rgb)
             check_measured_kept(name, frame, measured, filled)

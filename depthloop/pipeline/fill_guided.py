@@ -24,14 +24,20 @@ def fill_guided_generation(
     model_path: Path, gen0: Path, prepared: Path, out: Path, confidence_out: Path
 ) -> int:
     """The guided generation: every frame of generation 0 filled by the guided filler, with
-    its confidence (uint16 PNGs in the same layout); return the frame count."""
+    its confidence (uint16 PNGs in the same layout), its left-border band matched again where
+    ``prepared`` has the right views; return the frame count."""
     filler = network_filler(load_checkpoint(model_path, GUIDED_KIND), torch.device("cpu"))
     frames = read_frame_index(prepared / "frames.csv")
+    views = (
+        ("leftImg8bit", "rightImg8bit")
+        if (prepared / "rightImg8bit").is_dir()
+        else ("leftImg8bit",)
+    )
     with atomic_dir(out) as tmp, atomic_dir(confidence_out) as confidence_tmp:
         for frame in tqdm(frames, desc="fill_guided"):
             measured = read_disparity(frame_path(gen0, "disparity", frame))
-            rgb = read_rgb(frame_path(prepared, "leftImg8bit", frame))
-            filled = filler.fill(measured, rgb)
+            images = [read_rgb(frame_path(prepared, view, frame)) for view in views]
+            filled = filler.fill(measured, *images)
             write_png(frame_path(tmp, "disparity", frame), filled.disparity)
             write_png(
                 frame_path(confidence_tmp, "disparity", frame),

@@ -14,12 +14,14 @@ import torch
 import yaml
 
 from depthloop.classical import fill_background
+from depthloop.fill.stereo import fill_stereo_background
 from depthloop.io.cityscapes import (
     Frame,
     decode_disparity,
     encode_disparity,
     frame_path,
     read_disparity,
+    read_rgb,
     write_png,
 )
 from depthloop.io.outputs import MARKER
@@ -251,14 +253,71 @@ def test_installed_script_reports_error_and_exit_code(tree, tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_default_method_is_the_background_fill(tree, tmp_path, capsys):
+def with_right_views(tree: Path) -> Path:
+    """``tree`` with a right view per frame (the left one moved 2 px: a plane at 2 px)."""
+    for frame in FRAMES:
+        left = read_rgb(frame_path(tree, "leftImg8bit", frame))
+        write_png(frame_path(tree, "rightImg8bit", frame), np.roll(left, -2, axis=1))
+    return tree
+
+
+def stereo_expected(tree: Path, frame: Frame) -> np.ndarray:
+    views = [read_rgb(frame_path(tree, kind, frame)) for kind in ("leftImg8bit", "rightImg8bit")]
+    measured = decode_disparity(read_disparity(disparity(tree, frame)))
+    return encode_disparity(fill_stereo_background(*measured, *views))
+
+
+def test_default_method_with_right_views_is_stereo_background(tree, tmp_path, capsys):
+    with_right_views(tree)
     assert run(["fill", tree, tmp_path / "filled"]) == 0  # no checkpoint needed
-    assert "with background" in capsys.readouterr().out
+    assert "with stereo_background into" in capsys.readouterr().out
+    for frame in FRAMES:
+        filled = read_disparity(disparity(tmp_path / "filled", frame))
+        np.testing.assert_array_equal(filled, stereo_expected(tree, frame))
+
+
+def test_default_method_without_right_views_is_the_background_fill(tree, tmp_path, capsys):
+    assert run(["fill", tree, tmp_path / "filled"]) == 0
+    out = capsys.readouterr().out
+    assert "with background into" in out
+    assert "no right views (rightImg8bit/ in INPUT): the default stereo_background needs" in out
     for frame in FRAMES:
         measured = read_disparity(disparity(tree, frame))
         filled = read_disparity(disparity(tmp_path / "filled", frame))
         expected = encode_disparity(fill_background(*decode_disparity(measured)))
         np.testing.assert_array_equal(filled, expected)
+
+
+def test_stereo_background_of_one_file_reads_right(tree, tmp_path, capsys):
+    with_right_views(tree)
+    frame = FRAMES[0]
+    views = [frame_path(tree, kind, frame) for kind in ("leftImg8bit", "rightImg8bit")]
+    out = tmp_path / "one.png"
+    assert run(["fill", disparity(tree, frame), out, "--rgb", views[0], "--right", views[1]]) == 0
+    assert "with stereo_background into" in capsys.readouterr().out
+    np.testing.assert_array_equal(read_disparity(out), stereo_expected(tree, frame))
+    argv = ["fill", disparity(tree, frame), tmp_path / "two.png", "--method", "stereo_background"]
+    assert run([*argv, "--rgb", views[0]]) == 2
+    assert "reads the right view; pass --right PATH" in capsys.readouterr().err
+    assert run(["fill", disparity(tree, frame), tmp_path / "two.png", "--right", views[1]]) == 2
+    assert "reads the RGB image; pass --rgb PATH" in capsys.readouterr().err
+    nearest = ["fill", disparity(tree, frame), tmp_path / "two.png", "--method", "nearest"]
+    assert run([*nearest, "--right", views[1]]) == 2
+    assert (
+        "the nearest filler does not read the right view; drop --right" in capsys.readouterr().err
+    )
+    assert run(["fill", tree, tmp_path / "tree", "--right", views[1]]) == 2
+    assert "--right is for one disparity file; a tree has rightImg8bit/" in capsys.readouterr().err
+    assert not (tmp_path / "two.png").exists() and not (tmp_path / "tree").exists()
+
+
+def test_stereo_background_names_a_frame_without_its_right_view(tree, tmp_path, capsys):
+    with_right_views(tree)
+    frame_path(tree, "rightImg8bit", FRAMES[1]).unlink()
+    assert run(["fill", tree, tmp_path / "filled"]) == 2
+    err = capsys.readouterr().err
+    assert "rightImg8bit" in err and FRAMES[1].stem in err and "missing" in err
+    assert not (tmp_path / "filled").exists()
 
 
 def test_guided_method_fills_with_its_confidence(tree, tmp_path, monkeypatch):

@@ -351,3 +351,12 @@ def test_frame_panel_draws_every_method_at_most_tile_width_wide():
     rows = -(-6 // PANEL_COLUMNS)
     assert image.shape[1] == PANEL_COLUMNS * PANEL_TILE_WIDTH and image.dtype == np.uint8
     assert image.shape[0] == rows * (height // 2 + 18)
+
+
+def test_stereo_fills_need_the_right_views_of_the_tree(tree):
+    assert set(baseline_methods()) - set(baseline_methods(right_views=False)) == set(STEREO_FILLS)
+    shutil.rmtree(tree / "rightImg8bit")
+    with pytest.raises(DepthloopError, match="has no rightImg8bit/, which stereo_background read"):
+        run(tree, baseline_methods())
+    metrics, _ = run(tree, baseline_methods(right_views=False))
+    assert "stereo_background" not in metrics and "background" in metrics

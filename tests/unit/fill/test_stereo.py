@@ -1,0 +1,104 @@
+"""The left-border band matched again from the right view, and the stereo_background fill."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from depthloop.classical import fill_background
+from depthloop.data.synthetic.sgbm import measure_disparity
+from depthloop.errors import DepthloopError
+from depthloop.fill.filler import classical_filler, load_filler
+from depthloop.fill.stereo import fill_stereo_background, remeasure_band, search_range
+from depthloop.io.cityscapes import decode_disparity, encode_disparity
+from depthloop.network.guided_encoding import left_band
+from tests.helpers import tiny_guided_checkpoint
+
+WIDTH, HEIGHT = 96, 40
+PLANE_PX = 6  # a fronto-parallel textured plane at this disparity
+SEARCH_PX = 32  # the measurement's search range: a band about this wide
+
+
+@pytest.fixture(scope="module")
+def pair() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(left, right, measured disparity, valid) of a textured plane at PLANE_PX, measured by
+    the project's SGBM with a SEARCH_PX range: every row has a left band wider than PLANE_PX."""
+    rng = np.random.default_rng(0)
+    texture = rng.integers(0, 256, (HEIGHT, WIDTH + PLANE_PX, 3), dtype=np.uint8)
+    left = np.ascontiguousarray(texture[:, :WIDTH])
+    right = np.ascontiguousarray(texture[:, PLANE_PX:])  # left column x is right column x - d
+    disparity, valid = measure_disparity(left, right, SEARCH_PX, 5)
+    return left, right, disparity, valid
+
+
+def test_the_band_is_matched_again_where_the_right_view_sees_it(pair):
+    left, right, disparity, valid = pair
+    band = left_band(valid)
+    assert band[:, PLANE_PX : SEARCH_PX - 4].all()  # the matcher's band, seen by the right view
+    remeasured, now_valid = remeasure_band(disparity, valid, left, right)
+    found = now_valid & ~valid
+    assert not (found & ~band).any()  # only band pixels change ...
+    np.testing.assert_array_equal(remeasured[valid], disparity[valid])  # ... measured ones never
+    columns = np.arange(WIDTH)[None, :]
+    assert not (found & (columns < PLANE_PX)).any()  # the right view does not see these
+    seen = band & (columns >= PLANE_PX + 3)  # clear of the image border's SGBM window
+    assert found[seen].mean() > 0.9
+    np.testing.assert_allclose(remeasured[found], PLANE_PX, atol=0.5)
+
+
+def test_stereo_background_is_the_background_fill_of_the_remeasured_map(pair):
+    left, right, disparity, valid = pair
+    filled = fill_stereo_background(disparity, valid, left, right)
+    np.testing.assert_array_equal(filled, fill_background(*remeasure_band(*pair[2:], left, right)))
+    np.testing.assert_array_equal(filled[valid], disparity[valid])
+    assert np.isfinite(filled).all() and (filled >= 0).all()
+    assert np.abs(filled - PLANE_PX)[left_band(valid)].max() <= 0.5  # the band: the plane
+
+
+def test_a_map_without_a_band_is_left_to_the_background_fill(pair):
+    left, right, disparity, valid = pair
+    valid = valid.copy()
+    valid[:, 0] = True  # every row measured at its first column: no band
+    disparity = np.where(valid, np.where(disparity > 0, disparity, PLANE_PX), 0).astype(np.float32)
+    remeasured, now_valid = remeasure_band(disparity, valid, left, right)
+    assert remeasured is disparity and now_valid is valid
+    filled = fill_stereo_background(disparity, valid, left, right)
+    np.testing.assert_array_equal(filled, fill_background(disparity, valid))
+
+
+def test_the_search_range_covers_the_largest_measurement_in_steps_of_16():
+    valid = np.ones((2, 2), bool)
+    assert search_range(np.full((2, 2), 13.9, np.float32), valid) == 16
+    assert search_range(np.full((2, 2), 14.5, np.float32), valid) == 32  # + 2 px of margin
+    assert search_range(np.full((2, 2), 0.5, np.float32), valid) == 16
+
+
+def test_the_filler_reads_both_views_and_names_a_missing_or_mismatched_one(pair):
+    left, right, disparity, valid = pair
+    filler = classical_filler("stereo_background")
+    assert filler.needs_rgb and filler.needs_right and not filler.gives_confidence
+    codes = encode_disparity(disparity, valid)
+    filled = filler.fill(codes, left, right).disparity
+    expected = fill_stereo_background(*decode_disparity(codes), left, right)
+    np.testing.assert_array_equal(filled, encode_disparity(expected))
+    with pytest.raises(DepthloopError, match="reads the right RGB image; pass right"):
+        filler.fill(codes, left)
+    with pytest.raises(DepthloopError, match="right RGB 95x40 and disparity 96x40 differ"):
+        filler.fill(codes, left, np.ascontiguousarray(right[:, 1:]))
+
+
+def test_the_guided_filler_takes_the_remeasured_band_when_given_the_right_view(pair, tmp_path):
+    left, right, disparity, valid = pair
+    filler = load_filler(tiny_guided_checkpoint(tmp_path / "guided.pt"), device="cpu")
+    assert filler.reads_right and not filler.needs_right
+    codes = encode_disparity(disparity, valid)
+    remeasured, now_valid = remeasure_band(disparity, valid, left, right)
+    found = now_valid & ~valid
+    assert found.sum() > 100
+    with_right = filler.fill(codes, left, right).disparity
+    # every candidate is the re-measured value there, so the mixture is too (to a code)
+    expected = encode_disparity(remeasured)[found].astype(np.int32)
+    assert np.abs(with_right[found].astype(np.int32) - expected).max() <= 1
+    np.testing.assert_array_equal(with_right[valid], codes[valid])
+    without = filler.fill(codes, left).disparity  # no right view: the band as it was
+    assert not np.array_equal(without[found], with_right[found])
