@@ -120,11 +120,13 @@ def guided_prepare(
     candidate fills at full size, disparity unit); ``network_input`` at the frame's stride.
 
     With the ``right`` view, the left-border band is matched again first
-    (``depthloop.fill.stereo.remeasure_band``): the network sees the re-measured pixels as
-    measured, and every candidate, so the mixture, takes their disparity there."""
+    (``depthloop.fill.stereo.remeasure_band``) and the re-measured pixels count as measured
+    from then on: the network and the candidates see them so, and they keep SGBM's disparity
+    and confidence 1 (on every test set their error is about that of the measured pixels)."""
     disparity, valid = decode_disparity(codes)
     if right is not None:
         disparity, valid = remeasure_band(disparity, valid, rgb, right)
+        codes = encode_disparity(disparity, valid)  # measured codes survive the round trip
     stride = network_stride(codes.shape[1], max_width)
     return (codes, *network_input(disparity, valid, rgb, stride))
 

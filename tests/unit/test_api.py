@@ -26,6 +26,7 @@ def test_readme_example_fills_a_frame_as_written(tmp_path, monkeypatch):
     rgb, measured, _ = tiny_frame_arrays(0, 64, 32)
     depthloop.write_png(tmp_path / "frame_disparity.png", measured)
     depthloop.write_png(tmp_path / "frame_leftImg8bit.png", rgb)
+    depthloop.write_png(tmp_path / "frame_rightImg8bit.png", np.roll(rgb, -2, axis=1))
     torch.manual_seed(0)
     args = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS, "base_width": 4}
     args |= {"depth": 2, "separable": True}

@@ -427,3 +427,14 @@ def read_disparity_bytes(png: bytes) -> np.ndarray:
     import cv2
 
     return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+
+
+def test_a_right_view_of_another_size_is_named_and_nothing_is_written(tree, tmp_path, capsys):
+    with_right_views(tree)
+    right = frame_path(tree, "rightImg8bit", FRAMES[1])
+    write_png(right, read_rgb(right)[:, :-2])
+    assert run(["fill", tree, tmp_path / "filled"]) == 2
+    err = capsys.readouterr().err
+    assert str(disparity(tree, FRAMES[1])) in err and str(right) in err
+    assert f"size {NATIVE_W}x{NATIVE_H} does not match its RGB image" in err
+    assert not (tmp_path / "filled").exists()

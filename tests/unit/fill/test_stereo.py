@@ -95,10 +95,11 @@ def test_the_guided_filler_takes_the_remeasured_band_when_given_the_right_view(p
     remeasured, now_valid = remeasure_band(disparity, valid, left, right)
     found = now_valid & ~valid
     assert found.sum() > 100
-    with_right = filler.fill(codes, left, right).disparity
-    # every candidate is the re-measured value there, so the mixture is too (to a code)
-    expected = encode_disparity(remeasured)[found].astype(np.int32)
-    assert np.abs(with_right[found].astype(np.int32) - expected).max() <= 1
+    filled = filler.fill(codes, left, right)
+    with_right = filled.disparity
+    # re-measured pixels count as measured: SGBM's disparity, confidence 1
+    np.testing.assert_array_equal(with_right[found], encode_disparity(remeasured)[found])
+    assert (filled.confidence[found] == 1).all() and (filled.confidence[~now_valid] < 1).all()
     np.testing.assert_array_equal(with_right[valid], codes[valid])
     without = filler.fill(codes, left).disparity  # no right view: the band as it was
     assert not np.array_equal(without[found], with_right[found])
