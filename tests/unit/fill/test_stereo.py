@@ -9,7 +9,12 @@ from depthloop.classical import fill_background
 from depthloop.data.synthetic.sgbm import measure_disparity
 from depthloop.errors import DepthloopError
 from depthloop.fill.filler import classical_filler, load_filler
-from depthloop.fill.stereo import fill_stereo_background, remeasure_band, search_range
+from depthloop.fill.stereo import (
+    fill_stereo_background,
+    measure_in_strips,
+    remeasure_band,
+    search_range,
+)
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.guided_encoding import left_band
 from tests.helpers import tiny_guided_checkpoint
@@ -103,3 +108,26 @@ def test_the_guided_filler_takes_the_remeasured_band_when_given_the_right_view(p
     np.testing.assert_array_equal(with_right[valid], codes[valid])
     without = filler.fill(codes, left).disparity  # no right view: the band as it was
     assert not np.array_equal(without[found], with_right[found])
+
+
+def test_strips_give_the_same_match_on_any_thread_count(pair, monkeypatch):
+    import cv2
+
+    from depthloop.fill import stereo
+
+    left, right, _, _ = pair
+    whole = measure_in_strips(left, right, SEARCH_PX)  # one strip: the frame is 40 rows
+    np.testing.assert_array_equal(whole[0], measure_disparity(left, right, SEARCH_PX, 5)[0])
+    monkeypatch.setattr(stereo, "STRIP_ROWS", 12)  # 4 strips, the last one shorter
+    before = cv2.getNumThreads()
+    try:
+        matches = []
+        for threads in (1, 2):
+            cv2.setNumThreads(threads)
+            matches.append(measure_in_strips(left, right, SEARCH_PX))
+    finally:
+        cv2.setNumThreads(before)
+    for one, other in zip(*matches, strict=True):
+        np.testing.assert_array_equal(one, other)
+    assert matches[0][0].shape == whole[0].shape
+    assert (matches[0][1] == whole[1]).mean() > 0.95
