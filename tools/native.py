@@ -73,15 +73,19 @@ def upscaled(codes: np.ndarray, rgb: np.ndarray, size: tuple[int, int]) -> tuple
     return encode_disparity(big, measured), cv2.resize(rgb, size, interpolation=cv2.INTER_LINEAR)
 
 
-def write_tree(root: Path, frames: list[tuple], size: tuple[int, int]) -> None:
-    """A Cityscapes tree of ``frames`` upscaled to ``size`` under ``root`` (both views)."""
+def write_tree(
+    root: Path, frames: list[tuple], size: tuple[int, int], right_views: bool = True
+) -> None:
+    """A Cityscapes tree of ``frames`` upscaled to ``size`` under ``root`` (``rightImg8bit/``
+    too with ``right_views``)."""
     for number, (codes, rgb, right) in enumerate(frames):
         frame = Frame(SOURCE_SPLIT, "native", 0, number)
         big_codes, big_rgb = upscaled(codes, rgb, size)
         write_png(frame_path(root, "disparity", frame), big_codes)
         write_png(frame_path(root, "leftImg8bit", frame), big_rgb)
-        big_right = cv2.resize(right, size, interpolation=cv2.INTER_LINEAR)
-        write_png(frame_path(root, "rightImg8bit", frame), big_right)
+        if right_views:
+            big_right = cv2.resize(right, size, interpolation=cv2.INTER_LINEAR)
+            write_png(frame_path(root, "rightImg8bit", frame), big_right)
 
 
 # runs the command, noting when each frame's result is written, then prints those times and
@@ -124,17 +128,18 @@ def native_rows(
     size: tuple[int, int] = NATIVE_SIZE,
     prepared: Path = Path("data/prepared"),
     gen0: Path = Path("data/gen_0"),
+    right_views: bool = True,
 ) -> dict[str, float]:
     """``<name>_native_s_per_frame`` (from the first frame written to the last, over
     ``frames - 1``), ``<name>_native_startup_s`` (to the first frame written) and
     ``<name>_native_peak_rss_mb`` for each method (name -> ``depthloop fill`` options) on a
-    tree of ``frames`` frames at ``size``."""
+    tree of ``frames`` frames at ``size`` (with ``right_views``, its ``rightImg8bit/`` too)."""
     if frames < 2:
         raise ValueError(f"native timing needs at least 2 frames, got {frames}")
     report: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="native-") as work:
         tree = Path(work) / "tree"
-        write_tree(tree, source_frames(frames, prepared, gen0), size)
+        write_tree(tree, source_frames(frames, prepared, gen0), size, right_views)
         for name, options in methods.items():
             written, peak = run_fill(tree, Path(work) / f"out_{name}", options)
             report[f"{name}_native_s_per_frame"] = (written[-1] - written[0]) / (frames - 1)

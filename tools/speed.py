@@ -3,10 +3,12 @@ nearest fill, predict+fill, the completion network and the guided filler, in tor
 ONNX Runtime, in one run. ``--out`` writes the rows and the batch-1 summary (``guided_ms``,
 ``completion_ms``, ``predict_fill_ms``, ``nearest_ms``; ONNX Runtime for the networks).
 
-It then fills a tree of 2048x1024 frames through ``depthloop fill`` (``tools.native``): the
-guided filler and the nearest fill, per frame without start-up and with peak memory
-(``guided_native_s_per_frame``, ``guided_native_peak_rss_mb``, the same for ``nearest``), and
-the guided fill on a local Dask cluster of 1 and 2 workers (``cluster_*``).
+It then fills a tree of 2048x1024 frames through ``depthloop fill`` (``tools.native``), per
+frame without start-up and with peak memory (``<method>_native_s_per_frame``,
+``<method>_native_peak_rss_mb``): with right views the default (``stereo_background``) and the
+guided filler, which then match the band again; without them the guided filler
+(``guided_left_only``) and the nearest and background fills; and the guided fill on a local
+Dask cluster of 1 and 2 workers (``cluster_*``).
 
 Weights are random: the time of a forward pass does not depend on them. ``--tradeoff`` times a
 list of completion designs and, given the pipeline's data, trains and scores each one.
@@ -615,12 +617,15 @@ def native_report(frames: int, size: tuple[int, int], cluster: bool = True) -> d
         if not checkpoint.is_file():
             checkpoint = save_random_guided(Path(work) / "guided.pt")
         guided = ["--method", "guided", "--model", str(checkpoint)]
-        methods = {"guided": guided, "nearest": ["--method", "nearest"]}
-        methods["background"] = ["--method", "background"]  # the default without right views
-        methods["stereo_background"] = ["--method", "stereo_background"]  # the default
+        # the tree with right views: the default, and the guided filler matching the band again
+        stereo = {"stereo_background": ["--method", "stereo_background"], "guided": guided}
+        # the same frames without: the guided filler on the left view alone, the plain fills
+        left_only = {"guided_left_only": guided, "nearest": ["--method", "nearest"]}
+        left_only["background"] = ["--method", "background"]  # the default without right views
         report = {"native_size": f"{size[0]}x{size[1]}", "native_frames": frames}
         report |= {"native_guided_checkpoint": str(checkpoint)}
-        report |= native_rows(methods, frames, size)
+        report |= native_rows(stereo, frames, size)
+        report |= native_rows(left_only, frames, size, right_views=False)
         report["guided_native_pieces_ms"] = guided_pieces(checkpoint, size)
         if cluster and importlib.util.find_spec("distributed") is not None:
             report |= cluster_rows(guided, frames, size)
