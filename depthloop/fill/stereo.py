@@ -36,6 +36,13 @@ MATCH_BLOCK_SIZE = 5  # the SGBM window of the project's own measurement
 # SGBM's paths run along the rows: the band is matched on a crop this far past its widest row,
 # so the crop's right edge does not reach back into the band
 CROP_MARGIN_PX = 32
+# band pixels are matched again up to this many search ranges from the left border: past the
+# first range the matcher had every candidate, yet the tighter range taken from the frame's own
+# measurements still finds some. On the shifted camera (per-frame hole MAE against the
+# background fill) 1 range gave 0.72x, 2 0.63x, 4 0.60x, the whole width 0.60x; on the street
+# frames 0.78x throughout; the real frames do not change; a 2048x1024 street frame whose band
+# spans whole rows takes 0.08 s instead of 0.55 s.
+BAND_SEARCH_RANGES = 4
 # OpenCV's SGBM (full 5-path mode) runs on one core: the crop is matched in strips of rows, in
 # threads, each strip with this many more rows above and below so that its paths start outside
 # the rows it keeps. The result depends on the strips, never on the thread count; on a
@@ -79,15 +86,17 @@ def remeasure_band(
 
     ``disparity`` float32 px, ``valid`` bool (at least one pixel), ``left`` / ``right`` the
     rectified uint8 (H, W, 3) views of the same size. Only band pixels (holes with no
-    measurement left of them on their row) change; a re-measured one is valid with SGBM's
-    disparity, which is at most its column (its match lies inside the right image).
+    measurement left of them on their row) in the first ``BAND_SEARCH_RANGES`` search ranges
+    of columns change; a re-measured one is valid with SGBM's disparity, which is at
+    most its column (its match lies inside the right image).
     """
     band = left_band(valid)  # a prefix of every row
     widest = int(band.sum(axis=1).max())
     if widest == 0:
         return disparity, valid
     pad = search_range(disparity, valid)
-    columns = min(valid.shape[1], widest + CROP_MARGIN_PX)
+    kept = min(widest, BAND_SEARCH_RANGES * pad)  # the columns that may be re-measured
+    columns = min(valid.shape[1], kept + CROP_MARGIN_PX)
     # the pad repeats each row's first column: nothing in it for SGBM to match
     padded = [
         cv2.copyMakeBorder(
@@ -97,11 +106,12 @@ def remeasure_band(
     ]
     matched, matched_valid = measure_in_strips(*padded, pad)
     matched, matched_valid = matched[:, pad:], matched_valid[:, pad:]
-    visible = matched <= np.arange(columns, dtype=np.float32)[None, :]
+    matched, matched_valid = matched[:, :kept], matched_valid[:, :kept]
+    visible = matched <= np.arange(kept, dtype=np.float32)[None, :]
     found = np.zeros_like(valid)
-    found[:, :columns] = band[:, :columns] & matched_valid & visible
+    found[:, :kept] = band[:, :kept] & matched_valid & visible
     remeasured = disparity.copy()
-    remeasured[:, :columns] = np.where(found[:, :columns], matched, disparity[:, :columns])
+    remeasured[:, :kept] = np.where(found[:, :kept], matched, disparity[:, :kept])
     return remeasured.astype(np.float32), valid | found
 
 

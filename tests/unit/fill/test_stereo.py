@@ -131,3 +131,15 @@ def test_strips_give_the_same_match_on_any_thread_count(pair, monkeypatch):
         np.testing.assert_array_equal(one, other)
     assert matches[0][0].shape == whole[0].shape
     assert (matches[0][1] == whole[1]).mean() > 0.95
+
+
+def test_the_band_is_matched_again_within_its_search_ranges_only(pair, monkeypatch):
+    from depthloop.fill import stereo
+
+    left, right, disparity, valid = pair
+    monkeypatch.setattr(stereo, "BAND_SEARCH_RANGES", 1)
+    search = search_range(disparity, valid)
+    assert search == 16 and left_band(valid)[:, search:].any()  # the band reaches past it
+    _, now_valid = remeasure_band(disparity, valid, left, right)
+    found = now_valid & ~valid
+    assert found[:, :search].any() and not found[:, search:].any()
