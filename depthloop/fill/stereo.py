@@ -11,8 +11,8 @@ inside the right image and SGBM's own checks (uniqueness, left-right, texture) p
 of the band (surfaces the right camera does not see) and every other hole are left to the
 classical fill.
 
-On the real frames of ``evaluate_real`` this re-measures about two thirds of the band at about
-half the background fill's error there (README, Real frames).
+On the real frames of ``evaluate_real`` the band's hole error falls from 2.60 to 0.59 px, and
+the whole fill's to 0.70x the background fill's (README, Headline).
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ SEARCH_STEP_PX = 16  # StereoSGBM's search range is a multiple of 16
 # the search range: the frame's largest measured disparity plus this, rounded up to the step
 SEARCH_MARGIN_PX = 2.0
 MATCH_BLOCK_SIZE = 5  # the SGBM window of the project's own measurement
-# SGBM's paths run along the rows: the band is matched on a crop this far past its widest row,
-# so the crop's right edge does not reach back into the band
+# SGBM's paths run along the rows: the band is matched on a crop this far past the columns it
+# keeps, so the crop's right edge does not reach back into them
 CROP_MARGIN_PX = 32
 # band pixels are matched again up to this many search ranges from the left border: past the
 # first range the matcher had every candidate, yet the tighter range taken from the frame's own
@@ -98,15 +98,14 @@ def remeasure_band(
     kept = min(widest, BAND_SEARCH_RANGES * pad)  # the columns that may be re-measured
     columns = min(valid.shape[1], kept + CROP_MARGIN_PX)
     # the pad repeats each row's first column: nothing in it for SGBM to match
-    padded = [
+    left_padded, right_padded = (
         cv2.copyMakeBorder(
             np.ascontiguousarray(view[:, :columns]), 0, 0, pad, 0, cv2.BORDER_REPLICATE
         )
         for view in (left, right)
-    ]
-    matched, matched_valid = measure_in_strips(*padded, pad)
-    matched, matched_valid = matched[:, pad:], matched_valid[:, pad:]
-    matched, matched_valid = matched[:, :kept], matched_valid[:, :kept]
+    )
+    matched, matched_valid = measure_in_strips(left_padded, right_padded, pad)
+    matched, matched_valid = matched[:, pad : pad + kept], matched_valid[:, pad : pad + kept]
     visible = matched <= np.arange(kept, dtype=np.float32)[None, :]
     found = np.zeros_like(valid)
     found[:, :kept] = band[:, :kept] & matched_valid & visible
