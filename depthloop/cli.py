@@ -225,8 +225,8 @@ def fill_command(args: argparse.Namespace) -> str:
     confidence = f" and its confidence into {args.confidence}" if args.confidence else ""
     fallback = ""
     if args.method is None and filler.name == DEFAULT_WITHOUT_RIGHT:
-        where = "rightImg8bit/ in INPUT" if folder else "--right"
-        fallback = f" (no right views ({where}): the default {DEFAULT_METHOD} needs them)"
+        missing = "INPUT has no rightImg8bit/" if folder else "no --right"
+        fallback = f" ({missing}: the default, {DEFAULT_METHOD}, reads the right views)"
     return (
         f"filled {len(jobs)} frame(s) with {filler.name} into {args.output}{confidence}{fallback}"
     )

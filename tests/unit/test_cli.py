@@ -280,7 +280,7 @@ def test_default_method_without_right_views_is_the_background_fill(tree, tmp_pat
     assert run(["fill", tree, tmp_path / "filled"]) == 0
     out = capsys.readouterr().out
     assert "with background into" in out
-    assert "no right views (rightImg8bit/ in INPUT): the default stereo_background needs" in out
+    assert "(INPUT has no rightImg8bit/: the default, stereo_background, reads the right" in out
     for frame in FRAMES:
         measured = read_disparity(disparity(tree, frame))
         filled = read_disparity(disparity(tmp_path / "filled", frame))
@@ -438,3 +438,15 @@ def test_a_right_view_of_another_size_is_named_and_nothing_is_written(tree, tmp_
     assert str(disparity(tree, FRAMES[1])) in err and str(right) in err
     assert f"size {NATIVE_W}x{NATIVE_H} does not match its RGB image" in err
     assert not (tmp_path / "filled").exists()
+
+
+def test_default_of_one_file_without_right_is_the_background_fill(tree, tmp_path, capsys):
+    frame = FRAMES[0]
+    out = tmp_path / "one.png"
+    assert run(["fill", disparity(tree, frame), out]) == 0
+    out_text = capsys.readouterr().out
+    assert "with background into" in out_text
+    assert "(no --right: the default, stereo_background, reads the right views)" in out_text
+    measured = read_disparity(disparity(tree, frame))
+    expected = encode_disparity(fill_background(*decode_disparity(measured)))
+    np.testing.assert_array_equal(read_disparity(out), expected)
