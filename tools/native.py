@@ -55,9 +55,9 @@ def source_frames(
         ]
     rng = np.random.default_rng(seed)
     randoms = []
-    for _ in range(count):
-        rgb = rng.integers(0, 256, (240, 480, 3), dtype=np.uint8)
+    for _ in range(count):  # drawn in the order they always were: the same random frames
         codes = encode_disparity(rng.uniform(1, 64, (240, 480)), rng.random((240, 480)) > 0.5)
+        rgb = rng.integers(0, 256, (240, 480, 3), dtype=np.uint8)
         randoms.append((codes, rgb, np.roll(rgb, -8, axis=1)))
     return randoms
 
