@@ -14,7 +14,7 @@ stages:
       - depthloop/data/synthetic/raycast.py
       - depthloop/data/synthetic/render.py
       - depthloop/data/synthetic/scene.py
-      - depthloop/data/synthetic/sgbm.py
+      - depthloop/stereo/matcher.py
       - depthloop/data/synthetic/shading.py
       - depthloop/data/synthetic/textures.py
       - depthloop/errors.py
@@ -35,7 +35,7 @@ stages:
       - depthloop/data/synthetic/raycast.py
       - depthloop/data/synthetic/render.py
       - depthloop/data/synthetic/scene.py
-      - depthloop/data/synthetic/sgbm.py
+      - depthloop/stereo/matcher.py
       - depthloop/data/synthetic/shading.py
       - depthloop/data/synthetic/textures.py
       - depthloop/errors.py
@@ -59,7 +59,7 @@ stages:
       - depthloop/data/synthetic/raycast.py
       - depthloop/data/synthetic/render.py
       - depthloop/data/synthetic/scene.py
-      - depthloop/data/synthetic/sgbm.py
+      - depthloop/stereo/matcher.py
       - depthloop/data/synthetic/shading.py
       - depthloop/data/synthetic/textures.py
       - depthloop/errors.py
@@ -93,7 +93,7 @@ stages:
       - depthloop/data/synthetic/raycast.py
       - depthloop/data/synthetic/render.py
       - depthloop/data/synthetic/scene.py
-      - depthloop/data/synthetic/sgbm.py
+      - depthloop/stereo/matcher.py
       - depthloop/data/synthetic/shading.py
       - depthloop/data/synthetic/textures.py
       - depthloop/errors.py
@@ -312,6 +312,7 @@ stages:
         - depthloop/network/checkpoint.py
         - depthloop/network/encodings.py
         - depthloop/network/guided_encoding.py
+        - depthloop/stereo/holes.py
         - depthloop/network/unet.py
         - depthloop/params.py
         - depthloop/pipeline/guided.py
@@ -352,7 +353,7 @@ stages:
       - stages/fill_guided.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
-      - depthloop/data/synthetic/sgbm.py
+      - depthloop/stereo/matcher.py
       - depthloop/device.py
       - depthloop/errors.py
       - depthloop/fill/filler.py
@@ -367,6 +368,7 @@ stages:
       - depthloop/network/encodings.py
       - depthloop/network/export.py
       - depthloop/network/guided_encoding.py
+      - depthloop/stereo/holes.py
       - depthloop/network/unet.py
       - depthloop/pipeline/fill_guided.py
     outs:
@@ -390,7 +392,7 @@ stages:
       - depthloop/accuracy.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
-      - depthloop/data/synthetic/sgbm.py
+      - depthloop/stereo/matcher.py
       - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
@@ -408,6 +410,7 @@ stages:
       - depthloop/network/encodings.py
       - depthloop/network/export.py
       - depthloop/network/guided_encoding.py
+      - depthloop/stereo/holes.py
       - depthloop/network/unet.py
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
@@ -439,7 +442,7 @@ stages:
       - depthloop/accuracy.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
-      - depthloop/data/synthetic/sgbm.py
+      - depthloop/stereo/matcher.py
       - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
@@ -457,6 +460,7 @@ stages:
       - depthloop/network/encodings.py
       - depthloop/network/export.py
       - depthloop/network/guided_encoding.py
+      - depthloop/stereo/holes.py
       - depthloop/network/unet.py
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
@@ -488,7 +492,7 @@ stages:
       - depthloop/accuracy.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
-      - depthloop/data/synthetic/sgbm.py
+      - depthloop/stereo/matcher.py
       - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
@@ -506,6 +510,7 @@ stages:
       - depthloop/network/encodings.py
       - depthloop/network/export.py
       - depthloop/network/guided_encoding.py
+      - depthloop/stereo/holes.py
       - depthloop/network/unet.py
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py

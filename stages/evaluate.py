@@ -29,6 +29,7 @@ from depthloop.pipeline.evaluate import (
     network_methods,
     write_panels,
 )
+from depthloop.stereo.holes import has_right_views
 
 
 def main() -> None:
@@ -63,7 +64,7 @@ def main() -> None:
         for name in params.guided.supervisions
     }
     methods = (
-        baseline_methods((args.prepared / "rightImg8bit").is_dir())
+        baseline_methods(has_right_views(args.prepared))
         | network_methods(
             load_checkpoint(args.loop_model, LOOP_KIND),
             load_checkpoint(args.completion_model, COMPLETION_KIND),

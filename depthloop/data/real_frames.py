@@ -3,7 +3,7 @@
 No model trains or early-stops on these frames; ``evaluate_real`` scores every fill on them.
 ``depthloop.pipeline.real_frames`` writes each pair as a Cityscapes ``test`` tree (left/right
 RGB, camera JSON, the exact disparity as ``disparity_gt/``), measured by the project's own SGBM
-code (``depthloop.data.synthetic.sgbm.measure_disparity``), so its holes are real matcher
+code (``depthloop.stereo.matcher.measure_disparity``), so its holes are real matcher
 failures: the left-border band, occlusions, textureless and uniqueness failures.
 
 Frames:

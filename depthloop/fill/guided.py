@@ -32,9 +32,9 @@ from depthloop.network.guided_encoding import (
     confidence_from_scale,
     frame_scale,
     guided_channels,
-    left_band,
     mixture_prediction,
 )
+from depthloop.stereo.holes import left_band
 
 # frames wider than this are seen by the network subsampled to at most this width: a 2048 px
 # Cityscapes frame at 1/3 (683 px, near the 480 px the filler is trained at). On the test

@@ -5,7 +5,7 @@ A matcher searching ``D`` disparities leaves the first columns of every row unme
 StereoSGBM gives no disparity at a column below its search range, whatever the scene. Yet a
 pixel at column ``x`` whose disparity ``d`` is at most ``x`` is visible in the right view, at
 ``x - d``: only the matcher's window of candidates fell off the image. ``remeasure_band``
-matches the band again with the project's SGBM (``depthloop.data.synthetic.sgbm``) on the pair
+matches the band again with the project's SGBM (``depthloop.stereo.matcher``) on the pair
 padded on the left by the search range, and keeps a new disparity only where its match lies
 inside the right image and SGBM's own checks (uniqueness, left-right, texture) pass. The rest
 of the band (surfaces the right camera does not see) and every other hole are left to the
@@ -24,8 +24,8 @@ import cv2
 import numpy as np
 
 from depthloop.classical import fill_background
-from depthloop.data.synthetic.sgbm import measure_disparity
-from depthloop.network.guided_encoding import left_band
+from depthloop.stereo.holes import left_band
+from depthloop.stereo.matcher import measure_disparity
 
 StereoFill = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from depthloop.classical import background_from_sides, interpolation_from_sides, line_sides
+from depthloop.stereo.holes import left_band
 
 # the classical fills the network mixes, in channel order: the nearest measurement (2-D), the
 # farther of the row neighbours (occlusions), the farther of the column neighbours, and the
@@ -76,11 +77,6 @@ def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarra
         interpolation_from_sides(row_sides, disparity, valid, nearest),
     ]
     return np.stack(fills), distance
-
-
-def left_band(valid: np.ndarray) -> np.ndarray:
-    """Holes with no measurement left of them on their row: the matcher's left-border band."""
-    return ~np.maximum.accumulate(valid, axis=1)
 
 
 def guided_channels(

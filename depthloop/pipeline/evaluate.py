@@ -61,6 +61,7 @@ from depthloop.io.panels import colour_range, panel
 from depthloop.network.checkpoint import LoadedModel
 from depthloop.network.guided_encoding import scale_from_confidence
 from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
+from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
 
 # (measured codes, RGB, right RGB or None) -> codes
 CodesFn = Callable[[np.ndarray, np.ndarray, np.ndarray | None], np.ndarray]
@@ -212,7 +213,7 @@ def _read_frame(
     size and to hold a measurement."""
     path = frame_path(gen0, "disparity", frame)
     measured = read_disparity(path)
-    views = ("leftImg8bit", "rightImg8bit") if right else ("leftImg8bit",)
+    views = ("leftImg8bit", RIGHT_VIEWS) if right else ("leftImg8bit",)
     images = [read_rgb(frame_path(prepared, view, frame)) for view in views]
     for image in images:
         if image.shape[:2] != measured.shape:
@@ -263,10 +264,10 @@ def evaluate(
         raise DepthloopError(
             f"evaluate.panel_frame {panel_frame} is past the last of {count} {SCORED_SPLIT} frames"
         )
-    right = (prepared / "rightImg8bit").is_dir()  # read where there: the guided filler uses it
+    right = has_right_views(prepared)  # read where there: the guided filler uses it
     if not right and any(method.needs_right for method in methods.values()):
         names = ", ".join(name for name, method in methods.items() if method.needs_right)
-        raise file_error(prepared, f"has no rightImg8bit/, which {names} read")
+        raise file_error(prepared, f"has no {RIGHT_VIEWS}/, which {names} read")
     rows = {name: [] for name in methods}
     hidden_rows = {name: [] for name in methods}
     errors = {name: [] for name, method in methods.items() if method.confident_fill is not None}

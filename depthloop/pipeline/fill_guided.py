@@ -18,6 +18,7 @@ from depthloop.io.cityscapes import (
 )
 from depthloop.io.outputs import atomic_dir
 from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint
+from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
 
 
 def fill_guided_generation(
@@ -28,11 +29,7 @@ def fill_guided_generation(
     ``prepared`` has the right views; return the frame count."""
     filler = network_filler(load_checkpoint(model_path, GUIDED_KIND), torch.device("cpu"))
     frames = read_frame_index(prepared / "frames.csv")
-    views = (
-        ("leftImg8bit", "rightImg8bit")
-        if (prepared / "rightImg8bit").is_dir()
-        else ("leftImg8bit",)
-    )
+    views = ("leftImg8bit", RIGHT_VIEWS) if has_right_views(prepared) else ("leftImg8bit",)
     with atomic_dir(out) as tmp, atomic_dir(confidence_out) as confidence_tmp:
         for frame in tqdm(frames, desc="fill_guided"):
             measured = read_disparity(frame_path(gen0, "disparity", frame))

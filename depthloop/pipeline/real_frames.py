@@ -9,12 +9,12 @@ import numpy as np
 
 from depthloop.data.real_frames import REAL_FRAMES, search_range
 from depthloop.data.synthetic.render import StereoFrame
-from depthloop.data.synthetic.sgbm import measure_disparity
 from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import Frame, write_frame_index
 from depthloop.io.outputs import atomic_dir
 from depthloop.params import PARAMS_FILE
 from depthloop.pipeline.synthesize import CITYSCAPES_FRAME_NUMBER, write_stereo_frame
+from depthloop.stereo.matcher import measure_disparity
 
 REAL_SPLIT = "test"  # a test set: no other split exists in the tree
 REAL_CITY = "middlebury"

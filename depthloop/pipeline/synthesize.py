@@ -19,7 +19,6 @@ import numpy as np
 from tqdm import tqdm
 
 from depthloop.data.synthetic.render import StereoFrame, render_stereo_frame
-from depthloop.data.synthetic.sgbm import measure_disparity
 from depthloop.data.synthetic.shading import ego_vehicle_mask
 from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import (
@@ -32,6 +31,7 @@ from depthloop.io.cityscapes import (
 )
 from depthloop.io.outputs import atomic_dir
 from depthloop.params import PARAMS_FILE
+from depthloop.stereo.matcher import measure_disparity
 
 FRAMES_PER_CITY = 25  # a few cities per split, several frames each
 CITYSCAPES_FRAME_NUMBER = 19  # Cityscapes names its annotated frame ``*_000019``

@@ -17,7 +17,6 @@ from depthloop.data.synthetic.randomised import (
     render_randomised_frame,
     search_range,
 )
-from depthloop.data.synthetic.sgbm import measure_disparity
 from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import Frame, write_frame_index
 from depthloop.io.outputs import atomic_dir
@@ -28,6 +27,7 @@ from depthloop.pipeline.synthesize import (
     summarise,
     write_stereo_frame,
 )
+from depthloop.stereo.matcher import measure_disparity
 
 CITY_PREFIX = "rnd"  # city names rndtrain00, ...: never mistaken for the street sets' syn*
 

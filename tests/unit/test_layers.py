@@ -1,6 +1,6 @@
 """Layers import downward only (STYLE.md, habit 11): a new arrow upward fails here at once.
 
-errors -> params and the other leaves -> io -> network -> data -> fill / training -> evaluation
+errors -> params and the other leaves -> io -> stereo -> network -> data -> fill / training -> evaluation
 -> pipeline -> cli -> stages / tools. A module imports its own group and the groups of lower
 layers; siblings of one layer (fill and training, stages and tools) never import each other.
 Imports inside functions count too: a lazy import is still an arrow.
@@ -21,6 +21,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     # leaves: each imports at most depthloop.errors
     ("depthloop.params", "depthloop.accuracy", "depthloop.device", "depthloop.classical"),
     ("depthloop.io",),
+    # the stereo matcher and hole geometry: below the renderer, the encodings and the fills
+    ("depthloop.stereo",),
     ("depthloop.network",),
     ("depthloop.data",),
     ("depthloop.fill", "depthloop.training"),

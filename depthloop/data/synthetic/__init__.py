@@ -1,4 +1,4 @@
-"""Synthetic stereo data: procedural street scenes and domain-randomised scenes, SGBM measurement.
+"""Synthetic stereo data: procedural street scenes and domain-randomised scenes.
 
 One module per concern; import from them (this file imports nothing, so a stage depends only
 on the modules it uses):
@@ -8,6 +8,7 @@ on the modules it uses):
 - ``textures``: procedural materials (``material_albedo``);
 - ``shading``: lighting, ``shade``, the ego hood, the sensor (``to_image``);
 - ``render``: ``render_stereo_frame``, ``StereoFrame``, occlusion;
-- ``sgbm``: ``measure_disparity`` (StereoSGBM and the texture test);
 - ``randomised``: FlyingThings3D-like random scenes (``render_randomised_frame``).
+
+The renderer's views are measured by ``depthloop.stereo.matcher``, the product's own matcher.
 """

@@ -14,7 +14,6 @@ from depthloop.data.synthetic.randomised import (
     search_range,
     surface_albedo,
 )
-from depthloop.data.synthetic.sgbm import measure_disparity
 from depthloop.io.cityscapes import (
     Camera,
     decode_disparity,
@@ -25,6 +24,7 @@ from depthloop.io.cityscapes import (
     read_rgb,
 )
 from depthloop.pipeline.synthesize_randomised import synthesize_randomised
+from depthloop.stereo.matcher import measure_disparity
 
 SIZE = (160, 96)  # width, height: SGBM windows still behave, renders take a fraction of a second
 RANGES = RandomisedRanges(

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from depthloop.data.synthetic.render import render_stereo_frame
-from depthloop.data.synthetic.sgbm import measure_disparity
 from depthloop.data.synthetic.shading import ego_vehicle_mask
 from depthloop.io.cityscapes import Camera, decode_disparity, read_disparity, read_rgb
 from depthloop.pipeline.synthesize import synthesize
+from depthloop.stereo.matcher import measure_disparity
 
 TINY = (96, 48)
 MODERATE = (320, 160)  # large enough for SGBM's windows to behave as at full size

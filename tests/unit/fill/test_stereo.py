@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from depthloop.classical import fill_background
-from depthloop.data.synthetic.sgbm import measure_disparity
 from depthloop.errors import DepthloopError
 from depthloop.fill.filler import classical_filler, load_filler
 from depthloop.fill.stereo import (
@@ -16,7 +15,8 @@ from depthloop.fill.stereo import (
     search_range,
 )
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
-from depthloop.network.guided_encoding import left_band
+from depthloop.stereo.holes import left_band
+from depthloop.stereo.matcher import measure_disparity
 from tests.helpers import tiny_guided_checkpoint
 
 WIDTH, HEIGHT = 96, 40
