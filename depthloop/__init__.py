@@ -9,6 +9,7 @@ importing ``depthloop`` stays cheap and a DVC stage depends only on the modules 
     rgb = depthloop.read_rgb("frame_leftImg8bit.png")
     filled = depthloop.load_filler("models/guided/gt.pt").fill(disparity, rgb)
     depthloop.write_png("filled_disparity.png", filled.disparity)
+    depthloop.fill_tree("cityscapes", "filled")  # a whole tree, as ``depthloop fill`` does
 """
 
 from __future__ import annotations
@@ -29,6 +30,10 @@ _PUBLIC = {
     "Filler": "depthloop.fill.filler",
     "FilledFrame": "depthloop.fill.filler",
     "fill_holes": "depthloop.fill.holes",
+    # the commands as calls: a file or a whole tree, with the command's guards and atomic output
+    "fill_tree": "depthloop.pipeline.commands",
+    "predict_tree": "depthloop.pipeline.commands",
+    "export_checkpoint": "depthloop.pipeline.commands",
     "DepthloopError": "depthloop.errors",
 }
 __all__ = sorted(_PUBLIC)

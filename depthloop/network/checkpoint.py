@@ -138,8 +138,8 @@ def _check_stored(checkpoint: dict) -> str | None:
     """What is wrong with a loaded checkpoint's stored values and the fix, or None (no build)."""
     model_args = checkpoint["model_args"]
     if not isinstance(model_args, dict) or not set(model_args) <= {*MODEL_ARG_BOUNDS, "separable"}:
-        expected = sorted([*MODEL_ARG_BOUNDS, "separable"])
-        return f"model_args {model_args!r} are not the UNet's {expected}: {NOT_TRUSTED}"
+        known = sorted([*MODEL_ARG_BOUNDS, "separable"])
+        return f"model_args {model_args!r} are not the UNet's {known}: {NOT_TRUSTED}"
     for name, (low, high) in MODEL_ARG_BOUNDS.items():
         if name in model_args and not _bounded_int(model_args[name], low, high):
             found, expected = model_args[name], f"an int in {low}..{high}"
@@ -187,6 +187,8 @@ def load_checkpoint(
     meta device, so a damaged or crafted file is refused without allocating its network.
     """
     path = Path(path)
+    if path.is_dir():
+        raise file_error(path, "is a folder, not a checkpoint; give the path of the .pt file")
     if not path.is_file():
         raise file_error(path, "checkpoint missing; run its train stage first")
     try:
@@ -207,7 +209,11 @@ def load_checkpoint(
     if missing:
         raise file_error(path, f"checkpoint lacks keys {missing}; re-run its train stage")
     if checkpoint["kind"] != expected_kind:
-        raise file_error(path, f"is a {checkpoint['kind']!r}{KIND_MISMATCH}{expected_kind!r}")
+        raise file_error(
+            path,
+            f"is a {checkpoint['kind']!r}{KIND_MISMATCH}{expected_kind!r}; give a "
+            f"{expected_kind!r} checkpoint (the train stage of that kind writes one)",
+        )
     problem = _check_stored(checkpoint)
     if problem is not None:
         raise file_error(path, problem)

@@ -13,7 +13,14 @@ import depthloop
 from depthloop.network.checkpoint import GUIDED_KIND
 from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
-from tests.helpers import ROOT, save_tiny_checkpoint, tiny_frame_arrays
+from tests.helpers import (
+    ROOT,
+    run_cli,
+    save_tiny_checkpoint,
+    tiny_frame_arrays,
+    tree_files,
+    write_tiny_tree,
+)
 
 
 def readme_example() -> str:
@@ -38,6 +45,27 @@ def test_readme_example_fills_a_frame_as_written(tmp_path, monkeypatch):
     assert filled.shape == measured.shape
     assert np.array_equal(filled[measured > 0], measured[measured > 0])
     assert (filled[measured == 0] > 0).all()
+    default = depthloop.read_disparity(tmp_path / "frame_default.png")  # fill_tree's file
+    assert np.array_equal(default[measured > 0], measured[measured > 0])
+    assert (default[measured == 0] > 0).all()
+
+
+def test_fill_tree_fills_a_tree_as_the_command_does(tmp_path):
+    write_tiny_tree(tmp_path / "tree", {"test": 2, "val": 1})
+    report = depthloop.fill_tree(tmp_path / "tree", tmp_path / "api", method="nearest")
+    assert report.frames == 3 and report.method == "nearest"
+    assert run_cli(["fill", tmp_path / "tree", tmp_path / "cli", "--method", "nearest"]) == 0
+    assert tree_files(tmp_path / "api") == tree_files(tmp_path / "cli")
+    shard = depthloop.fill_tree(
+        tmp_path / "tree", tmp_path / "shard", method="nearest", shard="1/2"
+    )
+    assert shard.frames == 1
+    try:  # the command's guards: an existing OUTPUT is kept without overwrite=True
+        depthloop.fill_tree(tmp_path / "tree", tmp_path / "api", method="nearest")
+    except depthloop.DepthloopError as error:
+        assert "exists; pass --overwrite" in str(error)
+    else:
+        raise AssertionError("an existing output was replaced")
 
 
 def test_classical_filler_has_the_same_interface():

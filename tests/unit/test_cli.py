@@ -369,7 +369,7 @@ def test_a_missing_guided_checkpoint_says_how_to_get_one(tree, tmp_path, monkeyp
 
 
 def test_default_checkpoints_follow_params(tree, tmp_path, monkeypatch, capsys):
-    from depthloop.cli import default_checkpoint
+    from depthloop.pipeline.commands import default_checkpoint
 
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     params["guided"]["default"] = "self"

@@ -30,6 +30,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("depthloop.pipeline",),
     # the command line, and the package's lazy public API (depthloop/__init__.py only)
     ("depthloop.cli", "depthloop"),
+    # python -m depthloop: the command
+    ("depthloop.__main__",),
     ("stages", "tools"),
 )
 

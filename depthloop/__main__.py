@@ -1,0 +1,5 @@
+"""``python -m depthloop``: the ``depthloop`` command."""
+
+from depthloop.cli import main
+
+main()

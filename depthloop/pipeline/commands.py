@@ -1,0 +1,369 @@
+"""What each ``depthloop`` command does, as one library call with the command's guards.
+
+``fill_tree`` fills one disparity PNG or a whole Cityscapes tree (``leftImg8bit/``,
+``disparity/``, ``rightImg8bit/``) with any filler of ``depthloop.fill.filler``, ``predict_tree``
+predicts disparity from RGB, ``export_checkpoint`` writes a checkpoint as ONNX. Each checks its
+inputs and outputs before any work (``depthloop.io.outputs.check_output``), splits a tree with
+``shard="I/N"`` or sends it to a Dask cluster (``cluster="tcp://host:8786"``), reads ahead and
+writes behind in threads, and commits its output atomically: complete or not at all. A bad
+input raises ``DepthloopError`` naming the file, the problem and the fix; the command prints
+it as ``depthloop: error: ...`` and exits 2.
+
+    from depthloop import fill_tree
+
+    report = fill_tree("cityscapes", "filled")  # stereo_background where there are right views
+    print(report.summary)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from depthloop.errors import DepthloopError, file_error
+from depthloop.fill.filler import CLASSICAL_FILLS, make_filler
+from depthloop.io.outputs import check_output, normalised
+from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
+from depthloop.params import PARAMS_FILE, load_params
+from depthloop.pipeline.cluster import (
+    WorkerTask,
+    fill_function,
+    predict_function,
+    write_jobs_on_cluster,
+)
+from depthloop.pipeline.frame_jobs import (
+    FrameFunction,
+    Job,
+    parse_shard,
+    shard_jobs,
+    tree_jobs,
+    write_jobs,
+)
+from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
+
+# method -> the checkpoint kind it needs and where the pipeline writes it (run from the repo;
+# <default> and <final> are params.yaml's guided.default and loop.final, as in dvc.yaml)
+NETWORK_METHODS = {
+    "guided": (GUIDED_KIND, "models/guided/{default}.pt"),
+    "completion": (COMPLETION_KIND, "models/completion.pt"),
+    "loop": (LOOP_KIND, "models/unet_{final}.pt"),
+}
+# without a params.yaml in the working folder (the command run outside the project): the
+# values of the project's own params.yaml
+FALLBACK_DEFAULT, FALLBACK_FINAL = "gt", 5
+METHODS = (*NETWORK_METHODS, *CLASSICAL_FILLS)
+# the fill with the lowest hole error on the real stereo frames of evaluate_real (README), and
+# on every other test set too; it reads the right view (rightImg8bit/, or right=)
+DEFAULT_METHOD = "stereo_background"
+# the default where there is no right view: the best fill of the disparity map alone there
+DEFAULT_WITHOUT_RIGHT = "background"
+# the way out where the default's right views are missing, named in its errors
+WITHOUT_RIGHT_FIX = f"or fill from the maps alone with --method {DEFAULT_WITHOUT_RIGHT}"
+
+
+@dataclass(frozen=True)
+class Report:
+    """What a command wrote: how many frames, with what, where; ``summary`` in one line."""
+
+    frames: int
+    method: str
+    output: Path
+    summary: str
+
+
+def default_checkpoint(method: str, params_path: Path = Path(PARAMS_FILE)) -> tuple[Path, str]:
+    """Where the pipeline writes network ``method``'s checkpoint, and where that path came from.
+
+    The guided filler's and the loop's names come from ``params_path`` (``guided.default``,
+    ``loop.final``); without that file, from the project's own values (``FALLBACK_DEFAULT``,
+    ``FALLBACK_FINAL``), and the second item says so.
+    """
+    if params_path.is_file():
+        params = load_params(params_path)
+        default, final = params.guided.default, params.loop.final
+        source = f"{params_path}: guided.default {default}, loop.final {final}"
+    else:
+        default, final = FALLBACK_DEFAULT, FALLBACK_FINAL
+        source = f"no {params_path} in this folder: the project's defaults {default} and {final}"
+    return Path(NETWORK_METHODS[method][1].format(default=default, final=final)), source
+
+
+def input_has_right_views(input: Path, right: Path | None) -> bool:
+    """Whether INPUT comes with right views: a tree's ``rightImg8bit/``, a file's ``right``."""
+    return has_right_views(input) if input.is_dir() else right is not None
+
+
+def filler_recipe(
+    input: Path,
+    method: str | None,
+    model: Path | None,
+    loop_model: Path | None,
+    right: Path | None,
+    device: str,
+    resize: str,
+    runtime: str,
+) -> tuple[tuple, Path | None]:
+    """The ``make_filler`` arguments of the filler ``fill_tree`` runs, and its checkpoint (None
+    for a classical fill).
+
+    ``model`` runs whatever network its checkpoint holds (``method`` names which kind it must
+    be, if given); ``loop_model`` a loop checkpoint; otherwise ``method`` (default
+    ``DEFAULT_METHOD``, or ``DEFAULT_WITHOUT_RIGHT`` where INPUT has no right views), a network
+    with the checkpoint the pipeline writes for it.
+    """
+    if method is not None and method not in METHODS:
+        raise DepthloopError(f"method {method!r}: give one of {', '.join(METHODS)}")
+    if method is None and model is None and loop_model is None:
+        method = DEFAULT_METHOD if input_has_right_views(input, right) else DEFAULT_WITHOUT_RIGHT
+    network = (device, resize)
+    if model is not None and loop_model is not None:
+        raise DepthloopError("--model and --loop-model name two networks; give one")
+    if loop_model is not None:
+        if method not in (None, "loop"):
+            raise DepthloopError(f"--loop-model runs the loop model; drop --method {method}")
+        return ("loop", loop_model, *network, LOOP_KIND, runtime), loop_model
+    if method in CLASSICAL_FILLS:
+        if model is not None:
+            raise file_error(model, f"--method {method} is a classical fill; drop --model")
+        return (method, None), None
+    if model is not None:
+        kind = None if method is None else NETWORK_METHODS[method][0]
+        return (method, model, *network, kind, runtime), model
+    assert method is not None  # a classical or network method, or a model given
+    kind = NETWORK_METHODS[method][0]
+    checkpoint, source = default_checkpoint(method)
+    if not checkpoint.is_file():
+        raise file_error(
+            checkpoint,
+            f"missing: --method {method} reads the checkpoint the pipeline "
+            f"writes here ({source}); run dvc repro in the project, or pass --model PATH",
+        )
+    return (method, checkpoint, *network, kind, runtime), checkpoint
+
+
+def _refuse_tree_options(input: Path, shard: str | None, cluster: str | None) -> None:
+    """``shard`` and ``cluster`` split a tree: refused for a single INPUT file."""
+    for flag, value in (("--shard", shard), ("--cluster", cluster)):
+        if value is not None:
+            raise file_error(input, f"{flag} splits a tree; INPUT is one file")
+
+
+def _tree_jobs(
+    input: Path,
+    splits: list[str] | None,
+    shard: str | None,
+    disparity: bool,
+    rgb: bool,
+    right: bool = False,
+    right_fix: str = "",
+) -> list[Job]:
+    """The jobs of a tree INPUT, or of its ``shard``; a frame without the right view it needs
+    is named with ``right_fix`` as the other way out."""
+    try:
+        jobs = tree_jobs(input, splits, disparity=disparity, rgb=rgb, right=right)
+    except DepthloopError as error:
+        if right and right_fix and RIGHT_VIEWS in str(error):
+            raise DepthloopError(f"{error}; {right_fix}") from None
+        raise
+    return jobs if shard is None else shard_jobs(jobs, *parse_shard(shard))
+
+
+def _write(
+    jobs: list[Job],
+    output: Path,
+    task: WorkerTask,
+    fn: FrameFunction,
+    description: str,
+    folder: bool,
+    overwrite: bool,
+    cluster: str | None,
+    confidence: Path | None = None,
+    start=None,
+) -> None:
+    """``write_jobs`` here (``fn(start(...))`` when given ``start``), or on the Dask cluster at
+    ``cluster`` (``task`` rebuilds the whole frame function on each worker)."""
+    if cluster is None:
+        write_jobs(jobs, output, fn, description, folder, overwrite, confidence, start)
+    else:
+        write_jobs_on_cluster(cluster, jobs, output, task, overwrite, confidence)
+
+
+def _check_confidence_output(confidence: Path, output: Path) -> None:
+    """The confidence output is neither OUTPUT nor inside it, nor holds it."""
+    first, second = normalised(confidence).resolve(), normalised(output).resolve()
+    if first == second or first in second.parents or second in first.parents:
+        raise file_error(
+            confidence,
+            f"is, holds or lies inside OUTPUT {output}; give the confidence its own path",
+        )
+
+
+def fill_tree(
+    input: str | Path,
+    output: str | Path,
+    *,
+    method: str | None = None,
+    model: str | Path | None = None,
+    loop_model: str | Path | None = None,
+    rgb: str | Path | None = None,
+    right: str | Path | None = None,
+    confidence: str | Path | None = None,
+    splits: list[str] | None = None,
+    shard: str | None = None,
+    cluster: str | None = None,
+    overwrite: bool = False,
+    device: str = "auto",
+    resize: str = "nearest",
+    runtime: str = "auto",
+) -> Report:
+    """Fill the holes of one disparity PNG (``rgb``, ``right``: its views) or of every frame
+    of a Cityscapes tree into ``output``, as ``depthloop fill`` does.
+
+    ``method`` is a classical fill or ``guided`` / ``completion`` / ``loop`` (the pipeline's
+    checkpoint); ``model`` any guided, completion or loop checkpoint; default ``stereo_background``
+    where INPUT has right views, else ``background``. ``confidence``: also write the guided
+    filler's per-pixel confidence there. Measured pixels stay bit-exact.
+    """
+    input, output = Path(input), Path(output)
+    model, loop_model, rgb, right, confidence = (
+        None if value is None else Path(value)
+        for value in (model, loop_model, rgb, right, confidence)
+    )
+    folder = input.is_dir()
+    if not folder and method is None and model is None and loop_model is None:
+        if rgb is not None and right is None:
+            raise file_error(
+                rgb,
+                f"given with --rgb, but no --right: the default, {DEFAULT_METHOD}, reads the "
+                f"left and the right view; pass --right PATH too, or --method "
+                f"{DEFAULT_WITHOUT_RIGHT} without --rgb for the map alone",
+            )
+    recipe, checkpoint = filler_recipe(
+        input, method, model, loop_model, right, device, resize, runtime
+    )
+    filler = make_filler(*recipe)
+    if rgb is not None and not filler.needs_rgb:
+        raise file_error(
+            rgb, f"given with --rgb, but the {filler.name} filler does not read RGB; drop --rgb"
+        )
+    if confidence is not None and not filler.gives_confidence:
+        raise file_error(
+            confidence,
+            f"--confidence: the {filler.name} filler gives no confidence (the guided one does)",
+        )
+    if right is not None and not (filler.needs_right or filler.reads_right):
+        raise file_error(
+            right,
+            f"given with --right, but the {filler.name} filler does not read the right view; "
+            "drop --right",
+        )
+    right_fix = WITHOUT_RIGHT_FIX if method is None and filler.name == DEFAULT_METHOD else ""
+    inputs = [input, checkpoint, rgb, right]
+    suffix = None if folder else ".png"
+    if folder:
+        for flag, value, kind in (("--rgb", rgb, "leftImg8bit"), ("--right", right, RIGHT_VIEWS)):
+            if value is not None:
+                raise file_error(value, f"{flag} is for one disparity file; a tree has {kind}/")
+        # a filler that reads the right view when there is one (guided) reads the tree's
+        reads = filler.needs_right or (filler.reads_right and has_right_views(input))
+        jobs = _tree_jobs(input, splits, shard, True, filler.needs_rgb, reads, right_fix)
+    else:
+        if not input.is_file():
+            raise file_error(
+                input, "missing; check the path (a disparity PNG or a Cityscapes root)"
+            )
+        if filler.needs_rgb and rgb is None:
+            raise file_error(
+                input, f"the {filler.name} filler reads the RGB image; pass --rgb PATH"
+            )
+        if filler.needs_right and right is None:
+            raise file_error(
+                input, f"the {filler.name} filler reads the right view; pass --right PATH"
+            )
+        _refuse_tree_options(input, shard, cluster)
+        jobs = [Job(input, rgb, Path(), right)]
+    check_output(output, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
+    if confidence is not None:
+        _check_confidence_output(confidence, output)
+        check_output(confidence, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
+    task = WorkerTask(fill_function, recipe)
+    _write(
+        jobs,
+        output,
+        task,
+        filler.finish,
+        "fill",
+        folder,
+        overwrite,
+        cluster,
+        confidence,
+        filler.start,
+    )
+    written = f" and its confidence into {confidence}" if confidence else ""
+    fallback = ""
+    if method is None and filler.name == DEFAULT_WITHOUT_RIGHT:
+        missing = f"INPUT has no {RIGHT_VIEWS}/" if folder else "no --right"
+        fallback = f" ({missing}: the default, {DEFAULT_METHOD}, reads the right views)"
+    summary = f"filled {len(jobs)} frame(s) with {filler.name} into {output}{written}{fallback}"
+    return Report(len(jobs), filler.name, output, summary)
+
+
+def predict_tree(
+    input: str | Path,
+    output: str | Path,
+    loop_model: str | Path,
+    *,
+    splits: list[str] | None = None,
+    shard: str | None = None,
+    cluster: str | None = None,
+    overwrite: bool = False,
+    device: str = "auto",
+) -> Report:
+    """Predict disparity from the left RGB image of one PNG or of every frame of a Cityscapes
+    tree with a loop checkpoint, written at each image's resolution, as ``depthloop predict``."""
+    input, output, loop_model = Path(input), Path(output), Path(loop_model)
+    inputs = [input, loop_model]
+    folder = input.is_dir()
+    if folder:
+        check_output(output, inputs, overwrite=overwrite, folder=True)
+        jobs = _tree_jobs(input, splits, shard, disparity=False, rgb=True)
+    else:
+        if not input.is_file():
+            raise file_error(input, "missing; check the path (an RGB PNG or a Cityscapes root)")
+        _refuse_tree_options(input, shard, cluster)
+        check_output(output, inputs, overwrite=overwrite, folder=False, suffix=".png")
+        jobs = [Job(None, input, Path())]
+    task = WorkerTask(predict_function, (loop_model, device))
+    _write(jobs, output, task, task.function(), "predict", folder, overwrite, cluster)
+    summary = f"predicted {len(jobs)} frame(s) into {output}"
+    return Report(len(jobs), "loop", output, summary)
+
+
+def export_checkpoint(
+    checkpoint: str | Path,
+    output: str | Path,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+    overwrite: bool = False,
+) -> Report:
+    """Export a checkpoint to ONNX at ``width`` x ``height`` (default: its input size), checked
+    against torch before it is written, as ``depthloop export-onnx``."""
+    # imported here: onnx takes about a second to import, and fill / predict never need it
+    from depthloop.network.export import export_onnx, load_exportable
+
+    checkpoint, output = Path(checkpoint), Path(output)
+    if output.resolve() == checkpoint.resolve():
+        raise file_error(output, "is the checkpoint itself; write somewhere else")
+    if output.is_dir():
+        raise file_error(output, "is a folder; give the path of the .onnx file to write")
+    check_output(output, [checkpoint], overwrite=overwrite, folder=False, suffix=".onnx")
+    loaded = load_exportable(checkpoint)
+    width = width or loaded.input_size[0]
+    height = height or loaded.input_size[1]
+    difference = export_onnx(loaded, output, width, height, replace=overwrite)
+    summary = (
+        f"exported {loaded.kind} at {width}x{height} to {output} "
+        f"(onnxruntime vs torch max difference {difference:.2g})"
+    )
+    return Report(1, loaded.kind, output, summary)
