@@ -1,9 +1,15 @@
 """Atomic outputs: a folder or file appears complete or not at all, and replaces only what it may.
 
 Every temporary ``.tmp-NAME.XXXXXXXX`` has a lock file beside it (the same name + ``.lock``)
-that its writer holds with ``fcntl.flock`` for as long as it lives. A later write of the same
-output sweeps only temporaries whose lock is free: their writer was killed (SIGKILL skips
-cleanup), so a concurrent run's live temporary is never touched.
+that its writer holds with ``fcntl.flock`` for as long as it lives, and a temporary folder holds
+``TMP_MARKER`` from its creation until its commit. A later write of the same output sweeps only
+what provably is an abandoned temporary (``is_stale_temporary``): a free lock (its writer was
+killed: SIGKILL skips cleanup) beside a file, or beside a folder holding ``TMP_MARKER`` or no
+file at all; a folder without a lock only if it holds ``TMP_MARKER`` or no file. A concurrent
+run's live temporary, and a user's own ``.tmp-...`` file or folder, are never touched.
+
+``atomic_dirs`` / ``atomic_files`` commit several outputs (a fill and its confidence) both or
+neither: each commit can be undone, and a failed later one undoes the earlier ones.
 
 ``check_output`` (the ``depthloop`` command) and ``check_stage_outputs`` (the pipeline stages)
 are the places that decide whether an output may be written at all: never over an input (every
@@ -24,6 +30,7 @@ import ctypes
 import errno
 import fcntl
 import fnmatch
+import functools
 import glob
 import json
 import math
@@ -31,7 +38,7 @@ import os
 import shutil
 import sys
 import tempfile
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 
 from depthloop.errors import DepthloopError, file_error, stop_signals_deferred
@@ -42,6 +49,10 @@ LOCK_SUFFIX = ".lock"  # beside each temporary; held by its writer while it is a
 OLD_SUFFIX = ".old"  # the output being replaced, between the two renames of a commit
 MARKER = ".depthloop-output"  # in every folder the depthloop command writes
 MARKER_TEXT = "written by the depthloop command; its --overwrite may replace this folder\n"
+# in every temporary folder from its creation until its commit: what proves a lock-less
+# ``.tmp-...`` folder is depthloop's own (a user's folder of that name never holds it)
+TMP_MARKER = ".depthloop-temporary"
+TMP_MARKER_TEXT = "an unfinished depthloop output; removed by the next write of that output\n"
 RENAME_EXCHANGE = 2  # renameat2 flag (linux/fs.h): swap two paths in one step
 AT_FDCWD = -100  # renameat2: paths relative to the working folder
 CREATE_MODE = 0o666  # files and folders get the user's umask like any other
@@ -172,7 +183,8 @@ def check_output(
 
 PNG_HEADER = b"\x89PNG\r\n\x1a\n\x00\x00\x00\x0dIHDR"  # signature, then the IHDR chunk
 PNG_GREY16 = (16, 0)  # IHDR bit depth and colour type of a uint16 map (disparity, confidence)
-ONNX_FIRST_BYTE = 0x08  # an ONNX ModelProto starts with field 1 (ir_version), a varint
+# metadata keys every model ``export-onnx`` writes (depthloop.network.export.metadata)
+ONNX_METADATA_KEYS = {"kind", "target_scale", "model_args"}
 
 
 def _head(path: Path, size: int) -> bytes:
@@ -190,13 +202,23 @@ def _is_grey16_png(path: Path) -> bool:
 
 
 def _is_onnx(path: Path) -> bool:
-    return _head(path, 1) == bytes([ONNX_FIRST_BYTE])
+    """Whether ``path`` parses as a valid ONNX model carrying the metadata ``export-onnx``
+    writes (a text file that merely starts like a protobuf does not)."""
+    import onnx  # here: it takes about a second to import, and only --overwrite of .onnx needs it
+
+    try:
+        model = onnx.load(str(path), load_external_data=False)
+        onnx.checker.check_model(model)
+    except Exception:  # any failure to parse or to check: not a model
+        return False
+    keys = {prop.key for prop in model.metadata_props}
+    return ONNX_METADATA_KEYS <= keys
 
 
 # suffix -> (whether an existing file could be depthloop's, what that is in words)
 WRITTEN_FILES = {
     ".png": (_is_grey16_png, "a 16-bit single-channel PNG"),
-    ".onnx": (_is_onnx, "an ONNX model"),
+    ".onnx": (_is_onnx, "an ONNX model depthloop exported"),
 }
 
 
@@ -320,8 +342,42 @@ def _temporaries(path: Path, is_dir: bool) -> str:
     return f"{TMP_PREFIX}{glob.escape(path.stem)}.{TMP_RANDOM}{glob.escape(path.suffix)}"
 
 
+def may_sweep(is_dir: bool, beside_lock: bool, holds_tmp_marker: bool, holds_files: bool) -> bool:
+    """Whether the sweep may delete a ``.tmp-`` entry of an output whose writer is gone.
+
+    Only what provably is depthloop's own temporary: a file only beside its lock (the writer
+    makes the lock first and removes it last; a bare ``.tmp-NAME.XXXXXXXX.png`` may be anyone's);
+    a folder only if it holds ``TMP_MARKER`` (written at its creation) or no file at all (a
+    writer killed before its first file), with or without a lock.
+    """
+    if not is_dir:
+        return beside_lock
+    return holds_tmp_marker or not holds_files
+
+
+def _holds_files(folder: Path) -> bool:
+    """Whether a real folder holds anything but folders (a file, a link), at any depth."""
+    for root, names, files in os.walk(folder):
+        if files or any(os.path.islink(os.path.join(root, name)) for name in names):
+            return True
+    return False
+
+
+def _sweep(entry: Path, is_dir: bool, beside_lock: bool) -> None:
+    """Delete ``entry`` if it is there and ``may_sweep`` says it is an abandoned temporary."""
+    if not (entry.exists() or entry.is_symlink()):
+        return
+    real_dir = entry.is_dir() and not entry.is_symlink()
+    if real_dir != is_dir:
+        return  # a folder where a file's temporary would be, or the reverse: not ours
+    marked = real_dir and (entry / TMP_MARKER).is_file()
+    files = real_dir and _holds_files(entry)
+    if may_sweep(is_dir, beside_lock, marked, files if real_dir else True):
+        _remove(entry)
+
+
 def _remove_stale(path: Path, is_dir: bool) -> None:
-    """Delete temporaries of ``path`` whose writer is gone; those of a live writer stay."""
+    """Delete the abandoned temporaries of ``path`` (``may_sweep``); a live writer's stay."""
     pattern = _temporaries(path, is_dir)
     for lock in path.parent.glob(pattern + LOCK_SUFFIX):
         try:
@@ -336,17 +392,18 @@ def _remove_stale(path: Path, is_dir: bool) -> None:
         try:
             tmp = lock.with_name(lock.name[: -len(LOCK_SUFFIX)])
             old = tmp.with_name(tmp.name + OLD_SUFFIX)
-            if old.is_dir() and not (path.exists() or path.is_symlink()):
+            if is_dir and old.is_dir() and not (path.exists() or path.is_symlink()):
                 os.rename(old, path)  # killed between the two renames: the old output is back
-            _remove(tmp)
-            _remove(old)
+                (path / TMP_MARKER).unlink(missing_ok=True)
+            _sweep(tmp, is_dir, beside_lock=True)
+            _sweep(old, is_dir, beside_lock=True)
             lock.unlink(missing_ok=True)
         finally:
             os.close(fd)
     for stale in path.parent.glob(pattern):
         # a writer makes its lock before its temporary and removes it after: no lock, no writer
-        if not stale.with_name(stale.name + LOCK_SUFFIX).exists() and stale.is_dir() == is_dir:
-            _remove(stale)
+        if not stale.with_name(stale.name + LOCK_SUFFIX).exists():
+            _sweep(stale, is_dir, beside_lock=False)
 
 
 def _locked_name(path: Path, is_dir: bool) -> tuple[int, Path]:
@@ -366,12 +423,35 @@ def _locked_name(path: Path, is_dir: bool) -> tuple[int, Path]:
         os.close(fd)
 
 
+def _mark_temporary(folder: Path) -> None:
+    """Write ``TMP_MARKER`` into ``folder``: from now on the sweep may remove it."""
+    with contextlib.suppress(OSError):  # an unwritable folder is left for its owner
+        (folder / TMP_MARKER).write_text(TMP_MARKER_TEXT)
+
+
+def _unmark(folder: Path) -> None:
+    (folder / TMP_MARKER).unlink(missing_ok=True)
+
+
+def _write_error_inside(
+    error: OSError, temporaries: Sequence[Path], paths: Sequence[Path]
+) -> DepthloopError | None:
+    """The ``write_error`` of a failed write into one of ``temporaries``, naming its output
+    (the first output for a full disk, which every one shares); None for any other error."""
+    name = str(error.filename or "")
+    for tmp, path in zip(temporaries, paths, strict=True):
+        if name.startswith(str(tmp)):
+            return write_error(path, error)
+    return write_error(paths[0], error) if error.errno in WRITE_ERRORS else None
+
+
 @contextlib.contextmanager
 def _temporary(path: Path, is_dir: bool) -> Iterator[Path]:
     """A fresh locked temporary beside ``path``; removed, with its lock, on the way out.
 
-    Write errors inside the block (a full disk, a read-only file system) become one
-    ``DepthloopError`` naming ``path``, not the temporary.
+    A temporary folder holds ``TMP_MARKER`` until its commit. Write errors inside the block (a
+    full disk, a read-only file system) become one ``DepthloopError`` naming ``path``, not the
+    temporary.
     """
     if path.is_dir() != is_dir and path.exists() and not path.is_symlink():
         found = "a folder" if path.is_dir() else "a file"
@@ -389,14 +469,15 @@ def _temporary(path: Path, is_dir: bool) -> Iterator[Path]:
     try:
         if is_dir:
             tmp.mkdir(FOLDER_MODE)
+            (tmp / TMP_MARKER).write_text(TMP_MARKER_TEXT)
         else:
             os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, CREATE_MODE))
         yield tmp
         ok = True
     except OSError as error:
-        inside = str(error.filename or "").startswith(str(tmp))
-        if inside or error.errno in WRITE_ERRORS:
-            raise write_error(path, error) from None
+        converted = _write_error_inside(error, [tmp], [path])
+        if converted is not None:
+            raise converted from None
         raise
     finally:
         _remove(tmp)
@@ -415,23 +496,41 @@ def _appeared(path: Path) -> DepthloopError:
     )
 
 
-def _commit_dir(tmp: Path, path: Path, replace: bool, marker: bool) -> None:
-    """Rename ``tmp`` to ``path``; an existing ``path`` is replaced only if allowed."""
+Undo = Callable[[], None]  # puts back what one commit replaced
+
+
+def _commit_dir(tmp: Path, path: Path, replace: bool, marker: bool) -> Undo:
+    """Rename ``tmp`` to ``path`` (an existing ``path`` is replaced only if allowed); return
+    what undoes it."""
+    _unmark(tmp)  # the committed folder is the output, not a temporary
     if path.exists() or path.is_symlink():
         if not replace:
             raise _appeared(path)
         check_not_protected(path)
         if marker and not holds_marker(path):
             raise file_error(path, f"is no longer a folder depthloop wrote (no {MARKER}); kept")
-        if not _exchange(tmp, path):
-            _replace_in_two_renames(tmp, path)
-        return  # ``tmp`` now holds the old output: the temporary's cleanup removes it
+        _swap(tmp, path)
+        _mark_temporary(tmp)  # it holds the old output now: the temporary's cleanup removes it
+
+        def swap_back() -> None:
+            _unmark(tmp)
+            _swap(tmp, path)
+            _mark_temporary(tmp)
+
+        return swap_back
     try:
         os.rename(tmp, path)
     except OSError as error:
         if error.errno in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOTDIR, errno.EISDIR):
             raise _appeared(path) from None
         raise
+    return lambda: os.rename(path, tmp)
+
+
+def _swap(tmp: Path, path: Path) -> None:
+    """Exchange ``tmp`` and ``path`` (both existing): in one step where the OS can."""
+    if not _exchange(tmp, path):
+        _replace_in_two_renames(tmp, path)
 
 
 def _exchange(tmp: Path, path: Path) -> bool:
@@ -449,22 +548,44 @@ def _exchange(tmp: Path, path: Path) -> bool:
 
 def _replace_in_two_renames(tmp: Path, path: Path) -> None:
     """``path`` -> ``tmp.old``, ``tmp`` -> ``path``, then the old one back to ``tmp``; no stop
-    signal lands in between (SIGKILL can: the next run's sweep puts the old output back)."""
+    signal lands in between (SIGKILL can: the next run's sweep puts the old output back, or
+    removes it once the new one is in place: it is marked as a temporary while aside)."""
     old = tmp.with_name(tmp.name + OLD_SUFFIX)
     with stop_signals_deferred():
         os.rename(path, old)
+        if old.is_dir():
+            _mark_temporary(old)
         try:
             os.rename(tmp, path)
         except OSError:
+            if old.is_dir():
+                _unmark(old)
             os.rename(old, path)
             raise
         os.rename(old, tmp)
 
 
-def _commit_file(tmp: Path, path: Path, replace: bool) -> None:
+def _commit_file(tmp: Path, path: Path, replace: bool) -> Undo:
+    """Rename ``tmp`` to ``path`` (an existing one replaced only if ``replace``); return what
+    undoes it."""
+    if replace and (path.exists() or path.is_symlink()):
+        if _exchange(tmp, path):  # ``tmp`` holds the old file now: its cleanup removes it
+
+            def exchange_back() -> None:
+                _exchange(tmp, path)
+
+            return exchange_back
+        backup = tmp.with_name(tmp.name + OLD_SUFFIX)  # the old file, to put back on undo
+        try:
+            os.link(path, backup, follow_symlinks=False)
+        except OSError:  # no hard links here either: this replace cannot be undone
+            os.replace(tmp, path)
+            return lambda: None
+        os.replace(tmp, path)
+        return lambda: os.replace(backup, path)
     if replace:
         os.replace(tmp, path)
-        return
+        return lambda: os.rename(path, tmp)
     try:
         os.link(tmp, path)  # fails if ``path`` exists, in one step
     except FileExistsError:
@@ -473,6 +594,76 @@ def _commit_file(tmp: Path, path: Path, replace: bool) -> None:
         if path.exists():
             raise _appeared(path) from None
         os.replace(tmp, path)
+        return lambda: os.rename(path, tmp)
+    return path.unlink
+
+
+def _commit_all(commits: Sequence[tuple[Path, Callable[[], Undo]]]) -> None:
+    """Run each commit (its output, the step) in order; if one fails, undo the ones before,
+    so the outputs are all new or all as they were. No stop signal lands in between."""
+    undo: list[Undo] = []
+    with stop_signals_deferred():
+        try:
+            for path, commit in commits:
+                try:
+                    undo.append(commit())
+                except OSError as error:
+                    raise write_error(path, error) from None
+        except BaseException:
+            for step in reversed(undo):
+                with contextlib.suppress(OSError):
+                    step()
+            raise
+
+
+@contextlib.contextmanager
+def _atomic_outputs(
+    paths: Sequence[str | Path], is_dir: bool, replace: bool, marker: bool
+) -> Iterator[list[Path]]:
+    """Temporaries of ``paths``, committed in order on success: all of them or none."""
+    outputs = [normalised(path) for path in paths]
+    if is_dir:
+        for path in outputs:
+            check_not_protected(path)
+    with contextlib.ExitStack() as stack:
+        temporaries = [stack.enter_context(_temporary(path, is_dir)) for path in outputs]
+        try:
+            yield temporaries
+            if marker:
+                for tmp in temporaries:
+                    (tmp / MARKER).write_text(MARKER_TEXT)
+        except OSError as error:
+            converted = _write_error_inside(error, temporaries, outputs)
+            if converted is not None:
+                raise converted from None
+            raise
+        commits = [
+            (
+                path,
+                functools.partial(_commit_dir, tmp, path, replace, marker)
+                if is_dir
+                else functools.partial(_commit_file, tmp, path, replace),
+            )
+            for tmp, path in zip(temporaries, outputs, strict=True)
+        ]
+        _commit_all(commits)
+
+
+@contextlib.contextmanager
+def atomic_dirs(
+    paths: Sequence[str | Path], *, replace: bool = True, marker: bool = False
+) -> Iterator[list[Path]]:
+    """``atomic_dir`` of several folders, committed together: a failure at any of them (one
+    appeared, its folder became unwritable) leaves every one of them as it was."""
+    with _atomic_outputs(paths, is_dir=True, replace=replace, marker=marker) as temporaries:
+        yield temporaries
+
+
+@contextlib.contextmanager
+def atomic_files(paths: Sequence[str | Path], *, replace: bool = True) -> Iterator[list[Path]]:
+    """``atomic_file`` of several files, committed together, as ``atomic_dirs``."""
+    with _atomic_outputs(paths, is_dir=False, replace=replace, marker=False) as temporaries:
+        yield temporaries
 
 
 @contextlib.contextmanager
@@ -483,22 +674,15 @@ def atomic_dir(path: str | Path, *, replace: bool = True, marker: bool = False) 
     otherwise the run fails and leaves it. ``marker``: write ``MARKER`` into the folder and
     replace only a folder holding one (the depthloop command's outputs).
     """
-    path = normalised(path)
-    check_not_protected(path)
-    with _temporary(path, is_dir=True) as tmp:
+    with atomic_dirs([path], replace=replace, marker=marker) as (tmp,):
         yield tmp
-        if marker:
-            (tmp / MARKER).write_text(MARKER_TEXT)
-        _commit_dir(tmp, path, replace, marker)
 
 
 @contextlib.contextmanager
 def atomic_file(path: str | Path, *, replace: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``path`` (an empty file); on success it becomes ``path``."""
-    path = normalised(path)
-    with _temporary(path, is_dir=False) as tmp:
+    with atomic_files([path], replace=replace) as (tmp,):
         yield tmp
-        _commit_file(tmp, path, replace)
 
 
 def _strict(value):

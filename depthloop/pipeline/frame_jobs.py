@@ -25,7 +25,7 @@ from depthloop.io.cityscapes import (
     read_rgb,
     write_png,
 )
-from depthloop.io.outputs import atomic_dir, atomic_file
+from depthloop.io.outputs import atomic_dirs, atomic_files
 from depthloop.io.streams import BackgroundWriter, prefetched
 
 # what a command does to one frame: (disparity codes, RGB[, right RGB]) -> codes or a FilledFrame
@@ -53,7 +53,8 @@ def read_inputs(job: Job) -> tuple[np.ndarray | None, ...]:
             raise file_error(
                 str(job.disparity),
                 f"size {codes.shape[1]}x{codes.shape[0]} does not match its RGB image {path} "
-                f"({image.shape[1]}x{image.shape[0]})",
+                f"({image.shape[1]}x{image.shape[0]}); give the views of the same frame, at "
+                "the map's size",
             )
     return (codes, rgb) if job.right is None else (codes, rgb, right)
 
@@ -126,13 +127,8 @@ def write_jobs(
         process = functools.partial(write_pipelined, jobs, fn, description, start)
         write_tree(len(jobs), output, replace, confidence, process)
         return
-    with contextlib.ExitStack() as stack:
-        tmp = stack.enter_context(atomic_file(output, replace=replace))
-        confidence_tmp = (
-            None
-            if confidence is None
-            else stack.enter_context(atomic_file(confidence, replace=replace))
-        )
+    with atomic_files([output, *filter(None, [confidence])], replace=replace) as temporaries:
+        tmp, confidence_tmp = temporaries[0], None if confidence is None else temporaries[1]
         (job,) = jobs
         try:
             inputs = read_inputs(job)
@@ -193,14 +189,11 @@ def write_tree(
 ) -> None:
     """Run ``process(tmp, confidence_tmp)`` (which writes ``count`` frames' results there and
     returns the maps it skipped) into temporary folders, then commit them as ``output`` and
-    ``confidence`` together: an error leaves neither."""
-    with contextlib.ExitStack() as stack:
-        tmp = stack.enter_context(atomic_dir(output, replace=replace, marker=True))
-        confidence_tmp = (
-            None
-            if confidence is None
-            else stack.enter_context(atomic_dir(confidence, replace=replace, marker=True))
-        )
+    ``confidence`` together (``atomic_dirs``): an error, at any of the two commits too, leaves
+    both as they were."""
+    paths = [output, *filter(None, [confidence])]
+    with atomic_dirs(paths, replace=replace, marker=True) as temporaries:
+        tmp, confidence_tmp = temporaries[0], None if confidence is None else temporaries[1]
         skipped = process(tmp, confidence_tmp)
         expected = count - len(skipped)
         written = sum(1 for _ in tmp.rglob(f"*{SUFFIX['disparity']}"))

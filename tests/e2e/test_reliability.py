@@ -203,6 +203,7 @@ def test_atomic_outputs_sweep_what_a_killed_run_left(tmp_path):
     for folder in (stale_dir, others[0]):
         (folder / "disparity").mkdir(parents=True)
     stale_file.write_text("{")
+    stale_file.with_name(stale_file.name + ".lock").write_text("")  # the killed writer's, free
     others[1].write_text("epoch")
     with atomic_dir(tmp_path / "pred_1") as tmp:
         (tmp / "a.png").write_bytes(b"x")
