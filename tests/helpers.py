@@ -19,6 +19,27 @@ from depthloop.io.cityscapes import Camera, Frame, encode_disparity, frame_path,
 
 ROOT = Path(__file__).resolve().parents[1]  # the repository
 
+# the layers of the code (tests/unit/test_layers.py checks the imports, test_layout_doc.py
+# docs/layout.md), lowest first; each layer is a tuple of sibling groups (module name prefixes)
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("depthloop.errors",),
+    # leaves: each imports at most depthloop.errors
+    ("depthloop.params", "depthloop.accuracy", "depthloop.device", "depthloop.classical"),
+    ("depthloop.io",),
+    # the stereo matcher and hole geometry: below the renderer, the encodings and the fills
+    ("depthloop.stereo",),
+    ("depthloop.network",),
+    ("depthloop.data",),
+    ("depthloop.fill", "depthloop.training"),
+    ("depthloop.evaluation",),
+    ("depthloop.pipeline",),
+    # the command line, and the package's lazy public API (depthloop/__init__.py only)
+    ("depthloop.cli", "depthloop"),
+    # python -m depthloop: the command
+    ("depthloop.__main__",),
+    ("stages", "tools"),
+)
+
 # ------------------------------------------------------------------------ tiny trees, models
 
 TINY_WIDTH, TINY_HEIGHT = 48, 32

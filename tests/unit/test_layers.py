@@ -1,8 +1,9 @@
 """Layers import downward only (STYLE.md, habit 11): a new arrow upward fails here at once.
 
-errors -> params and the other leaves -> io -> stereo -> network -> data -> fill / training -> evaluation
--> pipeline -> cli -> stages / tools. A module imports its own group and the groups of lower
-layers; siblings of one layer (fill and training, stages and tools) never import each other.
+errors -> params and the other leaves -> io -> stereo -> network -> data -> fill / training
+-> evaluation -> pipeline -> cli -> __main__ -> stages / tools (``LAYERS``, tests/helpers.py).
+A module imports its own group and the groups of lower layers; siblings of one layer (fill
+and training, stages and tools) never import each other.
 Imports inside functions count too: a lazy import is still an arrow.
 """
 
@@ -11,29 +12,9 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-from tests.helpers import ROOT
+from tests.helpers import LAYERS, ROOT
 
 PROJECT_PACKAGES = ("depthloop", "stages", "tools")
-
-# lowest first; each layer is a tuple of sibling groups (module name prefixes)
-LAYERS: tuple[tuple[str, ...], ...] = (
-    ("depthloop.errors",),
-    # leaves: each imports at most depthloop.errors
-    ("depthloop.params", "depthloop.accuracy", "depthloop.device", "depthloop.classical"),
-    ("depthloop.io",),
-    # the stereo matcher and hole geometry: below the renderer, the encodings and the fills
-    ("depthloop.stereo",),
-    ("depthloop.network",),
-    ("depthloop.data",),
-    ("depthloop.fill", "depthloop.training"),
-    ("depthloop.evaluation",),
-    ("depthloop.pipeline",),
-    # the command line, and the package's lazy public API (depthloop/__init__.py only)
-    ("depthloop.cli", "depthloop"),
-    # python -m depthloop: the command
-    ("depthloop.__main__",),
-    ("stages", "tools"),
-)
 
 
 def group_of(module: str) -> tuple[int, str]:
