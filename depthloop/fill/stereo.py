@@ -7,9 +7,11 @@ pixel at column ``x`` whose disparity ``d`` is at most ``x`` is visible in the r
 ``x - d``: only the matcher's window of candidates fell off the image. ``remeasure_band``
 matches the band again with the project's SGBM (``depthloop.stereo.matcher``) on the pair
 padded on the left by the search range, and keeps a new disparity only where its match lies
-inside the right image and SGBM's own checks (uniqueness, left-right, texture) pass. The rest
-of the band (surfaces the right camera does not see) and every other hole are left to the
-classical fill.
+inside the right image, SGBM's own checks (uniqueness, left-right, texture) pass and it agrees
+with the map's own measurements (``consistent_with_map``: inside the frame's measured range, and
+in order with the first measurement right of it on its row). The rest of the band (surfaces the
+right camera does not see, matches the map contradicts) and every other hole are left to the
+classical fill, as is a whole map smaller than the matcher's window.
 
 On the real frames of ``evaluate_real`` the band's hole error falls from 2.60 to 0.59 px, and
 the whole fill's to 0.70x the background fill's (README, Headline).
@@ -25,7 +27,7 @@ import numpy as np
 
 from depthloop.classical import fill_background
 from depthloop.stereo.holes import left_band
-from depthloop.stereo.matcher import measure_disparity
+from depthloop.stereo.matcher import SGBM_LR_MAX_DIFF_PX, measure_disparity
 
 StereoFill = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
@@ -50,6 +52,40 @@ BAND_SEARCH_RANGES = 4
 # of the pixels (0.004 px apart where both are valid).
 STRIP_ROWS = 128
 STRIP_OVERLAP_ROWS = 16
+# a band match is kept only within the frame's measured disparities widened by this much: the
+# search range reaches up to a step past the largest measurement, and a match out there (or far
+# below the smallest) contradicts every measurement of the frame; SGBM's sub-pixel error is
+# well below it
+BAND_RANGE_MARGIN_PX = 2.0
+# ... and only if its match in the right view lies left of the match of the first measured pixel
+# right of it on its row (the ordering constraint: a point that would land at or right of it
+# is hidden behind that nearer surface), give or take SGBM's own left-right tolerance
+BAND_ORDER_TOLERANCE_PX = float(SGBM_LR_MAX_DIFF_PX)
+
+
+def consistent_with_map(
+    matched: np.ndarray, disparity: np.ndarray, valid: np.ndarray
+) -> np.ndarray:
+    """Where band matches agree with the map's measurements: bool, the shape of ``matched``.
+
+    ``matched`` float32 px for the first ``matched.shape[1]`` columns of the map ``disparity``
+    (float32 px) / ``valid`` (bool, at least one pixel). A match ``d`` at column ``x`` agrees
+    when it lies within the frame's measured range widened by ``BAND_RANGE_MARGIN_PX``, and
+    ``x - d < x_r - d_r + BAND_ORDER_TOLERANCE_PX`` for the first measured pixel ``(x_r, d_r)``
+    right of it on its row (a row without one: the range only).
+    """
+    measured = disparity[valid]
+    low = np.float32(measured.min() - BAND_RANGE_MARGIN_PX)
+    high = np.float32(measured.max() + BAND_RANGE_MARGIN_PX)
+    in_range = (matched >= low) & (matched <= high)
+    # each row's first measured pixel: the nearest measurement right of its band pixels
+    rows, first = np.arange(valid.shape[0]), np.argmax(valid, axis=1)
+    has_first = valid[rows, first]  # argmax gives column 0 on a row with none
+    first_disparity = disparity[rows, first]
+    right_of = (first - first_disparity)[:, None] + np.float32(BAND_ORDER_TOLERANCE_PX)
+    columns = np.arange(matched.shape[1], dtype=np.float32)[None, :]
+    ordered = ~has_first[:, None] | (columns - matched < right_of)
+    return in_range & ordered
 
 
 def search_range(disparity: np.ndarray, valid: np.ndarray) -> int:
@@ -88,8 +124,12 @@ def remeasure_band(
     rectified uint8 (H, W, 3) views of the same size. Only band pixels (holes with no
     measurement left of them on their row) in the first ``BAND_SEARCH_RANGES`` search ranges
     of columns change; a re-measured one is valid with SGBM's disparity, which is at
-    most its column (its match lies inside the right image).
+    most its column (its match lies inside the right image) and agrees with the map
+    (``consistent_with_map``). A map narrower or shorter than ``MATCH_BLOCK_SIZE`` is returned
+    as it is.
     """
+    if min(valid.shape) < MATCH_BLOCK_SIZE:
+        return disparity, valid  # narrower or shorter than SGBM's window: nothing to match
     band = left_band(valid)  # a prefix of every row
     widest = int(band.sum(axis=1).max())
     if widest == 0:
@@ -108,7 +148,8 @@ def remeasure_band(
     matched, matched_valid = matched[:, pad : pad + kept], matched_valid[:, pad : pad + kept]
     visible = matched <= np.arange(kept, dtype=np.float32)[None, :]
     found = np.zeros_like(valid)
-    found[:, :kept] = band[:, :kept] & matched_valid & visible
+    agrees = consistent_with_map(matched, disparity, valid)
+    found[:, :kept] = band[:, :kept] & matched_valid & visible & agrees
     remeasured = disparity.copy()
     remeasured[:, :kept] = np.where(found[:, :kept], matched, disparity[:, :kept])
     return remeasured.astype(np.float32), valid | found
