@@ -35,6 +35,12 @@ OUTPUT_NAME = "output"  # network units: multiply by metadata target_scale for d
 CHECK_ATOL = 1e-4  # largest |onnxruntime - torch| accepted, in network output units
 CHECK_BATCH = 2  # checks the dynamic batch axis as well as the values
 CHECK_SEED = 0
+# the largest export: 8192 px a side and 4096 x 4096 pixels in all (8x a 2048x1024 Cityscapes
+# frame). The check runs torch and onnxruntime on CHECK_BATCH inputs of that size, whose first
+# activations alone take base_width x 2 x 4 bytes a pixel (about 4 GB at this limit for a
+# base width of 32); a larger size fails for memory, not for a reason the user can act on
+MAX_EXPORT_SIDE_PX = 8192
+MAX_EXPORT_PIXELS = 4096 * 4096
 
 
 def load_exportable(path: str | Path) -> LoadedModel:
@@ -117,14 +123,27 @@ def _torch_reference(model: torch.nn.Module, batch: np.ndarray) -> np.ndarray:
         return model(torch.from_numpy(batch)).numpy()
 
 
+def check_export_size(path: str | Path, width: int, height: int) -> None:
+    """Refuse, before anything is allocated, an export size that is not positive or beyond
+    ``MAX_EXPORT_SIDE_PX`` a side or ``MAX_EXPORT_PIXELS`` in all."""
+    if width < 1 or height < 1:
+        raise file_error(path, f"export size {width}x{height}: give a positive width and height")
+    if max(width, height) > MAX_EXPORT_SIDE_PX or width * height > MAX_EXPORT_PIXELS:
+        raise file_error(
+            path,
+            f"export size {width}x{height} is beyond the limit of {MAX_EXPORT_SIDE_PX} px a side "
+            f"and {MAX_EXPORT_PIXELS} pixels in all; give a smaller --width / --height (a "
+            "2048x1024 frame fits)",
+        )
+
+
 def export_onnx(
     loaded: LoadedModel, path: str | Path, width: int, height: int, *, replace: bool = True
 ) -> float:
     """Write ``loaded``'s network as ONNX for ``width`` x ``height`` inputs; return the max
     |onnxruntime - torch| of the check. Nothing is written if the check fails; an existing
     ``path`` is kept unless ``replace``."""
-    if width < 1 or height < 1:
-        raise ValueError(f"export size must be positive, got {width}x{height}")
+    check_export_size(path, width, height)
     path = Path(path)
     # a private copy in plain layout: run_network may have made the caller's channels_last
     model = copy.deepcopy(loaded.model).cpu().to(memory_format=torch.contiguous_format).eval()
