@@ -48,10 +48,11 @@ BILATERAL_DIAMETER = 5
 BILATERAL_SIGMA_COLOR = 1.5
 BILATERAL_SIGMA_SPACE = 2.0
 # Weighted median over a nearest fill, guided by the left RGB image (Zhang et al. 2014, OpenCV
-# ximgproc): radius 7 and colour sigma 25 gave the lowest hole error on the embedded test split
-# (0.744 px against 0.793 for the nearest fill alone, at 240x160).
+# ximgproc): radius 7 gave the lowest hole error on the embedded test split (0.744 px against
+# 0.793 for the nearest fill alone, at 240x160). The colour sigma is OpenCV's default, 25.5, the
+# one every run has used: a 25.0 once written here went to the call in dst's place, ignored.
 WEIGHTED_MEDIAN_RADIUS_PX = 7
-WEIGHTED_MEDIAN_SIGMA = 25.0
+WEIGHTED_MEDIAN_SIGMA = 25.5
 # IP-Basic marks empty pixels with 0 in its working image; every filled value is shifted to
 # at least this, so a measured disparity of exactly 0 (Cityscapes p = 1) is not taken for a hole.
 FILLED_OFFSET = 1.0
@@ -218,15 +219,20 @@ def line_sides(
     if axis == 0:
         # columns as contiguous rows: the running scans are several times faster along rows
         sides = line_sides(np.ascontiguousarray(disparity.T), np.ascontiguousarray(valid.T), 1)
-        return tuple(np.ascontiguousarray(side.T) for side in sides)
+        index_before, value_before, index_after, value_after = (
+            np.ascontiguousarray(side.T) for side in sides
+        )
+        return index_before, value_before, index_after, value_after
     rows = (np.arange(valid.shape[0], dtype=np.int64) * valid.shape[1])[:, None]
     flat = disparity.ravel()
-    sides = []
-    for before in (True, False):
+
+    def side(before: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(index, value) of the nearest valid pixel before (or after) each pixel on its row."""
         index = _row_neighbour(valid, before)
         value = flat.take(rows + np.maximum(index, 0))
-        sides += [index, np.where(index >= 0, value, np.float32(np.nan))]
-    return tuple(sides)
+        return index, np.where(index >= 0, value, np.float32(np.nan))
+
+    return (*side(True), *side(False))
 
 
 def _fill_empty_lines(
@@ -306,7 +312,7 @@ def fill_weighted_median(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarr
     nearest = _nearest_filled(disparity, valid)
     # median weighted by colour similarity to the centre pixel, over a (2r+1)^2 window
     smoothed = cv2.ximgproc.weightedMedianFilter(
-        np.ascontiguousarray(rgb), nearest, WEIGHTED_MEDIAN_RADIUS_PX, WEIGHTED_MEDIAN_SIGMA
+        np.ascontiguousarray(rgb), nearest, WEIGHTED_MEDIAN_RADIUS_PX, sigma=WEIGHTED_MEDIAN_SIGMA
     )
     return np.where(valid, disparity, smoothed).astype(np.float32)
 

@@ -315,8 +315,10 @@ def resize_disparity(
             valid.astype(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST
         ).astype(bool)
     elif mode == "linear":
-        weight = cv2.resize(valid.astype(np.float32), (width, height), cv2.INTER_LINEAR)
-        total = cv2.resize(disparity * valid, (width, height), cv2.INTER_LINEAR)
+        weight = cv2.resize(
+            valid.astype(np.float32), (width, height), interpolation=cv2.INTER_LINEAR
+        )
+        total = cv2.resize(disparity * valid, (width, height), interpolation=cv2.INTER_LINEAR)
         resized = total / np.maximum(weight, np.float32(1e-6))
         resized_valid = weight > 1.0 - 1e-4  # all neighbours valid: no hole blended in
     else:
