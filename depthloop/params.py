@@ -104,8 +104,24 @@ def _fresh(value: Any) -> Any:
 
 
 def one_of(*options: str) -> Any:
-    """The type of a key that takes one of ``options``."""
-    return Annotated[Literal[options], Field(description=f"one of {options}")]
+    """The ``Field`` of a key that takes one of ``options``: its description names them. The
+    key's type is ``Annotated[Literal[<the same options>], one_of(<the options>)]``, spelled out
+    so a type checker reads it."""
+    return Field(description=f"one of {options}")
+
+
+DataSource = Annotated[Literal["synthetic", "cityscapes"], one_of("synthetic", "cityscapes")]
+Resize = Annotated[Literal["nearest", "linear"], one_of("nearest", "linear")]
+LossKind = Annotated[Literal["image", "masked"], one_of("image", "masked")]
+DeviceName = Annotated[Literal["auto", "cpu", "cuda"], one_of("auto", "cpu", "cuda")]
+CompletionTarget = Annotated[
+    Literal["generation_k", "hidden_measurements"],
+    one_of("generation_k", "hidden_measurements"),
+]
+Supervision = Annotated[
+    Literal["ground_truth", "hidden_measurements"],
+    one_of("ground_truth", "hidden_measurements"),
+]
 
 
 class Section(BaseModel):
@@ -125,7 +141,7 @@ class Section(BaseModel):
 
 
 class DataParams(Section):
-    source: one_of("synthetic", "cityscapes")
+    source: DataSource
     root: Name
     splits: SplitNames
 
@@ -145,7 +161,7 @@ class SynthesizeParams(Section):
 class PrepareParams(Section):
     width: PositiveInt
     height: PositiveInt
-    resize: one_of("nearest", "linear")
+    resize: Resize
     panels: NonNegativeInt
 
 
@@ -213,12 +229,12 @@ class TrainParams(Section):
     lr: PositiveNumber
     base_width: PositiveInt
     depth: PositiveInt
-    loss: one_of("image", "masked")
+    loss: LossKind
     target_scale: PositiveNumber
     seed: NonNegativeInt
     num_workers: NonNegativeInt
     nproc: PositiveInt
-    device: one_of("auto", "cpu", "cuda")
+    device: DeviceName
 
 
 class PredictParams(Section):
@@ -228,7 +244,7 @@ class PredictParams(Section):
 
 class CompletionParams(Section):
     use_rgb: Flag
-    target: one_of("generation_k", "hidden_measurements")
+    target: CompletionTarget
     base_width: PositiveInt
     depth: PositiveInt
     separable: Flag
@@ -241,7 +257,7 @@ class CompletionParams(Section):
 
 class GuidedParams(Section):
     supervisions: Annotated[
-        dict[Name, one_of("ground_truth", "hidden_measurements")],
+        dict[Name, Supervision],
         Field(min_length=1, description="a mapping name -> ground_truth | hidden_measurements"),
     ]
     default: Name
@@ -340,9 +356,16 @@ class Params(Section):
     evaluate: EvaluateParams
 
 
-SECTIONS: dict[str, type[Section]] = {
-    name: field.annotation for name, field in Params.model_fields.items()
-}
+def _section_types() -> dict[str, type[Section]]:
+    """Section name -> its model, in params.yaml's order (each field of Params is a Section)."""
+    sections: dict[str, type[Section]] = {}
+    for name, field in Params.model_fields.items():
+        assert isinstance(field.annotation, type) and issubclass(field.annotation, Section)
+        sections[name] = field.annotation
+    return sections
+
+
+SECTIONS = _section_types()
 
 
 def _expected(section: str, key: str) -> str:
@@ -352,7 +375,11 @@ def _expected(section: str, key: str) -> str:
 
 def _problems(error: ValidationError, params: dict) -> list[str]:
     """One clause per problem, grouped like a reader fixes them: sections, keys, values."""
-    unknown_sections, unknown_keys, missing, values = [], {}, [], []
+    # an unknown section is a key of the YAML mapping: not always a string (`1: ...`)
+    unknown_sections: list[int | str] = []
+    unknown_keys: dict[str, list[str]] = {}  # known section -> its unknown section.key
+    missing: list[str] = []
+    values: list[str] = []
     for item in error.errors(include_url=False):
         loc, kind = item["loc"], item["type"]
         dotted = ".".join(str(part) for part in loc[:2])
@@ -361,16 +388,17 @@ def _problems(error: ValidationError, params: dict) -> list[str]:
         elif kind == "extra_forbidden" and len(loc) == 1:
             unknown_sections.append(loc[0])
         elif kind == "extra_forbidden" and len(loc) == 2:
-            unknown_keys.setdefault(loc[0], []).append(dotted)
+            unknown_keys.setdefault(str(loc[0]), []).append(dotted)  # a field name of Params
         elif kind == "missing" and len(loc) == 1:
-            missing.append(loc[0])
+            missing.append(str(loc[0]))  # a field name of Params
         elif kind == "missing" and len(loc) == 2:
             missing.append(dotted)
         elif len(loc) == 1:
             found = params[loc[0]]
             values.append(f"section '{loc[0]}' must be a mapping of keys, found {found!r}")
         else:
-            section, key = loc[:2]
+            # a known section and one of its fields: both field names
+            section, key = str(loc[0]), str(loc[1])
             found = params[section][key]
             values.append(
                 f"{dotted} must be {_expected(section, key)}, found {found!r} ({item['msg']})"

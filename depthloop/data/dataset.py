@@ -12,6 +12,9 @@ from depthloop.errors import file_error
 from depthloop.io.cityscapes import Frame, decode_disparity, frame_path, read_disparity, read_rgb
 from depthloop.network.encodings import completion_input, rgb_input
 
+# one frame as a dataset yields it: named tensors, and the frame's position under "index"
+Item = dict[str, torch.Tensor | int]
+
 
 def hide_donor_holes(measured: np.ndarray, donor: np.ndarray) -> np.ndarray:
     """Measured codes with every pixel that is a hole in ``donor`` turned into a hole too."""
@@ -57,47 +60,54 @@ class FrameDataset(Dataset):
         self.use_rgb = use_rgb
         self.hide_offset = hide_offset
 
+    def _measured_root(self) -> Path:
+        """The measured tree of the completion input (``__init__`` refuses it missing)."""
+        assert self.measured_root is not None, "the completion input reads measured_root"
+        return self.measured_root
+
     def __len__(self) -> int:
         return len(self.frames)
 
     def measured_codes(self, index: int) -> tuple[np.ndarray, np.ndarray | None]:
         """Generation 0 of a frame as the network sees it, and the pixels hidden from it."""
-        codes = read_disparity(frame_path(self.measured_root, "disparity", self.frames[index]))
+        measured_root = self._measured_root()
+        codes = read_disparity(frame_path(measured_root, "disparity", self.frames[index]))
         if not self.hide_offset:
             return codes, None
         donor = self.frames[(index + self.hide_offset) % len(self.frames)]
         reduced = hide_donor_holes(
-            codes, read_disparity(frame_path(self.measured_root, "disparity", donor))
+            codes, read_disparity(frame_path(measured_root, "disparity", donor))
         )
         return reduced, (codes > 0) & (reduced == 0)
 
     def read_input(self, index: int) -> tuple[np.ndarray, np.ndarray | None]:
         """Network input of a frame, and the measured pixels hidden from it (or None)."""
         frame = self.frames[index]
-        needs_rgb = self.model_input == "rgb" or self.use_rgb
-        rgb = read_rgb(frame_path(self.prepared_root, "leftImg8bit", frame)) if needs_rgb else None
+        rgb_path = frame_path(self.prepared_root, "leftImg8bit", frame)
         if self.model_input == "rgb":
-            return rgb_input(rgb), None
+            return rgb_input(read_rgb(rgb_path)), None
+        rgb = read_rgb(rgb_path) if self.use_rgb else None
         codes, hidden = self.measured_codes(index)
         if rgb is not None and rgb.shape[:2] != codes.shape:
             raise file_error(
-                frame_path(self.measured_root, "disparity", frame),
+                frame_path(self._measured_root(), "disparity", frame),
                 f"size {codes.shape[1]}x{codes.shape[0]} does not match its RGB image "
                 f"({rgb.shape[1]}x{rgb.shape[0]})",
             )
         return completion_input(codes, self.target_scale, rgb), hidden
 
-    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+    def __getitem__(self, index: int) -> Item:
         x, hidden = self.read_input(index)
-        item = {"x": torch.from_numpy(x), "index": index}
+        network_input = torch.from_numpy(x)
+        item: Item = {"x": network_input, "index": index}
         if self.target_root is not None:
             path = frame_path(self.target_root, "disparity", self.frames[index])
             disparity, valid = decode_disparity(read_disparity(path))
-            if disparity.shape != tuple(item["x"].shape[1:]):
+            if disparity.shape != tuple(network_input.shape[1:]):
                 raise file_error(
                     path,
                     f"size {disparity.shape[1]}x{disparity.shape[0]} does not match the input "
-                    f"({item['x'].shape[2]}x{item['x'].shape[1]})",
+                    f"({network_input.shape[2]}x{network_input.shape[1]})",
                 )
             item["y"] = torch.from_numpy(disparity / np.float32(self.target_scale))[None]
             loss_mask = valid if hidden is None else hidden

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from depthloop.data.dataset import Item
 from depthloop.errors import file_error
 from depthloop.io.cityscapes import Frame, decode_disparity, frame_path, read_disparity, read_rgb
 from depthloop.network.encodings import rgb_input
@@ -127,7 +128,7 @@ class GuidedDataset(Dataset):
         # torch's stream: seeded by torch.manual_seed in this process and in each loader worker
         return np.random.default_rng(int(torch.randint(2**31 - 1, ()).item()))
 
-    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+    def __getitem__(self, index: int) -> Item:
         frame = self.frames[index]
         rgb_path = frame_path(self.prepared_root, "leftImg8bit", frame)
         rgb = read_rgb(rgb_path)
@@ -145,7 +146,7 @@ class GuidedDataset(Dataset):
             hidden = hide_like_holes(valid, self._measured(donor)[1], rng)
             target, seen, supervised = disparity, valid & ~hidden, hidden
         x, scale = guided_input(np.where(seen, disparity, np.float32(0)), seen, rgb)
-        item = {
+        item: Item = {
             "x": torch.from_numpy(x),
             "y": torch.from_numpy(target / np.float32(scale))[None],
             "valid": torch.from_numpy(supervised)[None],

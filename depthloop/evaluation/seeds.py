@@ -62,14 +62,14 @@ def seeds_of(params: dict) -> tuple[int, ...]:
     return tuple(params[key.split(".")[0]][key.split(".")[1]] for key in SEED_KEYS)
 
 
-def spread(values: list[float]) -> dict[str, float]:
-    """Mean, sample standard deviation and count of finite values."""
+def spread(values: list[float | None]) -> dict[str, float]:
+    """Mean, sample standard deviation and count of finite values (``None``: a run without it)."""
     array = np.array([v for v in values if v is not None and math.isfinite(v)], np.float64)
     sd = float(array.std(ddof=1)) if array.size > 1 else float("nan")
     return {"mean": float(array.mean()) if array.size else float("nan"), "sd": sd, "n": array.size}
 
 
-def step(before: list[float], after: list[float]) -> dict[str, float]:
+def step(before: list[float | None], after: list[float | None]) -> dict[str, float]:
     """The change after - before paired by run, and whether it is within noise."""
     pairs = zip(before, after, strict=True)
     stats = spread([b - a for a, b in pairs if a is not None and b is not None])

@@ -31,7 +31,7 @@ def run_network(loaded: LoadedModel, batch: torch.Tensor, device: torch.device) 
     x = batch.to(device)
     if device.type == "cpu":
         # channels_last runs the convolutions about 2x faster on CPU
-        model = model.to(memory_format=torch.channels_last)
+        model = model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # torch's stub omits Module.to(memory_format=...), documented
         x = x.contiguous(memory_format=torch.channels_last)
     with (
         torch.inference_mode(),
@@ -86,7 +86,11 @@ def network_input(
     width, height = loaded.input_size
     small_rgb = None if rgb is None else resize_rgb(rgb, width, height)
     if loaded.kind == LOOP_KIND:
+        if small_rgb is None:
+            raise ValueError("the loop network reads the RGB image: give rgb")
         return rgb_input(small_rgb)
+    if codes is None:
+        raise ValueError(f"a {loaded.kind} network reads the disparity codes: give codes")
     if codes.shape != (height, width):
         codes = resize_disparity(codes, width, height, resize)
     return completion_input(codes, loaded.target_scale, small_rgb if needs_rgb(loaded) else None)
@@ -100,7 +104,12 @@ def predict_native(
     resize: str = "nearest",
 ) -> np.ndarray:
     """The network's disparity as uint16 codes at the input's native size (values rescaled)."""
-    native_h, native_w = codes.shape if codes is not None else rgb.shape[:2]
+    if codes is not None:
+        native_h, native_w = codes.shape
+    elif rgb is not None:
+        native_h, native_w = rgb.shape[:2]
+    else:
+        raise ValueError("predict_native needs codes or rgb: the native size is theirs")
     x = torch.from_numpy(network_input(loaded, codes, rgb, resize)[None])
     predicted = encode_disparity(run_network(loaded, x, device)[0])
     if predicted.shape == (native_h, native_w):

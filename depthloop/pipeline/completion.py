@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from depthloop.evaluation.metrics import score_frame, summarise
@@ -92,7 +93,8 @@ def score_completion(
     loop = load_checkpoint(loop_model_path, LOOP_KIND)
     use_rgb = bool(loaded.extra.get("use_rgb", False))
     frames: list[Frame] = read_frame_index(prepared / "frames.csv", [SCORED_SPLIT])
-    rows, timing_inputs = [], []
+    rows: list[dict[str, float]] = []
+    timing_inputs: list[tuple[np.ndarray, np.ndarray]] = []  # (measured codes, RGB)
     for frame in frames:
         measured = read_disparity(frame_path(gen0, "disparity", frame))
         rgb = read_rgb(frame_path(prepared, "leftImg8bit", frame))

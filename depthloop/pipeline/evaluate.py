@@ -24,8 +24,9 @@ Every fill is checked to keep the measured pixels of its input exact.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
@@ -65,6 +66,8 @@ from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
 
 # (measured codes, RGB, right RGB or None) -> codes
 CodesFn = Callable[[np.ndarray, np.ndarray, np.ndarray | None], np.ndarray]
+# the same inputs -> (codes, per-pixel confidence)
+ConfidentFn = Callable[[np.ndarray, np.ndarray, np.ndarray | None], tuple[np.ndarray, np.ndarray]]
 
 # the hidden protocol reports the hole errors of ``summarise`` under these names
 HIDDEN_FIELDS = {
@@ -92,12 +95,24 @@ class Method:
     needs_right: bool = False  # reads the right view (rightImg8bit/ of the prepared tree)
 
 
+def codes_fn(filler: Filler) -> CodesFn:
+    """``filler.result`` of a filler without a confidence: it returns the filled codes."""
+    assert not filler.gives_confidence, f"{filler.name} gives (codes, confidence)"
+    return cast(CodesFn, filler.result)
+
+
+def confident_fn(filler: Filler) -> ConfidentFn:
+    """``filler.result`` of a filler with a confidence: it returns (codes, confidence)."""
+    assert filler.gives_confidence, f"{filler.name} gives no confidence"
+    return cast(ConfidentFn, filler.result)
+
+
 def baseline_methods(right_views: bool = True) -> dict[str, Method]:
     """The classical fills, each judged on its own fill; those that read the right view only
     with ``right_views``."""
     fillers = [classical_filler(name) for name in CLASSICAL_FILLS]
     return {
-        filler.name: Method(fill=filler.result, needs_right=filler.needs_right)
+        filler.name: Method(fill=codes_fn(filler), needs_right=filler.needs_right)
         for filler in fillers
         if right_views or not filler.needs_right
     }
@@ -115,12 +130,12 @@ def network_methods(
     return {
         "loop_final": Method(
             kind=PAPER,
-            fill=network_filler(loop, device).result,
+            fill=codes_fn(network_filler(loop, device)),
             output=output(loop),
             stored=final,
         ),
         "completion": Method(
-            kind=PAPER, fill=network_filler(completion, device).result, output=output(completion)
+            kind=PAPER, fill=codes_fn(network_filler(completion, device)), output=output(completion)
         ),
     }
 
@@ -130,10 +145,11 @@ def guided_methods(models: dict[str, LoadedModel], device: torch.device) -> dict
     view where the tree has one)."""
 
     def method(filler: Filler) -> Method:
+        confident = confident_fn(filler)
         return Method(
             kind=LEARNED,
-            fill=lambda measured, rgb, right: filler.result(measured, rgb, right)[0],
-            confident_fill=filler.result,
+            fill=lambda measured, rgb, right: confident(measured, rgb, right)[0],
+            confident_fill=confident,
         )
 
     return {f"guided_{name}": method(network_filler(m, device)) for name, m in models.items()}
@@ -189,8 +205,9 @@ def hidden_summary(rows: list[dict[str, float]]) -> dict[str, float]:
     return {hidden: summary[hole] for hole, hidden in HIDDEN_FIELDS.items()}
 
 
-def protocol_agreement(table: dict[str, dict[str, float]]) -> dict[str, float]:
-    """Spearman rank correlation of hidden vs ground-truth hole MAE over methods, median ratio.
+def protocol_agreement(table: Mapping[str, Mapping[str, float | str]]) -> dict[str, float]:
+    """Spearman rank correlation of hidden vs ground-truth hole MAE over methods, median ratio
+    (``table``: the method rows of the metrics, each with its ``kind``).
 
     Empty when the methods have no ground-truth scores; NaN with fewer than two finite pairs.
     """
@@ -268,12 +285,16 @@ def evaluate(
     if not right and any(method.needs_right for method in methods.values()):
         names = ", ".join(name for name, method in methods.items() if method.needs_right)
         raise file_error(prepared, f"has no {RIGHT_VIEWS}/, which {names} read")
-    rows = {name: [] for name in methods}
-    hidden_rows = {name: [] for name in methods}
-    errors = {name: [] for name, method in methods.items() if method.confident_fill is not None}
-    confidences = {name: [] for name in errors}
+    rows: dict[str, list[dict[str, float]]] = {name: [] for name in methods}
+    hidden_rows: dict[str, list[dict[str, float]]] = {name: [] for name in methods}
+    # per filler with a confidence: |error| and confidence of its scored hole pixels, per frame
+    errors: dict[str, list[np.ndarray]] = {
+        name: [] for name, method in methods.items() if method.confident_fill is not None
+    }
+    confidences: dict[str, list[np.ndarray]] = {name: [] for name in errors}
     hidden_pixels = measured_pixels = 0
-    timing_inputs, panels = [], {}
+    timing_inputs: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = []
+    panels: dict[str, np.ndarray] = {}
     for index, frame in enumerate(tqdm(frames, desc="evaluate")):
         measured, rgb, right_rgb = _read_frame(prepared, gen0, frame, right)
         donor_frame = frames[(index + donor_offset) % count]

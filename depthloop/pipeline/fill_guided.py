@@ -35,6 +35,8 @@ def fill_guided_generation(
             measured = read_disparity(frame_path(gen0, "disparity", frame))
             images = [read_rgb(frame_path(prepared, view, frame)) for view in views]
             filled = filler.fill(measured, *images)
+            # a guided filler gives a confidence with every fill (gives_confidence)
+            assert filled.confidence is not None, f"{model_path}: a fill without its confidence"
             write_png(frame_path(tmp, "disparity", frame), filled.disparity)
             write_png(
                 frame_path(confidence_tmp, "disparity", frame),

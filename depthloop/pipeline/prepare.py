@@ -124,7 +124,7 @@ def prepare(
     """Write the prepared tree and generation 0; return the metrics of ``metrics/prepare.json``."""
     has_ground_truth = (root / "disparity_gt").is_dir()
     has_right = (root / "rightImg8bit").is_dir()
-    kinds = ("leftImg8bit", "disparity", "camera")
+    kinds: tuple[str, ...] = ("leftImg8bit", "disparity", "camera")
     kinds += ("disparity_gt",) * has_ground_truth + ("rightImg8bit",) * has_right
     frames = discover_frames(root, splits, kinds)
     rows = []

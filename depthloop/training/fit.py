@@ -7,6 +7,7 @@ constructor args and what the dataset feeds it.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -46,7 +47,7 @@ def train_unet(
     resume_path: Path | None = None,
     description: str = "train",
     val_dataset_args: dict | None = None,
-    dataset_class: type[FrameDataset] = FrameDataset,
+    dataset_class: Callable[..., Dataset] = FrameDataset,
     objective: Objective | None = None,
     keep_best: bool = False,
     extra_trees: tuple[Path, ...] = (),
@@ -84,12 +85,13 @@ def train_unet(
                 )
             )
         targets += [frame_path(target_root, "disparity", f) for f in subsets[0] + subsets[1]]
-    datasets = [part[0] if len(part) == 1 else ConcatDataset(part) for part in parts]
+    train_set, val_set = (part[0] if len(part) == 1 else ConcatDataset(part) for part in parts)
     torch.manual_seed(config.seed)
     model = UNet(**model_args)
     log = train_model(
         model,
-        *datasets,
+        train_set,
+        val_set,
         config,
         model_args=model_args,
         objective=objective,
@@ -100,7 +102,7 @@ def train_unet(
         description=description,
     )
     if is_main_process():
-        height, width = datasets[0][0]["x"].shape[1:]
+        height, width = train_set[0]["x"].shape[1:]
         save_checkpoint(
             model_path,
             model,

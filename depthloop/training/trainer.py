@@ -74,7 +74,10 @@ def batch_accuracies(predicted: torch.Tensor, target: torch.Tensor, scale: float
 class Objective(Protocol):
     """What a training run minimises and the per-image score it logs."""
 
-    score_name: str  # log columns train_<score_name>, val_<score_name>
+    @property
+    def score_name(self) -> str:
+        """Log columns train_<score_name>, val_<score_name>."""
+        ...
 
     def loss(self, output: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor: ...
 
@@ -181,7 +184,7 @@ def train_model(
     trained = model
     model.to(device)
     if not use_cuda:
-        model.to(memory_format=torch.channels_last)
+        model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # torch's stub omits Module.to(memory_format=...), documented
     if world > 1 and use_cuda:
         # each rank sees a slice of the batch: normalise over the whole batch, as one process
         model = nn.SyncBatchNorm.convert_sync_batchnorm(model)
@@ -200,20 +203,29 @@ def train_model(
         raise DepthloopError(
             f"params.yaml: batch_size {config.batch_size} is not divisible by nproc {world}"
         )
-    sampler = DistributedSampler(
+    sampler: DistributedSampler[int] = DistributedSampler(
         train_set, num_replicas=world, rank=rank, shuffle=True, seed=config.seed, drop_last=False
     )
-    val_sampler = DistributedSampler(val_set, num_replicas=world, rank=rank, shuffle=False)
-    loader_args = {
-        "num_workers": config.num_workers,
-        "pin_memory": use_cuda,
-        "persistent_workers": config.num_workers > 0,  # no re-fork per epoch
-    }
-    loader = DataLoader(train_set, config.batch_size // world, sampler=sampler, **loader_args)
+    val_sampler: DistributedSampler[int] = DistributedSampler(
+        val_set, num_replicas=world, rank=rank, shuffle=False
+    )
+
+    def batches(dataset: Dataset, indices: DistributedSampler[int]) -> DataLoader:
+        """This rank's share of each batch of ``dataset``."""
+        return DataLoader(
+            dataset,
+            config.batch_size // world,
+            sampler=indices,
+            num_workers=config.num_workers,
+            pin_memory=use_cuda,
+            persistent_workers=config.num_workers > 0,  # no re-fork per epoch
+        )
+
+    loader = batches(train_set, sampler)
     scheduler = learning_rate_schedule(config, optimizer, len(loader))
     if scheduler is not None and state is not None:
         scheduler.load_state_dict(state["scheduler"])
-    val_loader = DataLoader(val_set, config.batch_size // world, sampler=val_sampler, **loader_args)
+    val_loader = batches(val_set, val_sampler)
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=use_cuda)
 
     def to_device(batch: dict) -> dict[str, torch.Tensor]:
@@ -229,7 +241,8 @@ def train_model(
     for epoch in range(len(log) + 1, config.epochs + 1):
         sampler.set_epoch(epoch)
         net.train()
-        losses, scores = [], []
+        losses: list[float] = []
+        scores: list[float] = []
         bar = tqdm(loader, desc=f"{description} epoch {epoch}/{config.epochs}", disable=rank != 0)
         for step, batch in enumerate(bar, 1):
             batch = to_device(batch)
@@ -253,7 +266,8 @@ def train_model(
             scores += objective.scores(predicted, batch)
             bar.set_postfix(loss=f"{value:.4f}")
         net.eval()
-        val_losses, val_scores = [], []
+        val_losses: list[float] = []
+        val_scores: list[float] = []
         with torch.no_grad(), autocast:
             for batch in val_loader:
                 batch = to_device(batch)
@@ -294,7 +308,7 @@ def train_model(
         model.load_state_dict(best["model"])
     if model is not trained:
         trained.load_state_dict(model.state_dict())
-    trained.to("cpu").to(memory_format=torch.contiguous_format)
+    trained.to("cpu").to(memory_format=torch.contiguous_format)  # type: ignore[call-overload]  # torch's stub omits Module.to(memory_format=...), documented
     return log
 
 
