@@ -1,17 +1,28 @@
-"""Time ``depthloop fill`` on a tree of native-size frames, end to end through the command:
-reading, filling and writing each frame, per frame and with its peak memory; and the same
-tree filled on a local Dask cluster of 1 and 2 workers.
+"""Time ``depthloop fill`` on a tree of native-size (2048x1024) frames, end to end through the
+command: reading, filling and writing each frame, per frame and with its peak memory; the I/O
+floor of any fill through the command; and the same tree filled on a local Dask cluster of 1
+and 2 workers.
 
 Frames are the embedded test split upscaled to the size (disparity scaled with the width,
 nearest-neighbour, so the holes keep their shapes), or random frames without the pipeline's
 data. Each method fills the tree in a fresh process that notes when each frame's result is
 written: from the first to the last, over ``frames - 1``, is the time per frame without
 start-up (imports, loading the filler, tracing its ONNX graph) and the first frame. Peak
-memory is the process's maximum RSS. Used by ``tools.speed`` (``--native-frames``).
+memory is the process's maximum RSS.
+
+The floor (``io_floor``) runs the same way through the command's pipelined reader and writer
+(``depthloop.pipeline.frame_jobs.write_jobs``) with a "fill" that does nothing: it reads the
+left, right and disparity PNGs of each frame and writes the map back. Each method's
+``<method>_native_floor_ratio`` is its time per frame over the floor's
+(``io_floor_left_only``, the same without the right views, is given apart).
+
+    python -m tools.native [--frames 8] [--size 2048 1024] [--skip-cluster] [--out FILE]
 """
 
 from __future__ import annotations
 
+import argparse
+import importlib.util
 import subprocess
 import sys
 import tempfile
@@ -21,6 +32,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from depthloop.errors import run_stage
 from depthloop.io.cityscapes import (
     Frame,
     decode_disparity,
@@ -31,10 +43,13 @@ from depthloop.io.cityscapes import (
     read_rgb,
     write_png,
 )
+from depthloop.io.outputs import check_stage_outputs, write_json
+from depthloop.pipeline.frame_jobs import tree_jobs, write_jobs
 
 NATIVE_SIZE = (2048, 1024)  # Cityscapes
 NATIVE_FRAMES = 8
 SOURCE_SPLIT = "test"
+IO_FLOOR = "io_floor"  # the fill that does nothing, run by REPORTER as this argument
 
 
 def source_frames(
@@ -88,13 +103,23 @@ def write_tree(
             write_png(frame_path(root, "rightImg8bit", frame), big_right)
 
 
-# runs the command, noting when each frame's result is written, then prints those times and
-# the process's peak RSS (VmHWM, reset by exec, unlike getrusage's maxrss, which a child
-# forked from a large parent inherits)
-REPORTER = """
+def copy_through_command_io(tree: Path, output: Path) -> None:
+    """Write each frame's disparity map of ``tree`` back under ``output`` through the command's
+    pipelined reader and writer (``write_jobs``): the left view, the right one where the tree
+    has ``rightImg8bit/``, and the map read; the map written unchanged."""
+    right = (tree / "rightImg8bit").is_dir()
+    jobs = tree_jobs(tree, None, disparity=True, rgb=True, right=right)
+    unchanged = lambda codes, *views: codes  # noqa: E731
+    write_jobs(jobs, output, unchanged, IO_FLOOR, folder=True, replace=False)
+
+
+# runs the command (or, given IO_FLOOR, copy_through_command_io), noting when each frame's
+# result is written, then prints those times and the process's peak RSS (VmHWM, reset by exec,
+# unlike getrusage's maxrss, which a child forked from a large parent inherits)
+REPORTER = f"""
 import sys, time
+from pathlib import Path
 import depthloop.pipeline.frame_jobs as jobs
-from depthloop.cli import main
 written, write = [], jobs.write_frame
 def timed_write(*args):
     write(*args)
@@ -102,22 +127,30 @@ def timed_write(*args):
 jobs.write_frame = timed_write
 start = time.perf_counter()
 try:
-    main(sys.argv[1:])
+    if sys.argv[1] == "{IO_FLOOR}":
+        from tools.native import copy_through_command_io
+        copy_through_command_io(Path(sys.argv[2]), Path(sys.argv[3]))
+    else:
+        from depthloop.cli import main
+        main(sys.argv[1:])
 finally:
     with open("/proc/self/status") as status:
         peak = next(l for l in status if l.startswith("VmHWM:")).split()[1]
     times = " ".join(str(t - start) for t in written)
-    sys.stderr.write(f"\\nREPORT {peak} {times}\\n")
+    sys.stderr.write(f"\\nREPORT {{peak}} {{times}}\\n")
 """
 
 
 def run_fill(tree: Path, output: Path, options: list[str]) -> tuple[list[float], float]:
     """(seconds from the start of the command to each frame's result being written, peak RSS
-    MB) of ``depthloop fill tree output *options`` in a fresh process."""
-    command = [sys.executable, "-c", REPORTER, "fill", str(tree), str(output), *options]
+    MB) of ``depthloop fill tree output *options`` in a fresh process; with ``options``
+    ``[IO_FLOOR]``, of ``copy_through_command_io(tree, output)``."""
+    action = [IO_FLOOR] if options == [IO_FLOOR] else ["fill"]
+    arguments = [str(tree), str(output), *([] if options == [IO_FLOOR] else options)]
+    command = [sys.executable, "-c", REPORTER, *action, *arguments]
     result = subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     if result.returncode != 0:
-        raise RuntimeError(f"depthloop fill {options} failed: {result.stderr[-2000:]}")
+        raise RuntimeError(f"{' '.join(action)} {options} failed: {result.stderr[-2000:]}")
     peak_kib, *written = result.stderr.rsplit("REPORT ", 1)[1].split()
     return sorted(map(float, written)), int(peak_kib) / 1024
 
@@ -132,8 +165,9 @@ def native_rows(
 ) -> dict[str, float]:
     """``<name>_native_s_per_frame`` (from the first frame written to the last, over
     ``frames - 1``), ``<name>_native_startup_s`` (to the first frame written) and
-    ``<name>_native_peak_rss_mb`` for each method (name -> ``depthloop fill`` options) on a
-    tree of ``frames`` frames at ``size`` (with ``right_views``, its ``rightImg8bit/`` too)."""
+    ``<name>_native_peak_rss_mb`` for each method (name -> ``depthloop fill`` options, or
+    ``[IO_FLOOR]`` for the floor) on a tree of ``frames`` frames at ``size`` (with
+    ``right_views``, its ``rightImg8bit/`` too)."""
     if frames < 2:
         raise ValueError(f"native timing needs at least 2 frames, got {frames}")
     report: dict[str, float] = {}
@@ -248,3 +282,97 @@ def guided_pieces(
                 samples.append((time.perf_counter() - start) * 1000)
             times[name] = statistics.median(samples)
     return times
+
+
+def floor_ratios(report: dict[str, float]) -> dict[str, float]:
+    """``<method>_native_floor_ratio``: each method's time per frame over the I/O floor's."""
+    floor = report[f"{IO_FLOOR}_native_s_per_frame"]
+    suffix = "_native_s_per_frame"
+    return {
+        f"{key.removesuffix(suffix)}_native_floor_ratio": seconds / floor
+        for key, seconds in report.items()
+        if key.endswith(suffix) and not key.startswith(IO_FLOOR)
+    }
+
+
+def native_report(
+    frames: int = NATIVE_FRAMES, size: tuple[int, int] = NATIVE_SIZE, cluster: bool = True
+) -> dict:
+    """The I/O floor, the default, the guided filler and the classical fills through
+    ``depthloop fill`` on a tree of ``frames`` frames at ``size``, each with its ratio to the
+    floor; the guided filler's pieces; and the guided fill on a local Dask cluster of 1 and 2
+    workers when Dask is installed. The guided filler is the pipeline's checkpoint when it
+    exists, else random weights (speed does not depend on them)."""
+    # imported here: the floor's process imports this module and needs neither (nor torch)
+    from depthloop.pipeline.commands import default_checkpoint
+    from tools.bench_networks import save_random_guided
+
+    with tempfile.TemporaryDirectory(prefix="native-model-") as work:
+        checkpoint, _ = default_checkpoint("guided")
+        if not checkpoint.is_file():
+            checkpoint = save_random_guided(Path(work) / "guided.pt")
+        guided = ["--method", "guided", "--model", str(checkpoint)]
+        # the tree with right views: the floor, the default, and the guided filler matching
+        # the band again
+        stereo = {IO_FLOOR: [IO_FLOOR], "stereo_background": ["--method", "stereo_background"]}
+        stereo["guided"] = guided
+        # the same frames without: the floor without the right read, the guided filler on the
+        # left view alone, the plain fills
+        left_only = {f"{IO_FLOOR}_left_only": [IO_FLOOR], "guided_left_only": guided}
+        left_only["nearest"] = ["--method", "nearest"]
+        left_only["background"] = ["--method", "background"]  # the default without right views
+        report = {"native_size": f"{size[0]}x{size[1]}", "native_frames": frames}
+        report |= {"native_guided_checkpoint": str(checkpoint)}
+        report |= native_rows(stereo, frames, size)
+        report |= native_rows(left_only, frames, size, right_views=False)
+        report |= floor_ratios(report)
+        report["guided_native_pieces_ms"] = guided_pieces(checkpoint, size)
+        if cluster and importlib.util.find_spec("distributed") is not None:
+            report |= cluster_rows(guided, frames, size)
+    return report
+
+
+def format_native(report: dict) -> str:
+    """The per-frame table of the methods through the command, the floor first."""
+    suffix = "_native_s_per_frame"
+    names = [key.removesuffix(suffix) for key in report if key.endswith(suffix)]
+    lines = [f"{'method':<22} {'s/frame':>8} {'x floor':>8} {'start-up s':>10} {'peak MB':>8}"]
+    for name in names:
+        ratio = report.get(f"{name}_native_floor_ratio")
+        lines.append(
+            f"{name:<22} {report[name + suffix]:>8.3f} "
+            f"{'-' if ratio is None else f'{ratio:.2f}':>8} "
+            f"{report[f'{name}_native_startup_s']:>10.1f} "
+            f"{report[f'{name}_native_peak_rss_mb']:>8.0f}"
+        )
+    shown = {f"{name}{end}" for name in names for end in (suffix, "_native_startup_s")}
+    shown |= {f"{name}_native_peak_rss_mb" for name in names}
+    shown |= {f"{name}_native_floor_ratio" for name in names}
+    lines += [f"{key}: {value}" for key, value in report.items() if key not in shown]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    from tools.bench_common import add_size_argument, load_average
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, help="also write the results as JSON")
+    parser.add_argument("--frames", type=int, default=NATIVE_FRAMES, help="frames of the tree")
+    parser.add_argument(
+        "--skip-cluster", action="store_true", help="skip the local Dask cluster rows"
+    )
+    add_size_argument(parser, NATIVE_SIZE)
+    args = parser.parse_args()
+    if args.out is not None:  # refused now, not after the timing
+        check_stage_outputs([], files=[(args.out, ".json")])
+    start = load_average()
+    print(f"{args.size[0]}x{args.size[1]}, {args.frames} frames, at start {start}")
+    report = native_report(args.frames, tuple(args.size), not args.skip_cluster)
+    print(format_native(report))
+    print(f"at end: {load_average()}")
+    if args.out is not None:
+        write_json(args.out, {"start": start, "end": load_average()} | report)
+
+
+if __name__ == "__main__":
+    run_stage("bench", main)
