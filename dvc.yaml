@@ -104,6 +104,7 @@ stages:
       - depthloop/pipeline/synthesize.py
     params:
       - real.frames
+      - real.matchers
       - synthesize.block_size  # the same SGBM window as the embedded data
     outs:
       - data/real

@@ -105,6 +105,11 @@ real:
   # measured by the same SGBM code at their own resolution and scored by evaluate_real. A test
   # set: no model trains or early-stops on them, and no value in this file is tuned on them.
   frames: [motorcycle, motorcycle_mirrored]
+  # every frame measured by each matcher (depthloop/stereo/matcher.py), a group each in
+  # evaluate_real: the project SGBM (5 paths, 5 px, texture test), OpenCV block matching with a
+  # 15 px window and SGBM's 8-path mode with a 9 px window, so that no result rests on the holes
+  # of the matcher the stereo fills match the band again with
+  matchers: [sgbm, bm15, sgbm_hh9]
 
 randomised:
   # A domain-randomised training set (FlyingThings3D-like, synthesize_randomised): random objects

@@ -298,6 +298,8 @@ class RealParams(Section):
     ``depthloop.data.real_frames.REAL_FRAMES``)."""
 
     frames: list[str] = Field(min_length=1)
+    # names of ``depthloop.stereo.matcher.MATCHERS``: each measures every frame, a group each
+    matchers: list[str] = Field(min_length=1)
 
 
 class RandomisedParams(Section):

@@ -1,5 +1,6 @@
 """Stage ``real_frames``: real stereo pairs with ground truth, shipped inside installed
-packages, written as a Cityscapes test tree and measured by the project's SGBM code.
+packages, written as a Cityscapes test tree, each measured by the project's SGBM code and by
+the other matchers of ``real.matchers`` (a city each).
 
 A test set only: ``evaluate_real`` scores every fill on it; no model trains on it.
 """
@@ -23,9 +24,12 @@ def main() -> None:
     args = parser.parse_args()
     check_stage_outputs([], folders=[(args.out, TREE_ENTRIES)])
     params = load_params()
-    summary = write_real_tree(args.out, params.real.frames, params.synthesize.block_size)
-    for name, row in summary.items():
-        print(f"real_frames {name}: " + json.dumps(row))
+    summary = write_real_tree(
+        args.out, params.real.frames, params.synthesize.block_size, params.real.matchers
+    )
+    for city, rows in summary.items():
+        for name, row in rows.items():
+            print(f"real_frames {city} {name}: " + json.dumps(row))
 
 
 if __name__ == "__main__":
