@@ -483,7 +483,7 @@ stages:
       python -m stages.evaluate --prepared data/real --gen0 data/real
       --loop-model models/unet_${loop.final}.pt --completion-model models/completion.pt
       --guided models/guided --metrics metrics/evaluate_real.json
-      --panels metrics/panels/evaluate_real --frame-panels
+      --panels metrics/panels/evaluate_real --frame-panels --group-by-city
     deps:
       - data/real
       - models/unet_${loop.final}.pt

@@ -49,6 +49,11 @@ def main() -> None:
         action="store_true",
         help="one panel per frame with every method (default: one per method of one frame)",
     )
+    parser.add_argument(
+        "--group-by-city",
+        action="store_true",
+        help="also score every method per city of the frames (the real tree: one per matcher)",
+    )
     args = parser.parse_args()
     inputs = [args.prepared, args.gen0, args.final, args.loop_model, args.completion_model]
     check_stage_outputs(
@@ -82,6 +87,7 @@ def main() -> None:
         panel_frame=params.evaluate.panel_frame,
         timing_frames=params.completion.timing_frames,
         frame_panels=args.frame_panels,
+        group_by_city=args.group_by_city,
     )
     metrics["threads"] = torch.get_num_threads()
     metrics["opencv_threads"] = cv2.getNumThreads()
@@ -92,6 +98,9 @@ def main() -> None:
         scores = [f"{key} {row[key]:.4g}" for key in ("hole_mae_px", "hidden_mae_px") if key in row]
         print(f"evaluate {name}: " + ", ".join([*scores, f"ms {row['ms_per_frame']:.3g}"]))
     print("evaluate protocol: " + ", ".join(f"{k} {v:.4g}" for k, v in metrics["protocol"].items()))
+    for city, group in metrics.get("groups", {}).items():
+        scores = [f"{name} {group[name].get('hole_mae_px', float('nan')):.4g}" for name in methods]
+        print(f"evaluate {city} hole_mae_px: " + ", ".join(scores))
 
 
 if __name__ == "__main__":

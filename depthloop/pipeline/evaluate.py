@@ -254,6 +254,7 @@ def evaluate(
     panel_frame: int,
     timing_frames: int,
     frame_panels: bool = False,
+    group_by_city: bool = False,
 ) -> tuple[dict, dict[str, np.ndarray]]:
     """Score, time and draw ``methods`` on the test split; return (metrics, panels by method).
 
@@ -263,7 +264,9 @@ def evaluate(
     ``sparsification`` scores, and ``ms_per_frame``, the median over the first
     ``timing_frames`` frames of one call each) and a ``protocol`` entry. Panels: one per method
     (RGB | measured | its fill | ground truth) of frame ``panel_frame``, or with
-    ``frame_panels`` one per frame, named by its stem, with every method's fill.
+    ``frame_panels`` one per frame, named by its stem, with every method's fill. With
+    ``group_by_city`` the metrics also hold ``groups``: per city of the frames (the real tree's
+    matchers), every method's scores on that city's frames alone (``method_scores``).
     """
     frames = read_frame_index(prepared / "frames.csv", [SCORED_SPLIT])
     count = len(frames)
@@ -292,6 +295,7 @@ def evaluate(
         name: [] for name, method in methods.items() if method.confident_fill is not None
     }
     confidences: dict[str, list[np.ndarray]] = {name: [] for name in errors}
+    error_frames: dict[str, list[int]] = {name: [] for name in errors}  # whose pixels they are
     hidden_pixels = measured_pixels = 0
     timing_inputs: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = []
     panels: dict[str, np.ndarray] = {}
@@ -334,6 +338,7 @@ def evaluate(
                 error = decode_disparity(filled)[0][scored] - base.ground_truth[scored]
                 errors[name].append(np.abs(error))
                 confidences[name].append(confidence[scored])
+                error_frames[name].append(index)
             predicted = filled if method.output is None else method.output(measured, rgb, right_rgb)
             rows[name].append(score_frame(with_fill(base, predicted, filled)))
             hidden_filled = method.fill(reduced, rgb, right_rgb)
@@ -346,22 +351,57 @@ def evaluate(
             panels[frame.stem] = all_methods_panel(rgb, measured, base, fills)
         if len(timing_inputs) < timing_frames:
             timing_inputs.append((measured, rgb, right_rgb))
-    table = {}
-    for name, method in methods.items():
-        row = {"kind": method.kind} | summarise(rows[name]) | hidden_summary(hidden_rows[name])
+
+    def scores(name: str, chosen: list[int]) -> dict[str, float]:
+        """``method_scores`` of method ``name`` on the frames ``chosen`` (indices)."""
+        kept = [k for k, index in enumerate(error_frames.get(name, [])) if index in chosen]
+        row = method_scores(
+            [rows[name][index] for index in chosen],
+            [hidden_rows[name][index] for index in chosen],
+            [errors[name][k] for k in kept],
+            [confidences[name][k] for k in kept],
+        )
         if final is None:
             del row["accuracy"]  # no generation K on these frames: Eq. 3 has no target
-        if errors.get(name):
-            error, confidence = np.concatenate(errors[name]), np.concatenate(confidences[name])
-            row |= sparsification(error, confidence)
-            row |= calibration(error, scale_from_confidence(confidence))
+        return row
+
+    table = {}
+    for name, method in methods.items():
+        row = {"kind": method.kind} | scores(name, list(range(count)))
         table[name] = row | {"ms_per_frame": median_ms(method.fill, timing_inputs)}
     protocol = {
         "donor_offset": donor_offset,
         "hidden_pct_of_measured": 100.0 * hidden_pixels / measured_pixels,
     } | protocol_agreement(table)
-    metrics = {"frames": count, "timing_frames": len(timing_inputs)} | table
+    metrics: dict = {"frames": count, "timing_frames": len(timing_inputs)} | table
+    if group_by_city:
+        cities = list(dict.fromkeys(frame.city for frame in frames))
+        metrics["groups"] = {
+            city: {"frames": sum(frame.city == city for frame in frames)}
+            | {
+                name: scores(name, [i for i, frame in enumerate(frames) if frame.city == city])
+                for name in methods
+            }
+            for city in cities
+        }
     return metrics | {"protocol": protocol}, panels
+
+
+def method_scores(
+    rows: list[dict[str, float]],
+    hidden_rows: list[dict[str, float]],
+    errors: list[np.ndarray],
+    confidences: list[np.ndarray],
+) -> dict[str, float]:
+    """A method's scores over some frames: ``summarise`` of its per-frame rows, the hidden
+    protocol's, and for a filler with a confidence (``errors``: the |error| of its scored hole
+    pixels per frame, ``confidences`` theirs) ``sparsification`` and ``calibration``."""
+    row = summarise(rows) | hidden_summary(hidden_rows)
+    if errors:
+        error, confidence = np.concatenate(errors), np.concatenate(confidences)
+        row |= sparsification(error, confidence)
+        row |= calibration(error, scale_from_confidence(confidence))
+    return row
 
 
 def method_panel(

@@ -43,11 +43,16 @@ def test_repro_writes_every_generation_and_table(repro):
         assert rows[name]["guided_gt"]["kind"] == "learned"
     assert "accuracy" not in rows["metrics/evaluate_shifted.json"]["completion"]
     real = rows["metrics/evaluate_real.json"]
-    assert methods <= set(real) and real["frames"] == 2
+    assert methods <= set(real) and real["frames"] == 6  # 2 pairs, 3 matchers
     assert all(0 < real[m]["band_pct_of_holes"] < 100 for m in methods)
     assert real["guided_gt"]["expected_error_px"] > 0
+    cities = ["middlebury", "middlebury_bm15", "middlebury_sgbm_hh9"]  # one per matcher
+    assert list(real["groups"]) == cities
+    assert all(
+        real["groups"][c]["frames"] == 2 and methods <= set(real["groups"][c]) for c in cities
+    )
     panels = sorted(p.name for p in (repro / "metrics/panels/evaluate_real").glob("*.png"))
-    assert panels == ["middlebury_000000_000019.png", "middlebury_000001_000019.png"]
+    assert panels == sorted(f"{c}_00000{i}_000019.png" for c in cities for i in (0, 1))
     assert (repro / "models/guided/self.pt").is_file()
     assert (repro / "metrics/train/iter_2.tsv").read_text().startswith("epoch\t")
     assert (repro / "metrics/figure11.png").read_bytes().startswith(b"\x89PNG\r\n\x1a\n")

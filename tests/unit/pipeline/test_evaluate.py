@@ -360,3 +360,31 @@ def test_stereo_fills_need_the_right_views_of_the_tree(tree):
         run(tree, baseline_methods())
     metrics, _ = run(tree, baseline_methods(right_views=False))
     assert "stereo_background" not in metrics and "background" in metrics
+
+
+def test_groups_score_each_city_on_its_own_frames(tree, tmp_path):
+    """A city's group row is what the pooled row would be on a tree of its frames alone."""
+    frames = write_tree(tree)  # the same tree; frame 2 moves to a city of its own
+    moved = Frame("test", "othertown", 0, 2)
+    for root, kind in [(tree, k) for k in ("leftImg8bit", "rightImg8bit", "disparity")] + [
+        (tree, "disparity_gt"),
+        (tree, "camera"),
+        (tree / "gen_K", "disparity"),
+    ]:
+        target = frame_path(root, kind, moved)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(frame_path(root, kind, frames[2]), target)
+    write_frame_index(tree / "frames.csv", [*frames[:2], moved])
+    methods = {name: all_methods(tree)[name] for name in ("background", "guided_gt")}
+    metrics, _ = run(tree, methods, group_by_city=True)
+    assert list(metrics["groups"]) == ["tinytown", "othertown"]
+    assert [metrics["groups"][city]["frames"] for city in ("tinytown", "othertown")] == [2, 1]
+    write_frame_index(tree / "frames.csv", frames[:2])
+    alone, _ = run(tree, methods)
+    scored = ("hole_mae_px", "band_hole_mae_px", "hole_mae_top50_px", "expected_over_mae")
+    for name in methods:
+        group = metrics["groups"]["tinytown"][name]
+        for key in (key for key in scored if key in alone[name]):
+            assert group[key] == pytest.approx(alone[name][key]), (name, key)
+    assert "hole_mae_top50_px" in metrics["groups"]["othertown"]["guided_gt"]
+    assert "groups" not in alone
