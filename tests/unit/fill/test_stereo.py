@@ -9,6 +9,7 @@ from depthloop.classical import fill_background
 from depthloop.errors import DepthloopError
 from depthloop.fill.filler import classical_filler, load_filler
 from depthloop.fill.stereo import (
+    consistent_with_map,
     fill_stereo_background,
     measure_in_strips,
     remeasure_band,
@@ -143,3 +144,63 @@ def test_the_band_is_matched_again_within_its_search_ranges_only(pair, monkeypat
     _, now_valid = remeasure_band(disparity, valid, left, right)
     found = now_valid & ~valid
     assert found[:, :search].any() and not found[:, search:].any()
+
+
+# a row of 8 columns: a band of 4, then measurements; (x_r, d_r) = (4, 3.0) on every row
+RULE_MAP = np.where(np.arange(8) >= 4, np.float32(3.0), np.float32(0.0))[None, :].repeat(2, 0)
+RULE_VALID = RULE_MAP > 0
+
+
+@pytest.mark.parametrize(
+    ("column", "match", "agrees", "why"),
+    [
+        (3, 3.0, True, "the row's own value"),
+        (3, 0.9, False, "below the measured range by more than its margin"),
+        (3, 5.0, True, "within the margin above the range"),
+        (3, 5.5, False, "above the measured range by more than its margin"),
+        (1, 1.0, True, "x - d = 0 < x_r - d_r + 1 = 2: in order"),
+        (3, 1.1, True, "x - d = 1.9 < 2: in order, within the margin of the range"),
+        (3, 1.0, False, "x - d = 2, not < 2: at or right of the measurement's match"),
+    ],
+)
+def test_a_band_match_agrees_with_the_map_within_its_range_and_in_order(column, match, agrees, why):
+    matched = np.zeros((2, 4), np.float32)
+    matched[:, column] = match
+    assert consistent_with_map(matched, RULE_MAP, RULE_VALID)[0, column] == agrees, why
+
+
+def test_a_row_without_measurements_is_held_to_the_range_only():
+    disparity, valid = RULE_MAP.copy(), RULE_VALID.copy()
+    disparity[1], valid[1] = 0, False
+    matched = np.full((2, 4), 1.0, np.float32)  # in range; at column 3 of row 0 out of order
+    agrees = consistent_with_map(matched, disparity, valid)
+    assert not agrees[0, 3] and agrees[1].all()
+
+
+def test_band_matches_the_map_contradicts_are_left_to_the_background_fill():
+    """A 20 px wide pair whose every measurement is 60 px and whose texture matches at 7 px
+    in the band: SGBM's 7 px contradicts the map, the background fill's 60 px is kept."""
+    rng = np.random.default_rng(0)
+    texture = rng.integers(0, 256, (24, 27, 3), dtype=np.uint8)
+    left, right = np.ascontiguousarray(texture[:, :20]), np.ascontiguousarray(texture[:, 7:])
+    valid = np.zeros((24, 20), bool)
+    valid[:, 12:] = True
+    disparity = np.where(valid, 60, 0).astype(np.float32)
+    matched, matched_valid = measure_disparity(left, right, 16, 5)  # what SGBM finds there
+    assert (np.abs(matched[:, 7:12] - 7) < 0.5)[matched_valid[:, 7:12]].all()
+    remeasured, now_valid = remeasure_band(disparity, valid, left, right)
+    assert (now_valid == valid).all()
+    np.testing.assert_array_equal(fill_stereo_background(disparity, valid, left, right), 60.0)
+
+
+@pytest.mark.parametrize("shape", [(200, 1), (200, 2), (1, 200), (4, 40), (1, 1)])
+def test_maps_smaller_than_the_matchers_window_are_not_matched_again(shape):
+    rng = np.random.default_rng(1)
+    valid = np.zeros(shape, bool)
+    valid[::2, -1] = True
+    disparity = np.where(valid, 3, 0).astype(np.float32)
+    view = rng.integers(0, 256, (*shape, 3), dtype=np.uint8)
+    remeasured, now_valid = remeasure_band(disparity, valid, view, view)
+    assert remeasured is disparity and now_valid is valid
+    filled = fill_stereo_background(disparity, valid, view, view)
+    np.testing.assert_array_equal(filled, fill_background(disparity, valid))
