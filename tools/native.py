@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -48,6 +50,7 @@ from depthloop.pipeline.frame_jobs import tree_jobs, write_jobs
 
 NATIVE_SIZE = (2048, 1024)  # Cityscapes
 NATIVE_FRAMES = 8
+NATIVE_ROUNDS = 3  # fills of the tree per method, in turn; the median is reported
 SOURCE_SPLIT = "test"
 IO_FLOOR = "io_floor"  # the fill that does nothing, run by REPORTER as this argument
 
@@ -162,23 +165,33 @@ def native_rows(
     prepared: Path = Path("data/prepared"),
     gen0: Path = Path("data/gen_0"),
     right_views: bool = True,
+    rounds: int = 1,
 ) -> dict[str, float]:
     """``<name>_native_s_per_frame`` (from the first frame written to the last, over
-    ``frames - 1``), ``<name>_native_startup_s`` (to the first frame written) and
-    ``<name>_native_peak_rss_mb`` for each method (name -> ``depthloop fill`` options, or
-    ``[IO_FLOOR]`` for the floor) on a tree of ``frames`` frames at ``size`` (with
-    ``right_views``, its ``rightImg8bit/`` too)."""
+    ``frames - 1``; the median of ``rounds``, and its fastest as ``_min_s_per_frame``),
+    ``<name>_native_startup_s`` (to the first frame written) and ``<name>_native_peak_rss_mb``
+    for each method (name -> ``depthloop fill`` options, or ``[IO_FLOOR]`` for the floor) on a
+    tree of ``frames`` frames at ``size`` (with ``right_views``, its ``rightImg8bit/`` too).
+    The rounds go over all methods in turn, so load from other processes slows each alike."""
     if frames < 2:
         raise ValueError(f"native timing needs at least 2 frames, got {frames}")
-    report: dict[str, float] = {}
+    runs: dict[str, list[tuple[float, float, float]]] = {name: [] for name in methods}
     with tempfile.TemporaryDirectory(prefix="native-") as work:
         tree = Path(work) / "tree"
         write_tree(tree, source_frames(frames, prepared, gen0), size, right_views)
-        for name, options in methods.items():
-            written, peak = run_fill(tree, Path(work) / f"out_{name}", options)
-            report[f"{name}_native_s_per_frame"] = (written[-1] - written[0]) / (frames - 1)
-            report[f"{name}_native_startup_s"] = written[0]
-            report[f"{name}_native_peak_rss_mb"] = peak
+        for number in range(rounds):
+            for name, options in methods.items():
+                output = Path(work) / f"out_{name}_{number}"
+                written, peak = run_fill(tree, output, options)
+                shutil.rmtree(output)
+                runs[name].append(((written[-1] - written[0]) / (frames - 1), written[0], peak))
+    report: dict[str, float] = {}
+    for name, samples in runs.items():
+        per_frame, startup, peak = zip(*samples, strict=True)
+        report[f"{name}_native_s_per_frame"] = statistics.median(per_frame)
+        report[f"{name}_native_min_s_per_frame"] = min(per_frame)
+        report[f"{name}_native_startup_s"] = statistics.median(startup)
+        report[f"{name}_native_peak_rss_mb"] = max(peak)
     return report
 
 
@@ -219,8 +232,6 @@ def guided_pieces(
 ) -> dict[str, float]:
     """Milliseconds (median of ``runs``) of each piece of the guided fill of one frame at
     ``size``, in this process, as ``depthloop fill`` runs them."""
-    import statistics
-
     import torch
 
     from depthloop.classical import background_from_sides, interpolation_from_sides, line_sides
@@ -296,13 +307,17 @@ def floor_ratios(report: dict[str, float]) -> dict[str, float]:
 
 
 def native_report(
-    frames: int = NATIVE_FRAMES, size: tuple[int, int] = NATIVE_SIZE, cluster: bool = True
+    frames: int = NATIVE_FRAMES,
+    size: tuple[int, int] = NATIVE_SIZE,
+    cluster: bool = True,
+    rounds: int = NATIVE_ROUNDS,
 ) -> dict:
     """The I/O floor, the default, the guided filler and the classical fills through
-    ``depthloop fill`` on a tree of ``frames`` frames at ``size``, each with its ratio to the
-    floor; the guided filler's pieces; and the guided fill on a local Dask cluster of 1 and 2
-    workers when Dask is installed. The guided filler is the pipeline's checkpoint when it
-    exists, else random weights (speed does not depend on them)."""
+    ``depthloop fill`` on a tree of ``frames`` frames at ``size`` (medians of ``rounds``),
+    each with its ratio to the floor; the guided filler's pieces; and the guided fill on a
+    local Dask cluster of 1 and 2 workers when Dask is installed. The guided filler is the
+    pipeline's checkpoint when it exists, else random weights (speed does not depend on
+    them)."""
     # imported here: the floor's process imports this module and needs neither (nor torch)
     from depthloop.pipeline.commands import default_checkpoint
     from tools.bench_networks import save_random_guided
@@ -323,8 +338,9 @@ def native_report(
         left_only["background"] = ["--method", "background"]  # the default without right views
         report = {"native_size": f"{size[0]}x{size[1]}", "native_frames": frames}
         report |= {"native_guided_checkpoint": str(checkpoint)}
-        report |= native_rows(stereo, frames, size)
-        report |= native_rows(left_only, frames, size, right_views=False)
+        report |= {"native_rounds": rounds}
+        report |= native_rows(stereo, frames, size, rounds=rounds)
+        report |= native_rows(left_only, frames, size, right_views=False, rounds=rounds)
         report |= floor_ratios(report)
         report["guided_native_pieces_ms"] = guided_pieces(checkpoint, size)
         if cluster and importlib.util.find_spec("distributed") is not None:
@@ -336,17 +352,22 @@ def format_native(report: dict) -> str:
     """The per-frame table of the methods through the command, the floor first."""
     suffix = "_native_s_per_frame"
     names = [key.removesuffix(suffix) for key in report if key.endswith(suffix)]
-    lines = [f"{'method':<22} {'s/frame':>8} {'x floor':>8} {'start-up s':>10} {'peak MB':>8}"]
+    lines = [
+        f"{'method':<22} {'s/frame (min)':>14} {'x floor':>8} {'start-up s':>10} {'peak MB':>8}"
+    ]
     for name in names:
         ratio = report.get(f"{name}_native_floor_ratio")
+        per_frame = f"{report[name + suffix]:.3f} ({report[f'{name}_native_min_s_per_frame']:.3f})"
         lines.append(
-            f"{name:<22} {report[name + suffix]:>8.3f} "
+            f"{name:<22} {per_frame:>14} "
             f"{'-' if ratio is None else f'{ratio:.2f}':>8} "
             f"{report[f'{name}_native_startup_s']:>10.1f} "
             f"{report[f'{name}_native_peak_rss_mb']:>8.0f}"
         )
     shown = {f"{name}{end}" for name in names for end in (suffix, "_native_startup_s")}
-    shown |= {f"{name}_native_peak_rss_mb" for name in names}
+    shown |= {
+        f"{name}_native_{end}" for name in names for end in ("peak_rss_mb", "min_s_per_frame")
+    }
     shown |= {f"{name}_native_floor_ratio" for name in names}
     lines += [f"{key}: {value}" for key, value in report.items() if key not in shown]
     return "\n".join(lines)
@@ -361,13 +382,16 @@ def main() -> None:
     parser.add_argument(
         "--skip-cluster", action="store_true", help="skip the local Dask cluster rows"
     )
+    parser.add_argument(
+        "--rounds", type=int, default=NATIVE_ROUNDS, help="fills of the tree per method"
+    )
     add_size_argument(parser, NATIVE_SIZE)
     args = parser.parse_args()
     if args.out is not None:  # refused now, not after the timing
         check_stage_outputs([], files=[(args.out, ".json")])
     start = load_average()
     print(f"{args.size[0]}x{args.size[1]}, {args.frames} frames, at start {start}")
-    report = native_report(args.frames, tuple(args.size), not args.skip_cluster)
+    report = native_report(args.frames, tuple(args.size), not args.skip_cluster, args.rounds)
     print(format_native(report))
     print(f"at end: {load_average()}")
     if args.out is not None:

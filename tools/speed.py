@@ -45,6 +45,12 @@ def main() -> None:
         f"{native.NATIVE_FRAMES}; 0 skips it)",
     )
     parser.add_argument(
+        "--native-rounds",
+        type=int,
+        default=native.NATIVE_ROUNDS,
+        help="fills of the native-size tree per method (the median is reported)",
+    )
+    parser.add_argument(
         "--skip-cluster", action="store_true", help="skip the local Dask cluster rows"
     )
     add_size_argument(parser, native.NATIVE_SIZE, "--native-size", "size of the native-size tree")
@@ -72,7 +78,10 @@ def main() -> None:
         report = network_report(args.runs, size)
         native_size = (args.native_size[0], args.native_size[1])
         if args.native_frames:
-            rows = native.native_report(args.native_frames, native_size, not args.skip_cluster)
+            cluster = not args.skip_cluster
+            rows = native.native_report(
+                args.native_frames, native_size, cluster, args.native_rounds
+            )
             print(native.format_native(rows))
             report |= rows
         if args.png_frames:

@@ -29,6 +29,8 @@ def test_speed_times_every_row_at_a_tiny_size(tmp_path, monkeypatch, capsys):
         "16",
         "--native-frames",
         "2",
+        "--native-rounds",
+        "1",
         "--native-size",
         "64",
         "32",
