@@ -10,11 +10,12 @@ skipped-frame report and measured-pixel guarantee as the local fill.
 
 What travels to a worker is what the driver checked: absolute, resolved paths, the sha256 of
 every file the task names (a worker that sees another checkpoint there refuses), and the
-driver's torch thread count, which the worker uses too (a convolution's sums depend on how
-its threads split them: the same count gives the local run's bytes). A worker writes only into
-a temporary folder that still holds its marker and creates folders only inside it; a failed
-fill cancels its frames and waits for the running ones before its temporary is removed. With
-no worker connected for ``NO_WORKER_TIMEOUT_S`` the fill stops with an error.
+driver's torch thread count and device, which the worker uses too (a convolution's sums
+depend on how its threads split them: the same count gives the local run's bytes). A worker
+writes only into a temporary folder that still holds its marker and creates folders only
+inside it; a failed fill cancels its frames and waits for the running ones before its
+temporary is removed. With no worker connected for ``NO_WORKER_TIMEOUT_S`` the fill stops with
+an error.
 """
 
 from __future__ import annotations
@@ -98,14 +99,23 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+# where each frame function's recipe holds its ``--device`` (a classical fill has none)
+DEVICE_ARGUMENT = {fill_function: 2, predict_function: 1}
+
+
 def task_for_workers(task: WorkerTask) -> WorkerTask:
     """``task`` as the workers get it: each path argument absolute and resolved, the sha256 of
-    each file among them, and this process's torch thread count."""
-    args = tuple(arg.resolve() if isinstance(arg, Path) else arg for arg in task.args)
+    each file among them, this process's torch thread count, and ``auto`` as the device it
+    stands for here (a worker with a GPU runs what a CPU driver ran, the same bytes)."""
+    args = [arg.resolve() if isinstance(arg, Path) else arg for arg in task.args]
+    index = DEVICE_ARGUMENT.get(task.build)
+    if index is not None and index < len(args) and args[index] == "auto":
+        args[index] = pick_device("auto").type
     files = tuple(
         (str(arg), file_sha256(arg)) for arg in args if isinstance(arg, Path) and arg.is_file()
     )
-    return dataclasses.replace(task, args=args, files=files, threads=torch.get_num_threads())
+    threads = torch.get_num_threads()
+    return dataclasses.replace(task, args=tuple(args), files=files, threads=threads)
 
 
 def job_for_workers(job: Job) -> Job:
