@@ -376,6 +376,49 @@ stages:
       - data/guided
       - data/guided_confidence
 
+  adapt:
+    foreach: ${adapt.trees}
+    do:
+      cmd: >-
+        python -m stages.adapt --tree ${item} --start models/guided/${guided.default}.pt
+        --model models/adapted/${key}.pt --log metrics/train/adapted_${key}.tsv
+      deps:
+        - ${item}
+        - models/guided/${guided.default}.pt
+        - stages/adapt.py
+        - depthloop/accuracy.py
+        - depthloop/classical.py
+        - depthloop/data/dataset.py
+        - depthloop/data/guided_dataset.py
+        - depthloop/device.py
+        - depthloop/errors.py
+        - depthloop/io/cityscapes.py
+        - depthloop/io/outputs.py
+        - depthloop/network/checkpoint.py
+        - depthloop/network/encodings.py
+        - depthloop/network/guided_encoding.py
+        - depthloop/network/unet.py
+        - depthloop/params.py
+        - depthloop/pipeline/adapt.py
+        - depthloop/stereo/holes.py
+        - depthloop/training/fit.py
+        - depthloop/training/distributed.py
+        - depthloop/training/guided_loss.py
+        - depthloop/training/trainer.py
+      params:
+        - adapt.epochs
+        - adapt.steps_per_epoch
+        - adapt.batch_size
+        - adapt.lr
+        - adapt.seed
+        - train.device
+      outs:
+        - models/adapted/${key}.pt
+      plots:
+        - metrics/train/adapted_${key}.tsv:
+            cache: false
+            x: epoch
+
   evaluate:
     cmd: >-
       python -m stages.evaluate --prepared data/prepared --gen0 data/gen_0
@@ -416,6 +459,7 @@ stages:
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
+      - depthloop/data/guided_dataset.py
     params:
       - evaluate
       - completion.timing_frames
@@ -432,10 +476,11 @@ stages:
     cmd: >-
       python -m stages.evaluate --prepared data/shifted --gen0 data/shifted
       --loop-model models/unet_${loop.final}.pt --completion-model models/completion.pt
-      --guided models/guided --metrics metrics/evaluate_shifted.json
-      --panels metrics/panels/evaluate_shifted
+      --guided models/guided --adapted models/adapted/shifted.pt
+      --metrics metrics/evaluate_shifted.json --panels metrics/panels/evaluate_shifted
     deps:
       - data/shifted
+      - models/adapted/shifted.pt
       - models/unet_${loop.final}.pt
       - models/completion.pt
       - models/guided
@@ -466,6 +511,7 @@ stages:
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
+      - depthloop/data/guided_dataset.py
     params:
       - evaluate
       - completion.timing_frames
@@ -482,10 +528,11 @@ stages:
     cmd: >-
       python -m stages.evaluate --prepared data/real --gen0 data/real
       --loop-model models/unet_${loop.final}.pt --completion-model models/completion.pt
-      --guided models/guided --metrics metrics/evaluate_real.json
+      --guided models/guided --adapted models/adapted/real.pt --metrics metrics/evaluate_real.json
       --panels metrics/panels/evaluate_real --frame-panels --group-by-city
     deps:
       - data/real
+      - models/adapted/real.pt
       - models/unet_${loop.final}.pt
       - models/completion.pt
       - models/guided
@@ -516,6 +563,7 @@ stages:
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
+      - depthloop/data/guided_dataset.py
     params:
       - evaluate
       - completion.timing_frames

@@ -132,3 +132,20 @@ randomised:
 evaluate:
   donor_offset: 1  # hidden-mask protocol: frame i borrows the hole pattern of frame i + offset
   panel_frame: 0  # index of the test frame drawn for every method
+
+adapt:
+  # The committed guided filler (guided.default) adapted on a test tree's own measured pixels,
+  # hidden like its own holes, and its right views (depthloop adapt; never its ground truth):
+  # name -> tree; each makes a stage adapt@name and models/adapted/name.pt, which the tree's
+  # evaluate stage scores as guided_adapted.
+  trees:
+    real: data/real
+    shifted: data/shifted
+  # 2 epochs of 20 steps of 8 crops (256x160): ~40 s per tree on 2 idle cores, of the
+  # ~17 min budget of the default dvc repro
+  epochs: 2
+  steps_per_epoch: 20
+  batch_size: 8  # the guided filler's own batch size
+  lr: 0.001  # a third of guided.lr: fine-tuning from a trained filler, not from scratch
+  seed: 0
+

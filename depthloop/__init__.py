@@ -34,6 +34,7 @@ _PUBLIC = {
     "fill_tree": "depthloop.pipeline.commands",
     "predict_tree": "depthloop.pipeline.commands",
     "export_checkpoint": "depthloop.pipeline.commands",
+    "adapt_tree": "depthloop.pipeline.commands",
     "DepthloopError": "depthloop.errors",
 }
 __all__ = sorted(_PUBLIC)

@@ -341,6 +341,21 @@ class EvaluateParams(Section):
     panel_frame: NonNegativeInt
 
 
+class AdaptParams(Section):
+    """The adapt stages: the guided filler fitted to a test tree's own measured pixels and
+    views (``depthloop.pipeline.adapt``), one stage per tree."""
+
+    trees: Annotated[
+        dict[Name, Name],
+        Field(min_length=1, description="a mapping name -> the tree's folder"),
+    ]
+    epochs: PositiveInt
+    steps_per_epoch: PositiveInt
+    batch_size: PositiveInt
+    lr: PositiveNumber
+    seed: NonNegativeInt
+
+
 class Params(Section):
     """The whole params.yaml, one typed section per stage."""
 
@@ -356,6 +371,7 @@ class Params(Section):
     real: RealParams
     randomised: RandomisedParams
     evaluate: EvaluateParams
+    adapt: AdaptParams
 
 
 def _section_types() -> dict[str, type[Section]]:

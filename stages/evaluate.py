@@ -42,6 +42,11 @@ def main() -> None:
     parser.add_argument("--loop-model", type=Path, required=True, help="loop model K")
     parser.add_argument("--completion-model", type=Path, required=True)
     parser.add_argument("--guided", type=Path, required=True, help="folder of guided fillers")
+    parser.add_argument(
+        "--adapted",
+        type=Path,
+        help="the guided filler adapted on these frames (adapt@name), scored as guided_adapted",
+    )
     parser.add_argument("--metrics", type=Path, required=True)
     parser.add_argument("--panels", type=Path, required=True)
     parser.add_argument(
@@ -57,7 +62,7 @@ def main() -> None:
     args = parser.parse_args()
     inputs = [args.prepared, args.gen0, args.final, args.loop_model, args.completion_model]
     check_stage_outputs(
-        [*inputs, args.guided],
+        [*inputs, args.guided, args.adapted],
         folders=[(args.panels, PANEL_ENTRIES)],
         files=[(args.metrics, ".json")],
     )
@@ -68,6 +73,8 @@ def main() -> None:
         name: load_checkpoint(args.guided / f"{name}.pt", GUIDED_KIND)
         for name in params.guided.supervisions
     }
+    if args.adapted is not None:
+        guided["adapted"] = load_checkpoint(args.adapted, GUIDED_KIND)
     methods = (
         baseline_methods(has_right_views(args.prepared))
         | network_methods(

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset
@@ -28,9 +29,20 @@ from depthloop.errors import file_error
 from depthloop.io.cityscapes import Frame, decode_disparity, frame_path, read_disparity, read_rgb
 from depthloop.network.encodings import rgb_input
 from depthloop.network.guided_encoding import guided_input
+from depthloop.stereo.holes import (
+    HOLE_KINDS,
+    TEXTURELESS_GRADIENT,
+    grey_gradient,
+    hole_kinds,
+    kind_shares,
+)
 
 GROUND_TRUTH, HIDDEN_MEASUREMENTS = "ground_truth", "hidden_measurements"
 SUPERVISIONS = (GROUND_TRUTH, HIDDEN_MEASUREMENTS)
+# how hidden_measurements hides: in the frame's own kinds of hole (hide_like_kinds), or under
+# another frame's holes moved and its own grown (hide_like_holes, the first protocol)
+KIND_HIDING, DONOR_HIDING = "kinds", "donor"
+HIDINGS = (KIND_HIDING, DONOR_HIDING)
 # hole shapes for the hidden-measurement supervision
 MAX_DONOR_SHIFT_FRACTION = 0.25  # a donor's holes move right by up to a quarter of the width
 MAX_DONOR_SHIFT_ROWS = 8  # ... and up or down by up to 8 rows
@@ -86,6 +98,135 @@ def hide_like_holes(
     return valid & hide
 
 
+# hiding in the frame's own kinds of hole (``hide_like_kinds``)
+MAX_HIDDEN_OF_MEASURED = 0.3  # at most this share of the measured pixels is hidden
+MIN_HIDDEN_OF_MEASURED = 0.05  # ... and at least this share, in a frame with few holes
+HIDING_CELL_PX = 24  # masks are picked in cells of this size: blobs, not scattered pixels
+MAX_JUMP_SPAN_PX = 3  # a measured jump: the disparity rises across at most this many columns
+MIN_HIDDEN_JUMP_PX = 2.0  # ... by at least this much (1 px steps are slanted surfaces)
+OTHER_EDGE_PX = 3  # other holes are hidden within this many px of a nearer measurement
+GRADIENT_WINDOW_PX = 5  # the SGBM window of the embedded and real data (synthesize.block_size)
+
+
+def far_of_edges(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Measured pixels with a nearer measurement (by at least MIN_HIDDEN_JUMP_PX) within
+    OTHER_EDGE_PX: the far side of thin structures and object borders, where the right camera
+    loses the background and the matcher leaves the holes that are neither band nor a clean
+    occlusion."""
+    size = 2 * OTHER_EDGE_PX + 1
+    measured = np.where(valid, disparity, np.float32(0)).astype(np.float32)
+    nearest_around = cv2.dilate(measured, np.ones((size, size), np.uint8))  # the local maximum
+    return valid & (nearest_around - measured >= MIN_HIDDEN_JUMP_PX)
+
+
+def measured_jumps(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Per pixel, the disparity rise (px, float32) from it to a measured pixel at most
+    ``MAX_JUMP_SPAN_PX`` to its right, where it is measured and the rise is at least
+    ``MIN_HIDDEN_JUMP_PX``; 0 elsewhere. The pixel is the far side of a near surface's left
+    edge: the left camera sees it, the right camera would see the near surface there."""
+    jump = np.zeros(valid.shape, np.float32)
+    for span in range(1, MAX_JUMP_SPAN_PX + 1):
+        both = valid[:, :-span] & valid[:, span:]
+        rise = np.where(both, disparity[:, span:] - disparity[:, :-span], np.float32(0))
+        jump[:, :-span] = np.maximum(jump[:, :-span], rise)
+    return np.where(jump >= MIN_HIDDEN_JUMP_PX, jump, np.float32(0))
+
+
+def occlusion_like(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Pixels on the far side of every measured jump, as many columns left of it (inclusive)
+    as the jump is wide: where the right camera would be occluded, were the jump real."""
+    height, width = valid.shape
+    jump = measured_jumps(disparity, valid)
+    rows, ends = np.nonzero(jump)
+    starts = np.maximum(ends + 1 - np.rint(jump[rows, ends]).astype(np.int64), 0)
+    paint = np.zeros((height, width + 1), np.int32)
+    np.add.at(paint, (rows, starts), 1)
+    np.add.at(paint, (rows, ends + 1), -1)
+    return np.cumsum(paint[:, :width], axis=1) > 0
+
+
+def new_band(valid: np.ndarray, width_px: int) -> np.ndarray:
+    """The first ``width_px`` measured columns of every row, from its first measurement: pixels
+    with nothing measured left of them once hidden, as the matcher's left band."""
+    first = np.argmax(valid, axis=1)[:, None]
+    columns = np.arange(valid.shape[1])[None]
+    return valid & (columns < first + width_px)
+
+
+def cells(shape: tuple[int, int]) -> np.ndarray:
+    """Each pixel's cell of ``HIDING_CELL_PX`` (int index, raster order of cells)."""
+    rows = np.arange(shape[0]) // HIDING_CELL_PX
+    columns = np.arange(shape[1]) // HIDING_CELL_PX
+    return rows[:, None] * (columns[-1] + 1) + columns[None]
+
+
+def strips(mask: np.ndarray) -> np.ndarray:
+    """Each pixel's connected piece of ``mask`` (8-connected; int labels, 0 outside)."""
+    _, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    return np.asarray(labels, np.int64)
+
+
+def pick_pieces(
+    mask: np.ndarray, pieces: np.ndarray, budget: int, rng: np.random.Generator
+) -> np.ndarray:
+    """``mask`` in random pieces (an int label per pixel: ``cells`` or ``strips``) until about
+    ``budget`` pixels are taken."""
+    if budget <= 0 or not mask.any():
+        return np.zeros_like(mask)
+    cell = pieces
+    counts = np.bincount(cell[mask], minlength=int(cell.max()) + 1)
+    order = rng.permutation(np.nonzero(counts)[0])
+    taken = order[np.cumsum(counts[order]) - counts[order] < budget]  # the last may overshoot
+    chosen = np.zeros(counts.shape, bool)
+    chosen[taken] = True
+    return mask & chosen[cell]
+
+
+def hide_like_kinds(
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    rgb: np.ndarray,
+    rng: np.random.Generator,
+    shares: dict[str, float] | None = None,
+) -> np.ndarray:
+    """The measured pixels of ``valid`` to hide, in the kinds of hole of the frame
+    (``depthloop.stereo.holes.hole_kinds``) and in their shares (``shares``: e.g. a whole
+    tree's ``kind_shares``; default the frame's own).
+
+    As many pixels as the frame has holes (between MIN_ and MAX_HIDDEN_OF_MEASURED of its
+    measurements) split by kind: a fresh left band right of the frame's own (band); whole
+    strips on the far side of measured disparity jumps, as wide as the jump (occlusion);
+    measured pixels of low gradient (textureless) and pixels on the far side of measured depth
+    steps (other), in random cells of HIDING_CELL_PX. A kind with too few candidates hides what it
+    has.
+    """
+    height, width = valid.shape
+    measured = int(valid.sum())
+    kinds = hole_kinds(disparity, valid, rgb)
+    shares = shares or kind_shares(kinds)
+    holes = int((~valid).sum())
+    total = np.clip(holes, MIN_HIDDEN_OF_MEASURED * measured, MAX_HIDDEN_OF_MEASURED * measured)
+    budget = {name: int(total * shares.get(name, 0.0)) for name in HOLE_KINDS.values()}
+    flat = smoothed_gradient(rgb) < TEXTURELESS_GRADIENT
+    grid = cells(valid.shape)
+    occluded = valid & occlusion_like(disparity, valid)
+    candidates = {
+        "occlusion": (occluded, strips(occluded)),  # whole strips along an edge, as real ones
+        "textureless": (valid & flat, grid),
+        "other": (far_of_edges(disparity, valid), grid),
+    }
+    hide = new_band(valid, -(-budget["band"] // height))
+    for name, (candidate, pieces) in candidates.items():
+        hide |= pick_pieces(candidate & ~hide, pieces, budget[name], rng)
+    return valid & hide
+
+
+def smoothed_gradient(rgb: np.ndarray) -> np.ndarray:
+    """The left view's grey gradient (``grey_gradient``) averaged over a matching window:
+    what decides whether the matcher had texture at a pixel."""
+    return cv2.blur(grey_gradient(rgb), (GRADIENT_WINDOW_PX, GRADIENT_WINDOW_PX))
+
+
 class GuidedDataset(Dataset):
     """Frames of a prepared tree as guided-filler tensors.
 
@@ -105,18 +246,28 @@ class GuidedDataset(Dataset):
         seed: int = 0,
         target_scale: float = 1.0,
         target_root: str | Path | None = None,
+        hiding: str = KIND_HIDING,
+        crop: tuple[int, int] | None = None,
+        right_views: bool = True,
+        repeats: int = 1,
     ) -> None:
         if supervision not in SUPERVISIONS:
             raise ValueError(f"supervision must be one of {SUPERVISIONS}, got {supervision!r}")
+        if hiding not in HIDINGS:
+            raise ValueError(f"hiding must be one of {HIDINGS}, got {hiding!r}")
         self.frames = list(frames)
         self.prepared_root = Path(prepared_root)
         self.measured_root = Path(measured_root)
         self.supervision = supervision
         self.fixed_hiding = fixed_hiding
         self.seed = seed
+        self.hiding = hiding
+        self.crop = crop
+        self.right_views = right_views
+        self.repeats = repeats
 
     def __len__(self) -> int:
-        return len(self.frames)
+        return len(self.frames) * self.repeats
 
     def _measured(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         path = frame_path(self.measured_root, "disparity", self.frames[index])
@@ -129,6 +280,14 @@ class GuidedDataset(Dataset):
         return np.random.default_rng(int(torch.randint(2**31 - 1, ()).item()))
 
     def __getitem__(self, index: int) -> Item:
+        # ground truth without crops draws nothing: its runs stay as they were
+        drawn = self.supervision == HIDDEN_MEASUREMENTS or self.crop is not None
+        rng = self._rng(index) if drawn else None
+        index = index % len(self.frames)
+        item = self._frame_item(index, rng)
+        return item if rng is None or self.crop is None else cropped(item, self.crop, rng)
+
+    def _frame_item(self, index: int, rng: np.random.Generator | None) -> Item:
         frame = self.frames[index]
         rgb_path = frame_path(self.prepared_root, "leftImg8bit", frame)
         rgb = read_rgb(rgb_path)
@@ -141,9 +300,13 @@ class GuidedDataset(Dataset):
             )
             seen, supervised = valid, ~valid & target_valid
         else:
-            rng = self._rng(index)
-            donor = (index + 1 + int(rng.integers(0, len(self.frames) - 1))) % len(self.frames)
-            hidden = hide_like_holes(valid, self._measured(donor)[1], rng)
+            assert rng is not None  # drawn for every hidden_measurements item
+            if self.hiding == KIND_HIDING:
+                hidden = hide_like_kinds(disparity, valid, rgb, rng)
+            else:
+                others = max(len(self.frames) - 1, 1)
+                donor = (index + 1 + int(rng.integers(0, others))) % len(self.frames)
+                hidden = hide_like_holes(valid, self._measured(donor)[1], rng)
             target, seen, supervised = disparity, valid & ~hidden, hidden
         x, scale = guided_input(np.where(seen, disparity, np.float32(0)), seen, rgb)
         item: Item = {
@@ -153,7 +316,7 @@ class GuidedDataset(Dataset):
             "scale": torch.tensor([[[scale]]], dtype=torch.float32),
             "index": index,
         }
-        if self.supervision == HIDDEN_MEASUREMENTS:
+        if self.supervision == HIDDEN_MEASUREMENTS and self.right_views:
             right_path = frame_path(self.prepared_root, "rightImg8bit", frame)
             if not right_path.is_file():
                 raise file_error(
@@ -165,3 +328,23 @@ class GuidedDataset(Dataset):
             item["left"] = torch.from_numpy(rgb_input(rgb))
             item["right"] = torch.from_numpy(rgb_input(read_rgb(right_path)))
         return item
+
+
+def cropped(item: Item, size: tuple[int, int], rng: np.random.Generator) -> Item:
+    """``item``'s image tensors cut to ``size`` (width, height) at a random place, a frame
+    smaller than that padded with zeros (nothing supervised, no hole, no view there). The
+    input is encoded on the whole frame first, so a crop sees what the full frame's
+    fill sees."""
+    width, height = size
+    frame_height, frame_width = item["x"].shape[1:]  # type: ignore[union-attr]
+    top = int(rng.integers(0, max(frame_height - height, 0) + 1))
+    left = int(rng.integers(0, max(frame_width - width, 0) + 1))
+    out: Item = {}
+    for name, value in item.items():
+        if not isinstance(value, torch.Tensor) or value.shape[1:] != (frame_height, frame_width):
+            out[name] = value  # the frame unit, the index
+            continue
+        piece = value[:, top : top + height, left : left + width]
+        pad = (0, width - piece.shape[2], 0, height - piece.shape[1])
+        out[name] = torch.nn.functional.pad(piece, pad) if any(pad) else piece.contiguous()
+    return out

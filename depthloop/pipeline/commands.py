@@ -367,3 +367,69 @@ def export_checkpoint(
         f"(onnxruntime vs torch max difference {difference:.2g})"
     )
     return Report(1, loaded.kind, output, summary)
+
+
+def adapt_tree(
+    tree: str | Path,
+    model: str | Path,
+    *,
+    from_checkpoint: str | Path | None = None,
+    epochs: int | None = None,
+    steps_per_epoch: int | None = None,
+    splits: list[str] | None = None,
+    overwrite: bool = False,
+    device: str = "auto",
+    seed: int = 0,
+) -> Report:
+    """Fit the guided filler to the frames of a Cityscapes tree (``leftImg8bit/``,
+    ``disparity/``, ``rightImg8bit/`` where there) into the checkpoint ``model``, as
+    ``depthloop adapt`` does: from ``from_checkpoint``'s weights (e.g. models/guided/gt.pt) or
+    from a fresh network, on the tree's own measured pixels and views, never a ground truth
+    (``depthloop.pipeline.adapt``). ``model`` is written after every epoch, complete or not at
+    all: an interrupted run leaves the last good checkpoint. Fill with it by
+    ``fill_tree(tree, out, model=model)``.
+    """
+    # imported here: torch training code that fill and predict never need
+    from depthloop.io.cityscapes import discover_frames
+    from depthloop.network.checkpoint import load_checkpoint
+    from depthloop.pipeline.adapt import FRESH_LR, AdaptConfig, adapt_filler
+    from depthloop.pipeline.frame_jobs import found_splits
+
+    tree, model = Path(tree), Path(model)
+    start = None if from_checkpoint is None else Path(from_checkpoint)
+    if not tree.is_dir():
+        raise file_error(tree, "is not a folder; give the root of a Cityscapes tree (leftImg8bit/)")
+    for flag, value in (("--epochs", epochs), ("--steps-per-epoch", steps_per_epoch)):
+        if value is not None and value < 1:
+            raise DepthloopError(f"{flag} {value}: give a positive number")
+    if start is not None:
+        load_checkpoint(start, GUIDED_KIND)  # a missing or wrong checkpoint fails before work
+    check_output(model, [tree, start], overwrite=overwrite, folder=False, suffix=".pt")
+    if model.is_file():
+        try:
+            load_checkpoint(model, GUIDED_KIND)
+        except DepthloopError:
+            raise file_error(
+                model,
+                "is not a guided filler depthloop wrote, so --overwrite does not replace it; "
+                "move or delete it yourself, or choose a new MODEL path",
+            ) from None
+    right = has_right_views(tree)
+    kinds = ("leftImg8bit", "disparity") + (RIGHT_VIEWS,) * right
+    frames = discover_frames(tree, splits or found_splits(tree), kinds)
+    defaults = AdaptConfig()
+    config = AdaptConfig(
+        epochs=epochs or defaults.epochs,
+        steps_per_epoch=steps_per_epoch or defaults.steps_per_epoch,
+        lr=defaults.lr if start is not None else FRESH_LR,
+        device=device,
+        seed=seed,
+    )
+    log = adapt_filler(tree, frames, model, from_checkpoint=start, config=config, right_views=right)
+    views = "with its right views" if right else f"without right views (no {RIGHT_VIEWS}/)"
+    best = min(log, key=lambda row: row["val_loss"])
+    summary = (
+        f"adapted the guided filler on {len(frames)} frame(s) of {tree} {views} into {model} "
+        f"(epoch {best['epoch']} of {len(log)}, hidden-pixel MAE {best['val_hole_mae_px']:.3g} px)"
+    )
+    return Report(len(frames), "guided", model, summary)

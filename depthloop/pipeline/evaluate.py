@@ -17,6 +17,12 @@ test split and the shifted camera. Two protocols, both scored by
   holes in frame ``(i + donor_offset) mod n``, each method fills the reduced map, and only those
   hidden pixels are scored against their measurement (``hidden_*``). On data with ground truth
   the ``protocol`` entry says how well this ranking agrees with the ground-truth one.
+- hidden like its holes (any data): frame i loses measured pixels in the kinds and shares of
+  its own holes (``depthloop.data.guided_dataset.hide_like_kinds``: a fresh left band, the
+  far side of measured jumps, low-texture pixels, its other holes moved; seeded by the frame's
+  index), scored the same way (``kind_hidden_*``), with its own agreement (``kinds_*``). It is
+  the hiding the guided filler adapts with, so a filler adapted on these frames is favoured
+  by it: judge that one on the ground truth.
 
 Every fill is checked to keep the measured pixels of its input exact.
 """
@@ -34,6 +40,7 @@ from scipy.stats import spearmanr
 from tqdm import tqdm
 
 from depthloop.data.dataset import hide_donor_holes
+from depthloop.data.guided_dataset import hide_like_kinds
 from depthloop.errors import DepthloopError, file_error
 from depthloop.evaluation.metrics import (
     FrameInputs,
@@ -76,10 +83,15 @@ HIDDEN_FIELDS = {
     "hole_absrel": "hidden_absrel",
     "hole_unfilled_pct": "hidden_unfilled_pct",
 }
+# the protocol hiding pixels like the frame's own holes: the same fields under this prefix
+KIND_PREFIX = "kind_"
+KIND_HIDING_SEED = 7  # the kinds protocol's masks: frame i hides with default_rng([seed, i])
 # the kind of every method row: a classical fill, the paper's networks, or a learned fill of ours
 CLASSICAL, PAPER, LEARNED = "classical", "paper", "learned"
-# how far the hidden protocol can be trusted, from the methods scored by both protocols
+# how far the hidden protocol can be trusted, from the methods scored by both protocols; the
+# kinds protocol's agreement has the same fields under AGREEMENT_KIND_PREFIX
 AGREEMENT_FIELDS = ("spearman_hidden_vs_hole_mae", "median_hidden_over_hole_mae")
+AGREEMENT_KIND_PREFIX = "kinds_"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -199,28 +211,33 @@ def hidden_inputs(base: FrameInputs, reduced: np.ndarray, filled: np.ndarray) ->
     )
 
 
-def hidden_summary(rows: list[dict[str, float]]) -> dict[str, float]:
-    """The hidden protocol's hole errors of ``summarise``, under ``hidden_*`` names."""
+def hidden_summary(rows: list[dict[str, float]], prefix: str = "") -> dict[str, float]:
+    """A hidden protocol's hole errors of ``summarise``, under ``{prefix}hidden_*`` names."""
     summary = summarise(rows)
-    return {hidden: summary[hole] for hole, hidden in HIDDEN_FIELDS.items()}
+    return {prefix + hidden: summary[hole] for hole, hidden in HIDDEN_FIELDS.items()}
 
 
-def protocol_agreement(table: Mapping[str, Mapping[str, float | str]]) -> dict[str, float]:
-    """Spearman rank correlation of hidden vs ground-truth hole MAE over methods, median ratio
-    (``table``: the method rows of the metrics, each with its ``kind``).
+def protocol_agreement(
+    table: Mapping[str, Mapping[str, float | str]], prefix: str = ""
+) -> dict[str, float]:
+    """Spearman rank correlation of hidden (``{prefix}hidden_mae_px``) vs ground-truth hole
+    MAE over methods, and the median hidden / true ratio (``table``: the method rows of the
+    metrics, each with its ``kind``); the kinds protocol's (``prefix`` KIND_PREFIX) under
+    AGREEMENT_KIND_PREFIX.
 
     Empty when the methods have no ground-truth scores; NaN with fewer than two finite pairs.
     """
+    names = [(AGREEMENT_KIND_PREFIX if prefix else "") + field for field in AGREEMENT_FIELDS]
     if not all("hole_mae_px" in row for row in table.values()):
         return {}
-    hidden = np.array([row["hidden_mae_px"] for row in table.values()], np.float64)
+    hidden = np.array([row[f"{prefix}hidden_mae_px"] for row in table.values()], np.float64)
     hole = np.array([row["hole_mae_px"] for row in table.values()], np.float64)
     usable = np.isfinite(hidden) & np.isfinite(hole) & (hole > 0)
     if usable.sum() < 2:
-        return dict.fromkeys(AGREEMENT_FIELDS, float("nan"))
+        return dict.fromkeys(names, float("nan"))
     rho = float(spearmanr(hidden[usable], hole[usable]).statistic)
     ratio = float(np.median(hidden[usable] / hole[usable]))
-    return dict(zip(AGREEMENT_FIELDS, (rho, ratio), strict=True))
+    return dict(zip(names, (rho, ratio), strict=True))
 
 
 def _read_frame(
@@ -290,13 +307,14 @@ def evaluate(
         raise file_error(prepared, f"has no {RIGHT_VIEWS}/, which {names} read")
     rows: dict[str, list[dict[str, float]]] = {name: [] for name in methods}
     hidden_rows: dict[str, list[dict[str, float]]] = {name: [] for name in methods}
+    kind_rows: dict[str, list[dict[str, float]]] = {name: [] for name in methods}
     # per filler with a confidence: |error| and confidence of its scored hole pixels, per frame
     errors: dict[str, list[np.ndarray]] = {
         name: [] for name, method in methods.items() if method.confident_fill is not None
     }
     confidences: dict[str, list[np.ndarray]] = {name: [] for name in errors}
     error_frames: dict[str, list[int]] = {name: [] for name in errors}  # whose pixels they are
-    hidden_pixels = measured_pixels = 0
+    hidden_pixels = measured_pixels = kind_hidden_pixels = 0
     timing_inputs: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = []
     panels: dict[str, np.ndarray] = {}
     for index, frame in enumerate(tqdm(frames, desc="evaluate")):
@@ -317,6 +335,11 @@ def evaluate(
             )
         hidden_pixels += int(np.count_nonzero((measured > 0) & (reduced == 0)))
         measured_pixels += int(np.count_nonzero(measured > 0))
+        like_holes = hide_like_kinds(
+            *decode_disparity(measured), rgb, np.random.default_rng([KIND_HIDING_SEED, index])
+        )
+        reduced_like = np.where(like_holes, np.uint16(0), measured)
+        kind_hidden_pixels += int(np.count_nonzero(like_holes))
         target = (
             measured if final is None else read_disparity(frame_path(final, "disparity", frame))
         )
@@ -344,6 +367,9 @@ def evaluate(
             hidden_filled = method.fill(reduced, rgb, right_rgb)
             check_measured_kept(name, frame, reduced, hidden_filled)
             hidden_rows[name].append(score_frame(hidden_inputs(base, reduced, hidden_filled)))
+            like_filled = method.fill(reduced_like, rgb, right_rgb)
+            check_measured_kept(name, frame, reduced_like, like_filled)
+            kind_rows[name].append(score_frame(hidden_inputs(base, reduced_like, like_filled)))
             fills[name] = filled
             if index == panel_frame and not frame_panels:
                 panels[name] = method_panel(rgb, measured, base, name, filled)
@@ -360,6 +386,7 @@ def evaluate(
             [hidden_rows[name][index] for index in chosen],
             [errors[name][k] for k in kept],
             [confidences[name][k] for k in kept],
+            [kind_rows[name][index] for index in chosen],
         )
         if final is None:
             del row["accuracy"]  # no generation K on these frames: Eq. 3 has no target
@@ -372,7 +399,9 @@ def evaluate(
     protocol = {
         "donor_offset": donor_offset,
         "hidden_pct_of_measured": 100.0 * hidden_pixels / measured_pixels,
-    } | protocol_agreement(table)
+        "kind_hidden_pct_of_measured": 100.0 * kind_hidden_pixels / measured_pixels,
+    }
+    protocol |= protocol_agreement(table) | protocol_agreement(table, KIND_PREFIX)
     metrics: dict = {"frames": count, "timing_frames": len(timing_inputs)} | table
     if group_by_city:
         cities = list(dict.fromkeys(frame.city for frame in frames))
@@ -392,11 +421,15 @@ def method_scores(
     hidden_rows: list[dict[str, float]],
     errors: list[np.ndarray],
     confidences: list[np.ndarray],
+    kind_rows: list[dict[str, float]] | None = None,
 ) -> dict[str, float]:
     """A method's scores over some frames: ``summarise`` of its per-frame rows, the hidden
-    protocol's, and for a filler with a confidence (``errors``: the |error| of its scored hole
-    pixels per frame, ``confidences`` theirs) ``sparsification`` and ``calibration``."""
+    protocol's, the kinds protocol's (``kind_rows``, when given), and for a filler with a
+    confidence (``errors``: the |error| of its scored hole pixels per frame, ``confidences``
+    theirs) ``sparsification`` and ``calibration``."""
     row = summarise(rows) | hidden_summary(hidden_rows)
+    if kind_rows:
+        row |= hidden_summary(kind_rows, KIND_PREFIX)
     if errors:
         error, confidence = np.concatenate(errors), np.concatenate(confidences)
         row |= sparsification(error, confidence)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Protocol
@@ -162,6 +163,7 @@ def train_model(
     resume_path: Path | None = None,
     data_fingerprint: str = "",
     description: str = "train",
+    on_epoch: Callable[[dict[str, torch.Tensor], list[dict]], None] | None = None,
 ) -> list[dict]:
     """Train ``model`` in place; return the per-epoch log (``log_columns``).
 
@@ -169,7 +171,9 @@ def train_model(
     ends with the weights of the epoch of lowest validation loss (early stopping on val),
     otherwise with the last epoch's. After each epoch rank 0 writes the log TSV and, with
     ``resume_path``, a resume file (model, optimiser, epoch, log) that a rerun with the same key
-    continues from.
+    continues from, and calls ``on_epoch(weights, log)`` with the weights the model would end
+    with if training stopped there (the best epoch's with ``keep_best``): a command saves its
+    last good model that way.
     """
     if not (math.isfinite(config.lr) and config.lr > 0):
         raise DepthloopError(
@@ -304,6 +308,8 @@ def train_model(
                 }
                 with atomic_file(resume_path) as tmp:
                     torch.save(resume | ({"best": best} if keep_best else {}), tmp)
+            if on_epoch is not None:
+                on_epoch(best["model"] if keep_best and best else model.state_dict(), log)
     if keep_best and best is not None:
         model.load_state_dict(best["model"])
     if model is not trained:

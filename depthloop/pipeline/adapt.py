@@ -1,0 +1,155 @@
+"""Adapting the guided filler to a tree of the user's own frames, with no ground truth.
+
+The filler (a shipped checkpoint, or a fresh network) learns the tree's own measured pixels,
+hidden in the kinds and shares of the tree's own holes (``hidden_measurements`` with the
+``kinds`` hiding of ``depthloop.data.guided_dataset``), and, where the tree has right views,
+the photometric term on its true holes. It trains through the one training loop
+(``depthloop.training.trainer.train_model``) on random crops of the frames, each encoded on the
+whole frame first, so any frame size batches; validation hides fixed pixels of up to
+``VAL_FRAMES`` frames. After every epoch the model so far (the epoch of lowest validation
+loss) is written atomically: an interrupted run leaves the last good checkpoint.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from depthloop.data.guided_dataset import HIDDEN_MEASUREMENTS, KIND_HIDING, GuidedDataset
+from depthloop.io.cityscapes import Frame
+from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint, save_checkpoint
+from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+from depthloop.network.unet import UNet
+from depthloop.training.fit import final_scores
+from depthloop.training.guided_loss import GuidedObjective
+from depthloop.training.trainer import TrainConfig, train_model
+
+# a fresh filler is the network of params.yaml's guided section (base 8, depth 4, separable)
+FRESH_MODEL_ARGS = {
+    "in_channels": GUIDED_CHANNELS,
+    "out_channels": GUIDED_OUTPUTS,
+    "base_width": 8,
+    "depth": 4,
+    "separable": True,
+}
+FRESH_RESIDUAL_FRACTION = 0.25  # guided.residual_fraction: the residual's share of the spread
+# crops the network trains on: (width, height) px, multiples of 2**depth; a 741x500 real
+# frame gives ~6 different crops, and a step of 8 crops costs ~0.5 s on 2 cores
+CROP = (256, 160)
+VAL_FRAMES = 8  # validation: the first frames (fixed hiding), enough to pick an epoch
+FRESH_LR = 0.003  # guided.lr: a fresh network trains at the guided filler's own rate
+PHOTOMETRIC_WEIGHT = 1.0  # guided.photometric_weight: the warped right view on the true holes
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    """The knobs of one adaptation run (the command's options, or the adapt stage's params)."""
+
+    epochs: int = 4  # passes of ``steps_per_epoch`` steps
+    steps_per_epoch: int = 25  # at least this many steps per epoch, on any number of frames
+    batch_size: int = 8
+    lr: float = 0.001  # fine-tuning: a third of guided.lr; a fresh network takes guided.lr
+    seed: int = 0
+    device: str = "auto"
+    num_workers: int = 0  # loader processes (hiding costs ~0.3 s per 741x500 frame)
+
+
+def adapted_datasets(
+    tree: Path, frames: list[Frame], config: AdaptConfig, right_views: bool, crop: tuple[int, int]
+) -> tuple[GuidedDataset, GuidedDataset]:
+    """(train, val) crops of ``frames`` of ``tree``: every epoch at least
+    ``steps_per_epoch`` batches of fresh hidings and crops; val the first VAL_FRAMES frames,
+    hidden and cropped the same way every epoch."""
+    repeats = max(1, math.ceil(config.steps_per_epoch * config.batch_size / len(frames)))
+    common = {
+        "measured_root": tree,
+        "supervision": HIDDEN_MEASUREMENTS,
+        "hiding": KIND_HIDING,
+        "crop": crop,
+        "right_views": right_views,
+        "seed": config.seed,
+    }
+    train = GuidedDataset(frames, tree, repeats=repeats, **common)
+    val = GuidedDataset(frames[:VAL_FRAMES], tree, fixed_hiding=True, **common)
+    return train, val
+
+
+def adapt_filler(
+    tree: Path,
+    frames: list[Frame],
+    model_path: Path,
+    *,
+    from_checkpoint: Path | None,
+    config: AdaptConfig,
+    right_views: bool,
+    params: dict | None = None,
+    log_path: Path | None = None,
+    description: str = "adapt",
+) -> list[dict]:
+    """Fit the guided filler (from ``from_checkpoint``'s weights, or fresh) on ``frames`` of
+    ``tree`` and save it as a ``guided_filler`` checkpoint at ``model_path`` after every
+    epoch; return the per-epoch log. The frames' ground truth is never read."""
+    torch.manual_seed(config.seed)
+    if from_checkpoint is not None:
+        loaded = load_checkpoint(from_checkpoint, GUIDED_KIND)
+        model, model_args = loaded.model, dict(loaded.model_args)
+        residual_fraction = float(loaded.extra["residual_fraction"])
+        input_size = loaded.input_size
+    else:
+        model_args = dict(FRESH_MODEL_ARGS)
+        model, residual_fraction = UNet(**model_args), FRESH_RESIDUAL_FRACTION
+        input_size = CROP
+    step = 2 ** model_args["depth"]  # crops the U-Net halves evenly at every level
+    crop = (CROP[0] // step * step, CROP[1] // step * step)
+    train_set, val_set = adapted_datasets(tree, frames, config, right_views, crop)
+    weight = PHOTOMETRIC_WEIGHT if right_views else 0.0
+    extra = {
+        "supervision": HIDDEN_MEASUREMENTS,
+        "hiding": KIND_HIDING,
+        "photometric_weight": weight,
+        "residual_fraction": residual_fraction,
+        "adapted_frames": len(frames),
+        "adapted_from": "" if from_checkpoint is None else from_checkpoint.name,
+    }
+    recorded = {"adapt": vars(config) | {"crop": list(crop)}} | (params or {})
+
+    def save(weights: dict[str, torch.Tensor], log: list[dict]) -> None:
+        snapshot = UNet(**model_args)
+        snapshot.load_state_dict(weights)
+        save_checkpoint(
+            model_path,
+            snapshot,
+            kind=GUIDED_KIND,
+            model_args=model_args,
+            target_scale=1.0,
+            input_size=(int(input_size[0]), int(input_size[1])),
+            params=recorded,
+            extra=extra | final_scores(log, keep_best=True),
+        )
+
+    train_config = TrainConfig(
+        epochs=config.epochs,
+        batch_size=config.batch_size,
+        lr=config.lr,
+        loss="laplace",  # GuidedObjective's; recorded for the resume key only
+        seed=config.seed,
+        target_scale=1.0,
+        num_workers=config.num_workers,
+        device=config.device,
+        schedule="one_cycle",
+    )
+    return train_model(
+        model,
+        train_set,
+        val_set,
+        train_config,
+        model_args=model_args,
+        objective=GuidedObjective(residual_fraction, photometric_weight=weight),
+        keep_best=True,
+        log_path=log_path,
+        description=description,
+        on_epoch=save,
+    )
