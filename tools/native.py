@@ -13,10 +13,13 @@ memory is the process's maximum RSS.
 The floor (``io_floor``) runs the same way through the command's pipelined reader and writer
 (``depthloop.pipeline.frame_jobs.write_jobs``) with a "fill" that does nothing: it reads the
 left, right and disparity PNGs of each frame and writes the map back. Each method's
-``<method>_native_floor_ratio`` is its time per frame over the floor's
-(``io_floor_left_only``, the same without the right views, is given apart).
+``<method>_native_floor_ratio`` is its time per frame over the floor's. Where a method reads
+less, ``<method>_native_own_floor_ratio`` is over the floor that reads what it reads:
+``io_floor_left_only`` (a tree without right views: the left view and the map) or
+``io_floor_disparity_only`` (the map alone, as the classical fills read it).
 
-    python -m tools.native [--frames 8] [--size 2048 1024] [--skip-cluster] [--out FILE]
+    python -m tools.native [--frames 8] [--rounds 3] [--size 2048 1024] [--skip-cluster]
+        [--out FILE]
 """
 
 from __future__ import annotations
@@ -53,6 +56,16 @@ NATIVE_FRAMES = 8
 NATIVE_ROUNDS = 3  # fills of the tree per method, in turn; the median is reported
 SOURCE_SPLIT = "test"
 IO_FLOOR = "io_floor"  # the fill that does nothing, run by REPORTER as this argument
+DISPARITY_ONLY = "--disparity-only"  # the floor's option: read the maps alone, as nearest does
+# the floor that reads what each method reads: all three PNGs, the left view and the map (a
+# tree without right views), or the map alone (the classical fills need no RGB)
+OWN_FLOORS = {
+    "stereo_background": IO_FLOOR,
+    "guided": IO_FLOOR,
+    "guided_left_only": f"{IO_FLOOR}_left_only",
+    "nearest": f"{IO_FLOOR}_disparity_only",
+    "background": f"{IO_FLOOR}_disparity_only",
+}
 
 
 def source_frames(
@@ -106,12 +119,12 @@ def write_tree(
             write_png(frame_path(root, "rightImg8bit", frame), big_right)
 
 
-def copy_through_command_io(tree: Path, output: Path) -> None:
+def copy_through_command_io(tree: Path, output: Path, rgb: bool = True) -> None:
     """Write each frame's disparity map of ``tree`` back under ``output`` through the command's
-    pipelined reader and writer (``write_jobs``): the left view, the right one where the tree
-    has ``rightImg8bit/``, and the map read; the map written unchanged."""
-    right = (tree / "rightImg8bit").is_dir()
-    jobs = tree_jobs(tree, None, disparity=True, rgb=True, right=right)
+    pipelined reader and writer (``write_jobs``): the map read and, with ``rgb``, the left
+    view and the right one where the tree has ``rightImg8bit/``; the map written unchanged."""
+    right = rgb and (tree / "rightImg8bit").is_dir()
+    jobs = tree_jobs(tree, None, disparity=True, rgb=rgb, right=right)
     unchanged = lambda codes, *views: codes  # noqa: E731
     write_jobs(jobs, output, unchanged, IO_FLOOR, folder=True, replace=False)
 
@@ -132,7 +145,8 @@ start = time.perf_counter()
 try:
     if sys.argv[1] == "{IO_FLOOR}":
         from tools.native import copy_through_command_io
-        copy_through_command_io(Path(sys.argv[2]), Path(sys.argv[3]))
+        rgb = "{DISPARITY_ONLY}" not in sys.argv
+        copy_through_command_io(Path(sys.argv[2]), Path(sys.argv[3]), rgb)
     else:
         from depthloop.cli import main
         main(sys.argv[1:])
@@ -147,9 +161,10 @@ finally:
 def run_fill(tree: Path, output: Path, options: list[str]) -> tuple[list[float], float]:
     """(seconds from the start of the command to each frame's result being written, peak RSS
     MB) of ``depthloop fill tree output *options`` in a fresh process; with ``options``
-    ``[IO_FLOOR]``, of ``copy_through_command_io(tree, output)``."""
-    action = [IO_FLOOR] if options == [IO_FLOOR] else ["fill"]
-    arguments = [str(tree), str(output), *([] if options == [IO_FLOOR] else options)]
+    ``[IO_FLOOR]`` (and ``DISPARITY_ONLY``), of ``copy_through_command_io(tree, output)``."""
+    floor = options[:1] == [IO_FLOOR]
+    action = [IO_FLOOR] if floor else ["fill"]
+    arguments = [str(tree), str(output), *(options[1:] if floor else options)]
     command = [sys.executable, "-c", REPORTER, *action, *arguments]
     result = subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     if result.returncode != 0:
@@ -296,14 +311,20 @@ def guided_pieces(
 
 
 def floor_ratios(report: dict[str, float]) -> dict[str, float]:
-    """``<method>_native_floor_ratio``: each method's time per frame over the I/O floor's."""
-    floor = report[f"{IO_FLOOR}_native_s_per_frame"]
+    """``<method>_native_floor_ratio``: each method's time per frame over the I/O floor's
+    (which reads all three PNGs); ``<method>_native_own_floor_ratio``: over the floor that
+    reads what the method reads (``OWN_FLOORS``), where the report has it."""
     suffix = "_native_s_per_frame"
-    return {
-        f"{key.removesuffix(suffix)}_native_floor_ratio": seconds / floor
-        for key, seconds in report.items()
-        if key.endswith(suffix) and not key.startswith(IO_FLOOR)
-    }
+    floor = report[IO_FLOOR + suffix]
+    ratios = {}
+    for key, seconds in report.items():
+        method = key.removesuffix(suffix)
+        if key.endswith(suffix) and not key.startswith(IO_FLOOR):
+            ratios[f"{method}_native_floor_ratio"] = seconds / floor
+            own = OWN_FLOORS.get(method, "") + suffix
+            if own in report:
+                ratios[f"{method}_native_own_floor_ratio"] = seconds / report[own]
+    return ratios
 
 
 def native_report(
@@ -331,9 +352,10 @@ def native_report(
         # the band again
         stereo = {IO_FLOOR: [IO_FLOOR], "stereo_background": ["--method", "stereo_background"]}
         stereo["guided"] = guided
-        # the same frames without: the floor without the right read, the guided filler on the
-        # left view alone, the plain fills
+        # the same frames without: the floor without the right read (and reading the maps
+        # alone), the guided filler on the left view alone, the plain fills
         left_only = {f"{IO_FLOOR}_left_only": [IO_FLOOR], "guided_left_only": guided}
+        left_only[f"{IO_FLOOR}_disparity_only"] = [IO_FLOOR, DISPARITY_ONLY]
         left_only["nearest"] = ["--method", "nearest"]
         left_only["background"] = ["--method", "background"]  # the default without right views
         report = {"native_size": f"{size[0]}x{size[1]}", "native_frames": frames}
@@ -353,14 +375,17 @@ def format_native(report: dict) -> str:
     suffix = "_native_s_per_frame"
     names = [key.removesuffix(suffix) for key in report if key.endswith(suffix)]
     lines = [
-        f"{'method':<22} {'s/frame (min)':>14} {'x floor':>8} {'start-up s':>10} {'peak MB':>8}"
+        f"{'method':<24} {'s/frame (min)':>14} {'x floor':>8} {'x own':>6} {'start-up s':>10} "
+        f"{'peak MB':>8}"
     ]
     for name in names:
         ratio = report.get(f"{name}_native_floor_ratio")
+        own = report.get(f"{name}_native_own_floor_ratio")
         per_frame = f"{report[name + suffix]:.3f} ({report[f'{name}_native_min_s_per_frame']:.3f})"
         lines.append(
-            f"{name:<22} {per_frame:>14} "
+            f"{name:<24} {per_frame:>14} "
             f"{'-' if ratio is None else f'{ratio:.2f}':>8} "
+            f"{'-' if own is None else f'{own:.2f}':>6} "
             f"{report[f'{name}_native_startup_s']:>10.1f} "
             f"{report[f'{name}_native_peak_rss_mb']:>8.0f}"
         )
@@ -368,7 +393,9 @@ def format_native(report: dict) -> str:
     shown |= {
         f"{name}_native_{end}" for name in names for end in ("peak_rss_mb", "min_s_per_frame")
     }
-    shown |= {f"{name}_native_floor_ratio" for name in names}
+    shown |= {
+        f"{name}_native_{end}" for name in names for end in ("floor_ratio", "own_floor_ratio")
+    }
     lines += [f"{key}: {value}" for key, value in report.items() if key not in shown]
     return "\n".join(lines)
 

@@ -53,6 +53,9 @@ def test_speed_times_every_row_at_a_tiny_size(tmp_path, monkeypatch, capsys):
         ratio = report[f"{method}_native_floor_ratio"]
         assert ratio == report[f"{method}_native_s_per_frame"] / floor, method
     assert "io_floor_native_floor_ratio" not in report
+    own = report["io_floor_disparity_only_native_s_per_frame"]
+    assert report["nearest_native_own_floor_ratio"] == report["nearest_native_s_per_frame"] / own
+    assert report["guided_native_own_floor_ratio"] == report["guided_native_floor_ratio"]
     assert [row["setting"] for row in report["png_levels"]] == list(png_levels.SETTINGS)
     assert "guided filler" in capsys.readouterr().out
 
@@ -70,8 +73,13 @@ def test_io_floor_writes_each_map_back_through_the_command_io(tmp_path, monkeypa
     for path in maps:
         copy = tmp_path / "out" / path.relative_to(tree)
         assert (read_disparity(copy) == read_disparity(path)).all()
-    rows = native.native_rows({native.IO_FLOOR: [native.IO_FLOOR]}, frames=2, size=(64, 32))
-    assert rows["io_floor_native_s_per_frame"] > 0 and rows["io_floor_native_peak_rss_mb"] > 0
+    native.copy_through_command_io(tree, tmp_path / "maps_only", rgb=False)
+    assert sorted((tmp_path / "maps_only").rglob("*.png")) == sorted(
+        tmp_path / "maps_only" / path.relative_to(tree) for path in maps
+    )
+    floors = {"all": [native.IO_FLOOR], "maps": [native.IO_FLOOR, native.DISPARITY_ONLY]}
+    rows = native.native_rows(floors, frames=2, size=(64, 32))
+    assert rows["all_native_s_per_frame"] > 0 and rows["maps_native_peak_rss_mb"] > 0
 
 
 def test_png_levels_time_each_setting_and_decode_to_the_same_codes():
