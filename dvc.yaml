@@ -4,6 +4,7 @@
 # synthesize_shifted (a camera no model trains on) -> evaluate_shifted
 # real_frames (real stereo pairs with ground truth, a test set) -> evaluate_real
 # synthesize_randomised (FlyingThings3D-like scenes, random rigs) -> data/randomised
+#   -> calibrate_confidence (the classical fills' expected-error table) -> evaluate*
 # Paths live here and reach the code on the command line. Each stage lists the params keys it
 # reads and every project module it imports (tests/unit/test_dvc_yaml.py checks the modules).
 stages:
@@ -84,6 +85,43 @@ stages:
       - randomised.block_size
     outs:
       - data/randomised
+
+  calibrate_confidence:
+    cmd: >-
+      python -m stages.calibrate_confidence --frames data/randomised
+      --table models/confidence.json --metrics metrics/calibrate_confidence.json
+    deps:
+      - data/randomised
+      - stages/calibrate_confidence.py
+      - depthloop/classical.py
+      - depthloop/data/dataset.py
+      - depthloop/device.py
+      - depthloop/errors.py
+      - depthloop/fill/confidence.py
+      - depthloop/fill/filler.py
+      - depthloop/fill/guided.py
+      - depthloop/fill/holes.py
+      - depthloop/fill/inference.py
+      - depthloop/fill/runtime.py
+      - depthloop/fill/stereo.py
+      - depthloop/io/cityscapes.py
+      - depthloop/io/outputs.py
+      - depthloop/network/checkpoint.py
+      - depthloop/network/encodings.py
+      - depthloop/network/export.py
+      - depthloop/network/guided_encoding.py
+      - depthloop/network/unet.py
+      - depthloop/params.py
+      - depthloop/pipeline/calibrate.py
+      - depthloop/stereo/holes.py
+      - depthloop/stereo/matcher.py
+    params:
+      - confidence
+    outs:
+      - models/confidence.json
+    metrics:
+      - metrics/calibrate_confidence.json:
+          cache: false
 
   real_frames:
     cmd: python -m stages.real_frames --out data/real
@@ -357,6 +395,7 @@ stages:
       - depthloop/stereo/matcher.py
       - depthloop/device.py
       - depthloop/errors.py
+      - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
@@ -425,6 +464,7 @@ stages:
       --final data/gen_${loop.final} --loop-model models/unet_${loop.final}.pt
       --completion-model models/completion.pt --guided models/guided
       --metrics metrics/evaluate.json --panels metrics/panels/evaluate
+      --confidence-table models/confidence.json
     deps:
       - data/prepared
       - data/gen_0
@@ -432,6 +472,7 @@ stages:
       - models/unet_${loop.final}.pt
       - models/completion.pt
       - models/guided
+      - models/confidence.json
       - stages/evaluate.py
       - depthloop/accuracy.py
       - depthloop/classical.py
@@ -441,6 +482,7 @@ stages:
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
+      - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
@@ -478,12 +520,14 @@ stages:
       --loop-model models/unet_${loop.final}.pt --completion-model models/completion.pt
       --guided models/guided --adapted models/adapted/shifted.pt
       --metrics metrics/evaluate_shifted.json --panels metrics/panels/evaluate_shifted
+      --confidence-table models/confidence.json
     deps:
       - data/shifted
       - models/adapted/shifted.pt
       - models/unet_${loop.final}.pt
       - models/completion.pt
       - models/guided
+      - models/confidence.json
       - stages/evaluate.py
       - depthloop/accuracy.py
       - depthloop/classical.py
@@ -493,6 +537,7 @@ stages:
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
+      - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
@@ -530,12 +575,14 @@ stages:
       --loop-model models/unet_${loop.final}.pt --completion-model models/completion.pt
       --guided models/guided --adapted models/adapted/real.pt --metrics metrics/evaluate_real.json
       --panels metrics/panels/evaluate_real --frame-panels --group-by-city
+      --confidence-table models/confidence.json
     deps:
       - data/real
       - models/adapted/real.pt
       - models/unet_${loop.final}.pt
       - models/completion.pt
       - models/guided
+      - models/confidence.json
       - stages/evaluate.py
       - depthloop/accuracy.py
       - depthloop/classical.py
@@ -545,6 +592,7 @@ stages:
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
+      - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py

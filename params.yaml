@@ -129,6 +129,18 @@ randomised:
   search_margin_px: 2.0  # SGBM range: smallest multiple of 16 >= the frame's max disparity + this
   block_size: 5  # the street sets' SGBM window
 
+confidence:
+  # The classical fills' expected |error| per filled pixel (depthloop/fill/confidence.py), a
+  # table fitted by calibrate_confidence on frames with ground truth that no model trains on:
+  # the randomised set's val split (guided.use_randomised is false; the fills learn nothing).
+  split: val
+  # distance to the nearest measurement: doubling bins, most hole pixels lie near one
+  distance_edges_px: [1.5, 2.5, 4.5, 8.5, 16.5, 32.5, 64.5]
+  # gap between the row's measured neighbours: doubling from SGBM's sub-pixel noise to the
+  # deepest jumps of a 64 px search range
+  gap_edges_px: [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]
+  min_bin_pixels: 200  # a bin's mean over fewer pixels is noise: its distance row's mean then
+
 evaluate:
   donor_offset: 1  # hidden-mask protocol: frame i borrows the hole pattern of frame i + offset
   panel_frame: 0  # index of the test frame drawn for every method

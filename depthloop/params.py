@@ -336,6 +336,16 @@ class RandomisedParams(Section):
         return self
 
 
+class ConfidenceParams(Section):
+    """The classical fills' expected-error table (``depthloop.fill.confidence``): the split of
+    the randomised tree it is fitted on, its bin edges (px, rising) and the smallest bin."""
+
+    split: str
+    distance_edges_px: list[float] = Field(min_length=1)
+    gap_edges_px: list[float] = Field(min_length=1)
+    min_bin_pixels: PositiveInt
+
+
 class EvaluateParams(Section):
     donor_offset: PositiveInt
     panel_frame: NonNegativeInt
@@ -370,6 +380,7 @@ class Params(Section):
     shifted: ShiftedParams
     real: RealParams
     randomised: RandomisedParams
+    confidence: ConfidenceParams
     evaluate: EvaluateParams
     adapt: AdaptParams
 

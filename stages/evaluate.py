@@ -13,6 +13,7 @@ import cv2
 import torch
 
 from depthloop.errors import run_stage
+from depthloop.fill.confidence import load_confidence_table
 from depthloop.io.outputs import check_stage_outputs, write_json
 from depthloop.io.panels import PANEL_ENTRIES
 from depthloop.network.checkpoint import (
@@ -42,6 +43,11 @@ def main() -> None:
     parser.add_argument("--loop-model", type=Path, required=True, help="loop model K")
     parser.add_argument("--completion-model", type=Path, required=True)
     parser.add_argument("--guided", type=Path, required=True, help="folder of guided fillers")
+    parser.add_argument(
+        "--confidence-table",
+        type=Path,
+        help="the classical fills' expected-error table (calibrate_confidence): their confidence",
+    )
     parser.add_argument(
         "--adapted",
         type=Path,
@@ -76,7 +82,10 @@ def main() -> None:
     if args.adapted is not None:
         guided["adapted"] = load_checkpoint(args.adapted, GUIDED_KIND)
     methods = (
-        baseline_methods(has_right_views(args.prepared))
+        baseline_methods(
+            has_right_views(args.prepared),
+            None if args.confidence_table is None else load_confidence_table(args.confidence_table),
+        )
         | network_methods(
             load_checkpoint(args.loop_model, LOOP_KIND),
             load_checkpoint(args.completion_model, COMPLETION_KIND),

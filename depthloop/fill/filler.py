@@ -3,8 +3,9 @@
 A filler takes a disparity map of any resolution as Cityscapes uint16 codes (``0`` a hole) and,
 when it reads them, the left and right RGB images of the same size; it returns the filled codes
 with every measured pixel bit-exact, and a per-pixel confidence when the method gives one (the
-guided filler). ``load_filler`` rebuilds a network filler from its checkpoint; ``classical_filler``
-names a classical fill. The ``depthloop`` command is a thin layer over these functions.
+guided filler; a classical fill given a confidence table, ``depthloop.fill.confidence``).
+``load_filler`` rebuilds a network filler from its checkpoint; ``classical_filler`` names a
+classical fill. The ``depthloop`` command is a thin layer over these functions.
 """
 
 from __future__ import annotations
@@ -20,10 +21,16 @@ import torch
 from depthloop.classical import BASELINES, GUIDED_BASELINES
 from depthloop.device import pick_device
 from depthloop.errors import DepthloopError, file_error
+from depthloop.fill.confidence import (
+    ConfidenceTable,
+    HoleFeatures,
+    hole_features,
+    load_confidence_table,
+)
 from depthloop.fill.guided import guided_finish, guided_prepare
 from depthloop.fill.inference import fill_native, needs_rgb
 from depthloop.fill.runtime import NetworkRunner
-from depthloop.fill.stereo import STEREO_FILLS
+from depthloop.fill.stereo import STEREO_FILLS, remeasure_band
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
@@ -32,10 +39,14 @@ from depthloop.network.checkpoint import (
     LoadedModel,
     load_any_checkpoint,
 )
+from depthloop.network.guided_encoding import confidence_from_scale
 
 FILLER_KINDS = (GUIDED_KIND, COMPLETION_KIND, LOOP_KIND)  # checkpoints ``load_filler`` accepts
 CLASSICAL_FILLS = (*BASELINES, *GUIDED_BASELINES, *STEREO_FILLS)  # ``classical_filler``'s names
 CONFIDENCE_MAX_CODE = 65535  # confidence PNG: uint16 code = round(confidence * 65535)
+# each stereo fill is its band matched again, then this classical fill of the rest: the
+# confidence of a stereo fill bins the holes of the re-measured map
+STEREO_FOLLOW_UP = {"stereo_background": "background"}
 
 
 @dataclass(frozen=True)
@@ -180,16 +191,75 @@ def make_filler(
     resize: str = "nearest",
     kind: str | None = None,
     runtime: str = "auto",
+    confidence_table: str | Path | None = None,
 ) -> Filler:
-    """The classical fill ``name`` (no ``checkpoint``), or ``load_filler`` of ``checkpoint``:
-    one recipe in plain values, so a worker process can build the same filler."""
+    """The classical fill ``name`` (no ``checkpoint``; with the confidence table at
+    ``confidence_table``, if given), or ``load_filler`` of ``checkpoint``: one recipe in plain
+    values, so a worker process can build the same filler."""
     if checkpoint is None:
-        return classical_filler(name)
+        table = None if confidence_table is None else load_confidence_table(confidence_table)
+        if table is not None and name not in table.fills:
+            raise file_error(
+                confidence_table,
+                f"holds no entry for the {name} fill; run dvc repro calibrate_confidence",
+            )
+        return classical_filler(name, table)
     return load_filler(checkpoint, device, resize, kind, runtime)
 
 
-def classical_filler(name: str) -> Filler:
-    """A classical fill by name (``CLASSICAL_FILLS``), on codes."""
+def classical_parts(
+    name: str,
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    rgb: np.ndarray | None,
+    right: np.ndarray | None,
+) -> tuple[np.ndarray, HoleFeatures, np.ndarray | None]:
+    """The classical fill ``name`` of ``disparity`` / ``valid`` (float32 px, bool) with what its
+    confidence reads: (filled float32 px, ``hole_features`` of the map the fill completes, the
+    pixels matched again from the right view or None for a fill of the map alone)."""
+    if name in STEREO_FILLS:
+        assert rgb is not None and right is not None, f"{name} reads both views"
+        remeasured, remeasured_valid = remeasure_band(disparity, valid, rgb, right)
+        follow_up = BASELINES[STEREO_FOLLOW_UP[name]]
+        filled = follow_up(remeasured, remeasured_valid)
+        features = hole_features(remeasured, remeasured_valid)
+        return filled, features, remeasured_valid & ~valid
+    if name in GUIDED_BASELINES:
+        assert rgb is not None, f"{name} reads the RGB image"
+        filled = GUIDED_BASELINES[name](disparity, valid, rgb)
+    else:
+        filled = BASELINES[name](disparity, valid)
+    return filled, hole_features(disparity, valid), None
+
+
+def _confident_classical(name: str, table: ConfidenceTable) -> Callable[..., tuple]:
+    """``run`` of the classical fill ``name`` with its confidence from ``table``."""
+
+    def run(
+        codes: np.ndarray, rgb: np.ndarray | None = None, right: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        disparity, valid = decode_disparity(codes)
+        filled, features, remeasured = classical_parts(name, disparity, valid, rgb, right)
+        expected = table.expected_error(name, features, remeasured)
+        confidence = np.where(valid, np.float32(1.0), confidence_from_scale(expected))
+        return encode_disparity(filled), confidence.astype(np.float32)
+
+    return run
+
+
+def classical_filler(name: str, confidence_table: ConfidenceTable | None = None) -> Filler:
+    """A classical fill by name (``CLASSICAL_FILLS``), on codes; with ``confidence_table``
+    (which holds ``name``) it gives its confidence too."""
+    if name not in CLASSICAL_FILLS:
+        raise DepthloopError(f"no classical fill {name!r}; choose one of {CLASSICAL_FILLS}")
+    if confidence_table is not None:
+        return Filler(
+            name,
+            needs_rgb=name in STEREO_FILLS or name in GUIDED_BASELINES,
+            gives_confidence=True,
+            run=_confident_classical(name, confidence_table),
+            needs_right=name in STEREO_FILLS,
+        )
     if name in STEREO_FILLS:
         stereo = STEREO_FILLS[name]
 

@@ -59,6 +59,9 @@ DEFAULT_METHOD = "stereo_background"
 DEFAULT_WITHOUT_RIGHT = "background"
 # the way out where the default's right views are missing, named in its errors
 WITHOUT_RIGHT_FIX = f"or fill from the maps alone with --method {DEFAULT_WITHOUT_RIGHT}"
+# the classical fills' expected-error table, where calibrate_confidence writes it (run from
+# the project, like the checkpoints of NETWORK_METHODS): their --confidence reads it
+CONFIDENCE_TABLE = Path("models/confidence.json")
 
 
 @dataclass(frozen=True)
@@ -215,14 +218,16 @@ def fill_tree(
     device: str = "auto",
     resize: str = "nearest",
     runtime: str = "auto",
+    confidence_table: str | Path | None = None,
 ) -> Report:
     """Fill the holes of one disparity PNG (``rgb``, ``right``: its views) or of every frame
     of a Cityscapes tree into ``output``, as ``depthloop fill`` does.
 
     ``method`` is a classical fill or ``guided`` / ``completion`` / ``loop`` (the pipeline's
     checkpoint); ``model`` any guided, completion or loop checkpoint; default ``stereo_background``
-    where INPUT has right views, else ``background``. ``confidence``: also write the guided
-    filler's per-pixel confidence there. Measured pixels stay bit-exact.
+    where INPUT has right views, else ``background``. ``confidence``: also write the per-pixel
+    confidence there (the guided filler's, or a classical fill's from ``confidence_table``,
+    default ``CONFIDENCE_TABLE``). Measured pixels stay bit-exact.
     """
     input, output = Path(input), Path(output)
     model, loop_model, rgb, right, confidence = (
@@ -241,6 +246,16 @@ def fill_tree(
     recipe, checkpoint = filler_recipe(
         input, method, model, loop_model, right, device, resize, runtime
     )
+    table = None
+    if confidence is not None and checkpoint is None:  # a classical fill: its expected errors
+        table = CONFIDENCE_TABLE if confidence_table is None else Path(confidence_table)
+        if not table.is_file():
+            raise file_error(
+                table,
+                f"missing: --confidence with the {recipe[0]} fill reads the expected-error "
+                "table calibrate_confidence writes here; run dvc repro in the project",
+            )
+        recipe = (recipe[0], None, device, resize, None, runtime, table)
     filler = make_filler(*recipe)
     if rgb is not None and not filler.needs_rgb:
         raise file_error(
@@ -249,7 +264,8 @@ def fill_tree(
     if confidence is not None and not filler.gives_confidence:
         raise file_error(
             confidence,
-            f"--confidence: the {filler.name} filler gives no confidence (the guided one does)",
+            f"--confidence: the {filler.name} filler gives no confidence (the guided filler and "
+            "the classical fills do)",
         )
     if right is not None and not (filler.needs_right or filler.reads_right):
         raise file_error(
@@ -258,7 +274,7 @@ def fill_tree(
             "drop --right",
         )
     right_fix = WITHOUT_RIGHT_FIX if method is None and filler.name == DEFAULT_METHOD else ""
-    inputs = [input, checkpoint, rgb, right]
+    inputs = [input, checkpoint, rgb, right, table]
     suffix = None if folder else ".png"
     if folder:
         for flag, value, kind in (("--rgb", rgb, "leftImg8bit"), ("--right", right, RIGHT_VIEWS)):

@@ -50,6 +50,7 @@ from depthloop.evaluation.metrics import (
     summarise,
 )
 from depthloop.evaluation.timing import median_ms
+from depthloop.fill.confidence import ConfidenceTable
 from depthloop.fill.filler import CLASSICAL_FILLS, Filler, classical_filler, network_filler
 from depthloop.fill.inference import predict_native
 from depthloop.io.cityscapes import (
@@ -119,14 +120,26 @@ def confident_fn(filler: Filler) -> ConfidentFn:
     return cast(ConfidentFn, filler.result)
 
 
-def baseline_methods(right_views: bool = True) -> dict[str, Method]:
+def baseline_methods(
+    right_views: bool = True, confidence_table: ConfidenceTable | None = None
+) -> dict[str, Method]:
     """The classical fills, each judged on its own fill; those that read the right view only
-    with ``right_views``."""
-    fillers = [classical_filler(name) for name in CLASSICAL_FILLS]
+    with ``right_views``. With ``confidence_table`` the fills it holds are scored on their
+    confidence too (timed, and run by the hidden protocol, without it)."""
+
+    def method(name: str) -> Method:
+        filler = classical_filler(name)
+        confident = None
+        if confidence_table is not None and name in confidence_table.fills:
+            confident = confident_fn(classical_filler(name, confidence_table))
+        return Method(
+            fill=codes_fn(filler), confident_fill=confident, needs_right=filler.needs_right
+        )
+
     return {
-        filler.name: Method(fill=codes_fn(filler), needs_right=filler.needs_right)
-        for filler in fillers
-        if right_views or not filler.needs_right
+        name: method(name)
+        for name in CLASSICAL_FILLS
+        if right_views or not classical_filler(name).needs_right
     }
 
 

@@ -336,7 +336,10 @@ def test_guided_method_fills_with_its_confidence(tree, tmp_path, monkeypatch):
         assert np.all(confidence[measured == 0] < 65535)
 
 
-def test_classical_method_fills_and_refuses_a_confidence(tree, tmp_path, capsys):
+def test_classical_method_fills_and_gives_a_confidence_from_the_table(
+    tree, tmp_path, capsys, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)  # the table is read where calibrate_confidence writes it
     source = disparity(tree, FRAMES[0])
     out = tmp_path / "nearest.png"
     assert run(["fill", source, out, "--method", "nearest"]) == 0
@@ -344,8 +347,21 @@ def test_classical_method_fills_and_refuses_a_confidence(tree, tmp_path, capsys)
     assert (filled > 0).all() and np.array_equal(filled[measured > 0], measured[measured > 0])
     conf = tmp_path / "conf.png"
     assert run(["fill", source, tmp_path / "n2.png", "--method", "nearest", "--confidence", conf])
-    assert "gives no confidence" in capsys.readouterr().err
+    assert "expected-error table calibrate_confidence writes" in capsys.readouterr().err
     assert not conf.exists() and not (tmp_path / "n2.png").exists()
+    table = {"two_sided": [[1.0]], "one_sided": [2.0], "remeasured": None}
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models/confidence.json").write_text(
+        json.dumps(
+            {"version": 1, "distance_edges": [], "gap_edges": [], "fills": {"nearest": table}}
+        )
+    )
+    assert (
+        run(["fill", source, tmp_path / "n2.png", "--method", "nearest", "--confidence", conf]) == 0
+    )
+    confidence = read_disparity(conf)
+    assert np.all(confidence[measured > 0] == 65535)
+    assert set(np.unique(confidence[measured == 0])) <= {round(65535 / 2), round(65535 / 3)}
 
 
 def test_model_runs_the_kind_its_checkpoint_holds(tree, models, tmp_path, capsys):

@@ -131,9 +131,9 @@ def test_every_matcher_writes_each_frame_as_a_city_of_its_own_matcher_by_matcher
         decode_disparity(read_disparity(frame_path(tmp_path / "real", "disparity", frame)))[1]
         for frame in frames[::2]
     ]
-    gt = decode_disparity(
-        read_disparity(frame_path(tmp_path / "real", "disparity_gt", frames[0]))
-    )[0]
+    gt = decode_disparity(read_disparity(frame_path(tmp_path / "real", "disparity_gt", frames[0])))[
+        0
+    ]
     for frame in frames[::2]:  # the same pair and ground truth under every matcher
         truth = read_disparity(frame_path(tmp_path / "real", "disparity_gt", frame))
         assert np.array_equal(decode_disparity(truth)[0], gt)

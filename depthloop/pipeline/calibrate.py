@@ -1,0 +1,74 @@
+"""``calibrate_confidence``: the expected-error table of the classical fills
+(``depthloop.fill.confidence``), fitted on frames with ground truth that no model trains on.
+
+Every classical fill of ``depthloop.fill.filler.CLASSICAL_FILLS`` fills every frame of one split
+of a Cityscapes tree with ``disparity_gt/`` (and ``rightImg8bit/`` for the stereo fills); the
+|error| of each hole pixel with ground truth is binned by the features its confidence reads
+(``classical_parts``), and ``fit_table`` turns the sums into the table.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from depthloop.errors import file_error
+from depthloop.fill.confidence import ConfidenceTable, ErrorSums, fit_table
+from depthloop.fill.filler import CLASSICAL_FILLS, classical_parts
+from depthloop.fill.stereo import STEREO_FILLS
+from depthloop.io.cityscapes import (
+    decode_disparity,
+    frame_path,
+    read_disparity,
+    read_frame_index,
+    read_rgb,
+)
+from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
+
+
+def calibrate_confidence(
+    tree: Path,
+    split: str,
+    distance_edges: list[float],
+    gap_edges: list[float],
+    min_pixels: int,
+) -> tuple[ConfidenceTable, dict]:
+    """Fit the table on the ``split`` frames of ``tree``; return it and a summary per fill
+    (scored hole pixels, their MAE, and the matched-again share for a stereo fill)."""
+    frames = read_frame_index(tree / "frames.csv", [split])
+    if not frames:
+        raise file_error(tree / "frames.csv", f"lists no {split} frame to calibrate on")
+    names = [n for n in CLASSICAL_FILLS if n not in STEREO_FILLS or has_right_views(tree)]
+    if len(names) < len(CLASSICAL_FILLS):
+        raise file_error(tree, f"has no {RIGHT_VIEWS}/, which the stereo fills read")
+    distance, gap = np.asarray(distance_edges, np.float64), np.asarray(gap_edges, np.float64)
+    if np.any(np.diff(distance) <= 0) or np.any(np.diff(gap) <= 0):
+        raise file_error(tree, "confidence bin edges must rise; fix params.yaml's confidence")
+    sums = {name: ErrorSums.empty(distance, gap) for name in names}
+    for frame in tqdm(frames, desc="calibrate_confidence"):
+        gt_path = frame_path(tree, "disparity_gt", frame)
+        if not gt_path.is_file():
+            raise file_error(gt_path, "missing: the calibration frames need their ground truth")
+        disparity, valid = decode_disparity(read_disparity(frame_path(tree, "disparity", frame)))
+        truth, truth_valid = decode_disparity(read_disparity(gt_path))
+        rgb = read_rgb(frame_path(tree, "leftImg8bit", frame))
+        right = read_rgb(frame_path(tree, RIGHT_VIEWS, frame))
+        if not valid.any():
+            continue  # nothing any fill starts from
+        scored = ~valid & truth_valid
+        for name in names:
+            filled, features, remeasured = classical_parts(name, disparity, valid, rgb, right)
+            error = np.abs(filled - truth)
+            sums[name].add(features, error, scored, distance, gap, remeasured)
+    table = fit_table(sums, distance, gap, min_pixels)
+    summary: dict[str, Any] = {"frames": len(frames), "split": split}
+    for name, total in sums.items():
+        pixels = total.two_sided_count.sum() + total.one_sided_count.sum()
+        summary[name] = {"pixels": int(pixels + total.remeasured_count)}
+        if total.remeasured_count:
+            summary[name]["remeasured_pixels"] = total.remeasured_count
+            summary[name]["remeasured_mae_px"] = total.remeasured / total.remeasured_count
+    return table, summary

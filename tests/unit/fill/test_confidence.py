@@ -1,0 +1,163 @@
+"""The classical fills' expected-error table: features, fitting, lookup, the JSON round trip,
+and the fillers that give a confidence with it."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from depthloop.errors import DepthloopError
+from depthloop.fill.confidence import (
+    ErrorSums,
+    fit_table,
+    hole_features,
+    load_confidence_table,
+)
+from depthloop.fill.filler import (
+    CLASSICAL_FILLS,
+    STEREO_FOLLOW_UP,
+    classical_filler,
+    classical_parts,
+    make_filler,
+)
+from depthloop.fill.stereo import STEREO_FILLS
+from depthloop.io.cityscapes import decode_disparity, encode_disparity
+from depthloop.network.guided_encoding import scale_from_confidence
+
+DISTANCE_EDGES = np.array([1.5, 3.5])  # bins: 1 px, 2-3 px, 4+ px from a measurement
+GAP_EDGES = np.array([1.0])  # bins: sides within 1 px, sides further apart
+
+
+def test_features_table():
+    disparity = np.array([[4, 0, 0, 0, 8], [2, 0, 0, 0, 0]], np.float32)
+    features = hole_features(disparity, disparity > 0)
+    # row 0: a hole between 4 and 8 (gap 4); row 1: one side only everywhere (NaN)
+    np.testing.assert_allclose(features.gap[0, 1:4], [4, 4, 4])
+    assert np.isnan(features.gap[1, 1:]).all()
+    assert features.distance[0, 2] == pytest.approx(2.0, abs=0.05)  # two columns from 4 and 8
+    assert features.distance[0, 1] == pytest.approx(1.0, abs=0.05)
+    assert features.distance[0, 0] == 0
+
+
+def test_fit_table_is_each_bins_mean_and_short_bins_take_their_row():
+    disparity = np.array([[4, 0, 0, 0, 8], [5, 0, 5, 0, 0]], np.float32)
+    valid = disparity > 0
+    features = hole_features(disparity, valid)
+    error = np.array([[0, 1.0, 2.0, 3.0, 0], [0, 0.5, 0, 4.0, 6.0]], np.float32)
+    sums = ErrorSums.empty(DISTANCE_EDGES, GAP_EDGES)
+    sums.add(features, error, ~valid, DISTANCE_EDGES, GAP_EDGES)
+    table = fit_table({"f": sums}, DISTANCE_EDGES, GAP_EDGES, min_pixels=1).fills["f"]
+    # every hole lies 1 px from a measurement: 0.5 within the 0 px gap, (1, 2, 3) across the
+    # 4 px gap, 4 and 6 on one side only (the row's end)
+    assert table.two_sided[0].tolist() == [0.5, 2.0] and table.one_sided[0] == 5.0
+    assert table.two_sided[1:].tolist() == [[2.75, 2.75]] * 2  # empty rows: the overall mean
+    short = fit_table({"f": sums}, DISTANCE_EDGES, GAP_EDGES, min_pixels=2).fills["f"]
+    # the one-pixel bin takes its distance row's mean, (0.5 + 1 + 2 + 3 + 4 + 6) / 6
+    assert short.two_sided[0].tolist() == [2.75, 2.0] and short.one_sided[0] == 5.0
+    assert short.remeasured is None
+
+
+@pytest.fixture
+def table_path(tmp_path):
+    """A table for every classical fill: 0.25 px per bin step, 9 px one-sided, 0.5 matched."""
+    two = (np.arange(3)[:, None] + np.arange(2)[None, :]) * 0.25
+    fills = {
+        name: {"two_sided": two.tolist(), "one_sided": [9.0] * 3, "remeasured": 0.5}
+        for name in CLASSICAL_FILLS
+    }
+    data = {
+        "version": 1,
+        "distance_edges": DISTANCE_EDGES.tolist(),
+        "gap_edges": GAP_EDGES.tolist(),
+        "fills": fills,
+    }
+    path = tmp_path / "confidence.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_a_table_round_trips_and_bad_tables_are_named(table_path, tmp_path):
+    table = load_confidence_table(table_path)
+    again = tmp_path / "again.json"
+    again.write_text(json.dumps(table.to_json()))
+    loaded = load_confidence_table(again)
+    for name in CLASSICAL_FILLS:
+        np.testing.assert_array_equal(loaded.fills[name].two_sided, table.fills[name].two_sided)
+    with pytest.raises(DepthloopError, match="missing; run dvc repro calibrate_confidence"):
+        load_confidence_table(tmp_path / "none.json")
+    data = json.loads(table_path.read_text())
+    data["fills"]["nearest"]["one_sided"] = [1.0]
+    table_path.write_text(json.dumps(data))
+    with pytest.raises(DepthloopError, match="fill nearest: bins"):
+        load_confidence_table(table_path)
+    table_path.write_text(json.dumps({"version": 0}))
+    with pytest.raises(DepthloopError, match="version 1, found 0"):
+        load_confidence_table(table_path)
+
+
+def test_classical_fillers_give_the_tables_confidence(table_path):
+    disparity = np.array([[4, 0, 0, 0, 8], [5, 0, 5, 0, 0]], np.float32)
+    codes = encode_disparity(disparity, disparity > 0)
+    table = load_confidence_table(table_path)
+    for name in ("nearest", "background", "row_interpolation"):
+        plain, confident = classical_filler(name), classical_filler(name, table)
+        assert not plain.gives_confidence and confident.gives_confidence
+        frame = confident.fill(codes)
+        assert np.array_equal(frame.disparity, plain.fill(codes).disparity)  # the same fill
+        assert frame.confidence is not None and frame.confidence.dtype == np.float32
+        assert np.all(frame.confidence[codes > 0] == 1.0)
+        expected = scale_from_confidence(frame.confidence)
+        # every hole 1 px from a measurement: 0.25 across the 4 px gap, 0 within the 0 px
+        # gap, 9 with one side only
+        np.testing.assert_allclose(expected[0, 1:4], [0.25, 0.25, 0.25], atol=1e-4)
+        np.testing.assert_allclose(expected[1, [1, 3, 4]], [0.0, 9.0, 9.0], atol=1e-4)
+
+
+def test_make_filler_reads_the_table_and_refuses_one_without_the_fill(table_path):
+    filler = make_filler("background", None, confidence_table=table_path)
+    assert filler.gives_confidence and filler.name == "background"
+    data = json.loads(table_path.read_text())
+    del data["fills"]["background"]
+    table_path.write_text(json.dumps(data))
+    with pytest.raises(DepthloopError, match="holds no entry for the background fill"):
+        make_filler("background", None, confidence_table=table_path)
+
+
+@pytest.fixture
+def stereo_pair():
+    """A textured plane at 6 px: a left band for the stereo fill to match again, and a hole."""
+    rng = np.random.default_rng(0)
+    texture = rng.integers(0, 256, (40, 86, 3), dtype=np.uint8)
+    left, right = texture[:, :-6].copy(), texture[:, 6:].copy()
+    disparity = np.full((40, 80), 6.0, np.float32)
+    valid = np.ones((40, 80), bool)
+    valid[:, :20] = False  # the band
+    valid[10:20, 40:50] = False  # an interior hole
+    return np.where(valid, disparity, 0).astype(np.float32), valid, left, right
+
+
+@pytest.mark.parametrize("name", list(STEREO_FILLS))
+def test_a_stereo_fills_parts_are_its_fill_and_its_matched_pixels(stereo_pair, name):
+    disparity, valid, left, right = stereo_pair
+    filled, features, remeasured = classical_parts(name, disparity, valid, left, right)
+    np.testing.assert_array_equal(filled, STEREO_FILLS[name](disparity, valid, left, right))
+    assert name in STEREO_FOLLOW_UP and remeasured is not None
+    assert remeasured[:, :20].mean() > 0.3 and not remeasured[:, 20:].any()
+    assert features.distance[15, 45] > 0 and np.all(features.distance[remeasured] == 0)
+
+
+def test_the_stereo_fills_confidence_states_the_matchers_error_on_matched_pixels(
+    stereo_pair, table_path
+):
+    disparity, valid, left, right = stereo_pair
+    codes = encode_disparity(disparity, valid)
+    filler = classical_filler("stereo_background", load_confidence_table(table_path))
+    assert filler.needs_right and filler.gives_confidence
+    frame = filler.fill(codes, left, right)
+    _, remeasured_band = classical_parts("stereo_background", disparity, valid, left, right)[1:]
+    assert remeasured_band is not None
+    expected = scale_from_confidence(frame.confidence)
+    np.testing.assert_allclose(expected[remeasured_band], 0.5, atol=1e-4)
+    assert np.array_equal(decode_disparity(frame.disparity)[1], np.ones_like(valid))
