@@ -16,7 +16,7 @@ from depthloop.io.cityscapes import (
     read_rgb,
     write_png,
 )
-from depthloop.io.outputs import atomic_dir
+from depthloop.io.outputs import atomic_dirs
 from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint
 from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
 
@@ -30,7 +30,7 @@ def fill_guided_generation(
     filler = network_filler(load_checkpoint(model_path, GUIDED_KIND), torch.device("cpu"))
     frames = read_frame_index(prepared / "frames.csv")
     views = ("leftImg8bit", RIGHT_VIEWS) if has_right_views(prepared) else ("leftImg8bit",)
-    with atomic_dir(out) as tmp, atomic_dir(confidence_out) as confidence_tmp:
+    with atomic_dirs([out, confidence_out]) as (tmp, confidence_tmp):  # both or neither
         for frame in tqdm(frames, desc="fill_guided"):
             measured = read_disparity(frame_path(gen0, "disparity", frame))
             images = [read_rgb(frame_path(prepared, view, frame)) for view in views]

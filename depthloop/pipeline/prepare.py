@@ -30,7 +30,7 @@ from depthloop.io.cityscapes import (
     write_frame_index,
     write_png,
 )
-from depthloop.io.outputs import atomic_dir
+from depthloop.io.outputs import atomic_dirs
 from depthloop.io.panels import panel
 
 
@@ -128,11 +128,8 @@ def prepare(
     kinds += ("disparity_gt",) * has_ground_truth + ("rightImg8bit",) * has_right
     frames = discover_frames(root, splits, kinds)
     rows = []
-    with (
-        atomic_dir(prepared) as prepared_tmp,
-        atomic_dir(gen0) as gen0_tmp,
-        atomic_dir(panels_dir) as panels_tmp,
-    ):
+    # the three outputs committed all or none
+    with atomic_dirs([prepared, gen0, panels_dir]) as (prepared_tmp, gen0_tmp, panels_tmp):
         for index, frame in enumerate(tqdm(frames, desc="prepare")):
             item = prepare_frame(root, frame, width, height, resize, has_ground_truth, has_right)
             write_png(frame_path(prepared_tmp, "leftImg8bit", frame), item.rgb)
