@@ -35,6 +35,7 @@ from depthloop.stereo.holes import (
     grey_gradient,
     hole_kinds,
     kind_shares,
+    row_runs,
 )
 
 GROUND_TRUTH, HIDDEN_MEASUREMENTS = "ground_truth", "hidden_measurements"
@@ -133,15 +134,23 @@ def measured_jumps(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 
 def occlusion_like(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Pixels on the far side of every measured jump, as many columns left of it (inclusive)
-    as the jump is wide: where the right camera would be occluded, were the jump real."""
+    """Pixels on the far side of every measured jump, as many columns left of its edge
+    (inclusive) as the jump is wide: where the right camera would be occluded, were the jump
+    real. A jump smeared over a few pixels (``measured_jumps`` marks each) counts once, at its
+    last pixel, with its largest rise."""
     height, width = valid.shape
     jump = measured_jumps(disparity, valid)
-    rows, ends = np.nonzero(jump)
-    starts = np.maximum(ends + 1 - np.rint(jump[rows, ends]).astype(np.int64), 0)
+    rows, starts, ends = row_runs(jump > 0)
+    if rows.size == 0:
+        return np.zeros_like(valid)
+    # the largest rise of each run: the stretch from its start to the next run's start holds
+    # only this run's rises and zeros
+    rise = np.maximum.reduceat(jump.ravel(), rows * width + starts)
+    edge = ends - 1
+    first = np.maximum(edge + 1 - np.rint(rise).astype(np.int64), 0)
     paint = np.zeros((height, width + 1), np.int32)
-    np.add.at(paint, (rows, starts), 1)
-    np.add.at(paint, (rows, ends + 1), -1)
+    np.add.at(paint, (rows, first), 1)
+    np.add.at(paint, (rows, edge + 1), -1)
     return np.cumsum(paint[:, :width], axis=1) > 0
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 
 from depthloop.data.guided_dataset import HIDDEN_MEASUREMENTS, KIND_HIDING, GuidedDataset
-from depthloop.io.cityscapes import Frame
+from depthloop.io.cityscapes import Frame, frame_path, read_disparity
 from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint, save_checkpoint
 from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
@@ -36,8 +36,8 @@ FRESH_MODEL_ARGS = {
     "separable": True,
 }
 FRESH_RESIDUAL_FRACTION = 0.25  # guided.residual_fraction: the residual's share of the spread
-# crops the network trains on: (width, height) px, multiples of 2**depth; a 741x500 real
-# frame gives ~6 different crops, and a step of 8 crops costs ~0.5 s on 2 cores
+# crops the network trains on, (width, height) px: the guided filler's training size (the
+# prepared 240x160, rounded to 2**depth); a 741x500 real frame holds ~9 different ones
 CROP = (256, 160)
 VAL_FRAMES = 8  # validation: the first frames (fixed hiding), enough to pick an epoch
 FRESH_LR = 0.003  # guided.lr: a fresh network trains at the guided filler's own rate
@@ -57,6 +57,14 @@ class AdaptConfig:
     num_workers: int = 0  # loader processes (hiding costs ~0.3 s per 741x500 frame)
 
 
+def crop_size(tree: Path, frame: Frame, step: int) -> tuple[int, int]:
+    """CROP, or the size of ``frame`` where that is smaller, in multiples of ``step`` (the
+    U-Net halves a crop evenly at every level; a smaller frame is padded to it)."""
+    height, width = read_disparity(frame_path(tree, "disparity", frame)).shape
+    rounded_up = lambda side, limit: -(-min(side, limit) // step) * step  # noqa: E731
+    return rounded_up(width, CROP[0]), rounded_up(height, CROP[1])
+
+
 def adapted_datasets(
     tree: Path, frames: list[Frame], config: AdaptConfig, right_views: bool, crop: tuple[int, int]
 ) -> tuple[GuidedDataset, GuidedDataset]:
@@ -64,16 +72,22 @@ def adapted_datasets(
     ``steps_per_epoch`` batches of fresh hidings and crops; val the first VAL_FRAMES frames,
     hidden and cropped the same way every epoch."""
     repeats = max(1, math.ceil(config.steps_per_epoch * config.batch_size / len(frames)))
-    common = {
-        "measured_root": tree,
-        "supervision": HIDDEN_MEASUREMENTS,
-        "hiding": KIND_HIDING,
-        "crop": crop,
-        "right_views": right_views,
-        "seed": config.seed,
-    }
-    train = GuidedDataset(frames, tree, repeats=repeats, **common)
-    val = GuidedDataset(frames[:VAL_FRAMES], tree, fixed_hiding=True, **common)
+
+    def dataset(subset: list[Frame], fixed: bool, times: int) -> GuidedDataset:
+        return GuidedDataset(
+            subset,
+            tree,
+            measured_root=tree,
+            supervision=HIDDEN_MEASUREMENTS,
+            hiding=KIND_HIDING,
+            crop=crop,
+            right_views=right_views,
+            seed=config.seed,
+            fixed_hiding=fixed,
+            repeats=times,
+        )
+
+    train, val = dataset(frames, False, repeats), dataset(frames[:VAL_FRAMES], True, 1)
     return train, val
 
 
@@ -102,8 +116,7 @@ def adapt_filler(
         model_args = dict(FRESH_MODEL_ARGS)
         model, residual_fraction = UNet(**model_args), FRESH_RESIDUAL_FRACTION
         input_size = CROP
-    step = 2 ** model_args["depth"]  # crops the U-Net halves evenly at every level
-    crop = (CROP[0] // step * step, CROP[1] // step * step)
+    crop = crop_size(tree, frames[0], 2 ** model_args["depth"])
     train_set, val_set = adapted_datasets(tree, frames, config, right_views, crop)
     weight = PHOTOMETRIC_WEIGHT if right_views else 0.0
     extra = {

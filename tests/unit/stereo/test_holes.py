@@ -1,0 +1,76 @@
+"""Hole kinds from the map alone: the band, occlusions, textureless and other holes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from depthloop.stereo.holes import (
+    BAND,
+    MEASURED,
+    OCCLUSION,
+    OTHER,
+    TEXTURELESS,
+    hole_kinds,
+    kind_shares,
+    left_band,
+    row_runs,
+)
+
+WIDTH = 20
+
+
+def one_row(left_px: float, right_px: float, start: int, end: int, textured: bool):
+    """A 1-row map measured at left_px left of [start, end) and right_px from end on."""
+    disparity = np.where(np.arange(WIDTH) < start, left_px, right_px).astype(np.float32)[None]
+    valid = np.ones((1, WIDTH), bool)
+    valid[0, start:end] = False
+    rgb = np.full((1, WIDTH, 3), 100, np.uint8)
+    if textured:
+        rgb[0, ::3] = 250  # a 150 grey-level step every third pixel: far above the threshold
+    return disparity, valid, rgb
+
+
+def test_row_runs_lists_each_run_once_in_raster_order():
+    mask = np.array([[1, 1, 0, 1], [0, 0, 0, 0], [0, 1, 0, 1]], bool)
+    rows, starts, ends = row_runs(mask)
+    assert rows.tolist() == [0, 0, 2, 2]
+    assert starts.tolist() == [0, 3, 1, 3]
+    assert ends.tolist() == [2, 4, 2, 4]
+
+
+@pytest.mark.parametrize(
+    ("left_px", "right_px", "start", "end", "textured", "kind"),
+    [
+        (5.0, 5.0, 0, 4, True, BAND),  # nothing measured left of it
+        (10.0, 16.0, 6, 12, True, OCCLUSION),  # far on the left, jump 6 = width 6
+        (16.0, 10.0, 6, 12, True, OTHER),  # near on the left: not an occlusion
+        (10.0, 30.0, 6, 8, True, OTHER),  # jump 20 over a 2 px hole: too wide a jump
+        (10.0, 30.0, 6, 8, False, TEXTURELESS),  # ... on a plain surface
+        (10.0, 10.0, 6, 12, False, TEXTURELESS),  # no jump, no texture
+        (10.0, 16.0, 6, WIDTH, True, OTHER),  # reaches the right border: no right side
+    ],
+)
+def test_hole_kinds_of_one_run(left_px, right_px, start, end, textured, kind):
+    disparity, valid, rgb = one_row(left_px, right_px, start, end, textured)
+    kinds = hole_kinds(disparity, valid, rgb)
+    assert kinds.dtype == np.uint8
+    assert (kinds[valid] == MEASURED).all()
+    assert (kinds[~valid] == kind).all()
+
+
+def test_band_kind_is_left_band():
+    rng = np.random.default_rng(0)
+    valid = rng.random((12, 30)) < 0.6
+    disparity = rng.uniform(1, 20, valid.shape).astype(np.float32)
+    rgb = rng.integers(0, 255, (*valid.shape, 3), dtype=np.uint8)
+    kinds = hole_kinds(disparity, valid, rgb)
+    assert ((kinds == BAND) == left_band(valid)).all()
+    assert ((kinds == MEASURED) == valid).all()
+    shares = kind_shares(kinds)
+    assert sum(shares.values()) == pytest.approx(1.0)
+    assert shares["band"] == pytest.approx(left_band(valid).sum() / (~valid).sum())
+
+
+def test_kind_shares_without_holes_are_zero():
+    assert set(kind_shares(np.zeros((3, 4), np.uint8)).values()) == {0.0}
