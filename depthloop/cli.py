@@ -166,7 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
     fill.add_argument(
         "--confidence",
         type=_path,
-        help="also write the per-pixel confidence (guided filler): a PNG for one file, a root "
+        help="also write the per-pixel confidence 1 / (1 + expected |error| px) (the guided "
+        "filler's; a classical fill's from models/confidence.json): a PNG for one file, a root "
         "for a tree (same layout as OUTPUT); uint16, 65535 = 1 = measured",
     )
     fill.add_argument("--rgb", type=_path, help="left RGB image of a single INPUT file")
