@@ -255,7 +255,8 @@ def fill_tree(
                 f"missing: --confidence with the {recipe[0]} fill reads the expected-error "
                 "table calibrate_confidence writes here; run dvc repro in the project",
             )
-        recipe = (recipe[0], None, device, resize, None, runtime, table)
+        # absolute: a worker of --cluster, in another folder, reads the same file
+        recipe = (recipe[0], None, device, resize, None, runtime, table.resolve())
     filler = make_filler(*recipe)
     if rgb is not None and not filler.needs_rgb:
         raise file_error(
