@@ -4,12 +4,19 @@ Two supervisions (``supervision``):
 
 - ``ground_truth``: the input is generation 0; the target is the exact disparity of the
   embedded data on the hole pixels (``disparity_gt/`` of the prepared tree).
-- ``hidden_measurements``: self-supervised, for data without ground truth (Cityscapes). Measured
-  pixels are hidden under hole shapes drawn like real holes (``hide_like_holes``): another
-  frame's holes, shifted; the frame's own holes grown sideways, as occlusion and textureless
-  borders grow; and, for some frames, a fresh left-border band. The target is the hidden
-  measurement; the true holes are left to the photometric term, which compares the left view
-  with the right view warped by the fill (``rightImg8bit/`` of the prepared tree).
+- ``hidden_measurements``: self-supervised, for data without ground truth (Cityscapes, or any
+  tree ``depthloop adapt`` fits to). Measured pixels are hidden and become the target. The
+  ``kinds`` hiding (the default, ``hide_like_kinds``) hides them in the kinds and shares of the
+  frame's own holes (``depthloop.stereo.holes.hole_kinds``); the ``donor`` hiding
+  (``hide_like_holes``, the first protocol) under another frame's holes, shifted, the frame's
+  own holes grown sideways, and for some frames a fresh left-border band. The photometric term
+  compares the left view with the right view warped by the fill on the true holes (and, with
+  ``kinds``, on the hidden pixels too), where the right camera sees them (``rightImg8bit/``;
+  ``right_views=False`` for a tree without them).
+
+With ``crop`` each item is a random (width, height) window of the frame, encoded on the whole
+frame first; ``repeats`` lists every frame that many times (fresh hidings and crops each time),
+so an epoch of a tree of two frames still holds many batches.
 
 Hiding draws from torch's random stream, so a run is repeatable for a given seed and number
 of loader workers; validation frames hide the same pixels every epoch (seeded by index).
@@ -22,7 +29,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import Dataset, default_collate
 
 from depthloop.data.dataset import Item
 from depthloop.errors import file_error
@@ -259,6 +266,7 @@ class GuidedDataset(Dataset):
         crop: tuple[int, int] | None = None,
         right_views: bool = True,
         repeats: int = 1,
+        crops_per_item: int = 1,
     ) -> None:
         if supervision not in SUPERVISIONS:
             raise ValueError(f"supervision must be one of {SUPERVISIONS}, got {supervision!r}")
@@ -274,6 +282,7 @@ class GuidedDataset(Dataset):
         self.crop = crop
         self.right_views = right_views
         self.repeats = repeats
+        self.crops_per_item = crops_per_item if crop is not None else 1
 
     def __len__(self) -> int:
         return len(self.frames) * self.repeats
@@ -294,7 +303,30 @@ class GuidedDataset(Dataset):
         rng = self._rng(index) if drawn else None
         index = index % len(self.frames)
         item = self._frame_item(index, rng)
-        return item if rng is None or self.crop is None else cropped(item, self.crop, rng)
+        if rng is None or self.crop is None:
+            return item
+        if self.crops_per_item == 1:
+            return cropped(item, self.crop, rng)
+        # several crops of one hiding: the frame's encoding is the costly part, paid once
+        crops = [cropped(item, self.crop, rng) for _ in range(self.crops_per_item)]
+        stacked: Item = {}
+        for name, value in crops[0].items():
+            pieces = [c[name] for c in crops]
+            tensors = [piece for piece in pieces if isinstance(piece, torch.Tensor)]
+            stacked[name] = torch.stack(tensors) if len(tensors) == len(pieces) else value
+        return stacked
+
+    def collate(self, items: list[Item]) -> dict[str, torch.Tensor]:
+        """A batch of items; with ``crops_per_item`` > 1 each item's crops become samples."""
+        batch = default_collate(items)
+        if self.crops_per_item == 1:
+            return batch
+        return {
+            name: value.flatten(0, 1)
+            if name != "index"
+            else value.repeat_interleave(self.crops_per_item)
+            for name, value in batch.items()
+        }
 
     def _frame_item(self, index: int, rng: np.random.Generator | None) -> Item:
         frame = self.frames[index]
@@ -333,7 +365,11 @@ class GuidedDataset(Dataset):
                     "missing: the hidden_measurements supervision reads the right view "
                     "(rightImg8bit/ in the source tree; prepare copies it)",
                 )
-            item["holes"] = torch.from_numpy(~valid)[None]
+            # the photometric term's pixels: the true holes, and with the kinds hiding the
+            # hidden pixels too, where the right view sees them (photometric_error leaves out
+            # what the fill says the right camera cannot see: the left-right check)
+            photometric = ~seen if self.hiding == KIND_HIDING else ~valid
+            item["holes"] = torch.from_numpy(photometric)[None]
             item["left"] = torch.from_numpy(rgb_input(rgb))
             item["right"] = torch.from_numpy(rgb_input(read_rgb(right_path)))
         return item

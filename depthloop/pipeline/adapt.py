@@ -40,6 +40,9 @@ FRESH_RESIDUAL_FRACTION = 0.25  # guided.residual_fraction: the residual's share
 # prepared 240x160, rounded to 2**depth); a 741x500 real frame holds ~9 different ones
 CROP = (256, 160)
 VAL_FRAMES = 8  # validation: the first frames (fixed hiding), enough to pick an epoch
+# crops cut from each hidden frame: its encoding costs ~0.3 s at 741x500 (~2 s at 2048x1024),
+# more than the network's step on one crop; a batch of 8 crops holds 2 hidings
+CROPS_PER_FRAME = 4
 FRESH_LR = 0.003  # guided.lr: a fresh network trains at the guided filler's own rate
 PHOTOMETRIC_WEIGHT = 1.0  # guided.photometric_weight: the warped right view on the true holes
 
@@ -71,7 +74,8 @@ def adapted_datasets(
     """(train, val) crops of ``frames`` of ``tree``: every epoch at least
     ``steps_per_epoch`` batches of fresh hidings and crops; val the first VAL_FRAMES frames,
     hidden and cropped the same way every epoch."""
-    repeats = max(1, math.ceil(config.steps_per_epoch * config.batch_size / len(frames)))
+    per_step = max(1, config.batch_size // CROPS_PER_FRAME)  # hidden frames in a batch
+    repeats = max(1, math.ceil(config.steps_per_epoch * per_step / len(frames)))
 
     def dataset(subset: list[Frame], fixed: bool, times: int) -> GuidedDataset:
         return GuidedDataset(
@@ -85,6 +89,7 @@ def adapted_datasets(
             seed=config.seed,
             fixed_hiding=fixed,
             repeats=times,
+            crops_per_item=CROPS_PER_FRAME,
         )
 
     train, val = dataset(frames, False, repeats), dataset(frames[:VAL_FRAMES], True, 1)
@@ -118,6 +123,7 @@ def adapt_filler(
         input_size = CROP
     crop = crop_size(tree, frames[0], 2 ** model_args["depth"])
     train_set, val_set = adapted_datasets(tree, frames, config, right_views, crop)
+    per_step = max(1, config.batch_size // CROPS_PER_FRAME)
     weight = PHOTOMETRIC_WEIGHT if right_views else 0.0
     extra = {
         "supervision": HIDDEN_MEASUREMENTS,
@@ -145,7 +151,7 @@ def adapt_filler(
 
     train_config = TrainConfig(
         epochs=config.epochs,
-        batch_size=config.batch_size,
+        batch_size=per_step,  # hidden frames of CROPS_PER_FRAME crops each
         lr=config.lr,
         loss="laplace",  # GuidedObjective's; recorded for the resume key only
         seed=config.seed,

@@ -223,6 +223,8 @@ def train_model(
             num_workers=config.num_workers,
             pin_memory=use_cuda,
             persistent_workers=config.num_workers > 0,  # no re-fork per epoch
+            # a dataset whose items hold several samples (GuidedDataset's crops) flattens them
+            collate_fn=getattr(dataset, "collate", None),
         )
 
     loader = batches(train_set, sampler)
