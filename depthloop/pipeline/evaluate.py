@@ -3,7 +3,9 @@
 Methods, each row with its ``kind``: the classical fills (``classical``), ``loop_final``
 (generation K as ``fill@K`` wrote it, timed as predict-then-fill) and ``completion`` (the
 paper's networks: ``paper``), and ``guided_<name>``, the guided fillers (``learned``), which
-are also scored on how their confidence ranks their errors (``sparsification``). Every method
+are also scored on how their confidence ranks their errors (``sparsification``) and states them
+(``calibration``), as are the classical fills given the expected-error table of
+``calibrate_confidence`` (``depthloop.fill.confidence``). Every method
 runs as ``depthloop fill`` runs it, at the frame's resolution, so the same code scores the
 test split and the shifted camera. Two protocols, both scored by
 ``depthloop.evaluation.metrics``:
