@@ -165,6 +165,7 @@ SHRUNK = {
     },
     "predict": {"batch_size": 4},
     "completion": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2, "timing_frames": 2},
+    "adapt": {"epochs": 1, "steps_per_epoch": 1, "batch_size": 4},
 }
 
 

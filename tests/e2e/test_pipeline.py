@@ -54,6 +54,10 @@ def test_repro_writes_every_generation_and_table(repro):
     panels = sorted(p.name for p in (repro / "metrics/panels/evaluate_real").glob("*.png"))
     assert panels == sorted(f"{c}_00000{i}_000019.png" for c in cities for i in (0, 1))
     assert (repro / "models/guided/self.pt").is_file()
+    for name in ("metrics/evaluate_shifted.json", "metrics/evaluate_real.json"):
+        assert rows[name]["guided_adapted"]["kind"] == "learned", name  # adapt@shifted, @real
+        assert -1.0 <= rows[name]["protocol"]["kinds_spearman_hidden_vs_hole_mae"] <= 1.0, name
+    assert (repro / "models/adapted/real.pt").is_file()
     assert (repro / "metrics/train/iter_2.tsv").read_text().startswith("epoch\t")
     assert (repro / "metrics/figure11.png").read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
 

@@ -35,6 +35,7 @@ from depthloop.network.checkpoint import (
 from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 from depthloop.pipeline.evaluate import (
+    KIND_PREFIX,
     Method,
     baseline_methods,
     evaluate,
@@ -287,6 +288,19 @@ def test_protocol_agreement_ranks_and_ratio():
     table["c"]["hole_mae_px"] = 0.5  # now c ranks best on ground truth, worst when hidden
     assert protocol_agreement(table)["spearman_hidden_vs_hole_mae"] == pytest.approx(-0.5)
     assert protocol_agreement({"a": {"hidden_mae_px": 1.0}}) == {}
+
+
+def test_protocol_agreement_of_the_kinds_protocol_has_its_own_names():
+    table = {
+        "a": {"hidden_mae_px": 3.0, "kind_hidden_mae_px": 1.0, "hole_mae_px": 2.0},
+        "b": {"hidden_mae_px": 1.0, "kind_hidden_mae_px": 3.0, "hole_mae_px": 4.0},
+    }
+    donor, kinds = protocol_agreement(table), protocol_agreement(table, KIND_PREFIX)
+    assert donor["spearman_hidden_vs_hole_mae"] == pytest.approx(-1.0)
+    assert kinds == {
+        "kinds_spearman_hidden_vs_hole_mae": pytest.approx(1.0),
+        "kinds_median_hidden_over_hole_mae": pytest.approx(0.625),  # 0.5, 0.75
+    }
 
 
 @pytest.mark.parametrize(("option", "value"), [("donor_offset", 3), ("panel_frame", 3)])
