@@ -35,7 +35,9 @@ loop:
   final: 5  # K, the generation the completion network learns; must be the last key above
 
 train:
-  epochs: 8  # val accuracy still rises slowly at 8; more costs ~12 s per epoch per iteration
+  # 8 -> 6 for the first run's time (2 x ~12 s per iteration): val accuracy at 6 against 8 was
+  # 44.2 vs 46.3 % (k = 1) and 76.5 vs 79.2 % (k = 5) in the logs of the run before the cut
+  epochs: 6
   batch_size: 8  # fits 2 CPU cores; BatchNorm is stable from 8
   lr: 0.001  # Adam's default, as the paper trains with Adam
   base_width: 8  # channels of the first level, doubling per level; 16 costs 2.5x the time on CPU
@@ -59,7 +61,9 @@ completion:
   base_width: 16  # base 8 runs ~20 % faster but loses ~10 accuracy points (README, Speed)
   depth: 4
   separable: true  # depthwise-separable convs: ~8x fewer FLOPs, the ms/frame target needs it
-  epochs: 10  # input already holds the measured half: it converges faster than the loop model
+  # input already holds the measured half: it converges faster than the loop model; 10 -> 8
+  # for the first run's time (~20 s): val accuracy 78.5 vs 80.0 % in the log before the cut
+  epochs: 8
   batch_size: 8
   lr: 0.001
   seed: 0
@@ -76,7 +80,9 @@ guided:
   base_width: 8  # 8 -> 16 doubles the ms/frame for ~0.01 px (README, guided filler)
   depth: 4  # 4 down / 4 up: a receptive field wide enough for the 40 px left-border band
   separable: true  # depthwise-separable convs: the 19 ms/frame target at 480x320 needs them
-  epochs: 12  # 8 -> 12: test hole MAE 0.63 -> 0.61 px (gt), 0.72 -> 0.71 px (self)
+  # 12 -> 8 for the first run's time (~70 s per supervision): val hole MAE at 8 against 12 was
+  # 0.542 vs 0.540 px (gt) and 0.358 vs 0.357 px (self) in the logs of the run before the cut
+  epochs: 8
   batch_size: 8
   lr: 0.003  # higher than the paper's networks: the residual starts near the right answer
   photometric_weight: 1.0  # hidden_measurements only: the warped right view on the true holes
