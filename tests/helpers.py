@@ -82,6 +82,30 @@ def tiny_guided_checkpoint(path: Path, input_size: tuple = (32, 16)) -> Path:
     return save_tiny_checkpoint(path, UNet(**args).eval(), GUIDED_KIND, args, input_size, 1.0)
 
 
+def tiny_loop_checkpoint(path: Path, seed: int = 0) -> Path:
+    """A random tiny loop U-Net (RGB -> disparity) whose predictions sit around 6 px."""
+    import torch
+
+    from depthloop.network.checkpoint import LOOP_KIND, save_checkpoint
+    from depthloop.network.unet import UNet
+
+    torch.manual_seed(seed)
+    args = {"in_channels": 3, "out_channels": 1, "base_width": 4, "depth": 2, "separable": False}
+    model = UNet(**args)
+    with torch.no_grad():
+        model.outc.bias.fill_(0.2)  # predictions around 6 px: most holes get a value
+    save_checkpoint(
+        path,
+        model,
+        kind=LOOP_KIND,
+        model_args=args,
+        target_scale=32.0,
+        input_size=(32, 16),
+        params={},
+    )
+    return path
+
+
 def run_cli(argv: list) -> int:
     """The exit code of ``depthloop`` with ``argv``, run in this process (0 when it returns)."""
     from depthloop.cli import main

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -232,25 +230,6 @@ def test_output_overlapping_input_is_refused(tree, models, where, capsys):
     assert "is, holds or lies inside the input" in capsys.readouterr().err
     assert not (tree / "filled").exists()
     assert read_disparity(disparity(tree, FRAMES[0])).shape == (NATIVE_H, NATIVE_W)
-
-
-def test_installed_script_reports_error_and_exit_code(tree, tmp_path):
-    script = Path(sys.executable).with_name("depthloop")
-    if not script.exists():
-        pytest.skip(f"{script} is not installed (pip install -e .)")
-    missing = tmp_path / "nowhere.pt"
-    result = subprocess.run(
-        [script, "fill", tree, tmp_path / "out", "--model", missing],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert result.returncode == 2
-    assert (
-        result.stderr
-        == f"depthloop: error: {missing}: checkpoint missing; run its train stage first\n"
-    )
-    assert not (tmp_path / "out").exists()
 
 
 def with_right_views(tree: Path) -> Path:

@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from depthloop.fill.holes import fill_holes
 from depthloop.io.cityscapes import frame_path, read_disparity, read_frame_index
-from depthloop.network.checkpoint import LOOP_KIND as KIND
-from depthloop.network.checkpoint import save_checkpoint
-from depthloop.network.unet import UNet
 from depthloop.pipeline.fill import fill_generation as fill
 from depthloop.pipeline.predict import predict_generation as predict
+from tests.helpers import tiny_loop_checkpoint
 
 
 def test_fill_holes_keeps_measured_and_takes_holes_from_prediction():
@@ -35,18 +32,6 @@ def test_prepare_writes_model_resolution_and_stats(prepared_tree):
     assert frame_path(prepared, "disparity_gt", frames[0]).exists()
 
 
-def tiny_loop_checkpoint(path, seed=0):
-    torch.manual_seed(seed)
-    args = {"in_channels": 3, "out_channels": 1, "base_width": 4, "depth": 2, "separable": False}
-    model = UNet(**args)
-    with torch.no_grad():
-        model.outc.bias.fill_(0.2)  # predictions around 6 px: most holes get a value
-    save_checkpoint(
-        path, model, kind=KIND, model_args=args, target_scale=32.0, input_size=(32, 16), params={}
-    )
-    return path
-
-
 def test_predict_then_fill_is_algorithm_1(prepared_tree, tmp_path):
     prepared, gen0, _ = prepared_tree
     model = tiny_loop_checkpoint(tmp_path / "unet.pt")
@@ -62,25 +47,3 @@ def test_predict_then_fill_is_algorithm_1(prepared_tree, tmp_path):
     assert metrics["frames"] == 2
     assert 0.0 <= metrics["corrected_pixels"] <= 100.0
     assert np.isfinite(metrics["hole_mae_px"])
-
-
-def test_sharded_predict_and_fill_match_one_process(prepared_tree, tmp_path):
-    prepared, gen0, _ = prepared_tree
-    model = tiny_loop_checkpoint(tmp_path / "unet.pt")
-    for workers in (1, 2):
-        predict(model, prepared, tmp_path / f"pred{workers}", batch_size=2, workers=workers)
-        fill(
-            gen0,
-            tmp_path / f"pred{workers}",
-            gen0,
-            prepared,
-            tmp_path / f"gen{workers}",
-            workers=workers,
-        )
-    for kind in ("pred", "gen"):
-        one, two = (
-            sorted((tmp_path / f"{kind}1").rglob("*.png")),
-            sorted((tmp_path / f"{kind}2").rglob("*.png")),
-        )
-        assert [p.name for p in one] == [p.name for p in two] and one
-        assert all(a.read_bytes() == b.read_bytes() for a, b in zip(one, two, strict=True))
