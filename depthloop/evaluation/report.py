@@ -127,6 +127,28 @@ def headline_table(metrics: Path) -> str:
     return markdown(header, rows)
 
 
+# the real frames' groups (one per matcher that measured them): these columns, group by group
+GROUP_COLUMNS = [
+    ("hole_mae_px", "hole MAE px"),
+    ("interior_hole_mae_px", "other holes MAE px"),
+    ("hole_mae_top50_px", "top-50 % MAE px"),
+    ("expected_over_mae", "mean b / MAE"),
+]
+
+
+def group_table(real: dict, key: str) -> str:
+    """Method rows, one column per group of the real frames and the pooled one: ``key``'s
+    value, best pooled first (a method a group lacks reads '-')."""
+    groups = real.get("groups", {})
+    methods = [n for n, v in real.items() if isinstance(v, dict) and "hole_mae_px" in v]
+    methods.sort(key=lambda name: real[name].get(key) or float("inf"))
+    rows = [
+        [name, *[groups[group].get(name, {}).get(key) for group in groups], real[name].get(key)]
+        for name in methods
+    ]
+    return markdown(["method", *groups, "pooled"], rows)
+
+
 def report(metrics: Path) -> str:
     """All tables as one Markdown text."""
     prepare = _read(metrics / "prepare.json")
@@ -202,6 +224,14 @@ def report(metrics: Path) -> str:
             "",
             method_table(real_metrics, REAL_COLUMNS),
         ]
+        for key, title in GROUP_COLUMNS if real_metrics.get("groups") else []:
+            parts += [
+                "",
+                f"The same frames, group by group (a group per matcher that measured them): "
+                f"{title}",
+                "",
+                group_table(real_metrics, key),
+            ]
     return "\n".join(parts)
 
 

@@ -70,3 +70,20 @@ def test_results_page_holds_the_report_of_the_committed_metrics():
     """docs/results.md carries python -m depthloop.evaluation.report's output, verbatim."""
     root = Path(__file__).resolve().parents[3]
     assert report(root / "metrics") in (root / "docs" / "results.md").read_text()
+
+
+def test_group_table_has_a_column_per_matcher_and_the_pooled_one():
+    from depthloop.evaluation.report import group_table
+
+    row = lambda mae: {"kind": "classical", "hole_mae_px": mae}  # noqa: E731
+    real = {
+        "frames": 4,
+        "background": row(3.0),
+        "stereo_background": row(2.0),
+        "groups": {"sgbm": {"background": row(2.5), "stereo_background": row(1.5)},
+                   "bm15": {"background": row(3.5)}},
+    }  # fmt: skip
+    text = group_table(real, "hole_mae_px")
+    assert text.splitlines()[0] == "| method | sgbm | bm15 | pooled |"
+    assert "| stereo_background | 1.50 | - | 2.00 |" in text  # best pooled first
+    assert text.index("stereo_background") < text.index("| background")
