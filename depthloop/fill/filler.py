@@ -14,6 +14,7 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
@@ -86,8 +87,8 @@ class Filler:
     name: str
     needs_rgb: bool  # whether ``fill`` needs the left RGB image
     gives_confidence: bool
-    run: Callable[..., object]
-    prepare: Callable[[np.ndarray, np.ndarray | None], tuple] | None = None
+    run: Callable[..., object]  # codes, or (codes, confidence) when ``gives_confidence``
+    prepare: Callable[..., tuple] | None = None  # (codes, rgb[, right]) -> ``run``'s arguments
     needs_right: bool = False  # whether ``fill`` needs the right RGB image too
     reads_right: bool = False  # whether ``fill`` uses the right RGB image when it is given
 
@@ -133,7 +134,10 @@ class Filler:
     def finish(self, prepared: tuple) -> FilledFrame:
         """The filled frame from what ``start`` returned."""
         result = self.run(*prepared)
-        return FilledFrame(*result) if self.gives_confidence else FilledFrame(result)
+        if self.gives_confidence:
+            codes, confidence = cast(tuple[np.ndarray, np.ndarray], result)
+            return FilledFrame(codes, confidence)
+        return FilledFrame(cast(np.ndarray, result))
 
     def fill(
         self, disparity: np.ndarray, rgb: np.ndarray | None = None, right: np.ndarray | None = None
@@ -197,8 +201,10 @@ def make_filler(
     ``confidence_table``, if given), or ``load_filler`` of ``checkpoint``: one recipe in plain
     values, so a worker process can build the same filler."""
     if checkpoint is None:
-        table = None if confidence_table is None else load_confidence_table(confidence_table)
-        if table is not None and name not in table.fills:
+        if confidence_table is None:
+            return classical_filler(name)
+        table = load_confidence_table(confidence_table)
+        if name not in table.fills:
             raise file_error(
                 confidence_table,
                 f"holds no entry for the {name} fill; run dvc repro calibrate_confidence",
@@ -267,16 +273,18 @@ def classical_filler(name: str, confidence_table: ConfidenceTable | None = None)
             return encode_disparity(stereo(*decode_disparity(codes), rgb, right))
 
         return Filler(name, True, gives_confidence=False, run=run_stereo, needs_right=True)
-    if name in BASELINES:
-        fn, uses_rgb = BASELINES[name], False
-    elif name in GUIDED_BASELINES:
-        fn, uses_rgb = GUIDED_BASELINES[name], True
-    else:
+    if name in GUIDED_BASELINES:
+        guided = GUIDED_BASELINES[name]
+
+        def run_guided(codes: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+            return encode_disparity(guided(*decode_disparity(codes), rgb))
+
+        return Filler(name, needs_rgb=True, gives_confidence=False, run=run_guided)
+    if name not in BASELINES:
         raise DepthloopError(f"no classical fill {name!r}; choose one of {CLASSICAL_FILLS}")
+    fill = BASELINES[name]
 
     def run(codes: np.ndarray, rgb: np.ndarray | None) -> np.ndarray:
-        disparity, valid = decode_disparity(codes)
-        filled = fn(disparity, valid, rgb) if uses_rgb else fn(disparity, valid)
-        return encode_disparity(filled)
+        return encode_disparity(fill(*decode_disparity(codes)))
 
-    return Filler(name, needs_rgb=uses_rgb, gives_confidence=False, run=run)
+    return Filler(name, needs_rgb=False, gives_confidence=False, run=run)

@@ -72,7 +72,8 @@ WRITE_ERRORS = {
 
 def write_error(path: str | Path, error: OSError) -> DepthloopError:
     """The error for a failed write of ``path``: the cause in words, and that nothing was kept."""
-    cause, fix = WRITE_ERRORS.get(error.errno, (error.strerror or str(error), "check the path"))
+    generic = (error.strerror or str(error), "check the path")
+    cause, fix = generic if error.errno is None else WRITE_ERRORS.get(error.errno, generic)
     return file_error(path, f"could not be written: {cause}; nothing was written ({fix})")
 
 

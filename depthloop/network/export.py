@@ -99,7 +99,9 @@ def run_onnx(session: ort.InferenceSession, batch: np.ndarray, target_scale: flo
 
 def onnx_bytes(model: torch.nn.Module, shape: tuple[int, ...]) -> bytes:
     """``model`` traced to an ONNX graph (opset ``OPSET``) for (N, *shape) inputs, N dynamic."""
-    model = copy.deepcopy(model).cpu().to(memory_format=torch.contiguous_format).eval()
+    plain = torch.contiguous_format
+    # torch's stub omits Module.to(memory_format=...), which its docs and code accept
+    model = copy.deepcopy(model).cpu().to(memory_format=plain).eval()  # type: ignore[call-overload]
     buffer = io.BytesIO()
     with warnings.catch_warnings():
         # the fixed-size trace is intended (see the module docstring); say nothing about it
@@ -108,7 +110,7 @@ def onnx_bytes(model: torch.nn.Module, shape: tuple[int, ...]) -> bytes:
         torch.onnx.export(
             model,
             (torch.zeros((1, *shape)),),
-            buffer,
+            buffer,  # type: ignore[arg-type]  # the stub omits the file objects export takes
             dynamo=False,
             opset_version=OPSET,
             input_names=[INPUT_NAME],
@@ -146,7 +148,9 @@ def export_onnx(
     check_export_size(path, width, height)
     path = Path(path)
     # a private copy in plain layout: run_network may have made the caller's channels_last
-    model = copy.deepcopy(loaded.model).cpu().to(memory_format=torch.contiguous_format).eval()
+    plain = torch.contiguous_format
+    # torch's stub omits Module.to(memory_format=...), which its docs and code accept
+    model = copy.deepcopy(loaded.model).cpu().to(memory_format=plain).eval()  # type: ignore[call-overload]
     channels = loaded.model_args["in_channels"]
     generator = np.random.default_rng(CHECK_SEED)
     sample = generator.random((CHECK_BATCH, channels, height, width), dtype=np.float32)
