@@ -438,8 +438,10 @@ stages:
         - depthloop/network/guided_encoding.py
         - depthloop/network/unet.py
         - depthloop/params.py
+        - depthloop/fill/stereo.py
         - depthloop/pipeline/adapt.py
         - depthloop/stereo/holes.py
+        - depthloop/stereo/matcher.py
         - depthloop/training/fit.py
         - depthloop/training/distributed.py
         - depthloop/training/guided_loss.py

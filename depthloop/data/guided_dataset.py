@@ -24,6 +24,7 @@ of loader workers; validation frames hide the same pixels every epoch (seeded by
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -47,6 +48,11 @@ from depthloop.stereo.holes import (
 
 GROUND_TRUTH, HIDDEN_MEASUREMENTS = "ground_truth", "hidden_measurements"
 SUPERVISIONS = (GROUND_TRUTH, HIDDEN_MEASUREMENTS)
+# (disparity, valid, left, right) -> (disparity, valid): the map as a filler sees it at work,
+# e.g. depthloop.fill.stereo.remeasure_band (a layer above this one, so it is passed in)
+Remeasure = Callable[
+    [np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]
+]
 # how hidden_measurements hides: in the frame's own kinds of hole (hide_like_kinds), or under
 # another frame's holes moved and its own grown (hide_like_holes, the first protocol)
 KIND_HIDING, DONOR_HIDING = "kinds", "donor"
@@ -267,6 +273,7 @@ class GuidedDataset(Dataset):
         right_views: bool = True,
         repeats: int = 1,
         crops_per_item: int = 1,
+        remeasure: Remeasure | None = None,
     ) -> None:
         if supervision not in SUPERVISIONS:
             raise ValueError(f"supervision must be one of {SUPERVISIONS}, got {supervision!r}")
@@ -283,6 +290,7 @@ class GuidedDataset(Dataset):
         self.right_views = right_views
         self.repeats = repeats
         self.crops_per_item = crops_per_item if crop is not None else 1
+        self.remeasure = remeasure
 
     def __len__(self) -> int:
         return len(self.frames) * self.repeats
@@ -335,6 +343,19 @@ class GuidedDataset(Dataset):
         disparity, valid = self._measured(index)
         if rgb.shape[:2] != disparity.shape:
             raise file_error(rgb_path, f"size does not match {frame.stem}'s disparity map")
+        right = None
+        if self.supervision == HIDDEN_MEASUREMENTS and self.right_views:
+            right_path = frame_path(self.prepared_root, "rightImg8bit", frame)
+            if not right_path.is_file():
+                raise file_error(
+                    right_path,
+                    "missing: the hidden_measurements supervision reads the right view "
+                    "(rightImg8bit/ in the source tree; prepare copies it)",
+                )
+            right = read_rgb(right_path)
+            if self.remeasure is not None:
+                # what the filler sees at work: the band matched again from the right view
+                disparity, valid = self.remeasure(disparity, valid, rgb, right)
         if self.supervision == GROUND_TRUTH:
             target, target_valid = decode_disparity(
                 read_disparity(frame_path(self.prepared_root, "disparity_gt", frame))
@@ -357,21 +378,14 @@ class GuidedDataset(Dataset):
             "scale": torch.tensor([[[scale]]], dtype=torch.float32),
             "index": index,
         }
-        if self.supervision == HIDDEN_MEASUREMENTS and self.right_views:
-            right_path = frame_path(self.prepared_root, "rightImg8bit", frame)
-            if not right_path.is_file():
-                raise file_error(
-                    right_path,
-                    "missing: the hidden_measurements supervision reads the right view "
-                    "(rightImg8bit/ in the source tree; prepare copies it)",
-                )
+        if right is not None:
             # the photometric term's pixels: the true holes, and with the kinds hiding the
             # hidden pixels too, where the right view sees them (photometric_error leaves out
             # what the fill says the right camera cannot see: the left-right check)
             photometric = ~seen if self.hiding == KIND_HIDING else ~valid
             item["holes"] = torch.from_numpy(photometric)[None]
             item["left"] = torch.from_numpy(rgb_input(rgb))
-            item["right"] = torch.from_numpy(rgb_input(read_rgb(right_path)))
+            item["right"] = torch.from_numpy(rgb_input(right))
         return item
 
 

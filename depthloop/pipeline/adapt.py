@@ -6,7 +6,9 @@ hidden in the kinds and shares of the tree's own holes (``hidden_measurements`` 
 the photometric term on its true holes. It trains through the one training loop
 (``depthloop.training.trainer.train_model``) on random crops of the frames, each encoded on the
 whole frame first, so any frame size batches; validation hides fixed pixels of up to
-``VAL_FRAMES`` frames. After every epoch the model so far (the epoch of lowest validation
+``VAL_FRAMES`` frames. Where the tree has right views, each frame's left band is matched again
+from them first (``depthloop.fill.stereo.remeasure_band``), as the guided fill does at work,
+so the network learns the holes it will be given. After every epoch the model so far (the epoch of lowest validation
 loss) is written atomically: an interrupted run leaves the last good checkpoint.
 """
 
@@ -19,6 +21,7 @@ from pathlib import Path
 import torch
 
 from depthloop.data.guided_dataset import HIDDEN_MEASUREMENTS, KIND_HIDING, GuidedDataset
+from depthloop.fill.stereo import remeasure_band
 from depthloop.io.cityscapes import Frame, frame_path, read_disparity
 from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint, save_checkpoint
 from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
@@ -90,6 +93,7 @@ def adapted_datasets(
             fixed_hiding=fixed,
             repeats=times,
             crops_per_item=CROPS_PER_FRAME,
+            remeasure=remeasure_band if right_views else None,
         )
 
     train, val = dataset(frames, False, repeats), dataset(frames[:VAL_FRAMES], True, 1)
