@@ -8,8 +8,9 @@ the photometric term on its true holes. It trains through the one training loop
 whole frame first, so any frame size batches; validation hides fixed pixels of up to
 ``VAL_FRAMES`` frames. Where the tree has right views, each frame's left band is matched again
 from them first (``depthloop.fill.stereo.remeasure_band``), as the guided fill does at work,
-so the network learns the holes it will be given. After every epoch the model so far (the epoch of lowest validation
-loss) is written atomically: an interrupted run leaves the last good checkpoint.
+so the network learns the holes it will be given. After every epoch the model so far (the
+epoch of lowest validation loss) is written atomically: an interrupted run leaves the last good
+checkpoint.
 """
 
 from __future__ import annotations
