@@ -159,11 +159,11 @@ adapt:
   trees:
     real: data/real
     shifted: data/shifted
-  # 2 epochs of 20 steps of 8 crops (256x160): ~40 s per tree on 2 idle cores, of the
-  # ~17 min budget of the default dvc repro
+  # 2 epochs of 20 steps of 8 crops (256x160, 4 per hidden frame): ~1 s a step, ~50 s per
+  # tree on 2 idle cores, of the ~17 min budget of the default dvc repro
   epochs: 2
   steps_per_epoch: 20
   batch_size: 8  # the guided filler's own batch size
-  lr: 0.001  # a third of guided.lr: fine-tuning from a trained filler, not from scratch
+  lr: 0.003  # guided.lr, the one-cycle peak the filler was trained with
   seed: 0
 

@@ -47,7 +47,6 @@ VAL_FRAMES = 8  # validation: the first frames (fixed hiding), enough to pick an
 # crops cut from each hidden frame: its encoding costs ~0.3 s at 741x500 (~2 s at 2048x1024),
 # more than the network's step on one crop; a batch of 8 crops holds 2 hidings
 CROPS_PER_FRAME = 4
-FRESH_LR = 0.003  # guided.lr: a fresh network trains at the guided filler's own rate
 PHOTOMETRIC_WEIGHT = 1.0  # guided.photometric_weight: the warped right view on the true holes
 
 
@@ -58,7 +57,7 @@ class AdaptConfig:
     epochs: int = 4  # passes of ``steps_per_epoch`` steps
     steps_per_epoch: int = 25  # at least this many steps per epoch, on any number of frames
     batch_size: int = 8
-    lr: float = 0.001  # fine-tuning: a third of guided.lr; a fresh network takes guided.lr
+    lr: float = 0.003  # guided.lr: the filler's own one-cycle peak, fine-tuning or fresh
     seed: int = 0
     device: str = "auto"
     num_workers: int = 0  # loader processes (hiding costs ~0.3 s per 741x500 frame)

@@ -409,7 +409,7 @@ def adapt_tree(
     # imported here: torch training code that fill and predict never need
     from depthloop.io.cityscapes import discover_frames
     from depthloop.network.checkpoint import load_checkpoint
-    from depthloop.pipeline.adapt import FRESH_LR, AdaptConfig, adapt_filler
+    from depthloop.pipeline.adapt import AdaptConfig, adapt_filler
     from depthloop.pipeline.frame_jobs import found_splits
 
     tree, model = Path(tree), Path(model)
@@ -438,7 +438,6 @@ def adapt_tree(
     config = AdaptConfig(
         epochs=epochs or defaults.epochs,
         steps_per_epoch=steps_per_epoch or defaults.steps_per_epoch,
-        lr=defaults.lr if start is not None else FRESH_LR,
         device=device,
         seed=seed,
     )
