@@ -7,14 +7,13 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import run, shrunk_project
+from tests.helpers import run
 
 
-@pytest.fixture(scope="module")
-def repro(tmp_path_factory) -> Path:
-    project = shrunk_project(tmp_path_factory.mktemp("pipeline"))
-    run(["dvc", "repro"], project)
-    return project
+@pytest.fixture
+def repro(reproduced) -> Path:
+    """The shrunk project after one ``dvc repro`` (conftest.py), shared with test_remote."""
+    return reproduced
 
 
 def test_repro_writes_every_generation_and_table(repro):

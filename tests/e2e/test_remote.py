@@ -5,9 +5,7 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-from tests.helpers import SHRUNK, run, shrunk_project
-
-ONE_ITERATION = SHRUNK | {"loop": {"iterations": {"1": {"prev": 0}}, "final": 1}}
+from tests.helpers import run
 
 
 def file_hashes(project: Path) -> dict[str, str]:
@@ -20,9 +18,9 @@ def file_hashes(project: Path) -> dict[str, str]:
     }
 
 
-def test_push_then_pull_into_a_fresh_clone(tmp_path):
-    project = shrunk_project(tmp_path / "origin", ONE_ITERATION)
-    run(["dvc", "repro"], project)
+def test_push_then_pull_into_a_fresh_clone(reproduced_copy, tmp_path):
+    project = reproduced_copy  # the shrunk pipeline after dvc repro, copied
+    assert "up to date" in run(["dvc", "status"], project).stdout  # the copy needs no rerun
     run(["dvc", "remote", "add", "-d", "local", str(tmp_path / "remote")], project)
     run(["dvc", "push"], project)
     run(["git", "config", "user.email", "ci@depthloop.invalid"], project)
