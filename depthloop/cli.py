@@ -231,7 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="CKPT",
         help="guided checkpoint to start from (e.g. models/guided/gt.pt; default: a fresh network)",
     )
-    adapt.add_argument("--epochs", type=_positive, help="passes over the tree (default 4)")
+    adapt.add_argument("--epochs", type=_positive, help="passes over the tree (default 2)")
     adapt.add_argument(
         "--steps-per-epoch",
         type=_positive,

@@ -54,7 +54,9 @@ PHOTOMETRIC_WEIGHT = 1.0  # guided.photometric_weight: the warped right view on 
 class AdaptConfig:
     """The knobs of one adaptation run (the command's options, or the adapt stage's params)."""
 
-    epochs: int = 4  # passes of ``steps_per_epoch`` steps
+    # passes of at least ``steps_per_epoch`` steps: 50 steps adapt a 2-frame tree in ~3.5 min
+    # on 2 cores (~4 CPU-s a step with the band matched again)
+    epochs: int = 2
     steps_per_epoch: int = 25  # at least this many steps per epoch, on any number of frames
     batch_size: int = 8
     lr: float = 0.003  # guided.lr: the filler's own one-cycle peak, fine-tuning or fresh
