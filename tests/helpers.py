@@ -5,8 +5,10 @@ never from one another; fixtures live in conftest.py.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -250,3 +252,96 @@ def prepare_args(out: Path) -> list[str]:
         "--metrics",
         str(out / "prepare.json"),
     ]
+
+
+# ------------------------------------------------- a command in a forked process of its own
+
+
+def forked_child(
+    argv: list, cwd: str, log: str, stage: str | None, umask: int | None, threads: int, setup
+) -> None:
+    """Run in the forked process: ``depthloop ARGV`` or ``python -m stages.STAGE ARGV``, after
+    ``setup()`` (a module-level function: one fault to inject), if given."""
+    import runpy
+
+    import torch
+
+    from depthloop.cli import main
+
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.chdir(cwd)
+    torch.set_num_threads(threads)
+    if umask is not None:
+        os.umask(umask)
+    if setup is not None:
+        setup()
+    if stage is None:
+        main([os.fsdecode(arg) for arg in argv])
+        return
+    sys.argv = [f"stages/{stage}.py", *map(os.fsdecode, argv)]
+    runpy.run_module(f"stages.{stage}", run_name="__main__")
+
+
+class ForkedRun:
+    """One command in its own process, forked from ``context`` (a forkserver that imported
+    depthloop once: a real exit status and real signals without seconds of imports per case);
+    ``wait`` gives its exit status (-N: killed by signal N), ``output`` what it printed."""
+
+    def __init__(
+        self,
+        context,
+        timeout_s: float,
+        argv,
+        cwd: Path,
+        logs: Path,
+        stage: str | None = None,
+        umask: int | None = None,
+        setup=None,
+        threads: int = 1,
+    ) -> None:
+        logs.mkdir(parents=True, exist_ok=True)
+        self.log = logs / f"run{len(list(logs.iterdir()))}.log"
+        self.timeout_s = timeout_s
+        args = ([str(a) for a in argv], str(cwd), str(self.log), stage, umask, threads, setup)
+        self.process = context.Process(target=forked_child, args=args)
+        self.process.start()
+
+    def wait(self) -> int:
+        import pytest
+
+        self.process.join(self.timeout_s)
+        if self.process.exitcode is None:
+            self.process.kill()
+            self.process.join()
+            pytest.fail(f"still running after {self.timeout_s} s:\n{self.output}")
+        return self.process.exitcode
+
+    @property
+    def output(self) -> str:
+        return self.log.read_bytes().decode("utf-8", "replace")
+
+    @property
+    def last_line(self) -> str:
+        lines = [line for line in re.split(r"[\r\n]", self.output) if line.strip()]
+        return lines[-1] if lines else ""
+
+
+def shown(path: Path | str) -> str:
+    """How a path appears in a message (a name that is not UTF-8 prints escaped)."""
+    return str(path).encode("utf-8", "backslashreplace").decode()
+
+
+def snapshot(root: Path) -> dict[str, str]:
+    """sha256 of every file and the set of folders and links under ``root``."""
+    entries = {}
+    for path in sorted(root.rglob("*")):
+        key = shown(path.relative_to(root))
+        if path.is_symlink():
+            entries[key] = f"link -> {os.readlink(path)}"
+        elif path.is_dir():
+            entries[key] = "folder"
+        else:
+            entries[key] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return entries

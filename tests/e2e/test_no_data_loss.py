@@ -10,12 +10,10 @@ pytest down, without two seconds of imports per case.
 from __future__ import annotations
 
 import errno
-import hashlib
+import functools
 import json
 import multiprocessing
 import os
-import re
-import runpy
 import signal
 import sys
 import time
@@ -34,9 +32,12 @@ from depthloop.network.unet import UNet
 from tests.helpers import (
     ROOT,
     TINY_CAMERA,
+    ForkedRun,
     base_params,
     prepare_args,
     save_tiny_checkpoint,
+    shown,
+    snapshot,
     tiny_frame_arrays,
     write_tiny_tree,
 )
@@ -46,77 +47,20 @@ MODEL_ARGS = {"in_channels": 2, "out_channels": 1, "base_width": 4, "depth": 2, 
 CASE_TIMEOUT_S = 60
 FORKSERVER = multiprocessing.get_context("forkserver")
 FORKSERVER.set_forkserver_preload(
-    ["depthloop.cli", "depthloop.network.export", "stages.prepare", "test_no_data_loss"]
+    [
+        "depthloop.cli",
+        "depthloop.network.export",
+        "stages.prepare",
+        "tests.helpers",
+        "test_no_data_loss",
+    ]
 )
 
 
 # ------------------------------------------------------------------------------------ harness
 
 
-def _child(argv: list, cwd: str, log: str, stage: str | None, umask: int | None, setup) -> None:
-    """Run in the forked process: ``depthloop ARGV`` or ``python -m stages.STAGE ARGV``, after
-    ``setup()`` (a module-level function: one fault to inject), if given."""
-    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
-    os.dup2(fd, 1)
-    os.dup2(fd, 2)
-    os.chdir(cwd)
-    torch.set_num_threads(1)
-    if umask is not None:
-        os.umask(umask)
-    if setup is not None:
-        setup()
-    if stage is None:
-        cli_main([os.fsdecode(arg) for arg in argv])
-        return
-    sys.argv = [f"stages/{stage}.py", *map(os.fsdecode, argv)]
-    runpy.run_module(f"stages.{stage}", run_name="__main__")
-
-
-class Run:
-    """One command in its own process; ``wait`` gives its exit status (-N: killed by signal N)."""
-
-    def __init__(self, argv, cwd: Path, logs: Path, stage=None, umask=None, setup=None) -> None:
-        logs.mkdir(parents=True, exist_ok=True)
-        self.log = logs / f"run{len(list(logs.iterdir()))}.log"
-        args = ([str(a) for a in argv], str(cwd), str(self.log), stage, umask, setup)
-        self.process = FORKSERVER.Process(target=_child, args=args)
-        self.process.start()
-
-    def wait(self) -> int:
-        self.process.join(CASE_TIMEOUT_S)
-        if self.process.exitcode is None:
-            self.process.kill()
-            self.process.join()
-            pytest.fail(f"still running after {CASE_TIMEOUT_S} s:\n{self.output}")
-        return self.process.exitcode
-
-    @property
-    def output(self) -> str:
-        return self.log.read_bytes().decode("utf-8", "replace")
-
-    @property
-    def last_line(self) -> str:
-        lines = [line for line in re.split(r"[\r\n]", self.output) if line.strip()]
-        return lines[-1] if lines else ""
-
-
-def shown(path: Path | str) -> str:
-    """How a path appears in a message (a name that is not UTF-8 prints escaped)."""
-    return str(path).encode("utf-8", "backslashreplace").decode()
-
-
-def snapshot(root: Path) -> dict[str, str]:
-    """sha256 of every file and the set of folders and links under ``root``."""
-    entries = {}
-    for path in sorted(root.rglob("*")):
-        key = shown(path.relative_to(root))
-        if path.is_symlink():
-            entries[key] = f"link -> {os.readlink(path)}"
-        elif path.is_dir():
-            entries[key] = "folder"
-        else:
-            entries[key] = hashlib.sha256(path.read_bytes()).hexdigest()
-    return entries
+Run = functools.partial(ForkedRun, FORKSERVER, CASE_TIMEOUT_S)
 
 
 @pytest.fixture

@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import errno
 import functools
-import hashlib
 import multiprocessing
 import os
-import re
 import time
 from pathlib import Path
 
@@ -20,7 +18,6 @@ import numpy as np
 import pytest
 import torch
 
-from depthloop.cli import main as cli_main
 from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import Frame, frame_path, read_disparity, write_png
 from depthloop.io.outputs import LOCK_SUFFIX, TMP_MARKER, TMP_PREFIX
@@ -28,7 +25,9 @@ from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
 from depthloop.pipeline.frame_jobs import Job
 from tests.helpers import (
+    ForkedRun,
     save_tiny_checkpoint,
+    snapshot,
     tiny_frame_arrays,
     tiny_guided_checkpoint,
     write_tiny_tree,
@@ -39,62 +38,13 @@ MODEL_ARGS = {"in_channels": 2, "out_channels": 1, "base_width": 4, "depth": 2, 
 CASE_TIMEOUT_S = 90
 DRIVER_THREADS = 3  # torch threads of a run: neither a Dask worker's 1 nor this machine's default
 FORKSERVER = multiprocessing.get_context("forkserver")
-FORKSERVER.set_forkserver_preload(["depthloop.cli", "test_no_data_loss_round3"])
+FORKSERVER.set_forkserver_preload(["depthloop.cli", "tests.helpers", "test_no_data_loss_round3"])
 
 
 # ------------------------------------------------------------------------------------ harness
 
 
-def _child(argv: list, cwd: str, log: str, threads: int, setup) -> None:
-    """In the forked process: ``depthloop ARGV`` after ``setup()`` (one fault), if given."""
-    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
-    os.dup2(fd, 1)
-    os.dup2(fd, 2)
-    os.chdir(cwd)
-    torch.set_num_threads(threads)
-    if setup is not None:
-        setup()
-    cli_main([os.fsdecode(arg) for arg in argv])
-
-
-class Run:
-    """One command in its own process; ``wait`` gives its exit status."""
-
-    def __init__(self, argv, cwd: Path, logs: Path, setup=None, threads: int = 1) -> None:
-        logs.mkdir(parents=True, exist_ok=True)
-        self.log = logs / f"run{len(list(logs.iterdir()))}.log"
-        args = ([str(a) for a in argv], str(cwd), str(self.log), threads, setup)
-        self.process = FORKSERVER.Process(target=_child, args=args)
-        self.process.start()
-
-    def wait(self) -> int:
-        self.process.join(CASE_TIMEOUT_S)
-        if self.process.exitcode is None:
-            self.process.kill()
-            self.process.join()
-            pytest.fail(f"still running after {CASE_TIMEOUT_S} s:\n{self.output}")
-        return self.process.exitcode
-
-    @property
-    def output(self) -> str:
-        return self.log.read_bytes().decode("utf-8", "replace")
-
-    @property
-    def last_line(self) -> str:
-        lines = [line for line in re.split(r"[\r\n]", self.output) if line.strip()]
-        return lines[-1] if lines else ""
-
-
-def snapshot(root: Path) -> dict[str, str]:
-    """sha256 of every file and the set of folders under ``root``."""
-    entries = {}
-    for path in sorted(root.rglob("*")):
-        key = str(path.relative_to(root))
-        if path.is_dir() and not path.is_symlink():
-            entries[key] = "folder"
-        else:
-            entries[key] = hashlib.sha256(path.read_bytes()).hexdigest()
-    return entries
+Run = functools.partial(ForkedRun, FORKSERVER, CASE_TIMEOUT_S)
 
 
 def without(entries: dict[str, str], top: str) -> dict[str, str]:
@@ -543,7 +493,7 @@ def test_a_cluster_without_workers_stops_with_an_error(work, tmp_path):
         before = snapshot(work)
         argv = ["fill", tree(work), work / "out", "--method", "nearest"]
         result = Run(
-            [*argv, "--cluster", empty.scheduler_address], work, tmp_path, short_worker_wait
+            [*argv, "--cluster", empty.scheduler_address], work, tmp_path, setup=short_worker_wait
         )
         refused(result, 2, f"--cluster {empty.scheduler_address}", "no Dask worker left for 2 s")
         assert "waiting up to 2 s" in result.output
@@ -558,7 +508,7 @@ def test_the_only_worker_leaving_mid_fill_stops_with_an_error(work, tmp_path):
         before = snapshot(work)
         argv = ["fill", source, work / "out", "--method", "ip_basic"]
         result = Run(
-            [*argv, "--cluster", single.scheduler_address], work, tmp_path, short_worker_wait
+            [*argv, "--cluster", single.scheduler_address], work, tmp_path, setup=short_worker_wait
         )
         deadline = time.monotonic() + CASE_TIMEOUT_S
         while not any(work.glob(f"{TMP_PREFIX}out.*/**/*.png")) and time.monotonic() < deadline:
