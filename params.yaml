@@ -160,8 +160,8 @@ adapt:
     real: data/real
     shifted: data/shifted
   # 2 epochs of 20 steps of 8 crops (256x160, 4 per hidden frame, the band matched again):
-  # ~4 CPU-s a step, ~1.5-3 min per tree on 2 cores, ~3-5 min of the default dvc repro for
-  # both; 2 x 10 steps cost half and moved the filler almost nowhere (README, adapt)
+  # ~1.7 CPU-s a step, ~45 s per tree on 2 quiet cores (2.5 min on busy ones), ~1.5 min of
+  # the default dvc repro for both; 2 x 10 steps moved the filler almost nowhere (README, adapt)
   epochs: 2
   steps_per_epoch: 20
   batch_size: 8  # the guided filler's own batch size

@@ -54,8 +54,8 @@ PHOTOMETRIC_WEIGHT = 1.0  # guided.photometric_weight: the warped right view on 
 class AdaptConfig:
     """The knobs of one adaptation run (the command's options, or the adapt stage's params)."""
 
-    # passes of at least ``steps_per_epoch`` steps: 50 steps adapt a 2-frame tree in ~3.5 min
-    # on 2 cores (~4 CPU-s a step with the band matched again)
+    # passes of at least ``steps_per_epoch`` steps: 50 steps adapt a 2-frame 741x500 tree in
+    # 56 s on 2 quiet cores (3.4 min on busy ones), 100 frames at 480x240 (100 steps) in 83 s
     epochs: int = 2
     steps_per_epoch: int = 25  # at least this many steps per epoch, on any number of frames
     batch_size: int = 8
