@@ -81,7 +81,8 @@ guided:
   depth: 4  # 4 down / 4 up: a receptive field wide enough for the 40 px left-border band
   separable: true  # depthwise-separable convs: the 19 ms/frame target at 480x320 needs them
   # 12 -> 8 for the first run's time (~70 s per supervision): val hole MAE at 8 against 12 was
-  # 0.542 vs 0.540 px (gt) and 0.358 vs 0.357 px (self) in the logs of the run before the cut
+  # 0.542 vs 0.540 px (gt) and 0.358 vs 0.357 px (self) in the logs of the run before the cut;
+  # on the test split guided_gt went from 0.52 to 0.56 px (evaluate.json, with the other changes)
   epochs: 8
   batch_size: 8
   lr: 0.003  # higher than the paper's networks: the residual starts near the right answer
