@@ -26,7 +26,6 @@ import cv2
 import numpy as np
 
 from depthloop.classical import fill_background
-from depthloop.stereo.holes import left_band
 from depthloop.stereo.matcher import SGBM_LR_MAX_DIFF_PX, measure_disparity
 
 StereoFill = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -74,14 +73,37 @@ def consistent_with_map(
     ``x - d < x_r - d_r + BAND_ORDER_TOLERANCE_PX`` for the first measured pixel ``(x_r, d_r)``
     right of it on its row (a row without one: the range only).
     """
+    first, has_first = first_measured(valid)
+    return _consistent(matched, disparity, first, has_first, measured_range(disparity, valid))
+
+
+def first_measured(valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(column of each row's first measured pixel, whether the row has one): the band of a row
+    is its columns left of it (the whole row without one)."""
+    first = np.argmax(valid, axis=1)  # column 0 on a row with none
+    return first, valid[np.arange(valid.shape[0]), first]
+
+
+def measured_range(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.floating, np.floating]:
+    """(smallest, largest) measured disparity of a map with at least one measured pixel, in the
+    map's dtype."""
     measured = disparity[valid]
-    low = np.float32(measured.min() - BAND_RANGE_MARGIN_PX)
-    high = np.float32(measured.max() + BAND_RANGE_MARGIN_PX)
+    return measured.min(), measured.max()
+
+
+def _consistent(
+    matched: np.ndarray,
+    disparity: np.ndarray,
+    first: np.ndarray,
+    has_first: np.ndarray,
+    extent: tuple[np.floating, np.floating],
+) -> np.ndarray:
+    """``consistent_with_map`` from the map's ``first_measured`` and ``measured_range``."""
+    low = np.float32(extent[0] - BAND_RANGE_MARGIN_PX)
+    high = np.float32(extent[1] + BAND_RANGE_MARGIN_PX)
     in_range = (matched >= low) & (matched <= high)
     # each row's first measured pixel: the nearest measurement right of its band pixels
-    rows, first = np.arange(valid.shape[0]), np.argmax(valid, axis=1)
-    has_first = valid[rows, first]  # argmax gives column 0 on a row with none
-    first_disparity = disparity[rows, first]
+    first_disparity = disparity[np.arange(disparity.shape[0]), first]
     right_of = (first - first_disparity)[:, None] + np.float32(BAND_ORDER_TOLERANCE_PX)
     columns = np.arange(matched.shape[1], dtype=np.float32)[None, :]
     ordered = ~has_first[:, None] | (columns - matched < right_of)
@@ -91,7 +113,12 @@ def consistent_with_map(
 def search_range(disparity: np.ndarray, valid: np.ndarray) -> int:
     """The SGBM search range (px, a multiple of 16) for a frame: its largest measured disparity
     plus ``SEARCH_MARGIN_PX``, rounded up."""
-    largest = float(disparity[valid].max()) + SEARCH_MARGIN_PX
+    return _search_range(float(disparity[valid].max()))
+
+
+def _search_range(largest_measured: float) -> int:
+    """``search_range`` from the map's largest measured disparity."""
+    largest = largest_measured + SEARCH_MARGIN_PX
     return SEARCH_STEP_PX * max(1, int(np.ceil(largest / SEARCH_STEP_PX)))
 
 
@@ -130,11 +157,15 @@ def remeasure_band(
     """
     if min(valid.shape) < MATCH_BLOCK_SIZE:
         return disparity, valid  # narrower or shorter than SGBM's window: nothing to match
-    band = left_band(valid)  # a prefix of every row
-    widest = int(band.sum(axis=1).max())
+    # the band is a prefix of every row (``left_band``): its columns left of the first
+    # measured pixel, the whole row where there is none
+    first, has_first = first_measured(valid)
+    band_width = np.where(has_first, first, valid.shape[1])
+    widest = int(band_width.max())
     if widest == 0:
         return disparity, valid
-    pad = search_range(disparity, valid)
+    extent = measured_range(disparity, valid)
+    pad = _search_range(float(extent[1]))
     kept = min(widest, BAND_SEARCH_RANGES * pad)  # the columns that may be re-measured
     columns = min(valid.shape[1], kept + CROP_MARGIN_PX)
     # the pad repeats each row's first column: nothing in it for SGBM to match
@@ -146,13 +177,16 @@ def remeasure_band(
     )
     matched, matched_valid = measure_in_strips(left_padded, right_padded, pad)
     matched, matched_valid = matched[:, pad : pad + kept], matched_valid[:, pad : pad + kept]
-    visible = matched <= np.arange(kept, dtype=np.float32)[None, :]
-    found = np.zeros_like(valid)
-    agrees = consistent_with_map(matched, disparity, valid)
-    found[:, :kept] = band[:, :kept] & matched_valid & visible & agrees
-    remeasured = disparity.copy()
-    remeasured[:, :kept] = np.where(found[:, :kept], matched, disparity[:, :kept])
-    return remeasured.astype(np.float32), valid | found
+    band_columns = np.arange(kept, dtype=np.float32)[None, :]
+    visible = matched <= band_columns
+    agrees = _consistent(matched, disparity, first, has_first, extent)
+    band = np.arange(kept)[None, :] < band_width[:, None]  # left_band(valid)[:, :kept]
+    found = band & matched_valid & visible & agrees
+    remeasured = disparity.astype(np.float32)  # a copy: the map is not changed
+    remeasured[:, :kept][found] = matched[found]
+    now_valid = valid.copy()
+    now_valid[:, :kept] |= found
+    return remeasured, now_valid
 
 
 def fill_stereo_background(
