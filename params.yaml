@@ -10,7 +10,9 @@ synthesize:
   width: 480  # native resolution of the embedded dataset: 2:1 like Cityscapes' 2048x1024
   height: 240
   seed: 0  # every frame's scene derives from it: same seed, same bytes
-  frames: {train: 200, val: 50, test: 50}  # sized so the whole default pipeline runs in ~15 min on 2 cores
+  # 200/50 -> 100/25 train/val frames for the first run's time (every training step, predict
+  # and fill scale with them; COST filled in from the run); the test split stays 50 for the scores
+  frames: {train: 100, val: 25, test: 50}
   workers: 2  # rendering processes; output does not depend on it
   baseline_m: 0.209  # Cityscapes' stereo baseline (the paper's "22 cm" is a rounding)
   fx_px: 530.16  # Cityscapes' 2262 px focal length scaled to 480 px width
@@ -67,7 +69,9 @@ completion:
   batch_size: 8
   lr: 0.001
   seed: 0
-  timing_frames: 20  # test frames timed for ms/frame, completion against predict+fill
+  # test frames timed for ms/frame (completion against predict+fill, and every method of the
+  # evaluate stages), after 3 untimed calls; 20 -> 6 for the first run's time (COST)
+  timing_frames: 6
 
 guided:
   # name -> supervision; each makes a stage train_guided@name and models/guided/name.pt.
@@ -80,10 +84,9 @@ guided:
   base_width: 8  # 8 -> 16 doubles the ms/frame for ~0.01 px (README, guided filler)
   depth: 4  # 4 down / 4 up: a receptive field wide enough for the 40 px left-border band
   separable: true  # depthwise-separable convs: the 19 ms/frame target at 480x320 needs them
-  # 12 -> 8 for the first run's time (~70 s per supervision): val hole MAE at 8 against 12 was
-  # 0.542 vs 0.540 px (gt) and 0.358 vs 0.357 px (self) in the logs of the run before the cut;
-  # on the test split guided_gt went from 0.52 to 0.56 px (evaluate.json, with the other changes)
-  epochs: 8
+  # 12 -> 8 -> 6 for the first run's time: val hole MAE at 8 against 12 was 0.542 vs 0.540 px
+  # (gt) and 0.358 vs 0.357 px (self) in the logs of the run before that cut; 8 -> 6 (COST)
+  epochs: 6
   batch_size: 8
   lr: 0.003  # higher than the paper's networks: the residual starts near the right answer
   photometric_weight: 1.0  # hidden_measurements only: the warped right view on the true holes
@@ -105,7 +108,7 @@ shifted:
   fx_px: 1060.32  # twice the embedded focal length: disparities twice as large
   max_disparity: 128  # the wider search range, and its wider left-border band
   seed: 1
-  frames: {test: 30}
+  frames: {test: 20}  # 30 -> 20 for the first run's time (COST)
 
 real:
   # Real stereo pairs with ground truth from installed packages (depthloop/data/real_frames.py),
@@ -125,7 +128,10 @@ randomised:
   width: 240  # prepare's model resolution: these frames batch with the prepared street frames
   height: 160
   seed: 2  # every frame's rig and scene derive from it (synthesize and shifted use 0 and 1)
-  frames: {train: 200, val: 40}  # as many training frames as the street set; val for early stopping
+  # val only: calibrate_confidence fits on it, and no default stage trains on these scenes
+  # (guided.use_randomised is false); with use_randomised: true add train: 200 (the street
+  # set's size before the first-run cut), which adds ~20 s to synthesize_randomised
+  frames: {val: 40}
   workers: 2  # rendering processes; output does not depend on it
   fx_px: [120.0, 480.0]  # focal length per frame: fields of view from 90 to 28 degrees at 240 px
   baseline_m: [0.05, 0.5]  # baseline per frame; the scene is laid out in disparity, so any rig works
@@ -164,7 +170,7 @@ adapt:
   # ~1.7 CPU-s a step, ~45 s per tree on 2 quiet cores (2.5 min on busy ones), ~1.5 min of
   # the default dvc repro for both; 2 x 10 steps moved the filler almost nowhere (README, adapt)
   epochs: 2
-  steps_per_epoch: 20
+  steps_per_epoch: 15  # 20 -> 15 for the first run's time (COST)
   batch_size: 8  # the guided filler's own batch size
   lr: 0.003  # guided.lr, the one-cycle peak the filler was trained with
   seed: 0
