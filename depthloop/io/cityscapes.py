@@ -149,9 +149,15 @@ class Camera:
 
 def encode_disparity(disparity: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
     """Encode disparity in pixels as Cityscapes uint16; holes (``~valid``, NaN, d < 0) get 0."""
-    d = np.asarray(disparity, dtype=np.float64)
-    codes = np.rint(np.nan_to_num(d, nan=-1.0) * DISPARITY_SCALE + 1.0)
-    codes = np.clip(codes, 0, MAX_CODE).astype(np.uint16)
+    # in float64 (in float32, d * 256 + 1 rounds to other codes at some ties), in place in one
+    # copy: about half the time of a temporary per step at 2048x1024
+    d = np.array(disparity, dtype=np.float64)
+    np.nan_to_num(d, copy=False, nan=-1.0)
+    d *= DISPARITY_SCALE
+    d += 1.0
+    np.rint(d, out=d)
+    np.clip(d, 0, MAX_CODE, out=d)
+    codes = d.astype(np.uint16)[()]  # [()]: a scalar for a scalar, as numpy's ufuncs give
     if valid is not None:
         codes = np.where(valid, codes, np.uint16(0))
     return codes
