@@ -149,6 +149,56 @@ def group_table(real: dict, key: str) -> str:
     return markdown(["method", *groups, "pooled"], rows)
 
 
+# the learned fill's pieces, each adding one thing to the row above it, against the default
+ABLATION_ROWS = [
+    ("guided_gt", "trained on our street renders with their ground truth"),
+    ("guided_self", "the same, self-supervised (measured pixels hidden, no ground truth)"),
+    ("guided_adapted", "guided_gt adapted to the scored tree's own maps and views"),
+]
+DEFAULT_ROW = "stereo_background"
+
+
+def ablation_table(evaluate: dict, shifted: dict, real: dict) -> str:
+    """Hole MAE px of each piece of the learned fill (``ABLATION_ROWS``) over the default's on
+    every set: the test split, the shifted camera, the real frames pooled, each real group
+    and the real frames' holes outside the band ('-': a set that does not score the row)."""
+
+    def ratio(table: dict, name: str, key: str = "hole_mae_px") -> str:
+        row, default = table.get(name, {}), table.get(DEFAULT_ROW, {})
+        if key not in row or not default.get(key):
+            return "-"
+        return f"{row[key]:.2f} ({row[key] / default[key]:.2f}x)"
+
+    groups = real.get("groups", {})
+    header = ["method", "what it adds", "test split", "shifted camera", "real pooled"]
+    header += [f"real {group}" for group in groups] + ["real other holes"]
+    rows = [
+        [name, what, ratio(evaluate, name), ratio(shifted, name), ratio(real, name)]
+        + [ratio(groups[group], name) for group in groups]
+        + [ratio(real, name, "interior_hole_mae_px")]
+        for name, what in ABLATION_ROWS + [(DEFAULT_ROW, "the default, classical")]
+    ]
+    return markdown(header, rows)
+
+
+def kinds_agreement(tables: dict[str, dict]) -> str:
+    """One line: how the hidden measurements in each set's own kinds of hole (what ``adapt``
+    trains on) rank the methods against the ground truth, and their error against the true."""
+    protocols = {name: t.get("protocol", {}) for name, t in tables.items()}
+    if not all("kinds_spearman_hidden_vs_hole_mae" in p for p in protocols.values()):
+        return ""
+    spearman = ", ".join(
+        f"{p['kinds_spearman_hidden_vs_hole_mae']:.2f} ({name})" for name, p in protocols.items()
+    )
+    ratios = ", ".join(
+        f"{p['kinds_median_hidden_over_hole_mae']:.2f}x ({name})" for name, p in protocols.items()
+    )
+    return (
+        f"Measured pixels hidden in the tree's own kinds of hole vs ground truth: Spearman over "
+        f"the methods {spearman}; hidden MAE over the true hole MAE (median) {ratios}."
+    )
+
+
 def report(metrics: Path) -> str:
     """All tables as one Markdown text."""
     prepare = _read(metrics / "prepare.json")
@@ -232,6 +282,18 @@ def report(metrics: Path) -> str:
                 "",
                 group_table(real_metrics, key),
             ]
+        if shifted.is_file():
+            parts += [
+                "",
+                "The learned fill piece by piece: hole MAE px (and over the default's) on every "
+                "set",
+                "",
+                ablation_table(evaluate, _read(shifted), real_metrics),
+            ]
+        agreement = kinds_agreement(
+            {"test split": evaluate, "shifted camera": _read(shifted), "real frames": real_metrics}
+        )
+        parts += ["", agreement] if agreement else []
     return "\n".join(parts)
 
 
