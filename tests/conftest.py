@@ -1,4 +1,5 @@
-"""Shared fixtures: tiny Cityscapes trees (built by tests/helpers.py) and one torch thread."""
+"""Shared fixtures: tiny Cityscapes trees (built by tests/helpers.py) and one torch thread;
+the order the tests are handed to the pytest-xdist workers in."""
 
 from __future__ import annotations
 
@@ -9,6 +10,33 @@ import torch
 
 from depthloop.io.cityscapes import Frame
 from tests.helpers import write_tiny_tree
+
+# The units pytest-xdist hands out (pyproject.toml: --dist loadgroup, in collection order), the
+# longest first so that no long one starts last: the xdist groups (tests sharing a fixture of
+# module or session scope) in this order, then these long tests, then the rest as collected
+# (tests/e2e before tests/unit). Only the order changes: every test still runs.
+FIRST_GROUPS = ("reproduced", "reliability_runs", "cluster_round3", "cluster")
+FIRST_TESTS = (
+    "test_tools.py::test_speed_times_every_row_at_a_tiny_size",
+    "test_distributed.py::",
+    "test_processes.py::test_sharded_predict_and_fill_match_one_process",
+)
+
+
+def _start_rank(item: pytest.Item) -> int:
+    group = item.get_closest_marker("xdist_group")
+    if group is not None:
+        name = group.args[0] if group.args else group.kwargs.get("name")
+        if name in FIRST_GROUPS:
+            return FIRST_GROUPS.index(name)
+    for rank, test in enumerate(FIRST_TESTS, start=len(FIRST_GROUPS)):
+        if test in item.nodeid:
+            return rank
+    return len(FIRST_GROUPS) + len(FIRST_TESTS)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    items.sort(key=_start_rank)  # stable: collection order within a rank
 
 
 @pytest.fixture(autouse=True)

@@ -190,7 +190,7 @@ SHRUNK = {
         "frames": {"test": 3},
     },
     "predict": {"batch_size": 4},
-    "completion": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2, "timing_frames": 2},
+    "completion": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2, "timing_frames": 1},
     "adapt": {"epochs": 1, "steps_per_epoch": 1, "batch_size": 4},
 }
 
@@ -256,12 +256,46 @@ def prepare_args(out: Path) -> list[str]:
 
 # ------------------------------------------------- a command in a forked process of its own
 
+_PRELOADED: set[str] = set()
+
+
+def forkserver(preload: list[str]):
+    """The ``multiprocessing`` forkserver context, importing ``preload`` besides what the other
+    test files asked for (one forkserver serves every file that runs in this process)."""
+    import multiprocessing
+
+    _PRELOADED.update(preload)
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(sorted(_PRELOADED))
+    return context
+
+
+def run_stage_forked(
+    context, stage: str, args: list[str], cwd: Path, params: dict, timeout_s: float = 120
+) -> subprocess.CompletedProcess:
+    """``run_stage`` in a process forked from ``context`` (``forkserver``): the same exit
+    status, stdout and stderr, without the seconds of imports of a fresh interpreter."""
+    (cwd / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    forked = ForkedRun(
+        context, timeout_s, args, cwd, cwd / "logs", stage=stage, separate_stderr=True
+    )
+    code = forked.wait()
+    return subprocess.CompletedProcess(args, code, forked.output, forked.errors)
+
 
 def forked_child(
-    argv: list, cwd: str, log: str, stage: str | None, umask: int | None, threads: int, setup
+    argv: list,
+    cwd: str,
+    log: str,
+    stage: str | None,
+    umask: int | None,
+    threads: int,
+    setup,
+    err_log: str | None = None,
 ) -> None:
     """Run in the forked process: ``depthloop ARGV`` or ``python -m stages.STAGE ARGV``, after
-    ``setup()`` (a module-level function: one fault to inject), if given."""
+    ``setup()`` (a module-level function: one fault to inject), if given; stdout to ``log``,
+    stderr there too or, given ``err_log``, there."""
     import runpy
 
     import torch
@@ -270,7 +304,8 @@ def forked_child(
 
     fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
     os.dup2(fd, 1)
-    os.dup2(fd, 2)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
+    os.dup2(fd if err_log is None else os.open(err_log, flags), 2)
     os.chdir(cwd)
     torch.set_num_threads(threads)
     if umask is not None:
@@ -287,7 +322,8 @@ def forked_child(
 class ForkedRun:
     """One command in its own process, forked from ``context`` (a forkserver that imported
     depthloop once: a real exit status and real signals without seconds of imports per case);
-    ``wait`` gives its exit status (-N: killed by signal N), ``output`` what it printed."""
+    ``wait`` gives its exit status (-N: killed by signal N), ``output`` what it printed (with
+    ``separate_stderr``: its stdout, and ``errors`` its stderr)."""
 
     def __init__(
         self,
@@ -300,11 +336,14 @@ class ForkedRun:
         umask: int | None = None,
         setup=None,
         threads: int = 1,
+        separate_stderr: bool = False,
     ) -> None:
         logs.mkdir(parents=True, exist_ok=True)
         self.log = logs / f"run{len(list(logs.iterdir()))}.log"
+        self.err_log = self.log.with_suffix(".err") if separate_stderr else None
         self.timeout_s = timeout_s
         args = ([str(a) for a in argv], str(cwd), str(self.log), stage, umask, threads, setup)
+        args += (None if self.err_log is None else str(self.err_log),)
         self.process = context.Process(target=forked_child, args=args)
         self.process.start()
 
@@ -321,6 +360,12 @@ class ForkedRun:
     @property
     def output(self) -> str:
         return self.log.read_bytes().decode("utf-8", "replace")
+
+    @property
+    def errors(self) -> str:
+        """What it wrote to stderr (``separate_stderr``; else it is in ``output``)."""
+        assert self.err_log is not None, "ForkedRun(..., separate_stderr=True) keeps stderr apart"
+        return self.err_log.read_bytes().decode("utf-8", "replace")
 
     @property
     def last_line(self) -> str:

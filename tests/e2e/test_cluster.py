@@ -14,6 +14,10 @@ distributed = pytest.importorskip("distributed")
 FRAMES = [Frame("test", "lindau", 0, n) for n in range(4)] + [Frame("val", "ulm", 1, 2)]
 
 
+# the tests of the module's cluster share one worker, so it starts once
+SHARED_CLUSTER = pytest.mark.xdist_group("cluster")
+
+
 @pytest.fixture(scope="module")
 def cluster():
     with distributed.LocalCluster(
@@ -32,6 +36,7 @@ def write_tree(root, frames=FRAMES, empty=()):
     return root
 
 
+@SHARED_CLUSTER
 @pytest.mark.parametrize("method", ["guided", "background"])
 def test_cluster_fill_is_the_local_fill_byte_for_byte(cluster, tmp_path, method):
     tree = write_tree(tmp_path / "tree")
@@ -45,6 +50,7 @@ def test_cluster_fill_is_the_local_fill_byte_for_byte(cluster, tmp_path, method)
     assert tree_files(tmp_path / "remote_conf") == tree_files(tmp_path / "local_conf")
 
 
+@SHARED_CLUSTER
 def test_cluster_fill_reports_skipped_frames_and_refuses_what_the_local_fill_refuses(
     cluster, tmp_path, capsys
 ):
@@ -60,6 +66,7 @@ def test_cluster_fill_reports_skipped_frames_and_refuses_what_the_local_fill_ref
     assert run(["fill", tree, tree / "disparity" / "x", "--cluster", cluster]) == 2
 
 
+@SHARED_CLUSTER
 def test_cluster_predict_is_the_local_predict_byte_for_byte(cluster, tmp_path):
     import torch
 

@@ -1,4 +1,6 @@
-"""What the command says when INPUT lacks something, each case in its own process.
+"""What the command says when INPUT lacks something, each case in its own process (forked from
+a forkserver that imported depthloop once, as in test_no_data_loss.py: a real exit status and
+a stderr of its own, without seconds of imports per case).
 
 Each message is ``<file>: <problem>; <fix>``: exit 2, one line, no traceback, nothing written
 and every input byte-identical (hashed before and after).
@@ -15,9 +17,25 @@ from pathlib import Path
 import pytest
 
 from depthloop.io.cityscapes import Frame, frame_path, write_png
-from tests.helpers import ROOT, tiny_frame_arrays, tiny_guided_checkpoint, write_tiny_tree
+from tests.helpers import (
+    ROOT,
+    ForkedRun,
+    forkserver,
+    tiny_frame_arrays,
+    tiny_guided_checkpoint,
+    write_tiny_tree,
+)
 
 CASE_TIMEOUT_S = 120
+FORKSERVER = forkserver(["depthloop.cli", "tests.helpers"])
+LOGS: list[Path] = []  # the current test's folder for the runs' logs, outside its work folder
+
+
+@pytest.fixture(autouse=True)
+def _logs(tmp_path_factory):
+    LOGS.append(tmp_path_factory.mktemp("logs"))
+    yield
+    LOGS.pop()
 
 
 def hashes(root: Path) -> dict[str, str]:
@@ -31,11 +49,11 @@ def hashes(root: Path) -> dict[str, str]:
 
 
 def depthloop(*argv, cwd: Path) -> subprocess.CompletedProcess:
-    """``python -m depthloop ARGV`` in its own process."""
-    command = [sys.executable, "-m", "depthloop", *map(str, argv)]
-    return subprocess.run(
-        command, cwd=cwd, capture_output=True, text=True, timeout=CASE_TIMEOUT_S, check=False
-    )
+    """``depthloop ARGV`` (what ``python -m depthloop`` runs: depthloop.cli.main) in its own
+    process, forked; its exit status, stdout and stderr."""
+    run = ForkedRun(FORKSERVER, CASE_TIMEOUT_S, argv, cwd, LOGS[-1], separate_stderr=True)
+    code = run.wait()
+    return subprocess.CompletedProcess(argv, code, run.output, run.errors)
 
 
 def refused(result: subprocess.CompletedProcess) -> str:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import errno
 import functools
 import json
-import multiprocessing
 import os
 import signal
 import sys
@@ -34,6 +33,7 @@ from tests.helpers import (
     TINY_CAMERA,
     ForkedRun,
     base_params,
+    forkserver,
     prepare_args,
     save_tiny_checkpoint,
     shown,
@@ -45,8 +45,7 @@ from tests.helpers import (
 MODEL_SIZE = (32, 16)
 MODEL_ARGS = {"in_channels": 2, "out_channels": 1, "base_width": 4, "depth": 2, "separable": False}
 CASE_TIMEOUT_S = 60
-FORKSERVER = multiprocessing.get_context("forkserver")
-FORKSERVER.set_forkserver_preload(
+FORKSERVER = forkserver(
     [
         "depthloop.cli",
         "depthloop.network.export",

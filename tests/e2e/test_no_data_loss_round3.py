@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import errno
 import functools
-import multiprocessing
 import os
 import time
 from pathlib import Path
@@ -26,6 +25,7 @@ from depthloop.network.unet import UNet
 from depthloop.pipeline.frame_jobs import Job
 from tests.helpers import (
     ForkedRun,
+    forkserver,
     save_tiny_checkpoint,
     snapshot,
     tiny_frame_arrays,
@@ -37,8 +37,7 @@ MODEL_SIZE = (32, 16)
 MODEL_ARGS = {"in_channels": 2, "out_channels": 1, "base_width": 4, "depth": 2, "separable": False}
 CASE_TIMEOUT_S = 90
 DRIVER_THREADS = 3  # torch threads of a run: neither a Dask worker's 1 nor this machine's default
-FORKSERVER = multiprocessing.get_context("forkserver")
-FORKSERVER.set_forkserver_preload(["depthloop.cli", "tests.helpers", "test_no_data_loss_round3"])
+FORKSERVER = forkserver(["depthloop.cli", "tests.helpers", "test_no_data_loss_round3"])
 
 
 # ------------------------------------------------------------------------------------ harness
@@ -364,6 +363,10 @@ def write_decoy(root: Path) -> None:
     save(root / "models" / "completion.pt", COMPLETION_KIND, MODEL_ARGS | {"base_width": 8})
 
 
+# the tests of the module's cluster share one worker, so it starts once
+SHARED_CLUSTER = pytest.mark.xdist_group("cluster_round3")
+
+
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
     """Two worker processes started in a folder holding another tree and other checkpoints
@@ -393,6 +396,7 @@ def two_runs(work, tmp_path, argv_of, cluster, threads=DRIVER_THREADS) -> tuple[
     return outputs["local"], outputs["remote"]
 
 
+@SHARED_CLUSTER
 @pytest.mark.parametrize(
     "options",
     [
@@ -415,6 +419,7 @@ def test_cluster_fills_the_drivers_files_with_its_thread_count(work, tmp_path, c
         assert DRIVER_THREADS in client.run(torch.get_num_threads).values()
 
 
+@SHARED_CLUSTER
 def test_cluster_predict_is_the_local_predict_with_the_drivers_checkpoint(work, tmp_path, cluster):
     def argv(out):
         return ["predict", "cityscapes", out, "--loop-model", "models/unet.pt"]
@@ -423,6 +428,7 @@ def test_cluster_predict_is_the_local_predict_with_the_drivers_checkpoint(work, 
     assert remote == local and len(local) > 4
 
 
+@SHARED_CLUSTER
 def test_a_worker_that_sees_another_checkpoint_refuses(work, tmp_path, cluster):
     """The same absolute path holding other bytes on a worker (here: the file changed after the
     driver hashed it)."""
@@ -458,6 +464,7 @@ def heavy_tree(root: Path, count: int, bad: int) -> Path:
     return root
 
 
+@SHARED_CLUSTER
 def test_a_failed_cluster_fill_leaves_no_temporary_behind(work, tmp_path, cluster):
     source = heavy_tree(work / "heavy", 24, bad=1)
     before = snapshot(work)

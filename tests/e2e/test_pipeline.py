@@ -9,6 +9,9 @@ import pytest
 
 from tests.helpers import run
 
+# one worker runs every test of the shared repro (conftest.py), test_remote.py's too
+pytestmark = pytest.mark.xdist_group("reproduced")
+
 
 @pytest.fixture
 def repro(reproduced) -> Path:

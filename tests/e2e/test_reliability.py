@@ -28,12 +28,22 @@ from tests.helpers import (
     BAD_TREE_COUNTS,
     SHRUNK,
     base_params,
+    forkserver,
     prepare_args,
     run,
-    run_stage,
+    run_stage_forked,
     shrunk_project,
     write_tiny_tree,
 )
+
+# each stage case runs in a process forked from a forkserver that imported the stages once
+FORKSERVER = forkserver(["depthloop.cli", "stages.prepare", "stages.train", "tests.helpers"])
+
+
+def run_stage(stage: str, args: list[str], cwd: Path, params: dict):
+    """``python -m stages.<stage> ARGS`` in ``cwd`` with ``params``, in a forked process."""
+    return run_stage_forked(FORKSERVER, stage, args, cwd, params)
+
 
 LAST_FRAME = Frame("test", "city2", 0, 0)  # read last: earlier frames are half-written by then
 
@@ -245,6 +255,8 @@ TINY = SHRUNK | {
     "predict": {"batch_size": 1, "workers": 1},
 }
 KILL_TIMEOUT_S = 240
+# the tests of the two runs below share one worker, so each run happens once
+SHARED_RUNS = pytest.mark.xdist_group("reliability_runs")
 
 
 def file_hashes(project: Path, folders=("data", "models")) -> dict[str, str]:
@@ -347,6 +359,7 @@ def interrupted(source_tree, tmp_path_factory):
     return project, at_kill, rerun
 
 
+@SHARED_RUNS
 def test_killed_stage_leaves_no_partial_output(uninterrupted, interrupted):
     project, at_kill, rerun = interrupted
     assert at_kill["partial_tmp"] is not None, "the kill did not land while predict@1 wrote"
@@ -363,6 +376,7 @@ def test_killed_stage_leaves_no_partial_output(uninterrupted, interrupted):
     assert "up to date" in run(["dvc", "status", TARGET], project).stdout
 
 
+@SHARED_RUNS
 @pytest.mark.parametrize(
     ("stage", "outputs"),
     [("prepare", ("prepared", "gen_0")), ("predict@1", ("pred_1",)), ("fill@1", ("gen_1",))],
@@ -378,6 +392,7 @@ def test_same_params_and_seed_give_identical_outputs(uninterrupted, interrupted,
     assert locks[0]["stages"][stage]["outs"] == locks[1]["stages"][stage]["outs"]
 
 
+@SHARED_RUNS
 def test_source_data_is_never_written(source_tree, uninterrupted, interrupted):
     root, before = source_tree
     read = yaml.safe_load((uninterrupted / "metrics" / "prepare.json").read_text())

@@ -5,7 +5,12 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+import pytest
+
 from tests.helpers import run
+
+# on the worker that holds the shared repro (conftest.py), with test_pipeline.py
+pytestmark = pytest.mark.xdist_group("reproduced")
 
 
 def file_hashes(project: Path) -> dict[str, str]:
