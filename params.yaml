@@ -10,9 +10,9 @@ synthesize:
   width: 480  # native resolution of the embedded dataset: 2:1 like Cityscapes' 2048x1024
   height: 240
   seed: 0  # every frame's scene derives from it: same seed, same bytes
-  # 200/50 -> 100/25 train/val frames for the first run's time (every training step, predict
+  # 200/50 -> 150/35 train/val frames for the first run's time (every training step, predict
   # and fill scale with them; COST filled in from the run); the test split stays 50 for the scores
-  frames: {train: 100, val: 25, test: 50}
+  frames: {train: 150, val: 35, test: 50}
   workers: 2  # rendering processes; output does not depend on it
   baseline_m: 0.209  # Cityscapes' stereo baseline (the paper's "22 cm" is a rounding)
   fx_px: 530.16  # Cityscapes' 2262 px focal length scaled to 480 px width
