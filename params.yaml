@@ -10,9 +10,14 @@ synthesize:
   width: 480  # native resolution of the embedded dataset: 2:1 like Cityscapes' 2048x1024
   height: 240
   seed: 0  # every frame's scene derives from it: same seed, same bytes
-  # 200/50 -> 150/35 train/val frames for the first run's time (every training step, predict
-  # and fill scale with them; COST filled in from the run); the test split stays 50 for the scores
-  frames: {train: 150, val: 35, test: 50}
+  # 200/50 -> 100/25 train/val frames for the first run's time (every training step, predict
+  # and fill scale with them; the test split stays 50 for the scores). What it cost, with the
+  # other cuts of that run (0.10.0's committed metrics -> 0.11.0's): Table 2 accuracy 42.65 ->
+  # 20.34 % at k = 1 and 78.43 -> 74.82 % at k = 5 (hole MAE 2.57 -> 2.13 px); completion
+  # accuracy 78.04 -> 65.86 % (hole MAE 2.58 -> 2.32 px); guided_gt 0.556 -> 0.547 px on the
+  # test split, 4.15 -> 3.68 on the real frames. 150/35 ran the first command in 19.6 min
+  # against 14.6 and scored no better (k = 5 71.96 %, guided_gt 0.56 px): within the spread
+  frames: {train: 100, val: 25, test: 50}
   workers: 2  # rendering processes; output does not depend on it
   baseline_m: 0.209  # Cityscapes' stereo baseline (the paper's "22 cm" is a rounding)
   fx_px: 530.16  # Cityscapes' 2262 px focal length scaled to 480 px width
@@ -70,7 +75,8 @@ completion:
   lr: 0.001
   seed: 0
   # test frames timed for ms/frame (completion against predict+fill, and every method of the
-  # evaluate stages), after 3 untimed calls; 20 -> 6 for the first run's time (COST)
+  # evaluate stages), after 3 untimed calls; 20 -> 6 for the first run's time: a median of 6
+  # calls instead of 20, no score changes
   timing_frames: 6
 
 guided:
@@ -85,7 +91,9 @@ guided:
   depth: 4  # 4 down / 4 up: a receptive field wide enough for the 40 px left-border band
   separable: true  # depthwise-separable convs: the 19 ms/frame target at 480x320 needs them
   # 12 -> 8 -> 6 for the first run's time: val hole MAE at 8 against 12 was 0.542 vs 0.540 px
-  # (gt) and 0.358 vs 0.357 px (self) in the logs of the run before that cut; 8 -> 6 (COST)
+  # (gt) and 0.358 vs 0.357 px (self) in the logs of the run before that cut; 8 -> 6 with the
+  # frame cut: val hole MAE 0.547 -> 0.536 px (gt, on the smaller val split), val NLL -0.78 ->
+  # -0.56: the Laplace scale is fitted less, mean b / MAE on the real frames 0.96 -> 2.02
   epochs: 6
   batch_size: 8
   lr: 0.003  # higher than the paper's networks: the residual starts near the right answer
@@ -108,7 +116,9 @@ shifted:
   fx_px: 1060.32  # twice the embedded focal length: disparities twice as large
   max_disparity: 128  # the wider search range, and its wider left-border band
   seed: 1
-  frames: {test: 20}  # 30 -> 20 for the first run's time (COST)
+  # 30 -> 20 for the first run's time (~20 s of evaluate_shifted): a smaller test set, other
+  # frames; stereo_background 1.77 -> 1.98 px and nearest 2.77 -> 2.83 px over the 20
+  frames: {test: 20}
 
 real:
   # Real stereo pairs with ground truth from installed packages (depthloop/data/real_frames.py),
@@ -166,11 +176,13 @@ adapt:
   trees:
     real: data/real
     shifted: data/shifted
-  # 2 epochs of 20 steps of 8 crops (256x160, 4 per hidden frame, the band matched again):
-  # ~1.7 CPU-s a step, ~45 s per tree on 2 quiet cores (2.5 min on busy ones), ~1.5 min of
-  # the default dvc repro for both; 2 x 10 steps moved the filler almost nowhere (README, adapt)
+  # 2 epochs of 15 steps of 8 crops (256x160, 4 per hidden frame, the band matched again):
+  # ~1.7 CPU-s a step; adapt@real took 34 s and adapt@shifted 37 s of the first run on 2 quiet
+  # cores; 2 x 10 steps moved the filler almost nowhere (README, adapt)
   epochs: 2
-  steps_per_epoch: 15  # 20 -> 15 for the first run's time (COST)
+  # 20 -> 15 for the first run's time (~15 s per tree), with the filler's own cuts:
+  # guided_adapted 3.61 -> 3.84 px on the real frames, 1.85 -> 1.84 px on the shifted camera
+  steps_per_epoch: 15
   batch_size: 8  # the guided filler's own batch size
   lr: 0.003  # guided.lr, the one-cycle peak the filler was trained with
   seed: 0
