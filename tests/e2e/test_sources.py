@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import yaml
 
 from depthloop.pipeline.synthesize import PLACEHOLDER_FILE
@@ -16,20 +14,24 @@ from tests.helpers import (
     write_tiny_tree,
 )
 
-RENDER_SECONDS = 20  # far below rendering even the shrunk test tree, far above a placeholder
+
+def test_synthesize_shows_its_progress_bar_when_it_renders(tmp_path):
+    """The control of the placeholder test's check that nothing was rendered."""
+    result = run_stage("synthesize", ["--out", str(tmp_path / "out")], tmp_path, base_params())
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "synthesize:" in result.stderr and "frame/s" in result.stderr
 
 
 def test_synthesize_writes_only_a_placeholder_for_cityscapes(tmp_path):
     params = base_params()
     params["data"] |= {"source": "cityscapes", "root": str(tmp_path / "cityscapes")}
     out = tmp_path / "synthetic"
-    start = time.perf_counter()
     result = run_stage("synthesize", ["--out", str(out)], tmp_path, params)
-    seconds = time.perf_counter() - start
     assert result.returncode == 0, result.stderr[-2000:]
     assert sorted(p.name for p in out.rglob("*")) == [PLACEHOLDER_FILE]
     assert "data.root" in (out / PLACEHOLDER_FILE).read_text()
-    assert seconds < RENDER_SECONDS, seconds  # 300 default frames are not rendered
+    # nothing was rendered: rendering shows its progress bar ("synthesize: ... frame/s")
+    assert "synthesize:" not in result.stderr and "frame/s" not in result.stderr
     first = (out / PLACEHOLDER_FILE).read_bytes()
     params["data"]["root"] = str(tmp_path / "elsewhere")  # data.root is prepare's, not its
     assert run_stage("synthesize", ["--out", str(out)], tmp_path, params).returncode == 0
