@@ -103,7 +103,10 @@ def onnx_bytes(model: torch.nn.Module, shape: tuple[int, ...]) -> bytes:
     # torch's stub omits Module.to(memory_format=...), which its docs and code accept
     model = copy.deepcopy(model).cpu().to(memory_format=plain).eval()  # type: ignore[call-overload]
     buffer = io.BytesIO()
-    with warnings.catch_warnings():
+    # no_grad: the trace runs the network once at the full size, and with autograd on every
+    # activation is kept for a backward that never comes (a 683x341 guided trace peaked about
+    # 170 MB higher); the graph is the same byte for byte
+    with warnings.catch_warnings(), torch.no_grad():
         # the fixed-size trace is intended (see the module docstring); say nothing about it
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
         warnings.simplefilter("ignore", DeprecationWarning)
