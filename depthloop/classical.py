@@ -235,6 +235,50 @@ def line_sides(
     return (*side(True), *side(False))
 
 
+def _nearest_in_empty_lines(
+    image: np.ndarray, filled: np.ndarray, lines: np.ndarray, axis: int
+) -> np.ndarray:
+    """``_nearest_filled(image, filled)`` in the lines ``lines`` (indices, ascending; rows for
+    ``axis`` 1, columns for ``axis`` 0) that have no filled pixel, from the exact transform of
+    the lines within reach of them only: rows ``(len(lines), W)``, columns ``(H, len(lines))``.
+
+    The transform runs on a crop of lines around them, first twice as many either side as
+    there are empty lines. A pixel's nearest filled pixel in the crop is its nearest in the
+    frame where it is nearer than every line outside the crop; otherwise its distance bounds
+    the true one, and the crop widened by the largest such distance holds every candidate.
+    Lines outside then hold no pixel as near, so the transform, run in the map's own
+    orientation, breaks its ties as on the whole frame (tests/unit/fill/test_background_runs.py
+    checks it against the whole frame on random masks with ties). On a 2048x1024 street frame
+    whose bottom 85 rows are empty it transforms about 250 rows instead of 1024.
+    """
+    length = filled.shape[0] if axis == 1 else filled.shape[1]
+    reach = 2 * len(lines)
+    while True:
+        crop = slice(max(0, int(lines[0]) - reach), min(length, int(lines[-1]) + reach + 1))
+        window = (crop,) if axis == 1 else (slice(None), crop)
+        along = lines - crop.start  # the empty lines' places in the crop
+        picked = (along,) if axis == 1 else (slice(None), along)
+        rows, cols = (
+            index[picked]
+            for index in ndimage.distance_transform_edt(
+                ~filled[window], return_distances=False, return_indices=True
+            )
+        )
+        # each picked pixel's place in the crop, and the nearest line outside it either side
+        if axis == 1:
+            along = along[:, None]
+            distance = np.hypot(rows - along, cols - np.arange(rows.shape[1])[None, :])
+        else:
+            along = along[None, :]
+            distance = np.hypot(rows - np.arange(rows.shape[0])[:, None], cols - along)
+        before = along + 1 if crop.start > 0 else np.inf
+        after = crop.stop - crop.start - along if crop.stop < length else np.inf
+        # a crop without a filled pixel has index -1 everywhere: never taken
+        if (rows >= 0).all() and (distance < np.minimum(before, after)).all():
+            return image[window][rows, cols]
+        reach = int(np.ceil(distance.max())) + 1 if (rows >= 0).all() else 2 * reach
+
+
 def _fill_empty_lines(
     filled: np.ndarray,
     disparity: np.ndarray,
@@ -243,13 +287,19 @@ def _fill_empty_lines(
     nearest: np.ndarray | None = None,
 ) -> np.ndarray:
     """Lines (along ``axis``) with no measurement at all take the nearest valid pixel in 2-D
-    (``nearest``: the frame's nearest fill, when the caller has it already)."""
+    (``nearest``: the frame's nearest fill, when the caller has it already; otherwise the exact
+    transform of the lines near them: ``_nearest_in_empty_lines``)."""
     empty = ~valid.any(axis=axis, keepdims=True)
     if not empty.any():
         return filled
-    if nearest is None:
-        nearest = _nearest_filled(disparity, valid)
-    return np.where(empty, nearest, filled)
+    if nearest is not None:
+        return np.where(empty, nearest, filled)
+    lines = np.flatnonzero(empty)
+    result = filled.copy()
+    result[(lines,) if axis == 1 else (slice(None), lines)] = _nearest_in_empty_lines(
+        disparity, valid, lines, axis
+    )
+    return result
 
 
 def background_from_sides(

@@ -48,7 +48,10 @@ BAND_SEARCH_RANGES = 4
 # threads, each strip with this many more rows above and below so that its paths start outside
 # the rows it keeps. The result depends on the strips, never on the thread count; on a
 # 2048x1382 frame it is 1.4-1.6x faster on 2 cores and agrees with one whole match at 99.7 %
-# of the pixels (0.004 px apart where both are valid).
+# of the pixels (0.004 px apart where both are valid). Each strip is matched only as wide as
+# its own rows' bands need (``measure_in_strips``' ``row_columns``): on the bench's 2048x1024
+# frames the match takes about a fifth less, and over the real, shifted and test frames 48 of
+# 76 fills keep every bit while no hole MAE moves by more than 0.0001 px.
 STRIP_ROWS = 128
 STRIP_OVERLAP_ROWS = 16
 # a band match is kept only within the frame's measured disparities widened by this much: the
@@ -123,23 +126,37 @@ def _search_range(largest_measured: float) -> int:
 
 
 def measure_in_strips(
-    left: np.ndarray, right: np.ndarray, search: int
+    left: np.ndarray, right: np.ndarray, search: int, row_columns: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """``measure_disparity`` of a rectified pair with a ``search`` px range, in strips of
-    ``STRIP_ROWS`` rows matched in OpenCV's threads (``cv2.getNumThreads``)."""
-    height = left.shape[0]
+    ``STRIP_ROWS`` rows matched in OpenCV's threads (``cv2.getNumThreads``).
 
-    def strip(start: int) -> tuple[np.ndarray, np.ndarray]:
+    With ``row_columns`` (how many of the first columns each row needs, int per row), a strip
+    is matched on the first columns its rows need (the most of them; none: not matched) and
+    is left unmeasured (0, invalid) right of them. SGBM's cost grows with the columns it
+    matches, and a band is as wide as its rows' holes at the left border, so a strip of rows
+    whose band is narrow is not matched as wide as the frame's widest band.
+    """
+    height, width = left.shape[:2]
+    needed = np.full(height, width) if row_columns is None else np.minimum(row_columns, width)
+    disparity = np.zeros((height, width), np.float32)
+    valid = np.zeros((height, width), bool)
+
+    def strip(start: int) -> None:
+        columns = int(needed[start : start + STRIP_ROWS].max())
+        if columns == 0:
+            return
         top, bottom = max(0, start - STRIP_OVERLAP_ROWS), start + STRIP_ROWS + STRIP_OVERLAP_ROWS
         rows = slice(start - top, start - top + STRIP_ROWS)
-        disparity, valid = measure_disparity(
-            left[top:bottom], right[top:bottom], search, MATCH_BLOCK_SIZE
+        matched, matched_valid = measure_disparity(
+            left[top:bottom, :columns], right[top:bottom, :columns], search, MATCH_BLOCK_SIZE
         )
-        return disparity[rows], valid[rows]
+        kept = slice(start, start + STRIP_ROWS)
+        disparity[kept, :columns], valid[kept, :columns] = matched[rows], matched_valid[rows]
 
     with ThreadPoolExecutor(max(1, cv2.getNumThreads())) as pool:
-        strips = list(pool.map(strip, range(0, height, STRIP_ROWS)))
-    return np.concatenate([d for d, _ in strips]), np.concatenate([v for _, v in strips])
+        list(pool.map(strip, range(0, height, STRIP_ROWS)))
+    return disparity, valid
 
 
 def remeasure_band(
@@ -175,7 +192,9 @@ def remeasure_band(
         )
         for view in (left, right)
     )
-    matched, matched_valid = measure_in_strips(left_padded, right_padded, pad)
+    # each row needs its band (within the kept columns), the crop margin and the pad
+    needed = np.where(band_width > 0, pad + np.minimum(band_width, kept) + CROP_MARGIN_PX, 0)
+    matched, matched_valid = measure_in_strips(left_padded, right_padded, pad, needed)
     matched, matched_valid = matched[:, pad : pad + kept], matched_valid[:, pad : pad + kept]
     band_columns = np.arange(kept, dtype=np.float32)[None, :]
     visible = matched <= band_columns

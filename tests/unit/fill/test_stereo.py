@@ -134,6 +134,27 @@ def test_strips_give_the_same_match_on_any_thread_count(pair, monkeypatch):
     assert (matches[0][1] == whole[1]).mean() > 0.95
 
 
+def test_a_strip_is_matched_on_the_columns_its_rows_need(pair, monkeypatch):
+    from depthloop.fill import stereo
+
+    left, right, _, _ = pair
+    monkeypatch.setattr(stereo, "STRIP_ROWS", 10)  # 4 strips of 10 rows
+    wide = measure_in_strips(left, right, SEARCH_PX)
+    needed = np.full(HEIGHT, WIDTH)
+    needed[:10] = 0  # the first strip needs nothing: not matched
+    needed[10:20] = SEARCH_PX + 20  # the second one its first 52 columns (one row 60)
+    needed[15] = SEARCH_PX + 28
+    disparity, valid = measure_in_strips(left, right, SEARCH_PX, needed)
+    assert disparity.shape == valid.shape == (HEIGHT, WIDTH)
+    assert not valid[:10].any() and (disparity[:10] == 0).all()
+    assert not valid[10:20, SEARCH_PX + 28 :].any()
+    alone = measure_in_strips(left[:, : SEARCH_PX + 28], right[:, : SEARCH_PX + 28], SEARCH_PX)
+    np.testing.assert_array_equal(disparity[10:20, : SEARCH_PX + 28], alone[0][10:20])
+    # the strips whose rows need every column: the whole match
+    np.testing.assert_array_equal(disparity[20:], wide[0][20:])
+    np.testing.assert_array_equal(valid[20:], wide[1][20:])
+
+
 def test_the_band_is_matched_again_within_its_search_ranges_only(pair, monkeypatch):
     from depthloop.fill import stereo
 
