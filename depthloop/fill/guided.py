@@ -43,6 +43,34 @@ from depthloop.stereo.holes import left_band
 NETWORK_MAX_WIDTH = 768
 
 
+def at_holes(values: np.ndarray, holes: np.ndarray) -> np.ndarray:
+    """(C, N) values of a (C, H, W) array at the N pixels of flat indices ``holes`` (an index
+    take: several times faster than a boolean mask per channel)."""
+    return values.reshape(len(values), -1).take(holes, axis=1)
+
+
+def mixture_at_holes(
+    codes: np.ndarray,
+    holes: np.ndarray,
+    candidates: np.ndarray,
+    raw: np.ndarray,
+    scale: float,
+    residual_fraction: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One frame's (filled codes, confidence) from the candidate fills in px and the network's
+    raw output at its hole pixels (flat indices ``holes``): (len(CANDIDATES), N) and
+    (GUIDED_OUTPUTS, N). Measured pixels keep their code bit-exact and confidence 1."""
+    unit = np.float32(scale)
+    predicted, log_scale = mixture_prediction(
+        torch.from_numpy(raw)[None], torch.from_numpy(candidates / unit)[None], residual_fraction
+    )
+    filled = codes.copy()
+    filled.ravel()[holes] = encode_disparity(np.maximum(predicted[0, 0].numpy() * unit, 0))
+    confidence = np.ones(codes.shape, np.float32)
+    confidence.ravel()[holes] = confidence_from_scale(np.exp(log_scale[0, 0].numpy()) * unit)
+    return filled, confidence
+
+
 def guided_result(
     codes: np.ndarray,
     candidates: np.ndarray,
@@ -53,20 +81,18 @@ def guided_result(
     """One frame's (filled codes, confidence) from its candidate fills (len(CANDIDATES), H, W)
     in px and the network's raw output (GUIDED_OUTPUTS, H, W), whichever runtime produced it.
 
-    The mixture is evaluated at the hole pixels only; measured pixels keep their code
-    bit-exact and confidence 1.
+    The mixture is evaluated at the hole pixels only (``mixture_at_holes``); measured pixels
+    keep their code bit-exact and confidence 1.
     """
-    holes = codes == 0
-    unit = np.float32(scale)
-    hole_candidates = torch.from_numpy(candidates[:, holes] / unit)[None]
-    predicted, log_scale = mixture_prediction(
-        torch.from_numpy(raw[:, holes])[None], hole_candidates, residual_fraction
+    holes = hole_pixels(codes)
+    return mixture_at_holes(
+        codes, holes, at_holes(candidates, holes), at_holes(raw, holes), scale, residual_fraction
     )
-    filled = codes.copy()
-    filled[holes] = encode_disparity(np.maximum(predicted[0, 0].numpy() * unit, 0))
-    confidence = np.ones(codes.shape, np.float32)
-    confidence[holes] = confidence_from_scale(np.exp(log_scale[0, 0].numpy()) * unit)
-    return filled, confidence
+
+
+def hole_pixels(codes: np.ndarray) -> np.ndarray:
+    """Flat indices of a map's holes (code 0), in raster order."""
+    return np.flatnonzero(codes == 0)
 
 
 def network_stride(width: int, max_width: int | None) -> int:
@@ -82,6 +108,19 @@ def upsampled(raw: np.ndarray, height: int, width: int) -> np.ndarray:
         return raw
     return np.stack(
         [cv2.resize(channel, (width, height), interpolation=cv2.INTER_LINEAR) for channel in raw]
+    )
+
+
+def upsampled_at_holes(raw: np.ndarray, holes: np.ndarray, height: int, width: int) -> np.ndarray:
+    """``at_holes(upsampled(raw, height, width), holes)``, one channel resized at a time: a
+    2048x1024 frame holds one full-size channel (8 MB) instead of all of them (50 MB)."""
+    if raw.shape[1:] == (height, width):
+        return at_holes(raw, holes)
+    return np.stack(
+        [
+            cv2.resize(channel, (width, height), interpolation=cv2.INTER_LINEAR).take(holes)
+            for channel in raw
+        ]
     )
 
 
@@ -117,7 +156,9 @@ def guided_prepare(
     max_width: int | None = NETWORK_MAX_WIDTH,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Everything of a frame's guided fill before the network: (codes, network input,
-    candidate fills at full size, disparity unit); ``network_input`` at the frame's stride.
+    candidate fills at the holes (len(CANDIDATES), N) in the raster order of ``hole_pixels``,
+    disparity unit); ``network_input`` at the frame's stride. A prepared frame waiting for the
+    network holds the candidates at its holes only.
 
     With the ``right`` view, the left-border band is matched again first
     (``depthloop.fill.stereo.remeasure_band``) and the re-measured pixels count as measured
@@ -128,7 +169,8 @@ def guided_prepare(
         disparity, valid = remeasure_band(disparity, valid, rgb, right)
         codes = encode_disparity(disparity, valid)  # measured codes survive the round trip
     stride = network_stride(codes.shape[1], max_width)
-    return (codes, *network_input(disparity, valid, rgb, stride))
+    x, candidates, scale = network_input(disparity, valid, rgb, stride)
+    return codes, x, at_holes(candidates, hole_pixels(codes)), scale
 
 
 def guided_finish(
@@ -139,10 +181,11 @@ def guided_finish(
     candidates: np.ndarray,
     scale: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The network on ``guided_prepare``'s input, its output resized to the frame, and the
-    mixture: (filled uint16 codes, float32 confidence)."""
-    raw = upsampled(network(x), *codes.shape)
-    return guided_result(codes, candidates, raw, scale, residual_fraction_of(loaded))
+    """The network on ``guided_prepare``'s input, its output resized to the frame at the holes,
+    and the mixture: (filled uint16 codes, float32 confidence)."""
+    holes = hole_pixels(codes)
+    raw = upsampled_at_holes(network(x), holes, *codes.shape)
+    return mixture_at_holes(codes, holes, candidates, raw, scale, residual_fraction_of(loaded))
 
 
 def guided_fill(

@@ -13,7 +13,6 @@ import cv2
 import numpy as np
 import torch
 
-from depthloop.classical import background_from_sides, interpolation_from_sides, line_sides
 from depthloop.stereo.holes import left_band
 
 # the classical fills the network mixes, in channel order: the nearest measurement (2-D), the
@@ -58,25 +57,79 @@ def nearest_measurement(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.nd
     return nearest, np.asarray(distance, np.float32)
 
 
+def _row_hole_runs(
+    disparity: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The runs of holes along the rows, in raster order: (length, value before, value after,
+    empty row) of each run, a missing side NaN, a run of a row without any measurement
+    flagged empty. ``np.repeat(..., length)`` gives each hole's value in the raster order of
+    ``np.flatnonzero(~valid)``."""
+    height, width = valid.shape
+    # hole runs never cross rows: each row padded by a measured column either side; the 1-D
+    # diff of the flat frame finds them several times faster than a 2-D nonzero
+    holes = np.zeros((height, width + 2), np.int8)
+    np.logical_not(valid, out=holes[:, 1:-1].view(np.bool_))
+    step = np.diff(holes.ravel())  # +1 where a run starts, -1 one past where it ends
+    starts, ends = np.flatnonzero(step == 1), np.flatnonzero(step == -1)
+    rows = starts // (width + 2)
+    first, end = starts - rows * (width + 2), ends - rows * (width + 2)  # columns in the row
+    flat, offsets, missing = disparity.ravel(), rows * width, np.float32(np.nan)
+    has_before, has_after = first > 0, end < width
+    before = np.where(has_before, flat[offsets + np.maximum(first - 1, 0)], missing)
+    after = np.where(has_after, flat[offsets + np.minimum(end, width - 1)], missing)
+    return end - first, before, after, ~(has_before | has_after)
+
+
+def _runs_fill(
+    fill: np.ndarray, holes: np.ndarray, values: np.ndarray, empty: np.ndarray, nearest: np.ndarray
+) -> None:
+    """Write the hole values ``values`` (raster order of the flat indices ``holes``) into
+    ``fill``; the holes of the runs flagged ``empty`` (repeated per hole) take ``nearest``."""
+    flat = fill.ravel()
+    flat[holes] = values
+    if empty.any():
+        lines = holes[empty]
+        flat[lines] = nearest.ravel()[lines]
+
+
 def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The ``CANDIDATES`` fills of a frame, float32 (len(CANDIDATES), H, W) in px, and the
     distance (px) of every pixel to its nearest measurement.
 
-    The classical functions' values, each computed once: the nearest measurement
-    (``nearest_measurement``) also fills lines without a measurement, one pass over the rows
-    gives both row fills, and the column fill runs along the rows of the transposed frame.
+    The classical functions' values bit for bit, computed at the holes only from the runs of
+    holes along the rows (``_row_hole_runs``; the columns as rows of the transposed frame):
+    each run's two neighbours give both row fills, as ``background_from_sides`` and
+    ``interpolation_from_sides`` compute them from ``line_sides``, without a scan of every
+    pixel. The nearest measurement (``nearest_measurement``) fills lines without one.
     """
     nearest, distance = nearest_measurement(disparity, valid)
-    row_sides = line_sides(disparity, valid, axis=1)
-    across = np.ascontiguousarray(disparity.T), np.ascontiguousarray(valid.T)
-    columns = background_from_sides(line_sides(*across, axis=1), *across, 1, nearest.T)
-    fills = [
-        nearest,
-        background_from_sides(row_sides, disparity, valid, 1, nearest),
-        columns.T,
-        interpolation_from_sides(row_sides, disparity, valid, nearest),
-    ]
-    return np.stack(fills), distance
+    fills = np.empty((len(CANDIDATES), *valid.shape), np.float32)
+    fills[0] = nearest
+    fills[1:] = disparity  # the measured pixels; every hole is written below
+    holes = np.flatnonzero(~valid)  # raster order: the row runs' order
+    length, before, after, empty = _row_hole_runs(disparity, valid)
+    empty_holes = np.repeat(empty, length)
+    # background: the farther (smaller) side; fmin ignores a missing (NaN) one
+    _runs_fill(fills[1], holes, np.repeat(np.fmin(before, after), length), empty_holes, nearest)
+    # row interpolation: a hole k + 1 px into a gap of length + 1 px between its neighbours
+    # weighs the right one (k + 1) / (length + 1), in float64 as interpolation_from_sides
+    # computes it; one side missing: the other's value
+    first_hole = np.repeat(np.cumsum(length) - length, length)
+    weight = (np.arange(1, len(holes) + 1) - first_hole) / np.repeat(length + 1, length)
+    one_sided = np.isnan(before) | np.isnan(after)
+    interpolated = np.repeat(before, length) + np.repeat(after - before, length) * weight
+    side = np.where(np.isnan(before), after, before)
+    interpolated = np.where(np.repeat(one_sided, length), np.repeat(side, length), interpolated)
+    _runs_fill(fills[3], holes, interpolated, empty_holes, nearest)
+    # background of the columns: the rows of the transposed frame, scattered back
+    across_valid = np.ascontiguousarray(valid.T)
+    length, before, after, empty = _row_hole_runs(np.ascontiguousarray(disparity.T), across_valid)
+    across_holes = np.flatnonzero(~across_valid)
+    height, width = valid.shape
+    column_holes = (across_holes % height) * width + across_holes // height
+    background = np.repeat(np.fmin(before, after), length)
+    _runs_fill(fills[2], column_holes, background, np.repeat(empty, length), nearest)
+    return fills, distance
 
 
 def guided_channels(
@@ -91,14 +144,19 @@ def guided_channels(
     """The float32 (GUIDED_CHANNELS, H, W) network input from a frame's pieces, all the same
     size (a frame, or every ``stride``-th pixel of one with the distance in those pixels)."""
     unit = np.float32(scale)
+    # each channel written in place, in one pass where it can be: the same values as the
+    # expressions in the comments, without a temporary per step
     x = np.empty((GUIDED_CHANNELS, *valid.shape), np.float32)
-    x[0] = np.where(valid, disparity, np.float32(0)) / unit
+    x[0] = 0  # x[0] = where(valid, disparity, 0) / unit
+    np.copyto(x[0], disparity, where=valid)
+    x[0] /= unit
     x[1] = valid
     np.divide(candidates, unit, out=x[CANDIDATE_CHANNEL:DISTANCE_CHANNEL])
-    x[DISTANCE_CHANNEL] = np.log1p(distance) / np.float32(DISTANCE_NORM)
+    np.log1p(distance, out=x[DISTANCE_CHANNEL])  # log1p(distance) / DISTANCE_NORM
+    x[DISTANCE_CHANNEL] /= np.float32(DISTANCE_NORM)
     x[DISTANCE_CHANNEL + 1] = band
-    x[DISTANCE_CHANNEL + 2 :] = rgb.transpose(2, 0, 1)
-    x[DISTANCE_CHANNEL + 2 :] /= np.float32(255.0)
+    # float32(rgb) / 255 in one pass
+    np.divide(rgb.transpose(2, 0, 1), np.float32(255.0), out=x[DISTANCE_CHANNEL + 2 :])
     return x
 
 

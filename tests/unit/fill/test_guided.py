@@ -9,9 +9,12 @@ import torch
 from scipy import ndimage
 
 from depthloop.classical import (
+    background_from_sides,
     fill_background,
     fill_row_interpolation,
     fill_weighted_median,
+    interpolation_from_sides,
+    line_sides,
 )
 from depthloop.data.guided_dataset import GuidedDataset, grow_sideways, hide_like_holes
 from depthloop.errors import DepthloopError
@@ -102,6 +105,33 @@ def test_candidates_are_classical_fills_that_keep_measured_pixels():
     assert np.all(taken <= exact_distance + 1.0)  # a nearest measurement, up to near-ties
     np.testing.assert_allclose(distance, exact_distance, atol=1.0)
     assert np.all(distance[valid] == 0) and np.all(distance[~valid] >= 1)
+
+
+@pytest.mark.parametrize("hole_share", [0.1, 0.575, 0.95])
+def test_candidates_equal_the_classical_fills_from_line_sides_bit_for_bit(hole_share):
+    rng = np.random.default_rng(3)
+    disparity = rng.uniform(0.5, 60, (37, 53)).astype(np.float32)
+    valid = rng.random(disparity.shape) > hole_share
+    valid[5], valid[:, 7] = False, False  # an empty row and an empty column
+    valid[:, 9], valid[0, 9] = False, True  # a column measured at one end only
+    valid[:, -1] = False  # runs that end at the border
+    candidates, _ = candidate_fills(disparity, valid)
+    # the classical functions from line sides, as the fills were built before the hole runs
+    nearest = candidates[0]
+    sides = line_sides(disparity, valid, axis=1)
+    columns = line_sides(disparity.T.copy(), valid.T.copy(), axis=1)
+    expected = [
+        background_from_sides(sides, disparity, valid, 1, nearest),
+        background_from_sides(columns, disparity.T.copy(), valid.T.copy(), 1, nearest.T).T,
+        interpolation_from_sides(sides, disparity, valid, nearest),
+    ]
+    for candidate, classical in zip(candidates[1:], expected, strict=True):
+        assert candidate.dtype == np.float32
+        np.testing.assert_array_equal(candidate.view(np.uint32), classical.view(np.uint32))
+    # the empty row and column: the 2-D nearest in the row fills and the column fill
+    assert np.all(candidates[[1, 3], 5] == nearest[5]) and np.all(
+        candidates[2, :, 7] == nearest[:, 7]
+    )
 
 
 def test_network_input_subsamples_the_full_size_input():
