@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 
 from depthloop.classical import fill_background
+from depthloop.stereo.holes import band_widths
 from depthloop.stereo.matcher import SGBM_LR_MAX_DIFF_PX, measure_disparity
 
 StereoFill = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -76,15 +77,7 @@ def consistent_with_map(
     ``x - d < x_r - d_r + BAND_ORDER_TOLERANCE_PX`` for the first measured pixel ``(x_r, d_r)``
     right of it on its row (a row without one: the range only).
     """
-    first, has_first = first_measured(valid)
-    return _consistent(matched, disparity, first, has_first, measured_range(disparity, valid))
-
-
-def first_measured(valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(column of each row's first measured pixel, whether the row has one): the band of a row
-    is its columns left of it (the whole row without one)."""
-    first = np.argmax(valid, axis=1)  # column 0 on a row with none
-    return first, valid[np.arange(valid.shape[0]), first]
+    return _consistent(matched, disparity, band_widths(valid), measured_range(disparity, valid))
 
 
 def measured_range(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.floating, np.floating]:
@@ -97,15 +90,17 @@ def measured_range(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.floatin
 def _consistent(
     matched: np.ndarray,
     disparity: np.ndarray,
-    first: np.ndarray,
-    has_first: np.ndarray,
+    widths: np.ndarray,
     extent: tuple[np.floating, np.floating],
 ) -> np.ndarray:
-    """``consistent_with_map`` from the map's ``first_measured`` and ``measured_range``."""
+    """``consistent_with_map`` from the map's ``band_widths`` and ``measured_range``."""
     low = np.float32(extent[0] - BAND_RANGE_MARGIN_PX)
     high = np.float32(extent[1] + BAND_RANGE_MARGIN_PX)
     in_range = (matched >= low) & (matched <= high)
-    # each row's first measured pixel: the nearest measurement right of its band pixels
+    # each row's first measured pixel, just right of its band: the nearest measurement right
+    # of its band pixels (a row without one has a band as wide as the map)
+    has_first = widths < disparity.shape[1]
+    first = np.where(has_first, widths, 0)
     first_disparity = disparity[np.arange(disparity.shape[0]), first]
     right_of = (first - first_disparity)[:, None] + np.float32(BAND_ORDER_TOLERANCE_PX)
     columns = np.arange(matched.shape[1], dtype=np.float32)[None, :]
@@ -176,8 +171,7 @@ def remeasure_band(
         return disparity, valid  # narrower or shorter than SGBM's window: nothing to match
     # the band is a prefix of every row (``left_band``): its columns left of the first
     # measured pixel, the whole row where there is none
-    first, has_first = first_measured(valid)
-    band_width = np.where(has_first, first, valid.shape[1])
+    band_width = band_widths(valid)
     widest = int(band_width.max())
     if widest == 0:
         return disparity, valid
@@ -198,7 +192,7 @@ def remeasure_band(
     matched, matched_valid = matched[:, pad : pad + kept], matched_valid[:, pad : pad + kept]
     band_columns = np.arange(kept, dtype=np.float32)[None, :]
     visible = matched <= band_columns
-    agrees = _consistent(matched, disparity, first, has_first, extent)
+    agrees = _consistent(matched, disparity, band_width, extent)
     band = np.arange(kept)[None, :] < band_width[:, None]  # left_band(valid)[:, :kept]
     found = band & matched_valid & visible & agrees
     remeasured = disparity.astype(np.float32)  # a copy: the map is not changed

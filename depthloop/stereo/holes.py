@@ -14,9 +14,18 @@ import numpy as np
 RIGHT_VIEWS = "rightImg8bit"  # the Cityscapes folder of the right camera's images
 
 
+def band_widths(valid: np.ndarray) -> np.ndarray:
+    """How many columns of each row its left-border band holds (int, one per row): those left
+    of its first measured pixel, the whole row where it has none."""
+    first = np.argmax(valid, axis=1)  # column 0 on a row with none
+    has_first = valid[np.arange(valid.shape[0]), first]
+    return np.where(has_first, first, valid.shape[1])
+
+
 def left_band(valid: np.ndarray) -> np.ndarray:
-    """Holes with no measurement left of them on their row: the matcher's left-border band."""
-    return ~np.maximum.accumulate(valid, axis=1)
+    """Holes with no measurement left of them on their row: the matcher's left-border band,
+    the first ``band_widths`` columns of each row."""
+    return np.arange(valid.shape[1])[None, :] < band_widths(valid)[:, None]
 
 
 def has_right_views(root: Path) -> bool:

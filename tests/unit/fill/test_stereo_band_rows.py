@@ -1,23 +1,25 @@
-"""The band ``remeasure_band`` matches again, from each row's first measurement, is
-``left_band``'s; the measured range is the map's own."""
+"""The band's widths (``band_widths``, what ``remeasure_band`` matches again) give
+``left_band``, holes with no measurement left of them; the measured range is the map's own."""
 
 import numpy as np
 import pytest
 
-from depthloop.fill.stereo import first_measured, measured_range, search_range
-from depthloop.stereo.holes import left_band
+from depthloop.fill.stereo import measured_range, search_range
+from depthloop.stereo.holes import band_widths, left_band
 
 
 @pytest.mark.parametrize("seed", range(20))
-def test_rows_first_measurements_give_the_left_band(seed):
+def test_band_widths_give_the_left_band(seed):
     rng = np.random.default_rng(seed)
     height, width = rng.integers(1, 30, 2)
     valid = rng.random((height, width)) > rng.choice([0.1, 0.5, 0.95])
     valid[rng.integers(height)] = False  # a row without a measurement: all band
-    first, has_first = first_measured(valid)
-    band_width = np.where(has_first, first, width)
-    band = np.arange(width)[None, :] < band_width[:, None]
-    np.testing.assert_array_equal(band, left_band(valid))
+    widths = band_widths(valid)
+    # the accumulated mask: a hole until the row's first measurement
+    np.testing.assert_array_equal(left_band(valid), ~np.maximum.accumulate(valid, axis=1))
+    for row, width_ in enumerate(widths):
+        measured = np.flatnonzero(valid[row])
+        assert width_ == (measured[0] if measured.size else width)
 
 
 def test_measured_range_ignores_holes():
