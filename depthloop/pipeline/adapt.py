@@ -28,8 +28,8 @@ from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint, save_chec
 from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 from depthloop.training.fit import final_scores
-from depthloop.training.guided_loss import GuidedObjective
-from depthloop.training.trainer import TrainConfig, train_model
+from depthloop.training.guided_loss import GuidedObjective, guided_train_config
+from depthloop.training.trainer import train_model
 
 # a fresh filler is the network of params.yaml's guided section (base 8, depth 4, separable)
 FRESH_MODEL_ARGS = {
@@ -155,16 +155,9 @@ def adapt_filler(
             extra=extra | final_scores(log, keep_best=True),
         )
 
-    train_config = TrainConfig(
-        epochs=config.epochs,
-        batch_size=per_step,  # hidden frames of CROPS_PER_FRAME crops each
-        lr=config.lr,
-        loss="laplace",  # GuidedObjective's; recorded for the resume key only
-        seed=config.seed,
-        target_scale=1.0,
-        num_workers=config.num_workers,
-        device=config.device,
-        schedule="one_cycle",
+    # a step's batch: hidden frames of CROPS_PER_FRAME crops each
+    train_config = guided_train_config(
+        config.epochs, per_step, config.lr, config.seed, config.num_workers, config.device
     )
     return train_model(
         model,

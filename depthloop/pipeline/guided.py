@@ -16,27 +16,21 @@ from depthloop.network.checkpoint import GUIDED_KIND
 from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.params import Params
 from depthloop.training.fit import train_unet
-from depthloop.training.guided_loss import GuidedObjective
+from depthloop.training.guided_loss import GuidedObjective, guided_train_config
 from depthloop.training.trainer import TrainConfig
 
 
 def guided_config(params: Params) -> TrainConfig:
-    """The guided filler's TrainConfig: its own section, the loop's workers and device.
-
-    One-cycle schedule: the residual starts near the answer, and a warm-up to a high rate
-    then annealing gets the most out of a short run. Network units are per-frame (scale 1).
-    """
+    """The guided filler's TrainConfig (``guided_train_config``): its own section, the loop's
+    workers and device."""
     section, train = params.guided, params.train
-    return TrainConfig(
-        epochs=section.epochs,
-        batch_size=section.batch_size,
-        lr=section.lr,
-        loss="laplace",  # GuidedObjective's; recorded for the resume key only
-        seed=section.seed,
-        target_scale=1.0,
+    return guided_train_config(
+        section.epochs,
+        section.batch_size,
+        section.lr,
+        section.seed,
         num_workers=train.num_workers,
         device=train.device,
-        schedule="one_cycle",
     )
 
 

@@ -14,10 +14,31 @@ import torch
 import torch.nn.functional as F
 
 from depthloop.network.guided_encoding import guided_prediction
+from depthloop.training.trainer import TrainConfig
 
 SSIM_WEIGHT = 0.85  # photometric error: 0.85 SSIM + 0.15 L1, as in monodepth2
 SSIM_C1, SSIM_C2 = 0.01**2, 0.03**2
 OCCLUSION_TOLERANCE_PX = 0.5  # a nearer pixel to the right must clear the ray by this much
+
+
+def guided_train_config(
+    epochs: int, batch_size: int, lr: float, seed: int, num_workers: int, device: str
+) -> TrainConfig:
+    """The TrainConfig of a guided filler's training (``train_guided`` and ``adapt``): the
+    Laplace objective in per-frame units (scale 1), on a one-cycle schedule (the residual
+    starts near the answer, and a warm-up to a high rate then annealing gets the most out of
+    a short run)."""
+    return TrainConfig(
+        epochs=epochs,
+        batch_size=batch_size,
+        lr=lr,
+        loss="laplace",  # GuidedObjective's; recorded for the resume key only
+        seed=seed,
+        target_scale=1.0,
+        num_workers=num_workers,
+        device=device,
+        schedule="one_cycle",
+    )
 
 
 def laplace_nll(
