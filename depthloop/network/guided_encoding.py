@@ -36,7 +36,7 @@ LOG_SCALE_MIN, LOG_SCALE_MAX = -7.0, 3.0
 
 def frame_scale(disparity: np.ndarray, valid: np.ndarray) -> float:
     """A frame's disparity unit: the median of its measured disparities, at least 0.25 px."""
-    return max(float(np.median(disparity[valid])), MIN_FRAME_SCALE_PX)
+    return max(float(np.median(measured_values(disparity, valid))), MIN_FRAME_SCALE_PX)
 
 
 def nearest_measurement(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -47,14 +47,31 @@ def nearest_measurement(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.nd
     about 3 % of the hole pixels (near-ties), 0.02 px apart on average; its distance is
     within 1 px of the exact one.
     """
-    holes = np.where(valid, np.uint8(0), np.uint8(255))
+    holes = np.logical_not(valid).view(np.uint8)  # the transform measures the nonzero pixels
     distance, labels = cv2.distanceTransformWithLabels(
         holes, cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
     )
     # DIST_LABEL_PIXEL numbers the measured pixels 1, 2, ... in raster order
     label_index: np.ndarray = np.asarray(labels, np.int32)
-    nearest = np.concatenate([np.zeros(1, np.float32), disparity[valid]]).take(label_index)
-    return nearest, np.asarray(distance, np.float32)
+    return measured_values(disparity, valid, first=0).take(label_index), np.asarray(
+        distance, np.float32
+    )
+
+
+def measured_values(
+    disparity: np.ndarray, valid: np.ndarray, first: float | None = None
+) -> np.ndarray:
+    """The measured disparities in raster order (``disparity[valid]``), after ``first`` if
+    given. ``np.compress``: on scattered measurements (480x320, 58 % holes at random) 0.3
+    against the boolean index's 1.1 ms; on a 2048x1024 street frame's long runs 3.6 against
+    2.2 ms."""
+    flat_valid = valid.ravel()
+    if first is None:
+        return np.compress(flat_valid, disparity.ravel())
+    values = np.empty(np.count_nonzero(flat_valid) + 1, disparity.dtype)
+    values[0] = first
+    np.compress(flat_valid, disparity.ravel(), out=values[1:])
+    return values
 
 
 def _row_hole_runs(
@@ -75,21 +92,61 @@ def _row_hole_runs(
     first, end = starts - rows * (width + 2), ends - rows * (width + 2)  # columns in the row
     flat, offsets, missing = disparity.ravel(), rows * width, np.float32(np.nan)
     has_before, has_after = first > 0, end < width
-    before = np.where(has_before, flat[offsets + np.maximum(first - 1, 0)], missing)
-    after = np.where(has_after, flat[offsets + np.minimum(end, width - 1)], missing)
+    before = np.where(has_before, flat.take(offsets + np.maximum(first - 1, 0)), missing)
+    after = np.where(has_after, flat.take(offsets + np.minimum(end, width - 1)), missing)
     return end - first, before, after, ~(has_before | has_after)
 
 
 def _runs_fill(
-    fill: np.ndarray, holes: np.ndarray, values: np.ndarray, empty: np.ndarray, nearest: np.ndarray
+    fill: np.ndarray,
+    holes: np.ndarray,
+    values: np.ndarray,
+    length: np.ndarray,
+    empty: np.ndarray,
+    nearest: np.ndarray,
 ) -> None:
     """Write the hole values ``values`` (raster order of the flat indices ``holes``) into
-    ``fill``; the holes of the runs flagged ``empty`` (repeated per hole) take ``nearest``."""
+    ``fill``; the holes of the runs (of ``length``) flagged ``empty`` take ``nearest``."""
     flat = fill.ravel()
     flat[holes] = values
     if empty.any():
-        lines = holes[empty]
+        lines = holes[np.repeat(empty, length)]
         flat[lines] = nearest.ravel()[lines]
+
+
+def _row_fills_at_holes(
+    disparity: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(flat indices of the holes in raster order, the row background and the row
+    interpolation at them, and the runs' length and empty flags) from the row runs."""
+    holes = np.flatnonzero(~valid)  # raster order: the row runs' order
+    length, before, after, empty = _row_hole_runs(disparity, valid)
+    # background: the farther (smaller) side; fmin ignores a missing (NaN) one
+    background = np.repeat(np.fmin(before, after), length)
+    # row interpolation: a hole k + 1 px into a gap of length + 1 px between its neighbours
+    # is before + (after - before) * (k + 1) / (length + 1), in float64 as
+    # interpolation_from_sides computes it; one side missing: the other's value (base + 0)
+    one_sided = np.isnan(before) | np.isnan(after)
+    base = np.where(np.isnan(before), after, before)
+    slope = np.where(one_sided, np.float32(0), after - before)
+    first_hole = np.cumsum(length) - length  # each run's first hole among the holes
+    position = np.arange(1, len(holes) + 1) - np.repeat(first_hole, length)  # k + 1
+    weight = position / np.repeat(length + 1, length)
+    interpolated = np.repeat(base, length) + np.repeat(slope, length) * weight
+    return holes, background, interpolated, length, empty
+
+
+def _column_background_at_holes(
+    disparity: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(flat indices of the holes in column order, the column background at them, and the
+    column runs' length and empty flags): the row runs of the transposed frame."""
+    across_valid = np.ascontiguousarray(valid.T)
+    length, before, after, empty = _row_hole_runs(np.ascontiguousarray(disparity.T), across_valid)
+    across_holes = np.flatnonzero(~across_valid)
+    height, width = valid.shape
+    holes = (across_holes % height) * width + across_holes // height  # in the frame
+    return holes, np.repeat(np.fmin(before, after), length), length, empty
 
 
 def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -103,32 +160,16 @@ def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarra
     pixel. The nearest measurement (``nearest_measurement``) fills lines without one.
     """
     nearest, distance = nearest_measurement(disparity, valid)
+    holes, background, interpolated, length, empty = _row_fills_at_holes(disparity, valid)
+    column_holes, column_background, column_length, column_empty = _column_background_at_holes(
+        disparity, valid
+    )
     fills = np.empty((len(CANDIDATES), *valid.shape), np.float32)
     fills[0] = nearest
     fills[1:] = disparity  # the measured pixels; every hole is written below
-    holes = np.flatnonzero(~valid)  # raster order: the row runs' order
-    length, before, after, empty = _row_hole_runs(disparity, valid)
-    empty_holes = np.repeat(empty, length)
-    # background: the farther (smaller) side; fmin ignores a missing (NaN) one
-    _runs_fill(fills[1], holes, np.repeat(np.fmin(before, after), length), empty_holes, nearest)
-    # row interpolation: a hole k + 1 px into a gap of length + 1 px between its neighbours
-    # weighs the right one (k + 1) / (length + 1), in float64 as interpolation_from_sides
-    # computes it; one side missing: the other's value
-    first_hole = np.repeat(np.cumsum(length) - length, length)
-    weight = (np.arange(1, len(holes) + 1) - first_hole) / np.repeat(length + 1, length)
-    one_sided = np.isnan(before) | np.isnan(after)
-    interpolated = np.repeat(before, length) + np.repeat(after - before, length) * weight
-    side = np.where(np.isnan(before), after, before)
-    interpolated = np.where(np.repeat(one_sided, length), np.repeat(side, length), interpolated)
-    _runs_fill(fills[3], holes, interpolated, empty_holes, nearest)
-    # background of the columns: the rows of the transposed frame, scattered back
-    across_valid = np.ascontiguousarray(valid.T)
-    length, before, after, empty = _row_hole_runs(np.ascontiguousarray(disparity.T), across_valid)
-    across_holes = np.flatnonzero(~across_valid)
-    height, width = valid.shape
-    column_holes = (across_holes % height) * width + across_holes // height
-    background = np.repeat(np.fmin(before, after), length)
-    _runs_fill(fills[2], column_holes, background, np.repeat(empty, length), nearest)
+    _runs_fill(fills[1], holes, background, length, empty, nearest)
+    _runs_fill(fills[2], column_holes, column_background, column_length, column_empty, nearest)
+    _runs_fill(fills[3], holes, interpolated, length, empty, nearest)
     return fills, distance
 
 
@@ -147,9 +188,8 @@ def guided_channels(
     # each channel written in place, in one pass where it can be: the same values as the
     # expressions in the comments, without a temporary per step
     x = np.empty((GUIDED_CHANNELS, *valid.shape), np.float32)
-    x[0] = 0  # x[0] = where(valid, disparity, 0) / unit
-    np.copyto(x[0], disparity, where=valid)
-    x[0] /= unit
+    np.divide(disparity, unit, out=x[0])  # where(valid, disparity, 0) / unit
+    x[0].ravel()[np.flatnonzero(~valid)] = 0
     x[1] = valid
     np.divide(candidates, unit, out=x[CANDIDATE_CHANNEL:DISTANCE_CHANNEL])
     np.log1p(distance, out=x[DISTANCE_CHANNEL])  # log1p(distance) / DISTANCE_NORM
