@@ -20,9 +20,22 @@ from depthloop.data.guided_dataset import GuidedDataset, grow_sideways, hide_lik
 from depthloop.errors import DepthloopError
 from depthloop.evaluation.metrics import sparsification
 from depthloop.fill.filler import decode_confidence
-from depthloop.fill.guided import guided_fill, network_input, network_stride
+from depthloop.fill.guided import (
+    guided_fill,
+    guided_result,
+    network_input,
+    network_stride,
+    residual_fraction_of,
+    upsampled,
+)
 from depthloop.fill.runtime import NetworkRunner, resolve_runtime
-from depthloop.io.cityscapes import encode_disparity, frame_path, read_disparity, read_frame_index
+from depthloop.io.cityscapes import (
+    decode_disparity,
+    encode_disparity,
+    frame_path,
+    read_disparity,
+    read_frame_index,
+)
 from depthloop.network.checkpoint import GUIDED_KIND, LoadedModel, load_checkpoint, save_checkpoint
 from depthloop.network.guided_encoding import (
     CANDIDATE_CHANNEL,
@@ -159,6 +172,22 @@ def test_fill_keeps_measured_codes_and_gives_a_confidence_everywhere(size):
     assert (filled > 0).all()  # predictions are clamped at 0 px, a valid code
     assert confidence.dtype == np.float32 and np.all(confidence[valid] == 1.0)
     assert np.all((confidence[~valid] > 0) & (confidence[~valid] < 1))
+
+
+@pytest.mark.parametrize("max_width", [None, 20])
+def test_fill_at_the_holes_equals_the_mixture_of_the_full_size_output(max_width):
+    disparity, valid, rgb = plane(24, 40)
+    codes = encode_disparity(disparity, valid)
+    loaded = tiny_guided()
+    runner = NetworkRunner(loaded.model, torch.device("cpu"), "torch")
+    filled, confidence = guided_fill(loaded, codes, rgb, runner, max_width=max_width)
+    # the frame's whole candidates and the network's output resized to the whole frame
+    stride = network_stride(40, max_width)
+    x, candidates, scale = network_input(*decode_disparity(codes), rgb, stride)
+    raw = upsampled(runner(x), 24, 40)
+    expected = guided_result(codes, candidates, raw, scale, residual_fraction_of(loaded))
+    np.testing.assert_array_equal(filled, expected[0])
+    np.testing.assert_array_equal(confidence, expected[1])
 
 
 def test_onnxruntime_fills_as_torch_does_within_one_code():
