@@ -267,12 +267,19 @@ def classical_filler(name: str, confidence_table: ConfidenceTable | None = None)
             needs_right=name in STEREO_FILLS,
         )
     if name in STEREO_FILLS:
-        stereo = STEREO_FILLS[name]
+        # ``STEREO_FILLS[name]`` in two halves: the band matched again (in a tree, in the
+        # reading thread for the next frames), then the classical fill of the rest
+        follow_up = BASELINES[STEREO_FOLLOW_UP[name]]
 
-        def run_stereo(codes: np.ndarray, rgb: np.ndarray, right: np.ndarray) -> np.ndarray:
-            return encode_disparity(stereo(*decode_disparity(codes), rgb, right))
+        def remeasure(codes: np.ndarray, rgb: np.ndarray, right: np.ndarray) -> tuple:
+            return remeasure_band(*decode_disparity(codes), rgb, right)
 
-        return Filler(name, True, gives_confidence=False, run=run_stereo, needs_right=True)
+        def run_stereo(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+            return encode_disparity(follow_up(disparity, valid))
+
+        return Filler(
+            name, True, gives_confidence=False, run=run_stereo, prepare=remeasure, needs_right=True
+        )
     if name in GUIDED_BASELINES:
         guided = GUIDED_BASELINES[name]
 

@@ -46,15 +46,19 @@ CROP_MARGIN_PX = 32
 # spans whole rows takes 0.08 s instead of 0.55 s.
 BAND_SEARCH_RANGES = 4
 # OpenCV's SGBM (full 5-path mode) runs on one core: the crop is matched in strips of rows, in
-# threads, each strip with this many more rows above and below so that its paths start outside
-# the rows it keeps. The result depends on the strips, never on the thread count; on a
-# 2048x1382 frame it is 1.4-1.6x faster on 2 cores and agrees with one whole match at 99.7 %
-# of the pixels (0.004 px apart where both are valid). Each strip is matched only as wide as
-# its own rows' bands need (``measure_in_strips``' ``row_columns``): on the bench's 2048x1024
-# frames the match takes about a fifth less, and over the real, shifted and test frames 48 of
-# 76 fills keep every bit while no hole MAE moves by more than 0.0001 px.
+# threads, each strip with more rows above so that its paths start outside the rows it keeps.
+# Its one pass runs down the image (paths from the left, above-left, above and above-right,
+# and along the row from the right), so the rows below reach a strip only through the match
+# window and the texture test's blur: a few rows. The result depends on the strips, never on
+# the thread count; on a 2048x1382 frame it is 1.4-1.6x faster on 2 cores and agrees with one
+# whole match at 99.7 % of the pixels (0.004 px apart where both are valid). Each strip is
+# matched only as wide as its own rows' bands need (``measure_in_strips``' ``row_columns``).
+# Both together (16 rows below before, and every strip as wide as the widest band): on the
+# bench's 2048x1024 frames the match takes about a quarter less CPU, and over the real,
+# shifted and test frames no group's hole MAE moves by more than 0.0001 px.
 STRIP_ROWS = 128
-STRIP_OVERLAP_ROWS = 16
+STRIP_OVERLAP_ABOVE = 16
+STRIP_OVERLAP_BELOW = 8
 # a band match is kept only within the frame's measured disparities widened by this much: the
 # search range reaches up to a step past the largest measurement, and a match out there (or far
 # below the smallest) contradicts every measurement of the frame; SGBM's sub-pixel error is
@@ -141,7 +145,7 @@ def measure_in_strips(
         columns = int(needed[start : start + STRIP_ROWS].max())
         if columns == 0:
             return
-        top, bottom = max(0, start - STRIP_OVERLAP_ROWS), start + STRIP_ROWS + STRIP_OVERLAP_ROWS
+        top, bottom = max(0, start - STRIP_OVERLAP_ABOVE), start + STRIP_ROWS + STRIP_OVERLAP_BELOW
         rows = slice(start - top, start - top + STRIP_ROWS)
         matched, matched_valid = measure_disparity(
             left[top:bottom, :columns], right[top:bottom, :columns], search, MATCH_BLOCK_SIZE

@@ -134,6 +134,17 @@ def test_strips_give_the_same_match_on_any_thread_count(pair, monkeypatch):
     assert (matches[0][1] == whole[1]).mean() > 0.95
 
 
+def test_the_stereo_filler_in_two_halves_gives_the_stereo_fill(pair):
+    left, right, disparity, valid = pair
+    codes = encode_disparity(disparity, valid)
+    filler = classical_filler("stereo_background")
+    assert filler.prepare is not None  # the band match: in a tree, in the reading thread
+    prepared = filler.start(codes, left, right)
+    expected = encode_disparity(fill_stereo_background(*decode_disparity(codes), left, right))
+    np.testing.assert_array_equal(filler.finish(prepared).disparity, expected)
+    np.testing.assert_array_equal(filler.fill(codes, left, right).disparity, expected)
+
+
 def test_a_strip_is_matched_on_the_columns_its_rows_need(pair, monkeypatch):
     from depthloop.fill import stereo
 
