@@ -341,6 +341,7 @@ stages:
         - data/randomised
         - stages/train_guided.py
         - depthloop/accuracy.py
+        - depthloop/classical.py
         - depthloop/data/dataset.py
         - depthloop/data/guided_dataset.py
         - depthloop/device.py

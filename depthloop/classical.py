@@ -317,28 +317,41 @@ def background_from_sides(
     return np.where(valid, disparity, background).astype(np.float32)
 
 
-def _row_background(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """``background_from_sides`` along rows, one run of holes at a time: each run takes the
-    smaller of the measurements just left and just right of it (one side only: that one; a
-    row with none: NaN, left to ``_fill_empty_lines``). The same values as the side scans,
-    from the runs' two ends instead of a running scan over every pixel (on a 2048x1024 frame
-    about 5x faster)."""
+def hole_runs(
+    disparity: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The runs of holes along the rows, in raster order: (length, value before, value after,
+    empty row) of each run, a missing side NaN, the runs of a row without any measurement
+    flagged empty. ``np.repeat(..., length)`` gives each hole's value in the raster order of
+    ``np.flatnonzero(~valid)``; the row fills (``_row_background``, the guided filler's
+    candidates) are per-run values repeated."""
     height, width = valid.shape
-    # hole runs never cross rows: each row padded by a measured column either side
+    # hole runs never cross rows: each row padded by a measured column either side; the 1-D
+    # diff of the flat frame finds them several times faster than a 2-D nonzero
     holes = np.zeros((height, width + 2), np.int8)
     np.logical_not(valid, out=holes[:, 1:-1].view(np.bool_))
     step = np.diff(holes.ravel())  # +1 where a run starts, -1 one past where it ends
     starts, ends = np.flatnonzero(step == 1), np.flatnonzero(step == -1)
-    filled = disparity.copy()
-    if starts.size == 0:
-        return filled
     rows = starts // (width + 2)
     first, end = starts - rows * (width + 2), ends - rows * (width + 2)  # columns in the row
     flat, offsets, missing = disparity.ravel(), rows * width, np.float32(np.nan)
-    left = np.where(first > 0, flat[offsets + np.maximum(first - 1, 0)], missing)
-    right = np.where(end < width, flat[offsets + np.minimum(end, width - 1)], missing)
-    # fmin ignores a missing (NaN) side, as ``background_from_sides`` does
-    filled[~valid] = np.repeat(np.fmin(left, right), end - first)
+    has_before, has_after = first > 0, end < width
+    before = np.where(has_before, flat.take(offsets + np.maximum(first - 1, 0)), missing)
+    after = np.where(has_after, flat.take(offsets + np.minimum(end, width - 1)), missing)
+    return end - first, before, after, ~(has_before | has_after)
+
+
+def _row_background(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``background_from_sides`` along rows, one run of holes at a time (``hole_runs``): each
+    run takes the smaller of the measurements just left and just right of it (one side only:
+    that one; a row with none: NaN, left to ``_fill_empty_lines``). The same values as the
+    side scans, from the runs' two ends instead of a running scan over every pixel (on a
+    2048x1024 frame about 5x faster)."""
+    length, before, after, _ = hole_runs(disparity, valid)
+    filled = disparity.copy()
+    if length.size:
+        # fmin ignores a missing (NaN) side, as ``background_from_sides`` does
+        filled[~valid] = np.repeat(np.fmin(before, after), length)
     return filled
 
 

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import torch
 
+from depthloop.classical import hole_runs
 from depthloop.stereo.holes import left_band
 
 # the classical fills the network mixes, in channel order: the nearest measurement (2-D), the
@@ -74,29 +75,6 @@ def measured_values(
     return values
 
 
-def _row_hole_runs(
-    disparity: np.ndarray, valid: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The runs of holes along the rows, in raster order: (length, value before, value after,
-    empty row) of each run, a missing side NaN, a run of a row without any measurement
-    flagged empty. ``np.repeat(..., length)`` gives each hole's value in the raster order of
-    ``np.flatnonzero(~valid)``."""
-    height, width = valid.shape
-    # hole runs never cross rows: each row padded by a measured column either side; the 1-D
-    # diff of the flat frame finds them several times faster than a 2-D nonzero
-    holes = np.zeros((height, width + 2), np.int8)
-    np.logical_not(valid, out=holes[:, 1:-1].view(np.bool_))
-    step = np.diff(holes.ravel())  # +1 where a run starts, -1 one past where it ends
-    starts, ends = np.flatnonzero(step == 1), np.flatnonzero(step == -1)
-    rows = starts // (width + 2)
-    first, end = starts - rows * (width + 2), ends - rows * (width + 2)  # columns in the row
-    flat, offsets, missing = disparity.ravel(), rows * width, np.float32(np.nan)
-    has_before, has_after = first > 0, end < width
-    before = np.where(has_before, flat.take(offsets + np.maximum(first - 1, 0)), missing)
-    after = np.where(has_after, flat.take(offsets + np.minimum(end, width - 1)), missing)
-    return end - first, before, after, ~(has_before | has_after)
-
-
 def _runs_fill(
     fill: np.ndarray,
     holes: np.ndarray,
@@ -120,7 +98,7 @@ def _row_fills_at_holes(
     """(flat indices of the holes in raster order, the row background and the row
     interpolation at them, and the runs' length and empty flags) from the row runs."""
     holes = np.flatnonzero(~valid)  # raster order: the row runs' order
-    length, before, after, empty = _row_hole_runs(disparity, valid)
+    length, before, after, empty = hole_runs(disparity, valid)
     # background: the farther (smaller) side; fmin ignores a missing (NaN) one
     background = np.repeat(np.fmin(before, after), length)
     # row interpolation: a hole k + 1 px into a gap of length + 1 px between its neighbours
@@ -142,7 +120,7 @@ def _column_background_at_holes(
     """(flat indices of the holes in column order, the column background at them, and the
     column runs' length and empty flags): the row runs of the transposed frame."""
     across_valid = np.ascontiguousarray(valid.T)
-    length, before, after, empty = _row_hole_runs(np.ascontiguousarray(disparity.T), across_valid)
+    length, before, after, empty = hole_runs(np.ascontiguousarray(disparity.T), across_valid)
     across_holes = np.flatnonzero(~across_valid)
     height, width = valid.shape
     holes = (across_holes % height) * width + across_holes // height  # in the frame
@@ -154,10 +132,11 @@ def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarra
     distance (px) of every pixel to its nearest measurement.
 
     The classical functions' values bit for bit, computed at the holes only from the runs of
-    holes along the rows (``_row_hole_runs``; the columns as rows of the transposed frame):
-    each run's two neighbours give both row fills, as ``background_from_sides`` and
-    ``interpolation_from_sides`` compute them from ``line_sides``, without a scan of every
-    pixel. The nearest measurement (``nearest_measurement``) fills lines without one.
+    holes along the rows (``depthloop.classical.hole_runs``; the columns as rows of the
+    transposed frame): each run's two neighbours give both row fills, as
+    ``background_from_sides`` and ``interpolation_from_sides`` compute them from
+    ``line_sides``, without a scan of every pixel. The nearest measurement
+    (``nearest_measurement``) fills lines without one.
     """
     nearest, distance = nearest_measurement(disparity, valid)
     holes, background, interpolated, length, empty = _row_fills_at_holes(disparity, valid)
