@@ -323,8 +323,8 @@ def hole_runs(
     """The runs of holes along the rows, in raster order: (length, value before, value after,
     empty row) of each run, a missing side NaN, the runs of a row without any measurement
     flagged empty. ``np.repeat(..., length)`` gives each hole's value in the raster order of
-    ``np.flatnonzero(~valid)``; the row fills (``_row_background``, the guided filler's
-    candidates) are per-run values repeated."""
+    ``np.flatnonzero(~valid)``; the row fills (``runs_background``, ``runs_interpolation``)
+    are per-run values repeated."""
     height, width = valid.shape
     # hole runs never cross rows: each row padded by a measured column either side; the 1-D
     # diff of the flat frame finds them several times faster than a 2-D nonzero
@@ -341,17 +341,41 @@ def hole_runs(
     return end - first, before, after, ~(has_before | has_after)
 
 
-def _row_background(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """``background_from_sides`` along rows, one run of holes at a time (``hole_runs``): each
-    run takes the smaller of the measurements just left and just right of it (one side only:
-    that one; a row with none: NaN, left to ``_fill_empty_lines``). The same values as the
-    side scans, from the runs' two ends instead of a running scan over every pixel (on a
-    2048x1024 frame about 5x faster)."""
+def runs_background(length: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """The background fill of each hole of the runs ``hole_runs`` gives, in their raster order:
+    the smaller of the measurements either side of its run (one side only: that one; none:
+    NaN), as ``background_from_sides`` computes it (fmin ignores a missing, NaN, side)."""
+    return np.repeat(np.fmin(before, after), length)
+
+
+def runs_interpolation(length: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """The row interpolation of each hole of the runs ``hole_runs`` gives, in their raster
+    order, as ``interpolation_from_sides`` computes it: a hole k + 1 px into a gap of
+    length + 1 px between its run's neighbours is before + (after - before) * (k + 1) /
+    (length + 1), in float64; one side missing: the other's value; none: NaN."""
+    one_sided = np.isnan(before) | np.isnan(after)
+    base = np.where(np.isnan(before), after, before)
+    slope = np.where(one_sided, np.float32(0), after - before)
+    first_hole = np.cumsum(length) - length  # each run's first hole among the holes
+    position = np.arange(1, int(length.sum()) + 1) - np.repeat(first_hole, length)  # k + 1
+    weight = position / np.repeat(length + 1, length)
+    return np.repeat(base, length) + np.repeat(slope, length) * weight
+
+
+def _row_fill(
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    fill: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+) -> np.ndarray:
+    """The map with its holes set to ``fill`` (``runs_background`` or ``runs_interpolation``)
+    of its row runs, one run of holes at a time (a row with none: NaN, left to
+    ``_fill_empty_lines``). The same values as the side scans of ``line_sides``, from the
+    runs' two ends instead of a running scan over every pixel (on a 2048x1024 frame about 5x
+    faster)."""
     length, before, after, _ = hole_runs(disparity, valid)
     filled = disparity.copy()
     if length.size:
-        # fmin ignores a missing (NaN) side, as ``background_from_sides`` does
-        filled[~valid] = np.repeat(np.fmin(before, after), length)
+        filled[~valid] = fill(length, before, after)
     return filled
 
 
@@ -362,14 +386,14 @@ def fill_background(disparity: np.ndarray, valid: np.ndarray, axis: int = 1) -> 
 
     A hole with a valid pixel on one side only takes that one; a line without any valid pixel
     falls back to the nearest valid pixel in 2-D. The same values as ``background_from_sides``
-    of ``line_sides``, from the hole runs' ends (``_row_background``).
+    of ``line_sides``, from the hole runs' ends (``_row_fill``).
     """
     _check_inputs(disparity, valid)
     if axis == 0:  # columns as contiguous rows
         across = np.ascontiguousarray(disparity.T), np.ascontiguousarray(valid.T)
-        background = np.ascontiguousarray(_row_background(*across).T)
+        background = np.ascontiguousarray(_row_fill(*across, runs_background).T)
     else:
-        background = _row_background(disparity, valid)
+        background = _row_fill(disparity, valid, runs_background)
     # in the map's own orientation: the 2-D nearest fill breaks its ties by it
     return _fill_empty_lines(background, disparity, valid, axis)
 
@@ -395,7 +419,9 @@ def fill_row_interpolation(disparity: np.ndarray, valid: np.ndarray) -> np.ndarr
     side only: that one's value): right for slanted and textureless surfaces, wrong across
     an occlusion."""
     _check_inputs(disparity, valid)
-    return interpolation_from_sides(line_sides(disparity, valid, axis=1), disparity, valid)
+    # the values of ``interpolation_from_sides(line_sides(...))``, from the hole runs' ends
+    interpolated = _row_fill(disparity, valid, runs_interpolation)
+    return _fill_empty_lines(interpolated, disparity, valid, 1)
 
 
 def fill_weighted_median(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:

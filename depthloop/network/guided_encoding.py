@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import torch
 
-from depthloop.classical import hole_runs
+from depthloop.classical import hole_runs, runs_background, runs_interpolation
 from depthloop.stereo.holes import left_band
 
 # the classical fills the network mixes, in channel order: the nearest measurement (2-D), the
@@ -99,19 +99,8 @@ def _row_fills_at_holes(
     interpolation at them, and the runs' length and empty flags) from the row runs."""
     holes = np.flatnonzero(~valid)  # raster order: the row runs' order
     length, before, after, empty = hole_runs(disparity, valid)
-    # background: the farther (smaller) side; fmin ignores a missing (NaN) one
-    background = np.repeat(np.fmin(before, after), length)
-    # row interpolation: a hole k + 1 px into a gap of length + 1 px between its neighbours
-    # is before + (after - before) * (k + 1) / (length + 1), in float64 as
-    # interpolation_from_sides computes it; one side missing: the other's value (base + 0)
-    one_sided = np.isnan(before) | np.isnan(after)
-    base = np.where(np.isnan(before), after, before)
-    slope = np.where(one_sided, np.float32(0), after - before)
-    first_hole = np.cumsum(length) - length  # each run's first hole among the holes
-    position = np.arange(1, len(holes) + 1) - np.repeat(first_hole, length)  # k + 1
-    weight = position / np.repeat(length + 1, length)
-    interpolated = np.repeat(base, length) + np.repeat(slope, length) * weight
-    return holes, background, interpolated, length, empty
+    background = runs_background(length, before, after)
+    return holes, background, runs_interpolation(length, before, after), length, empty
 
 
 def _column_background_at_holes(
@@ -124,7 +113,7 @@ def _column_background_at_holes(
     across_holes = np.flatnonzero(~across_valid)
     height, width = valid.shape
     holes = (across_holes % height) * width + across_holes // height  # in the frame
-    return holes, np.repeat(np.fmin(before, after), length), length, empty
+    return holes, runs_background(length, before, after), length, empty
 
 
 def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
