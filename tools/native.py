@@ -249,19 +249,20 @@ def guided_pieces(
     ``size``, in this process, as ``depthloop fill`` runs them."""
     import torch
 
-    from depthloop.classical import background_from_sides, interpolation_from_sides, line_sides
     from depthloop.fill.filler import encode_confidence
     from depthloop.fill.guided import (
         NETWORK_MAX_WIDTH,
-        guided_result,
+        at_holes,
+        hole_pixels,
+        mixture_at_holes,
         network_input,
         network_stride,
         residual_fraction_of,
-        upsampled,
+        upsampled_at_holes,
     )
     from depthloop.fill.runtime import NetworkRunner
     from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint
-    from depthloop.network.guided_encoding import nearest_measurement
+    from depthloop.network.guided_encoding import candidate_fills, nearest_measurement
 
     codes, rgb = upscaled(*source_frames(1, prepared, gen0)[0][:2], size)
     loaded = load_checkpoint(checkpoint, GUIDED_KIND)
@@ -270,28 +271,23 @@ def guided_pieces(
     stride = network_stride(size[0], NETWORK_MAX_WIDTH)
     x, candidates, scale = network_input(disparity, valid, rgb, stride)
     coarse = network(x)
-    raw = upsampled(coarse, *codes.shape)
-    filled, confidence = guided_result(codes, candidates, raw, scale, residual_fraction_of(loaded))
-    across = np.ascontiguousarray(disparity.T), np.ascontiguousarray(valid.T)
-    sides = line_sides(disparity, valid, 1)
-    nearest, _ = nearest_measurement(disparity, valid)
+    holes = hole_pixels(codes)
+    hole_candidates = at_holes(candidates, holes)
+    raw = upsampled_at_holes(coarse, holes, *codes.shape)
+    fraction = residual_fraction_of(loaded)
+    filled, confidence = mixture_at_holes(codes, holes, hole_candidates, raw, scale, fraction)
     with tempfile.TemporaryDirectory(prefix="pieces-") as work:
+        # the pieces of ``guided_prepare`` (without the band match) and ``guided_finish``
         pieces = {
             "decode": lambda: decode_disparity(codes),
             "nearest_measurement": lambda: nearest_measurement(disparity, valid),
-            "row_scans": lambda: line_sides(disparity, valid, 1),
-            "column_fill": lambda: background_from_sides(
-                line_sides(*across, axis=1), *across, 1, nearest.T
-            ),
-            "row_fills_from_scans": lambda: (
-                background_from_sides(sides, disparity, valid, 1, nearest),
-                interpolation_from_sides(sides, disparity, valid, nearest),
-            ),
+            "candidate_fills": lambda: candidate_fills(disparity, valid),
             "network_input_total": lambda: network_input(disparity, valid, rgb, stride),
+            "candidates_at_holes": lambda: at_holes(candidates, hole_pixels(codes)),
             f"network_1/{stride}": lambda: network(x),
-            "upsample": lambda: upsampled(coarse, *codes.shape),
-            "mixture_at_holes": lambda: guided_result(
-                codes, candidates, raw, scale, residual_fraction_of(loaded)
+            "upsample_at_holes": lambda: upsampled_at_holes(coarse, holes, *codes.shape),
+            "mixture_at_holes": lambda: mixture_at_holes(
+                codes, holes, hole_candidates, raw, scale, fraction
             ),
             "write_png_pair": lambda: (
                 write_png(Path(work) / "d.png", filled),
