@@ -99,6 +99,7 @@ stages:
       - depthloop/errors.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
+      - depthloop/fill/gated.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
@@ -397,6 +398,7 @@ stages:
       - depthloop/errors.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
+      - depthloop/fill/gated.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
@@ -486,6 +488,7 @@ stages:
       - depthloop/evaluation/timing.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
+      - depthloop/fill/gated.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
@@ -541,6 +544,7 @@ stages:
       - depthloop/evaluation/timing.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
+      - depthloop/fill/gated.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
@@ -596,6 +600,7 @@ stages:
       - depthloop/evaluation/timing.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
+      - depthloop/fill/gated.py
       - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py

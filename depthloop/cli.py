@@ -58,6 +58,7 @@ def fill_command(args: argparse.Namespace) -> str:
         device=args.device,
         resize=args.resize,
         runtime=args.runtime,
+        gated=args.gated,
     ).summary
 
 
@@ -169,6 +170,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="also write the per-pixel confidence 1 / (1 + expected |error| px) (the guided "
         "filler's; a classical fill's from models/confidence.json): a PNG for one file, a root "
         "for a tree (same layout as OUTPUT); uint16, 65535 = 1 = measured",
+    )
+    fill.add_argument(
+        "--gated",
+        action="store_true",
+        help="with the guided filler: keep the default fill's value wherever its expected "
+        "error (models/confidence.json) is below the guided filler's",
     )
     fill.add_argument("--rgb", type=_path, help="left RGB image of a single INPUT file")
     fill.add_argument(

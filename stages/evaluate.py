@@ -46,7 +46,8 @@ def main() -> None:
     parser.add_argument(
         "--confidence-table",
         type=Path,
-        help="the classical fills' expected-error table (calibrate_confidence): their confidence",
+        help="the classical fills' expected-error table (calibrate_confidence): their "
+        "confidence, and the gated_<name> rows of the guided fillers",
     )
     parser.add_argument(
         "--adapted",
@@ -81,18 +82,16 @@ def main() -> None:
     }
     if args.adapted is not None:
         guided["adapted"] = load_checkpoint(args.adapted, GUIDED_KIND)
+    table = None if args.confidence_table is None else load_confidence_table(args.confidence_table)
     methods = (
-        baseline_methods(
-            has_right_views(args.prepared),
-            None if args.confidence_table is None else load_confidence_table(args.confidence_table),
-        )
+        baseline_methods(has_right_views(args.prepared), table)
         | network_methods(
             load_checkpoint(args.loop_model, LOOP_KIND),
             load_checkpoint(args.completion_model, COMPLETION_KIND),
             args.final,
             device,
         )
-        | guided_methods(guided, device)
+        | guided_methods(guided, device, table)
     )
     metrics, panels = evaluate(
         args.prepared,

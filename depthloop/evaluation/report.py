@@ -154,6 +154,8 @@ ABLATION_ROWS = [
     ("guided_gt", "trained on our street renders with their ground truth"),
     ("guided_self", "the same, self-supervised (measured pixels hidden, no ground truth)"),
     ("guided_adapted", "guided_gt adapted to the scored tree's own maps and views"),
+    ("gated_gt", "guided_gt, the default's value where its table expects less error"),
+    ("gated_adapted", "guided_adapted, gated the same way"),
 ]
 DEFAULT_ROW = "stereo_background"
 

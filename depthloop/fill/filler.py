@@ -28,6 +28,7 @@ from depthloop.fill.confidence import (
     hole_features,
     load_confidence_table,
 )
+from depthloop.fill.gated import GATE_DEFAULT, gated_finish, gated_prepare
 from depthloop.fill.guided import guided_finish, guided_prepare
 from depthloop.fill.inference import fill_native, needs_rgb
 from depthloop.fill.runtime import NetworkRunner
@@ -148,14 +149,28 @@ class Filler:
 
 
 def network_filler(
-    loaded: LoadedModel, device: torch.device, resize: str = "nearest", runtime: str = "auto"
+    loaded: LoadedModel,
+    device: torch.device,
+    resize: str = "nearest",
+    runtime: str = "auto",
+    gate: ConfidenceTable | None = None,
 ) -> Filler:
     """The filler of a loaded checkpoint: the guided filler runs at the frame's own size (in
     ``runtime``: ``depthloop.fill.runtime``; its left-border band matched again when it is given
     the right view), the paper's networks at their input size
-    (disparity resized by ``resize``, output rescaled)."""
+    (disparity resized by ``resize``, output rescaled). With ``gate`` (a confidence table), the
+    guided filler is gated by the default fill's expected error (``depthloop.fill.gated``)."""
     if loaded.kind == GUIDED_KIND:
         network = NetworkRunner(loaded.model, device, runtime)
+        if gate is not None:
+            return Filler(
+                "gated",
+                needs_rgb=True,
+                gives_confidence=True,
+                run=functools.partial(gated_finish, loaded, network, gate),
+                prepare=gated_prepare,
+                reads_right=True,
+            )
         return Filler(
             "guided",
             needs_rgb=True,
@@ -164,6 +179,7 @@ def network_filler(
             prepare=guided_prepare,
             reads_right=True,
         )
+    assert gate is None, f"only the guided filler is gated, not the {loaded.kind} one"
     name = "completion" if loaded.kind == COMPLETION_KIND else "loop"
     return Filler(
         name,
@@ -179,13 +195,17 @@ def load_filler(
     resize: str = "nearest",
     kind: str | None = None,
     runtime: str = "auto",
+    gate: ConfidenceTable | None = None,
 ) -> Filler:
     """The filler a checkpoint holds (guided, completion or loop; ``kind`` to require one);
-    ``runtime`` runs the guided filler's network (``depthloop.fill.runtime.RUNTIMES``)."""
+    ``runtime`` runs the guided filler's network (``depthloop.fill.runtime.RUNTIMES``);
+    ``gate`` gates a guided filler (``network_filler``)."""
     if resize not in ("nearest", "linear"):
         raise file_error(path, f"resize must be 'nearest' or 'linear', found {resize!r}")
     loaded = load_any_checkpoint(path, FILLER_KINDS if kind is None else (kind,))
-    return network_filler(loaded, pick_device(device), resize, runtime)
+    if gate is not None and loaded.kind != GUIDED_KIND:
+        raise file_error(path, f"holds a {loaded.kind} network; only a guided filler is gated")
+    return network_filler(loaded, pick_device(device), resize, runtime, gate)
 
 
 def make_filler(
@@ -198,19 +218,26 @@ def make_filler(
     confidence_table: str | Path | None = None,
 ) -> Filler:
     """The classical fill ``name`` (no ``checkpoint``; with the confidence table at
-    ``confidence_table``, if given), or ``load_filler`` of ``checkpoint``: one recipe in plain
-    values, so a worker process can build the same filler."""
-    if checkpoint is None:
-        if confidence_table is None:
+    ``confidence_table``, if given, it gives its confidence), or ``load_filler`` of
+    ``checkpoint`` (a guided one gated by the table at ``confidence_table``, if given): one
+    recipe in plain values, so a worker process can build the same filler."""
+    if confidence_table is None:
+        if checkpoint is None:
             return classical_filler(name)
-        table = load_confidence_table(confidence_table)
-        if name not in table.fills:
-            raise file_error(
-                confidence_table,
-                f"holds no entry for the {name} fill; run dvc repro calibrate_confidence",
-            )
-        return classical_filler(name, table)
-    return load_filler(checkpoint, device, resize, kind, runtime)
+        return load_filler(checkpoint, device, resize, kind, runtime)
+    table = load_confidence_table(confidence_table)
+    # the gate compares a guided filler with the default fill; a classical fill reads its own
+    needed = GATE_DEFAULT.values() if checkpoint is not None else [name]
+    missing = [fill for fill in needed if fill not in table.fills]
+    if missing:
+        raise file_error(
+            confidence_table,
+            f"holds no entry for the {' and '.join(missing)} fill; run dvc repro "
+            "calibrate_confidence",
+        )
+    if checkpoint is not None:
+        return load_filler(checkpoint, device, resize, kind, runtime, table)
+    return classical_filler(name, table)
 
 
 def classical_parts(

@@ -219,6 +219,7 @@ def fill_tree(
     resize: str = "nearest",
     runtime: str = "auto",
     confidence_table: str | Path | None = None,
+    gated: bool = False,
 ) -> Report:
     """Fill the holes of one disparity PNG (``rgb``, ``right``: its views) or of every frame
     of a Cityscapes tree into ``output``, as ``depthloop fill`` does.
@@ -227,7 +228,9 @@ def fill_tree(
     checkpoint); ``model`` any guided, completion or loop checkpoint; default ``stereo_background``
     where INPUT has right views, else ``background``. ``confidence``: also write the per-pixel
     confidence there (the guided filler's, or a classical fill's from ``confidence_table``,
-    default ``CONFIDENCE_TABLE``). Measured pixels stay bit-exact.
+    default ``CONFIDENCE_TABLE``). ``gated``: a guided filler keeps the default fill's value
+    wherever that table expects it to err less (``depthloop.fill.gated``). Measured pixels stay
+    bit-exact.
     """
     input, output = Path(input), Path(output)
     model, loop_model, rgb, right, confidence = (
@@ -247,16 +250,24 @@ def fill_tree(
         input, method, model, loop_model, right, device, resize, runtime
     )
     table = None
-    if confidence is not None and checkpoint is None:  # a classical fill: its expected errors
+    if gated and recipe[0] not in (None, "guided"):
+        raise DepthloopError(
+            f"--gated gates the guided filler (--method guided, or --model with a guided "
+            f"checkpoint); the {recipe[0]} fill is not it"
+        )
+    # a classical fill's expected errors for --confidence; the default's for --gated
+    if gated or (confidence is not None and checkpoint is None):
         table = CONFIDENCE_TABLE if confidence_table is None else Path(confidence_table)
+        flag = "--gated" if gated else f"--confidence with the {recipe[0]} fill"
         if not table.is_file():
             raise file_error(
                 table,
-                f"missing: --confidence with the {recipe[0]} fill reads the expected-error "
-                "table calibrate_confidence writes here; run dvc repro in the project",
+                f"missing: {flag} reads the expected-error table calibrate_confidence "
+                "writes here; run dvc repro in the project",
             )
         # absolute: a worker of --cluster, in another folder, reads the same file
-        recipe = (recipe[0], None, device, resize, None, runtime, table.resolve())
+        kind = recipe[4] if checkpoint is not None else None
+        recipe = (recipe[0], checkpoint, device, resize, kind, runtime, table.resolve())
     filler = make_filler(*recipe)
     if rgb is not None and not filler.needs_rgb:
         raise file_error(

@@ -167,9 +167,12 @@ def network_methods(
     }
 
 
-def guided_methods(models: dict[str, LoadedModel], device: torch.device) -> dict[str, Method]:
+def guided_methods(
+    models: dict[str, LoadedModel], device: torch.device, gate: ConfidenceTable | None = None
+) -> dict[str, Method]:
     """One ``guided_<name>`` row per guided filler, with its confidence (it reads the right
-    view where the tree has one)."""
+    view where the tree has one); with ``gate`` (the classical fills' table) also a
+    ``gated_<name>`` row: that filler gated by the default fill's expected error."""
 
     def method(filler: Filler) -> Method:
         confident = confident_fn(filler)
@@ -179,7 +182,13 @@ def guided_methods(models: dict[str, LoadedModel], device: torch.device) -> dict
             confident_fill=confident,
         )
 
-    return {f"guided_{name}": method(network_filler(m, device)) for name, m in models.items()}
+    methods = {f"guided_{name}": method(network_filler(m, device)) for name, m in models.items()}
+    if gate is not None:
+        methods |= {
+            f"gated_{name}": method(network_filler(m, device, gate=gate))
+            for name, m in models.items()
+        }
+    return methods
 
 
 def check_measured_kept(name: str, frame: Frame, measured: np.ndarray, filled: np.ndarray) -> None:

@@ -38,7 +38,7 @@ def test_repro_writes_every_generation_and_table(repro):
         assert row["hole_mae_px"] > 0.0
     assert rows["metrics/completion.json"]["ms_per_frame"] > 0.0
     methods = {"nearest", "background", "weighted_median", "loop_final", "completion"}
-    methods |= {"guided_gt", "guided_self"}
+    methods |= {"guided_gt", "guided_self", "gated_gt", "gated_self"}  # gated: by the table
     for name in ("metrics/evaluate.json", "metrics/evaluate_shifted.json"):
         assert methods <= set(rows[name]), name
         assert all(rows[name][m]["hole_mae_px"] >= 0.0 for m in methods), name
@@ -58,6 +58,7 @@ def test_repro_writes_every_generation_and_table(repro):
     assert (repro / "models/guided/self.pt").is_file()
     for name in ("metrics/evaluate_shifted.json", "metrics/evaluate_real.json"):
         assert rows[name]["guided_adapted"]["kind"] == "learned", name  # adapt@shifted, @real
+        assert rows[name]["gated_adapted"]["expected_error_px"] > 0, name
         assert -1.0 <= rows[name]["protocol"]["kinds_spearman_hidden_vs_hole_mae"] <= 1.0, name
     assert (repro / "models/adapted/real.pt").is_file()
     assert (repro / "metrics/train/iter_2.tsv").read_text().startswith("epoch\t")

@@ -315,6 +315,31 @@ def test_guided_method_fills_with_its_confidence(tree, tmp_path, monkeypatch):
         assert np.all(confidence[measured == 0] < 65535)
 
 
+def test_gated_keeps_the_default_where_the_table_expects_less_error(
+    tree, tmp_path, monkeypatch, capsys
+):
+    monkeypatch.chdir(tmp_path)  # the checkpoint and the table are where the pipeline writes
+    tiny_guided_checkpoint(tmp_path / "models/guided/gt.pt")
+    args = ["fill", tree, tmp_path / "gated", "--method", "guided", "--gated"]
+    assert run(args) == 2 and "models/confidence.json: missing: --gated" in capsys.readouterr().err
+    assert not (tmp_path / "gated").exists()
+    entry = {"two_sided": [[0.0]], "one_sided": [0.0], "remeasured": None}  # always surer
+    fills = dict.fromkeys(("background", "stereo_background"), entry)
+    table = {"version": 1, "distance_edges": [], "gap_edges": [], "fills": fills}
+    (tmp_path / "models/confidence.json").write_text(json.dumps(table))
+    assert run([*args, "--confidence", tmp_path / "conf"]) == 0  # the tree has no right views
+    assert "with gated" in capsys.readouterr().out
+    assert run(["fill", tree, tmp_path / "background", "--method", "background"]) == 0
+    for frame in FRAMES:
+        gated = read_disparity(disparity(tmp_path / "gated", frame))
+        np.testing.assert_array_equal(
+            gated, read_disparity(disparity(tmp_path / "background", frame))
+        )
+        assert np.all(read_disparity(disparity(tmp_path / "conf", frame)) == 65535)  # b = 0
+    code = run(["fill", tree, tmp_path / "n", "--method", "nearest", "--gated"])
+    assert code == 2 and "--gated gates the guided filler" in capsys.readouterr().err
+
+
 def test_classical_method_fills_and_gives_a_confidence_from_the_table(
     tree, tmp_path, capsys, monkeypatch
 ):

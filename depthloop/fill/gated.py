@@ -1,0 +1,87 @@
+"""The gated guided fill: at each hole, the guided filler's value or the default fill's,
+whichever claims the lower expected absolute error.
+
+Both fills state an expected |error| per hole pixel: the guided filler its Laplace scale,
+learned on our renders; the default fill the calibrated table of ``depthloop.fill.confidence``
+(fitted on frames no model trains on). Where the frames look like the renders the network
+learned from, its scale is about its error and mostly the lower one; on frames unlike them its
+scale grows (about twice its error on the real frames of ``evaluate_real``), and the default's
+value is kept. No threshold is fitted: the two expected errors are compared as they are.
+
+The default is ``stereo_background`` when the right view is given (the guided filler matched
+the band again already, so it is the background fill of the map it completes) and
+``background`` without one; in both cases it is that fill's exact value. The confidence is the
+chosen fill's: ``1 / (1 + b)`` with ``b`` the smaller expected error.
+
+On the frames the pipeline scores (hole MAE against ``stereo_background``, gated with the
+filler trained on our renders): 0.84x on the test split, 0.87x on the shifted camera, and
+1.00-1.01x in every real group, where the filler alone is 1.10-1.23x (README, Headline).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from depthloop.classical import fill_background
+from depthloop.fill.confidence import ConfidenceTable, hole_features
+from depthloop.fill.guided import guided_finish, guided_prepare, hole_pixels
+from depthloop.io.cityscapes import decode_disparity, encode_disparity
+from depthloop.network.checkpoint import LoadedModel
+from depthloop.network.guided_encoding import confidence_from_scale, scale_from_confidence
+
+# the default fill the gate keeps, by whether the right view was given, and the follow-up fill
+# that completes the map the guided filler saw (with the band matched again, or as it is)
+GATE_DEFAULT = {True: "stereo_background", False: "background"}
+
+
+def gate_fills(
+    guided: np.ndarray,
+    guided_confidence: np.ndarray,
+    default: np.ndarray,
+    default_expected: np.ndarray,
+    holes: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(codes, confidence) taking, at each of the ``holes`` (flat indices), the guided fill
+    (uint16 codes, float32 confidence, whole frame) or the default (float32 px and its
+    expected |error| px, at the holes), whichever expects the lower error (a tie keeps the
+    guided fill). Every other pixel keeps the guided fill's code and confidence."""
+    guided_expected = scale_from_confidence(guided_confidence.ravel()[holes])
+    take_default = default_expected < guided_expected
+    codes = guided.copy()
+    confidence = guided_confidence.copy()
+    chosen = holes[take_default]
+    codes.ravel()[chosen] = encode_disparity(default[take_default])
+    confidence.ravel()[chosen] = confidence_from_scale(default_expected[take_default])
+    return codes, confidence
+
+
+def gated_finish(
+    loaded: LoadedModel,
+    network: Callable[[np.ndarray], np.ndarray],
+    table: ConfidenceTable,
+    codes: np.ndarray,
+    x: np.ndarray,
+    candidates: np.ndarray,
+    scale: float,
+    with_right: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``guided_finish`` on ``gated_prepare``'s input, then ``gate_fills`` against the default
+    fill of the same map (``GATE_DEFAULT``) with its expected error from ``table``."""
+    guided, guided_confidence = guided_finish(loaded, network, codes, x, candidates, scale)
+    # the map the guided filler completed: the input's, its band matched again with the right
+    # view (those codes decode to SGBM's 1/16 px exactly, as the stereo fill holds them)
+    disparity, valid = decode_disparity(codes)
+    holes = hole_pixels(codes)
+    default = fill_background(disparity, valid).ravel()[holes]
+    expected = table.expected_error(GATE_DEFAULT[with_right], hole_features(disparity, valid))
+    return gate_fills(guided, guided_confidence, default, expected.ravel()[holes], holes)
+
+
+def gated_prepare(
+    codes: np.ndarray, rgb: np.ndarray, right: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
+    """``guided_prepare`` (the band matched again with the ``right`` view), and whether the
+    right view was given: which default the gate compares with."""
+    return (*guided_prepare(codes, rgb, right), right is not None)

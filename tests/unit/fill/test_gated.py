@@ -1,0 +1,95 @@
+"""The gated guided fill: the guided filler's value or the default's at each hole, by the lower
+expected error."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from depthloop.classical import fill_background
+from depthloop.errors import DepthloopError
+from depthloop.fill.filler import CLASSICAL_FILLS, load_filler, make_filler
+from depthloop.fill.gated import GATE_DEFAULT, gate_fills
+from depthloop.fill.stereo import fill_stereo_background
+from depthloop.io.cityscapes import decode_disparity, encode_disparity
+from depthloop.network.guided_encoding import confidence_from_scale, scale_from_confidence
+from tests.helpers import tiny_guided_checkpoint, tiny_loop_checkpoint
+
+
+def write_table(path, expected_px: float):
+    """A table whose every fill expects ``expected_px`` of error at every hole."""
+    entry = {"two_sided": [[expected_px]], "one_sided": [expected_px], "remeasured": 0.5}
+    data = {"version": 1, "distance_edges": [], "gap_edges": []}
+    path.write_text(json.dumps(data | {"fills": dict.fromkeys(CLASSICAL_FILLS, entry)}))
+    return path
+
+
+@pytest.fixture
+def pair():
+    """A textured plane at 6 px seen by both views: a left band and an interior hole."""
+    rng = np.random.default_rng(0)
+    texture = rng.integers(0, 256, (40, 86, 3), dtype=np.uint8)
+    left, right = texture[:, :-6].copy(), texture[:, 6:].copy()
+    valid = np.ones((40, 80), bool)
+    valid[:, :20] = False
+    valid[10:20, 40:50] = False
+    valid[25:30, 30:70] = False
+    codes = encode_disparity(np.full((40, 80), 6.0, np.float32), valid)
+    return codes, left, right
+
+
+def test_the_gate_keeps_the_fill_that_expects_the_lower_error():
+    guided = np.array([[100, 200, 300, 400]], np.uint16)
+    guided_confidence = confidence_from_scale(np.array([[0.0, 1.0, 2.0, 3.0]], np.float32))
+    holes = np.array([1, 2, 3])
+    default = np.array([1.0, 2.0, 3.0], np.float32)  # px
+    expected = np.array([0.5, 2.0, 4.0], np.float32)  # below, tied with, above the guided b
+    codes, confidence = gate_fills(guided, guided_confidence, default, expected, holes)
+    np.testing.assert_array_equal(codes, [[100, encode_disparity(np.float32(1.0)), 300, 400]])
+    np.testing.assert_allclose(scale_from_confidence(confidence), [[0.0, 0.5, 2.0, 3.0]], atol=1e-5)
+    assert guided[0, 1] == 200  # the inputs are not changed
+
+
+@pytest.mark.parametrize("with_right", [True, False])
+def test_a_confident_default_is_the_default_fill_and_a_doubtful_one_the_guided(
+    pair, tmp_path, with_right
+):
+    codes, left, right = pair
+    view = right if with_right else None
+    checkpoint = tiny_guided_checkpoint(tmp_path / "g.pt", (80, 40))
+    guided = load_filler(checkpoint, "cpu").fill(codes, left, view)
+    sure = make_filler("guided", checkpoint, "cpu", confidence_table=write_table(tmp_path / "a", 0))
+    unsure = make_filler(
+        "guided", checkpoint, "cpu", confidence_table=write_table(tmp_path / "b", 1e6)
+    )
+    assert sure.name == "gated" and sure.gives_confidence and sure.reads_right
+    disparity, valid = decode_disparity(codes)
+    default = (
+        fill_stereo_background(disparity, valid, left, right)
+        if with_right
+        else fill_background(disparity, valid)
+    )
+    kept = sure.fill(codes, left, view)
+    # the guided filler keeps the re-matched band pixels as measured: there the two agree
+    np.testing.assert_array_equal(kept.disparity, encode_disparity(default))
+    holes = guided.confidence < 1
+    assert kept.confidence is not None and np.all(kept.confidence[holes] == 1.0)  # b = 0 px
+    doubted = unsure.fill(codes, left, view)
+    np.testing.assert_array_equal(doubted.disparity, guided.disparity)
+    np.testing.assert_array_equal(doubted.confidence, guided.confidence)
+    assert GATE_DEFAULT[with_right] in CLASSICAL_FILLS
+
+
+def test_only_a_guided_checkpoint_is_gated_and_the_table_must_hold_the_default(tmp_path):
+    table = write_table(tmp_path / "t.json", 1.0)
+    loop = tiny_loop_checkpoint(tmp_path / "loop.pt")
+    with pytest.raises(DepthloopError, match="loop.pt.*only a guided filler is gated"):
+        make_filler("loop", loop, "cpu", confidence_table=table)
+    data = json.loads(table.read_text())
+    del data["fills"]["background"]
+    table.write_text(json.dumps(data))
+    guided = tiny_guided_checkpoint(tmp_path / "g.pt")
+    with pytest.raises(DepthloopError, match="t.json.*no entry for the background fill"):
+        make_filler("guided", guided, "cpu", confidence_table=table)
