@@ -162,6 +162,11 @@ confidence:
   # gap between the row's measured neighbours: doubling from SGBM's sub-pixel noise to the
   # deepest jumps of a 64 px search range
   gap_edges_px: [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]
+  # spread of the classical fills at the pixel (largest minus smallest candidate): the same
+  # doubling bins. Two-sided pixels are binned by (gap, spread), one-sided by (distance,
+  # spread); on held-out randomised frames (two folds) the default's most confident half had
+  # 0.23x the MAE against 0.28x by (distance, gap) alone (docs/results.md)
+  spread_edges_px: [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]
   min_bin_pixels: 200  # a bin's mean over fewer pixels is noise: its distance row's mean then
 
 evaluate:

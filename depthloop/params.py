@@ -343,6 +343,7 @@ class ConfidenceParams(Section):
     split: str
     distance_edges_px: list[float] = Field(min_length=1)
     gap_edges_px: list[float] = Field(min_length=1)
+    spread_edges_px: list[float] = Field(min_length=1)
     min_bin_pixels: PositiveInt
 
 

@@ -29,6 +29,7 @@ def main() -> None:
         section.split,
         section.distance_edges_px,
         section.gap_edges_px,
+        section.spread_edges_px,
         section.min_bin_pixels,
     )
     write_json(args.table, table.to_json())

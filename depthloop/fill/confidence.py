@@ -3,16 +3,23 @@
 A classical fill gives no error of its own, but every one of them fills a hole from the same
 evidence, and its error follows a few facts about the hole pixel that any fill can see:
 
-- ``distance``: how far the pixel lies from the nearest measurement (px): far from every
-  measurement, any fill guesses;
+- ``spread``: how far apart the classical fills are at the pixel (px): the largest minus the
+  smallest of the guided filler's candidates (``depthloop.network.guided_encoding.CANDIDATES``:
+  the nearest measurement, the row and column backgrounds, the row interpolation). Where they
+  agree every fill is close; where they disagree a fill has to choose, and a wrong choice costs
+  about the spread;
 - ``gap``: how far apart the disparities of its nearest measured neighbours left and right on
-  its row are (px): where both sides agree the hole is most likely one surface and every fill
-  is close; across a depth jump a fill must pick a surface, and a wrong pick costs the gap;
-  a pixel with a measurement on one side only (the left-border band, a row's end) is a class of
-  its own, by distance only;
+  its row are (px): across a depth jump a fill must pick a surface, and a wrong pick costs the
+  gap; a pixel with a measurement on one side only (the left-border band, a row's end) has no
+  gap and is binned by ``distance`` instead, how far it lies from the nearest measurement;
 - for a stereo fill, whether the pixel was matched again from the right view
   (``depthloop.fill.stereo.remeasure_band``): then it holds a matcher's disparity, with a
   matcher's error.
+
+Two-sided pixels are binned by (gap, spread), one-sided ones by (distance, spread). The spread
+was added to the table in 0.13.0: on held-out randomised frames (two folds) the most confident
+half of the default's pixels had 0.23x the MAE by (gap, spread) against 0.28x by the earlier
+(distance, gap) bins (docs/results.md).
 
 The features and the errors are in px, as measured. Dividing them by a disparity unit of the
 frame (its median measured disparity) would let one table serve every resolution and rig in
@@ -21,8 +28,8 @@ frames of ``evaluate_real`` (in px: 1.2-1.7x), so the table stays in px, with bi
 by doubling: wider frames land in its last bins. ``fit_table`` makes the table from pooled
 errors on frames with ground truth that no model trains on (stage ``calibrate_confidence``):
 each bin holds the mean |error| of its pixels, so the mean expected error over the calibration
-pixels is their MAE; a bin with fewer than ``min_pixels`` pixels takes its distance row's
-value (the fill's whole mean where the row is short too).
+pixels is their MAE; a bin with fewer than ``min_pixels`` pixels takes its row's value (its gap
+or distance bin over every spread; the fill's whole mean where the row is short too).
 ``expected_error`` reads it back; the confidence is ``1 / (1 + b)``, the guided filler's
 encoding (``depthloop.network.guided_encoding.confidence_from_scale``), 1 at measured pixels.
 """
@@ -38,18 +45,20 @@ import numpy as np
 
 from depthloop.classical import line_sides
 from depthloop.errors import file_error
+from depthloop.network.guided_encoding import candidate_fills
 
-TABLE_VERSION = 1  # bumped when the JSON layout changes; an older table is refused
+TABLE_VERSION = 2  # bumped when the JSON layout changes; an older table is refused
 
 
 @dataclass(frozen=True)
 class HoleFeatures:
     """What every classical fill sees of its hole pixels: float32 arrays (H, W) in px,
     meaningful at holes: ``distance`` to the nearest measurement, ``gap`` between the row's
-    measured neighbours (NaN with a side missing)."""
+    measured neighbours (NaN with a side missing), ``spread`` of the classical fills."""
 
     distance: np.ndarray
     gap: np.ndarray
+    spread: np.ndarray
 
 
 def hole_features(disparity: np.ndarray, valid: np.ndarray) -> HoleFeatures:
@@ -59,27 +68,55 @@ def hole_features(disparity: np.ndarray, valid: np.ndarray) -> HoleFeatures:
     distance = cv2.distanceTransform((~valid).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
     _, before, _, after = line_sides(disparity, valid, axis=1)
     gap = np.abs(before - after)  # NaN where a side has no measurement
-    return HoleFeatures(distance, gap)
+    candidates, _ = candidate_fills(disparity, valid)
+    spread = candidates.max(axis=0) - candidates.min(axis=0)  # 0 at measured pixels
+    return HoleFeatures(distance, gap, spread)
+
+
+@dataclass(frozen=True)
+class Bins:
+    """The table's inner bin edges (px, rising) of ``distance``, ``gap`` and ``spread``."""
+
+    distance: np.ndarray
+    gap: np.ndarray
+    spread: np.ndarray
+
+    @property
+    def two_sided_shape(self) -> tuple[int, int]:
+        return self.gap.size + 1, self.spread.size + 1
+
+    @property
+    def one_sided_shape(self) -> tuple[int, int]:
+        return self.distance.size + 1, self.spread.size + 1
+
+    def index(self, features: HoleFeatures) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(one-sided: bool, row, column) of every pixel: a two-sided pixel's row is its gap
+        bin, a one-sided pixel's its distance bin, the column its spread bin."""
+        one_sided = np.isnan(features.gap)
+        row = np.where(
+            one_sided,
+            np.digitize(features.distance, self.distance),
+            np.digitize(np.nan_to_num(features.gap, nan=0.0), self.gap),
+        )
+        return one_sided, row, np.digitize(features.spread, self.spread)
 
 
 @dataclass(frozen=True)
 class FillTable:
-    """One fill's expected |error| (px) by bin: ``two_sided[distance bin, gap bin]``,
-    ``one_sided[distance bin]``, and ``remeasured`` (a matcher's error; None for a fill that
-    matches nothing again)."""
+    """One fill's expected |error| (px) by bin: ``two_sided[gap bin, spread bin]``,
+    ``one_sided[distance bin, spread bin]``, and ``remeasured`` (a matcher's error; None for a
+    fill that matches nothing again)."""
 
-    two_sided: np.ndarray  # float64 (distance bins, gap bins)
-    one_sided: np.ndarray  # float64 (distance bins,)
+    two_sided: np.ndarray  # float64 (gap bins, spread bins)
+    one_sided: np.ndarray  # float64 (distance bins, spread bins)
     remeasured: float | None = None
 
 
 @dataclass(frozen=True)
 class ConfidenceTable:
-    """The bins (``distance_edges``, ``gap_edges``: inner edges of ``distance`` and ``gap``,
-    px) and a ``FillTable`` per classical fill, by name."""
+    """The ``bins`` and a ``FillTable`` per classical fill, by name."""
 
-    distance_edges: np.ndarray
-    gap_edges: np.ndarray
+    bins: Bins
     fills: dict[str, FillTable]
 
     def expected_error(
@@ -89,11 +126,13 @@ class ConfidenceTable:
         value for each pixel's bins; ``remeasured`` (bool) pixels take the fill's matcher
         error."""
         table = self.fills[name]
-        row = np.digitize(features.distance, self.distance_edges)
-        gap = np.nan_to_num(features.gap, nan=0.0)
-        column = np.digitize(gap, self.gap_edges)
+        one_sided, row, column = self.bins.index(features)
+        two_sided_row = np.minimum(row, table.two_sided.shape[0] - 1)  # rows of the other kind
+        one_sided_row = np.minimum(row, table.one_sided.shape[0] - 1)
         binned = np.where(
-            np.isnan(features.gap), table.one_sided[row], table.two_sided[row, column]
+            one_sided,
+            table.one_sided[one_sided_row, column],
+            table.two_sided[two_sided_row, column],
         )
         expected = binned.astype(np.float32)
         if remeasured is not None and table.remeasured is not None:
@@ -104,8 +143,9 @@ class ConfidenceTable:
         """The table as plain JSON values (``load_confidence_table`` reads it back)."""
         return {
             "version": TABLE_VERSION,
-            "distance_edges": self.distance_edges.tolist(),
-            "gap_edges": self.gap_edges.tolist(),
+            "distance_edges": self.bins.distance.tolist(),
+            "gap_edges": self.bins.gap.tolist(),
+            "spread_edges": self.bins.spread.tolist(),
             "fills": {
                 name: {
                     "two_sided": table.two_sided.tolist(),
@@ -133,8 +173,9 @@ def load_confidence_table(path: str | Path) -> ConfidenceTable:
             path, f"expected a confidence table version {TABLE_VERSION}, found {found}; {fix}"
         )
     try:
-        distance_edges = np.asarray(data["distance_edges"], np.float64)
-        gap_edges = np.asarray(data["gap_edges"], np.float64)
+        bins = Bins(
+            *(np.asarray(data[f"{key}_edges"], np.float64) for key in ("distance", "gap", "spread"))
+        )
         fills = {
             name: FillTable(
                 np.asarray(entry["two_sided"], np.float64),
@@ -147,15 +188,15 @@ def load_confidence_table(path: str | Path) -> ConfidenceTable:
         raise file_error(
             path, f"a confidence table with a missing or bad entry ({error}); {fix}"
         ) from None
-    shape = (distance_edges.size + 1, gap_edges.size + 1)
     for name, table in fills.items():
-        if table.two_sided.shape != shape or table.one_sided.shape != shape[:1]:
+        shapes = (table.two_sided.shape, table.one_sided.shape)
+        if shapes != (bins.two_sided_shape, bins.one_sided_shape):
             raise file_error(
                 path,
-                f"fill {name}: bins {table.two_sided.shape} / {table.one_sided.shape} do not "
-                f"match the edges ({shape}); {fix}",
+                f"fill {name}: bins {shapes[0]} / {shapes[1]} do not match the edges "
+                f"({bins.two_sided_shape} / {bins.one_sided_shape}); {fix}",
             )
-    return ConfidenceTable(distance_edges, gap_edges, fills)
+    return ConfidenceTable(bins, fills)
 
 
 @dataclass
@@ -170,17 +211,16 @@ class ErrorSums:
     remeasured_count: int = 0
 
     @classmethod
-    def empty(cls, distance_edges: np.ndarray, gap_edges: np.ndarray) -> ErrorSums:
-        shape = (distance_edges.size + 1, gap_edges.size + 1)
-        return cls(np.zeros(shape), np.zeros(shape), np.zeros(shape[0]), np.zeros(shape[0]))
+    def empty(cls, bins: Bins) -> ErrorSums:
+        two, one = np.zeros(bins.two_sided_shape), np.zeros(bins.one_sided_shape)
+        return cls(two, two.copy(), one, one.copy())
 
     def add(
         self,
         features: HoleFeatures,
         error: np.ndarray,
         scored: np.ndarray,
-        distance_edges: np.ndarray,
-        gap_edges: np.ndarray,
+        bins: Bins,
         remeasured: np.ndarray | None = None,
     ) -> None:
         """Add the |error| (px) of the ``scored`` pixels (bool: holes with ground truth) of one
@@ -191,42 +231,31 @@ class ErrorSums:
             self.remeasured_count += int(again.sum())
             scored = scored & ~remeasured
         binned = error[scored].astype(np.float64)
-        row = np.digitize(features.distance[scored], distance_edges)
-        gap = features.gap[scored]
-        one = np.isnan(gap)
-        column = np.digitize(np.nan_to_num(gap, nan=0.0), gap_edges)
-        np.add.at(self.one_sided, row[one], binned[one])
-        np.add.at(self.one_sided_count, row[one], 1)
-        np.add.at(self.two_sided, (row[~one], column[~one]), binned[~one])
-        np.add.at(self.two_sided_count, (row[~one], column[~one]), 1)
+        one, row, column = (index[scored] for index in bins.index(features))
+        for sums, counts, kind in (
+            (self.one_sided, self.one_sided_count, one),
+            (self.two_sided, self.two_sided_count, ~one),
+        ):
+            np.add.at(sums, (row[kind], column[kind]), binned[kind])
+            np.add.at(counts, (row[kind], column[kind]), 1)
 
 
-def fit_table(
-    sums: dict[str, ErrorSums],
-    distance_edges: np.ndarray,
-    gap_edges: np.ndarray,
-    min_pixels: int,
-) -> ConfidenceTable:
+def _bin_means(sums: np.ndarray, counts: np.ndarray, overall: float, min_pixels: int) -> np.ndarray:
+    """Each bin's mean, a short bin its row's (over every column), a short row ``overall``."""
+    row_count, row_sum = counts.sum(axis=1), sums.sum(axis=1)
+    row_mean = np.where(row_count >= min_pixels, row_sum / np.maximum(row_count, 1), overall)
+    return np.where(counts >= min_pixels, sums / np.maximum(counts, 1), row_mean[:, None])
+
+
+def fit_table(sums: dict[str, ErrorSums], bins: Bins, min_pixels: int) -> ConfidenceTable:
     """The table of mean |error| per bin from ``sums`` (see the module doc for bins
     with fewer than ``min_pixels`` pixels)."""
     fills = {}
     for name, total in sums.items():
         count = total.two_sided_count.sum() + total.one_sided_count.sum()
         overall = (total.two_sided.sum() + total.one_sided.sum()) / max(count, 1)
-        # each distance row over every gap (and the one-sided pixels): a short bin's fallback
-        row_count = total.two_sided_count.sum(axis=1) + total.one_sided_count
-        row_sum = total.two_sided.sum(axis=1) + total.one_sided
-        row_mean = np.where(row_count >= min_pixels, row_sum / np.maximum(row_count, 1), overall)
-        two_sided = np.where(
-            total.two_sided_count >= min_pixels,
-            total.two_sided / np.maximum(total.two_sided_count, 1),
-            row_mean[:, None],
-        )
-        one_sided = np.where(
-            total.one_sided_count >= min_pixels,
-            total.one_sided / np.maximum(total.one_sided_count, 1),
-            row_mean,
-        )
+        two_sided = _bin_means(total.two_sided, total.two_sided_count, overall, min_pixels)
+        one_sided = _bin_means(total.one_sided, total.one_sided_count, overall, min_pixels)
         remeasured = total.remeasured / total.remeasured_count if total.remeasured_count else None
         fills[name] = FillTable(two_sided, one_sided, remeasured)
-    return ConfidenceTable(np.asarray(distance_edges), np.asarray(gap_edges), fills)
+    return ConfidenceTable(bins, fills)

@@ -16,7 +16,7 @@ import numpy as np
 from tqdm import tqdm
 
 from depthloop.errors import file_error
-from depthloop.fill.confidence import ConfidenceTable, ErrorSums, fit_table
+from depthloop.fill.confidence import Bins, ConfidenceTable, ErrorSums, fit_table
 from depthloop.fill.filler import CLASSICAL_FILLS, classical_parts
 from depthloop.fill.stereo import STEREO_FILLS
 from depthloop.io.cityscapes import (
@@ -34,6 +34,7 @@ def calibrate_confidence(
     split: str,
     distance_edges: list[float],
     gap_edges: list[float],
+    spread_edges: list[float],
     min_pixels: int,
 ) -> tuple[ConfidenceTable, dict]:
     """Fit the table on the ``split`` frames of ``tree``; return it and a summary per fill
@@ -44,10 +45,12 @@ def calibrate_confidence(
     names = [n for n in CLASSICAL_FILLS if n not in STEREO_FILLS or has_right_views(tree)]
     if len(names) < len(CLASSICAL_FILLS):
         raise file_error(tree, f"has no {RIGHT_VIEWS}/, which the stereo fills read")
-    distance, gap = np.asarray(distance_edges, np.float64), np.asarray(gap_edges, np.float64)
-    if np.any(np.diff(distance) <= 0) or np.any(np.diff(gap) <= 0):
+    bins = Bins(
+        *(np.asarray(edges, np.float64) for edges in (distance_edges, gap_edges, spread_edges))
+    )
+    if any(np.any(np.diff(edges) <= 0) for edges in (bins.distance, bins.gap, bins.spread)):
         raise file_error(tree, "confidence bin edges must rise; fix params.yaml's confidence")
-    sums = {name: ErrorSums.empty(distance, gap) for name in names}
+    sums = {name: ErrorSums.empty(bins) for name in names}
     for frame in tqdm(frames, desc="calibrate_confidence"):
         gt_path = frame_path(tree, "disparity_gt", frame)
         if not gt_path.is_file():
@@ -62,8 +65,8 @@ def calibrate_confidence(
         for name in names:
             filled, features, remeasured = classical_parts(name, disparity, valid, rgb, right)
             error = np.abs(filled - truth)
-            sums[name].add(features, error, scored, distance, gap, remeasured)
-    table = fit_table(sums, distance, gap, min_pixels)
+            sums[name].add(features, error, scored, bins, remeasured)
+    table = fit_table(sums, bins, min_pixels)
     summary: dict[str, Any] = {"frames": len(frames), "split": split}
     for name, total in sums.items():
         pixels = total.two_sided_count.sum() + total.one_sided_count.sum()

@@ -323,9 +323,10 @@ def test_gated_keeps_the_default_where_the_table_expects_less_error(
     args = ["fill", tree, tmp_path / "gated", "--method", "guided", "--gated"]
     assert run(args) == 2 and "models/confidence.json: missing: --gated" in capsys.readouterr().err
     assert not (tmp_path / "gated").exists()
-    entry = {"two_sided": [[0.0]], "one_sided": [0.0], "remeasured": None}  # always surer
+    entry = {"two_sided": [[0.0]], "one_sided": [[0.0]], "remeasured": None}  # always surer
     fills = dict.fromkeys(("background", "stereo_background"), entry)
-    table = {"version": 1, "distance_edges": [], "gap_edges": [], "fills": fills}
+    edges = {"distance_edges": [], "gap_edges": [], "spread_edges": []}
+    table = {"version": 2, **edges, "fills": fills}
     (tmp_path / "models/confidence.json").write_text(json.dumps(table))
     assert run([*args, "--confidence", tmp_path / "conf"]) == 0  # the tree has no right views
     assert "with gated" in capsys.readouterr().out
@@ -353,11 +354,17 @@ def test_classical_method_fills_and_gives_a_confidence_from_the_table(
     assert run(["fill", source, tmp_path / "n2.png", "--method", "nearest", "--confidence", conf])
     assert "expected-error table calibrate_confidence writes" in capsys.readouterr().err
     assert not conf.exists() and not (tmp_path / "n2.png").exists()
-    table = {"two_sided": [[1.0]], "one_sided": [2.0], "remeasured": None}
+    table = {"two_sided": [[1.0]], "one_sided": [[2.0]], "remeasured": None}
     (tmp_path / "models").mkdir()
     (tmp_path / "models/confidence.json").write_text(
         json.dumps(
-            {"version": 1, "distance_edges": [], "gap_edges": [], "fills": {"nearest": table}}
+            {
+                "version": 2,
+                "distance_edges": [],
+                "gap_edges": [],
+                "spread_edges": [],
+                "fills": {"nearest": table},
+            }
         )
     )
     assert (

@@ -10,7 +10,9 @@ import pytest
 
 from depthloop.errors import DepthloopError
 from depthloop.fill.confidence import (
+    Bins,
     ErrorSums,
+    HoleFeatures,
     fit_table,
     hole_features,
     load_confidence_table,
@@ -28,6 +30,8 @@ from depthloop.network.guided_encoding import scale_from_confidence
 
 DISTANCE_EDGES = np.array([1.5, 3.5])  # bins: 1 px, 2-3 px, 4+ px from a measurement
 GAP_EDGES = np.array([1.0])  # bins: sides within 1 px, sides further apart
+SPREAD_EDGES = np.array([1.0])  # bins: the classical fills within 1 px, further apart
+BINS = Bins(DISTANCE_EDGES, GAP_EDGES, SPREAD_EDGES)
 
 
 def test_features_table():
@@ -39,38 +43,54 @@ def test_features_table():
     assert features.distance[0, 2] == pytest.approx(2.0, abs=0.05)  # two columns from 4 and 8
     assert features.distance[0, 1] == pytest.approx(1.0, abs=0.05)
     assert features.distance[0, 0] == 0
+    # the classical fills disagree across the jump: the row interpolation is 6 at column 2,
+    # the row background 4
+    assert features.spread[0, 2] >= 2.0 and np.all(features.spread[disparity > 0] == 0)
+    flat = np.full((3, 5), 5.0, np.float32)
+    flat[1, 2] = 0  # one hole in a flat surface: every fill says 5
+    assert hole_features(flat, flat > 0).spread[1, 2] == 0
 
 
 def test_fit_table_is_each_bins_mean_and_short_bins_take_their_row():
-    disparity = np.array([[4, 0, 0, 0, 8], [5, 0, 5, 0, 0]], np.float32)
-    valid = disparity > 0
-    features = hole_features(disparity, valid)
+    nan = np.nan
+    features = HoleFeatures(
+        distance=np.array([[0, 1, 2, 1, 0], [0, 1, 0, 1, 2]], np.float32),
+        gap=np.array([[nan, 4, 4, 4, nan], [nan, 0, nan, nan, nan]], np.float32),
+        spread=np.array([[0, 0.5, 2, 0.5, 0], [0, 0.5, 0, 3, 3]], np.float32),
+    )
+    scored = np.array([[0, 1, 1, 1, 0], [0, 1, 0, 1, 1]], bool)
     error = np.array([[0, 1.0, 2.0, 3.0, 0], [0, 0.5, 0, 4.0, 6.0]], np.float32)
-    sums = ErrorSums.empty(DISTANCE_EDGES, GAP_EDGES)
-    sums.add(features, error, ~valid, DISTANCE_EDGES, GAP_EDGES)
-    table = fit_table({"f": sums}, DISTANCE_EDGES, GAP_EDGES, min_pixels=1).fills["f"]
-    # every hole lies 1 px from a measurement: 0.5 within the 0 px gap, (1, 2, 3) across the
-    # 4 px gap, 4 and 6 on one side only (the row's end)
-    assert table.two_sided[0].tolist() == [0.5, 2.0] and table.one_sided[0] == 5.0
-    assert table.two_sided[1:].tolist() == [[2.75, 2.75]] * 2  # empty rows: the overall mean
-    short = fit_table({"f": sums}, DISTANCE_EDGES, GAP_EDGES, min_pixels=2).fills["f"]
-    # the one-pixel bin takes its distance row's mean, (0.5 + 1 + 2 + 3 + 4 + 6) / 6
-    assert short.two_sided[0].tolist() == [2.75, 2.0] and short.one_sided[0] == 5.0
+    sums = ErrorSums.empty(BINS)
+    sums.add(features, error, scored, BINS)
+    table = fit_table({"f": sums}, BINS, min_pixels=1).fills["f"]
+    # two-sided by (gap, spread): 0.5 within the 0 px gap; 1 and 3 where the fills agree
+    # across the 4 px gap, 2 where they do not; an empty bin takes its gap row's mean
+    assert table.two_sided.tolist() == [[0.5, 0.5], [2.0, 2.0]]
+    # one-sided by (distance, spread): 4 at 1 px, 6 at 2 px; the empty 4+ px row the mean
+    assert table.one_sided.tolist() == [[4.0, 4.0], [6.0, 6.0], [2.75, 2.75]]
+    short = fit_table({"f": sums}, BINS, min_pixels=2).fills["f"]
+    # a one-pixel bin takes its row's mean; a row of one pixel the overall 16.5 / 6
+    assert short.two_sided.tolist() == [[2.75, 2.75], [2.0, 2.0]]
+    assert short.one_sided.tolist() == [[2.75, 2.75]] * 3
     assert short.remeasured is None
+    expected = fit_table({"f": sums}, BINS, 1).expected_error("f", features)
+    np.testing.assert_allclose(expected[scored], [2.0, 2.0, 2.0, 0.5, 4.0, 6.0])
 
 
 @pytest.fixture
 def table_path(tmp_path):
-    """A table for every classical fill: 0.25 px per bin step, 9 px one-sided, 0.5 matched."""
-    two = (np.arange(3)[:, None] + np.arange(2)[None, :]) * 0.25
+    """A table for every classical fill: 0 px within 1 px gaps and 0.25 across wider ones
+    (whatever the spread), 9 px one-sided, 0.5 matched."""
+    two = [[0.0, 0.0], [0.25, 0.25]]
     fills = {
-        name: {"two_sided": two.tolist(), "one_sided": [9.0] * 3, "remeasured": 0.5}
+        name: {"two_sided": two, "one_sided": [[9.0, 9.0]] * 3, "remeasured": 0.5}
         for name in CLASSICAL_FILLS
     }
     data = {
-        "version": 1,
+        "version": 2,
         "distance_edges": DISTANCE_EDGES.tolist(),
         "gap_edges": GAP_EDGES.tolist(),
+        "spread_edges": SPREAD_EDGES.tolist(),
         "fills": fills,
     }
     path = tmp_path / "confidence.json"
@@ -88,12 +108,12 @@ def test_a_table_round_trips_and_bad_tables_are_named(table_path, tmp_path):
     with pytest.raises(DepthloopError, match="missing; run dvc repro calibrate_confidence"):
         load_confidence_table(tmp_path / "none.json")
     data = json.loads(table_path.read_text())
-    data["fills"]["nearest"]["one_sided"] = [1.0]
+    data["fills"]["nearest"]["one_sided"] = [1.0]  # a layout without the spread
     table_path.write_text(json.dumps(data))
     with pytest.raises(DepthloopError, match="fill nearest: bins"):
         load_confidence_table(table_path)
     table_path.write_text(json.dumps({"version": 0}))
-    with pytest.raises(DepthloopError, match="version 1, found 0"):
+    with pytest.raises(DepthloopError, match="version 2, found 0"):
         load_confidence_table(table_path)
 
 
@@ -109,8 +129,7 @@ def test_classical_fillers_give_the_tables_confidence(table_path):
         assert frame.confidence is not None and frame.confidence.dtype == np.float32
         assert np.all(frame.confidence[codes > 0] == 1.0)
         expected = scale_from_confidence(frame.confidence)
-        # every hole 1 px from a measurement: 0.25 across the 4 px gap, 0 within the 0 px
-        # gap, 9 with one side only
+        # 0.25 across the 4 px gap, 0 within the 0 px gap, 9 with one side only
         np.testing.assert_allclose(expected[0, 1:4], [0.25, 0.25, 0.25], atol=1e-4)
         np.testing.assert_allclose(expected[1, [1, 3, 4]], [0.0, 9.0, 9.0], atol=1e-4)
 

@@ -20,8 +20,8 @@ from tests.helpers import tiny_guided_checkpoint, tiny_loop_checkpoint
 
 def write_table(path, expected_px: float):
     """A table whose every fill expects ``expected_px`` of error at every hole."""
-    entry = {"two_sided": [[expected_px]], "one_sided": [expected_px], "remeasured": 0.5}
-    data = {"version": 1, "distance_edges": [], "gap_edges": []}
+    entry = {"two_sided": [[expected_px]], "one_sided": [[expected_px]], "remeasured": 0.5}
+    data = {"version": 2, "distance_edges": [], "gap_edges": [], "spread_edges": []}
     path.write_text(json.dumps(data | {"fills": dict.fromkeys(CLASSICAL_FILLS, entry)}))
     return path
 

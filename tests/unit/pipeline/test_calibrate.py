@@ -28,7 +28,7 @@ from stages import calibrate_confidence as calibrate_stage
 from tests.helpers import ROOT
 
 WIDTH, HEIGHT, SHIFT_PX = 64, 32, 6
-DISTANCE_EDGES, GAP_EDGES = [1.5, 4.5], [1.0, 4.0]
+DISTANCE_EDGES, GAP_EDGES, SPREAD_EDGES = [1.5, 4.5], [1.0, 4.0], [1.0, 4.0]
 
 
 def write_tree(root, split: str = "val", frames: int = 2) -> list[Frame]:
@@ -54,7 +54,9 @@ def write_tree(root, split: str = "val", frames: int = 2) -> list[Frame]:
 
 def test_the_table_states_each_fills_mae_on_its_calibration_pixels(tmp_path):
     frames = write_tree(tmp_path / "tree")
-    table, summary = calibrate_confidence(tmp_path / "tree", "val", DISTANCE_EDGES, GAP_EDGES, 1)
+    table, summary = calibrate_confidence(
+        tmp_path / "tree", "val", DISTANCE_EDGES, GAP_EDGES, SPREAD_EDGES, 1
+    )
     assert set(table.fills) == set(CLASSICAL_FILLS) and summary["frames"] == 2
     assert summary["stereo_background"]["remeasured_pixels"] > 0
     for name in ("nearest", "background", "stereo_background"):
@@ -79,12 +81,12 @@ def test_the_table_states_each_fills_mae_on_its_calibration_pixels(tmp_path):
 def test_calibrate_refuses_an_empty_split_and_frames_without_ground_truth(tmp_path):
     frames = write_tree(tmp_path / "tree")
     with pytest.raises(DepthloopError, match="lists no test frame"):
-        calibrate_confidence(tmp_path / "tree", "test", DISTANCE_EDGES, GAP_EDGES, 1)
+        calibrate_confidence(tmp_path / "tree", "test", DISTANCE_EDGES, GAP_EDGES, SPREAD_EDGES, 1)
     with pytest.raises(DepthloopError, match="bin edges must rise"):
-        calibrate_confidence(tmp_path / "tree", "val", [4.0, 2.0], GAP_EDGES, 1)
+        calibrate_confidence(tmp_path / "tree", "val", [4.0, 2.0], GAP_EDGES, SPREAD_EDGES, 1)
     frame_path(tmp_path / "tree", "disparity_gt", frames[1]).unlink()
     with pytest.raises(DepthloopError, match="need their ground truth"):
-        calibrate_confidence(tmp_path / "tree", "val", DISTANCE_EDGES, GAP_EDGES, 1)
+        calibrate_confidence(tmp_path / "tree", "val", DISTANCE_EDGES, GAP_EDGES, SPREAD_EDGES, 1)
 
 
 def test_stage_writes_the_table_that_fill_tree_reads(tmp_path, monkeypatch):
@@ -95,7 +97,7 @@ def test_stage_writes_the_table_that_fill_tree_reads(tmp_path, monkeypatch):
     argv += ["--table", "models/confidence.json", "--metrics", "metrics/calibrate.json"]
     monkeypatch.setattr(sys, "argv", argv)
     calibrate_stage.main()
-    assert json.loads((tmp_path / "models/confidence.json").read_text())["version"] == 1
+    assert json.loads((tmp_path / "models/confidence.json").read_text())["version"] == 2
     assert json.loads((tmp_path / "metrics/calibrate.json").read_text())["frames"] == 2
     # the default fill of a tree with right views, with the table where the pipeline writes it
     tree = tmp_path / "user"
