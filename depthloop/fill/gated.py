@@ -14,8 +14,8 @@ the band again already, so it is the background fill of the map it completes) an
 chosen fill's: ``1 / (1 + b)`` with ``b`` the smaller expected error.
 
 On the frames the pipeline scores (hole MAE against ``stereo_background``, gated with the
-filler trained on our renders): 0.84x on the test split, 0.87x on the shifted camera, and
-1.00-1.01x in every real group, where the filler alone is 1.10-1.23x (README, Headline).
+filler trained on our renders): 0.85x on the test split, 0.90x on the shifted camera, and
+1.00-1.03x in every real group, where the filler alone is 1.10-1.23x (README, Headline).
 """
 
 from __future__ import annotations
