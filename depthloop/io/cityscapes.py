@@ -275,21 +275,24 @@ def read_disparity(path: str | Path) -> np.ndarray:
     return image
 
 
-def encode_png(image: np.ndarray) -> bytes:
-    """PNG bytes of RGB uint8 (H, W, 3) or uint16 codes (H, W); the bytes cv2.imwrite writes."""
+def encode_png(image: np.ndarray, compression: int | None = None) -> bytes:
+    """PNG bytes of RGB uint8 (H, W, 3) or uint16 codes (H, W); the bytes cv2.imwrite writes
+    (with ``compression``, zlib's level 0-9: smaller files, slower writes)."""
     if image.ndim == 3:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
-    ok, buffer = cv2.imencode(".png", image)
+    params = [] if compression is None else [cv2.IMWRITE_PNG_COMPRESSION, compression]
+    ok, buffer = cv2.imencode(".png", image, params)
     if not ok:
         raise ValueError(f"OpenCV could not encode a {image.dtype} {image.shape} image as PNG")
     return buffer.tobytes()
 
 
-def write_png(path: str | Path, image: np.ndarray) -> None:
-    """Write RGB uint8 (H, W, 3) or uint16 codes (H, W) as PNG, creating folders."""
+def write_png(path: str | Path, image: np.ndarray, compression: int | None = None) -> None:
+    """Write RGB uint8 (H, W, 3) or uint16 codes (H, W) as PNG, creating folders
+    (``compression``: as ``encode_png``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    data = encode_png(image)
+    data = encode_png(image, compression)
     with open(path, "wb") as file:  # Python writes: no path ever reaches OpenCV
         file.write(data)
 

@@ -473,6 +473,9 @@ def method_panel(
 
 PANEL_COLUMNS = 4  # tiles per row of a frame's panel of every method
 PANEL_TILE_WIDTH = 480  # wider frames are drawn smaller (nearest), so a panel stays ~1 MB
+# panels are written once and kept in git: zlib's default level, not the fast one the fills'
+# maps are written at (a real frame's panel of every method 2.3 -> 1.2 MB, 0.3 s to write)
+PANEL_PNG_COMPRESSION = 6
 
 
 def all_methods_panel(
@@ -503,4 +506,4 @@ def write_panels(panels_dir: Path, panels: dict[str, np.ndarray]) -> None:
     """Write one ``{method}.png`` per method, all or none."""
     with atomic_dir(panels_dir) as tmp:
         for name, image in panels.items():
-            write_png(tmp / f"{name}.png", image)
+            write_png(tmp / f"{name}.png", image, PANEL_PNG_COMPRESSION)
