@@ -61,16 +61,25 @@ class HoleFeatures:
     spread: np.ndarray
 
 
-def hole_features(disparity: np.ndarray, valid: np.ndarray) -> HoleFeatures:
+def hole_features(
+    disparity: np.ndarray, valid: np.ndarray, spread: np.ndarray | None = None
+) -> HoleFeatures:
     """``HoleFeatures`` of the map ``disparity`` (float32 px) / ``valid`` (bool, at least one
-    pixel) a fill completes."""
+    pixel) a fill completes; ``spread`` when the caller has the candidate fills already
+    (``candidate_spread``)."""
     # Euclidean distance (px) of every hole to the nearest measured pixel (0 on measurements)
     distance = cv2.distanceTransform((~valid).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
     _, before, _, after = line_sides(disparity, valid, axis=1)
     gap = np.abs(before - after)  # NaN where a side has no measurement
-    candidates, _ = candidate_fills(disparity, valid)
-    spread = candidates.max(axis=0) - candidates.min(axis=0)  # 0 at measured pixels
+    if spread is None:
+        spread = candidate_spread(candidate_fills(disparity, valid)[0])
     return HoleFeatures(distance, gap, spread)
+
+
+def candidate_spread(candidates: np.ndarray) -> np.ndarray:
+    """The spread of the candidate fills (len(CANDIDATES), ...) in px: the largest minus the
+    smallest at each pixel (0 at measured pixels, where every candidate is the measurement)."""
+    return candidates.max(axis=0) - candidates.min(axis=0)
 
 
 @dataclass(frozen=True)
@@ -127,14 +136,9 @@ class ConfidenceTable:
         error."""
         table = self.fills[name]
         one_sided, row, column = self.bins.index(features)
-        two_sided_row = np.minimum(row, table.two_sided.shape[0] - 1)  # rows of the other kind
-        one_sided_row = np.minimum(row, table.one_sided.shape[0] - 1)
-        binned = np.where(
-            one_sided,
-            table.one_sided[one_sided_row, column],
-            table.two_sided[two_sided_row, column],
-        )
-        expected = binned.astype(np.float32)
+        expected = np.empty(row.shape, np.float32)
+        for kind, values in ((one_sided, table.one_sided), (~one_sided, table.two_sided)):
+            expected[kind] = values[row[kind], column[kind]]
         if remeasured is not None and table.remeasured is not None:
             expected = np.where(remeasured, np.float32(table.remeasured), expected)
         return expected

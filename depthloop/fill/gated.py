@@ -25,14 +25,14 @@ from collections.abc import Callable
 import numpy as np
 
 from depthloop.classical import fill_background
-from depthloop.fill.confidence import ConfidenceTable, hole_features
+from depthloop.fill.confidence import ConfidenceTable, candidate_spread, hole_features
 from depthloop.fill.guided import guided_finish, guided_prepare, hole_pixels
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import LoadedModel
 from depthloop.network.guided_encoding import confidence_from_scale, scale_from_confidence
 
-# the default fill the gate keeps, by whether the right view was given, and the follow-up fill
-# that completes the map the guided filler saw (with the band matched again, or as it is)
+# the default fill the gate keeps, by whether the right view was given: both are the background
+# fill of the map the guided filler completed (its band matched again, or as it is)
 GATE_DEFAULT = {True: "stereo_background", False: "background"}
 
 
@@ -75,7 +75,11 @@ def gated_finish(
     disparity, valid = decode_disparity(codes)
     holes = hole_pixels(codes)
     default = fill_background(disparity, valid).ravel()[holes]
-    expected = table.expected_error(GATE_DEFAULT[with_right], hole_features(disparity, valid))
+    # the table's spread from the candidates the guided filler computed for this map
+    spread = np.zeros(codes.shape, np.float32)
+    spread.ravel()[holes] = candidate_spread(candidates)
+    features = hole_features(disparity, valid, spread)
+    expected = table.expected_error(GATE_DEFAULT[with_right], features)
     return gate_fills(guided, guided_confidence, default, expected.ravel()[holes], holes)
 
 
