@@ -13,7 +13,9 @@ import os
 import re
 import struct
 import sys
+import threading
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -219,20 +221,46 @@ def _png_bytes(path: Path) -> bytes:
     return data
 
 
-@contextlib.contextmanager
-def _quiet_stderr():
-    """Send file descriptor 2 to /dev/null: libpng prints its own ``libpng error`` lines there,
-    and the message that reaches the user is ours, naming the file."""
-    sys.stderr.flush()
-    saved = os.dup(2)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 2)
-        yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        os.close(devnull)
+class _QuietStderr:
+    """Send file descriptor 2 to /dev/null while any thread decodes: libpng prints its own
+    ``libpng error`` lines there, and the message that reaches the user is ours, naming the
+    file. The redirect is process-wide, so threads decoding at once share one: the first in
+    redirects, the last out restores (each saving and restoring on its own would leave fd 2 at
+    /dev/null when two decodes overlap)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._inside = 0  # threads between enter and exit
+        self._saved = -1  # the duplicate of the real fd 2 while redirected
+
+    @contextlib.contextmanager
+    def __call__(self) -> Iterator[None]:
+        with self._lock:
+            if self._inside == 0:
+                sys.stderr.flush()
+                saved = os.dup(2)
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                try:
+                    os.dup2(devnull, 2)
+                except BaseException:
+                    os.close(saved)
+                    raise
+                finally:
+                    os.close(devnull)
+                self._saved = saved
+            self._inside += 1
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._inside -= 1
+                if self._inside == 0:
+                    os.dup2(self._saved, 2)
+                    os.close(self._saved)
+                    self._saved = -1
+
+
+_quiet_stderr = _QuietStderr()
 
 
 def _imread(path: Path) -> np.ndarray:

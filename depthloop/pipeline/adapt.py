@@ -31,7 +31,8 @@ from depthloop.training.fit import final_scores
 from depthloop.training.guided_loss import GuidedObjective, guided_train_config
 from depthloop.training.trainer import train_model
 
-# a fresh filler is the network of params.yaml's guided section (base 8, depth 4, separable)
+# a fresh filler is the network of params.yaml's guided section (base 8, depth 4, separable;
+# tests/unit/pipeline/test_adapt.py holds these constants to it)
 FRESH_MODEL_ARGS = {
     "in_channels": GUIDED_CHANNELS,
     "out_channels": GUIDED_OUTPUTS,

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import re
+import threading
 
 import numpy as np
 import pytest
@@ -202,3 +204,42 @@ def test_split_must_be_a_folder_name(tiny_tree, split):
     root, _ = tiny_tree
     with pytest.raises(DepthloopError, match=f"split {re.escape(repr(split))} is not a folder"):
         discover_frames(root, [split])
+
+
+def _fd2_identity() -> tuple[int, int]:
+    status = os.fstat(2)
+    return status.st_dev, status.st_ino
+
+
+def test_overlapping_quiet_decodes_restore_stderr():
+    """Two threads decoding at once (the reader and a Dask worker's other thread): the first
+    in redirects fd 2, the last out restores it, whatever order they leave in. Each saving and
+    restoring fd 2 on its own left it at /dev/null after such an overlap."""
+    from depthloop.io.cityscapes import _quiet_stderr
+
+    before = _fd2_identity()
+    null = os.stat(os.devnull)
+    first_in, second_in, first_out = threading.Event(), threading.Event(), threading.Event()
+    seen: dict[str, tuple[int, int]] = {}
+
+    def first() -> None:
+        with _quiet_stderr():
+            first_in.set()
+            second_in.wait(5)
+            seen["first"] = _fd2_identity()
+        first_out.set()  # leaves while the second is still inside
+
+    def second() -> None:
+        first_in.wait(5)
+        with _quiet_stderr():
+            second_in.set()
+            first_out.wait(5)
+            seen["second, after the first left"] = _fd2_identity()
+
+    threads = [threading.Thread(target=first), threading.Thread(target=second)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(10)
+    assert seen == dict.fromkeys(seen, (null.st_dev, null.st_ino)) and len(seen) == 2
+    assert _fd2_identity() == before

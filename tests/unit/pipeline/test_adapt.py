@@ -7,9 +7,17 @@ import torch
 
 from depthloop.errors import DepthloopError
 from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint
-from depthloop.pipeline.adapt import CROP, crop_size
+from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+from depthloop.params import load_params
+from depthloop.pipeline.adapt import (
+    CROP,
+    FRESH_MODEL_ARGS,
+    FRESH_RESIDUAL_FRACTION,
+    PHOTOMETRIC_WEIGHT,
+    crop_size,
+)
 from depthloop.pipeline.commands import adapt_tree, fill_tree
-from tests.helpers import run_cli, tiny_guided_checkpoint, write_tiny_tree
+from tests.helpers import ROOT, run_cli, tiny_guided_checkpoint, write_tiny_tree
 
 COUNTS = {"train": 2, "test": 1}
 
@@ -97,3 +105,18 @@ def test_crop_size_is_the_frame_where_smaller_in_multiples_of_the_step(tmp_path,
     assert crop_size(tree, frame, 16) == (48, 32)  # the tiny 48x32 frames
     assert crop_size(tree, frame, 5) == (50, 35)
     assert all(side % 16 == 0 for side in CROP)
+
+
+def test_a_fresh_filler_is_the_one_params_yaml_trains():
+    """``depthloop adapt`` without --from (outside a project, no params.yaml to read) builds
+    the guided filler of params.yaml's guided section: the constants cannot drift from it."""
+    guided = load_params(ROOT / "params.yaml").guided
+    assert FRESH_MODEL_ARGS == {
+        "in_channels": GUIDED_CHANNELS,
+        "out_channels": GUIDED_OUTPUTS,
+        "base_width": guided.base_width,
+        "depth": guided.depth,
+        "separable": guided.separable,
+    }
+    assert FRESH_RESIDUAL_FRACTION == guided.residual_fraction
+    assert PHOTOMETRIC_WEIGHT == guided.photometric_weight
