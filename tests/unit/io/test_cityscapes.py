@@ -13,6 +13,7 @@ from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import (
     Camera,
     Frame,
+    _quiet_stderr,
     decode_disparity,
     discover_frames,
     encode_disparity,
@@ -215,8 +216,6 @@ def test_overlapping_quiet_decodes_restore_stderr():
     """Two threads decoding at once (the reader and a Dask worker's other thread): the first
     in redirects fd 2, the last out restores it, whatever order they leave in. Each saving and
     restoring fd 2 on its own left it at /dev/null after such an overlap."""
-    from depthloop.io.cityscapes import _quiet_stderr
-
     before = _fd2_identity()
     null = os.stat(os.devnull)
     first_in, second_in, first_out = threading.Event(), threading.Event(), threading.Event()
