@@ -152,5 +152,8 @@ class UNet(nn.Module):
         x = skips.pop()
         for up in self.ups:
             x = up(x, skips.pop())
-        # Crop the padding back off so the output matches the input's size.
-        return self.outc(x[..., :height, :width])
+        # Crop the padding back off so the output matches the input's size (only where there
+        # is padding: an ONNX graph traced at a multiple of 2**depth then holds no Slice)
+        if pad_y or pad_x:
+            x = x[..., :height, :width]
+        return self.outc(x)

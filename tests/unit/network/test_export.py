@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import onnx
 import pytest
 import torch
 
@@ -105,3 +106,14 @@ def test_bad_checkpoint_exits_2(tmp_path, capsys, problem):
     expected = "checkpoint missing" if problem == "missing" else "not a 'completion_unet' or"
     assert expected in err
     assert not (tmp_path / "out.onnx").exists()
+
+
+def test_no_slice_where_nothing_is_padded(completion, tmp_path):
+    """A size that is a multiple of 2**depth is not padded, so the graph holds no crop back to
+    the input's size (two Slice nodes and their shape arithmetic cost the guided filler about
+    1 ms of its network's 15 at 480x320); padded sizes are cropped
+    (``test_onnxruntime_equals_torch`` exports at 40x24)."""
+    loaded = load_checkpoint(completion, COMPLETION_KIND)
+    onnx_path = tmp_path / "model.onnx"
+    export_onnx(loaded, onnx_path, *MODEL_SIZE)
+    assert "Slice" not in [node.op_type for node in onnx.load(str(onnx_path)).graph.node]
