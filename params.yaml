@@ -87,13 +87,16 @@ guided:
     self: hidden_measurements
   # the one fill_guided writes the guided generation with, and depthloop fill --method guided
   default: gt
-  base_width: 8  # 8 -> 16 doubles the ms/frame for ~0.01 px (README, guided filler)
+  # 8 -> 16 doubles the ms/frame for ~0.01 px (README, guided filler); 8 -> 6 loses 0.03 px on
+  # the test split (0.547 -> 0.578) for a smaller network (docs/speed.md)
+  base_width: 8
   depth: 4  # 4 down / 4 up: a receptive field wide enough for the 40 px left-border band
   separable: true  # depthwise-separable convs: the 19 ms/frame target at 480x320 needs them
   # 12 -> 8 -> 6 for the first run's time: val hole MAE at 8 against 12 was 0.542 vs 0.540 px
   # (gt) and 0.358 vs 0.357 px (self) in the logs of the run before that cut; 8 -> 6 with the
   # frame cut: val hole MAE 0.547 -> 0.536 px (gt, on the smaller val split), val NLL -0.78 ->
-  # -0.56: the Laplace scale is fitted less, mean b / MAE on the real frames 0.96 -> 2.02
+  # -0.56: the Laplace scale is fitted less, mean b / MAE on the real frames 0.96 -> 2.02.
+  # 8 on the cut data (docs/results.md, 0.13.1): real frames 3.68 -> 3.79 px, b / MAE 1.43
   epochs: 6
   batch_size: 8
   lr: 0.003  # higher than the paper's networks: the residual starts near the right answer
