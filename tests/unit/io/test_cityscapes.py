@@ -240,5 +240,6 @@ def test_overlapping_quiet_decodes_restore_stderr():
         thread.start()
     for thread in threads:
         thread.join(10)
-    assert seen == dict.fromkeys(seen, (null.st_dev, null.st_ino)) and len(seen) == 2
+    null_fd = (null.st_dev, null.st_ino)
+    assert seen == {"first": null_fd, "second, after the first left": null_fd}
     assert _fd2_identity() == before
