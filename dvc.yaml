@@ -4,7 +4,7 @@
 # synthesize_shifted (a camera no model trains on) -> evaluate_shifted
 # real_frames (real stereo pairs with ground truth, a test set) -> evaluate_real
 # synthesize_randomised (FlyingThings3D-like scenes, random rigs) -> data/randomised
-#   -> calibrate_confidence (the classical fills' expected-error table) -> evaluate*
+#   -> calibrate_confidence (the classical fills' expected-error table) -> fill_guided, evaluate*
 # Paths live here and reach the code on the command line. Each stage lists the params keys it
 # reads and every project module it imports (tests/unit/test_dvc_yaml.py checks the modules).
 stages:
@@ -386,8 +386,10 @@ stages:
     cmd: >-
       python -m stages.fill_guided --model models/guided/${guided.default}.pt --gen0 data/gen_0
       --prepared data/prepared --out data/guided --confidence data/guided_confidence
+      --confidence-table models/confidence.json
     deps:
       - models/guided/${guided.default}.pt
+      - models/confidence.json
       - data/gen_0
       - data/prepared
       - stages/fill_guided.py

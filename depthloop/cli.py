@@ -58,6 +58,7 @@ def fill_command(args: argparse.Namespace) -> str:
         device=args.device,
         resize=args.resize,
         runtime=args.runtime,
+        confidence_table=args.confidence_table,
         gated=args.gated,
     ).summary
 
@@ -167,9 +168,15 @@ def build_parser() -> argparse.ArgumentParser:
     fill.add_argument(
         "--confidence",
         type=_path,
-        help="also write the per-pixel confidence 1 / (1 + expected |error| px) (the guided "
-        "filler's; a classical fill's from models/confidence.json): a PNG for one file, a root "
-        "for a tree (same layout as OUTPUT); uint16, 65535 = 1 = measured",
+        help="also write the per-pixel confidence 1 / (1 + expected |error| px) (a classical "
+        "fill's from --confidence-table; the guided filler's calibrated by it): a PNG for one "
+        "file, a root for a tree (same layout as OUTPUT); uint16, 65535 = 1 = measured",
+    )
+    fill.add_argument(
+        "--confidence-table",
+        type=_path,
+        help="the expected-error table calibrate_confidence writes (default "
+        "models/confidence.json): read by --confidence and --gated",
     )
     fill.add_argument(
         "--gated",

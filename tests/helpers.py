@@ -84,6 +84,23 @@ def tiny_guided_checkpoint(path: Path, input_size: tuple = (32, 16)) -> Path:
     return save_tiny_checkpoint(path, UNet(**args).eval(), GUIDED_KIND, args, input_size, 1.0)
 
 
+def tiny_confidence_table(
+    path: Path, expected_px: float = 1.0, remeasured_px: float | None = 0.5
+) -> Path:
+    """A confidence table (one bin) in which every classical fill expects ``expected_px`` of
+    error at every hole and ``remeasured_px`` at a pixel matched again, as
+    calibrate_confidence writes one."""
+    from depthloop.fill.confidence import TABLE_VERSION
+    from depthloop.fill.filler import CLASSICAL_FILLS
+
+    entry = {"two_sided": [[expected_px]], "one_sided": [[expected_px]]}
+    data = {"version": TABLE_VERSION, "distance_edges": [], "gap_edges": [], "spread_edges": []}
+    fills = dict.fromkeys(CLASSICAL_FILLS, entry | {"remeasured": remeasured_px})
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data | {"fills": fills}))
+    return path
+
+
 def tiny_loop_checkpoint(path: Path, seed: int = 0) -> Path:
     """A random tiny loop U-Net (RGB -> disparity) whose predictions sit around 6 px."""
     import torch

@@ -3,7 +3,8 @@
 A filler takes a disparity map of any resolution as Cityscapes uint16 codes (``0`` a hole) and,
 when it reads them, the left and right RGB images of the same size; it returns the filled codes
 with every measured pixel bit-exact, and a per-pixel confidence when the method gives one (the
-guided filler; a classical fill given a confidence table, ``depthloop.fill.confidence``).
+guided filler, calibrated by a confidence table when given one; a classical fill given a
+confidence table, ``depthloop.fill.confidence``).
 ``load_filler`` rebuilds a network filler from its checkpoint; ``classical_filler`` names a
 classical fill. The ``depthloop`` command is a thin layer over these functions.
 """
@@ -28,7 +29,7 @@ from depthloop.fill.confidence import (
     hole_features,
     load_confidence_table,
 )
-from depthloop.fill.gated import GATE_DEFAULT, gated_finish, gated_prepare
+from depthloop.fill.gated import GATE_DEFAULT, calibrated_finish, gated_finish, gated_prepare
 from depthloop.fill.guided import guided_finish, guided_prepare
 from depthloop.fill.inference import fill_native, needs_rgb
 from depthloop.fill.runtime import NetworkRunner
@@ -153,24 +154,29 @@ def network_filler(
     device: torch.device,
     resize: str = "nearest",
     runtime: str = "auto",
-    gate: ConfidenceTable | None = None,
+    table: ConfidenceTable | None = None,
+    gated: bool = False,
 ) -> Filler:
     """The filler of a loaded checkpoint: the guided filler runs at the frame's own size (in
     ``runtime``: ``depthloop.fill.runtime``; its left-border band matched again when it is given
     the right view), the paper's networks at their input size
-    (disparity resized by ``resize``, output rescaled). With ``gate`` (a confidence table), the
-    guided filler is gated by the default fill's expected error (``depthloop.fill.gated``)."""
+    (disparity resized by ``resize``, output rescaled). With ``table`` (the classical fills'
+    confidence table) the guided filler's confidence is calibrated by it, or with ``gated`` the
+    filler is gated by the default fill's expected error (``depthloop.fill.gated``); the
+    paper's networks give no confidence and read no table."""
     if loaded.kind == GUIDED_KIND:
         network = NetworkRunner(loaded.model, device, runtime)
-        if gate is not None:
+        if table is not None:
+            finish = gated_finish if gated else calibrated_finish
             return Filler(
-                "gated",
+                "gated" if gated else "guided",
                 needs_rgb=True,
                 gives_confidence=True,
-                run=functools.partial(gated_finish, loaded, network, gate),
+                run=functools.partial(finish, loaded, network, table),
                 prepare=gated_prepare,
                 reads_right=True,
             )
+        assert not gated, "the gate reads the default fill's expected error: pass its table"
         return Filler(
             "guided",
             needs_rgb=True,
@@ -179,7 +185,7 @@ def network_filler(
             prepare=guided_prepare,
             reads_right=True,
         )
-    assert gate is None, f"only the guided filler is gated, not the {loaded.kind} one"
+    assert not gated, f"only the guided filler is gated, not the {loaded.kind} one"
     name = "completion" if loaded.kind == COMPLETION_KIND else "loop"
     return Filler(
         name,
@@ -195,17 +201,23 @@ def load_filler(
     resize: str = "nearest",
     kind: str | None = None,
     runtime: str = "auto",
-    gate: ConfidenceTable | None = None,
+    table: ConfidenceTable | None = None,
+    gated: bool = False,
 ) -> Filler:
     """The filler a checkpoint holds (guided, completion or loop; ``kind`` to require one);
     ``runtime`` runs the guided filler's network (``depthloop.fill.runtime.RUNTIMES``);
-    ``gate`` gates a guided filler (``network_filler``)."""
+    ``table`` calibrates a guided filler's confidence, or with ``gated`` gates it
+    (``network_filler``)."""
     if resize not in ("nearest", "linear"):
         raise file_error(path, f"resize must be 'nearest' or 'linear', found {resize!r}")
     loaded = load_any_checkpoint(path, FILLER_KINDS if kind is None else (kind,))
-    if gate is not None and loaded.kind != GUIDED_KIND:
+    if gated and loaded.kind != GUIDED_KIND:
         raise file_error(path, f"holds a {loaded.kind} network; only a guided filler is gated")
-    return network_filler(loaded, pick_device(device), resize, runtime, gate)
+    if gated and table is None:
+        raise file_error(path, "gating reads the default fill's expected error: pass its table")
+    if loaded.kind != GUIDED_KIND:
+        table = None  # the paper's networks give no confidence
+    return network_filler(loaded, pick_device(device), resize, runtime, table, gated)
 
 
 def make_filler(
@@ -216,17 +228,21 @@ def make_filler(
     kind: str | None = None,
     runtime: str = "auto",
     confidence_table: str | Path | None = None,
+    gated: bool = False,
 ) -> Filler:
     """The classical fill ``name`` (no ``checkpoint``; with the confidence table at
     ``confidence_table``, if given, it gives its confidence), or ``load_filler`` of
-    ``checkpoint`` (a guided one gated by the table at ``confidence_table``, if given): one
-    recipe in plain values, so a worker process can build the same filler."""
+    ``checkpoint`` (a guided one's confidence calibrated by the table at ``confidence_table``,
+    if given, or with ``gated`` gated by it): one recipe in plain values, so a worker process
+    can build the same filler."""
     if confidence_table is None:
+        if gated:
+            raise DepthloopError("gating reads the default fill's expected error: pass its table")
         if checkpoint is None:
             return classical_filler(name)
         return load_filler(checkpoint, device, resize, kind, runtime)
     table = load_confidence_table(confidence_table)
-    # the gate compares a guided filler with the default fill; a classical fill reads its own
+    # a guided filler reads the default fill's entry; a classical fill its own
     needed = GATE_DEFAULT.values() if checkpoint is not None else [name]
     missing = [fill for fill in needed if fill not in table.fills]
     if missing:
@@ -236,7 +252,7 @@ def make_filler(
             "calibrate_confidence",
         )
     if checkpoint is not None:
-        return load_filler(checkpoint, device, resize, kind, runtime, table)
+        return load_filler(checkpoint, device, resize, kind, runtime, table, gated)
     return classical_filler(name, table)
 
 

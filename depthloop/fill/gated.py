@@ -1,17 +1,30 @@
-"""The gated guided fill: at each hole, the guided filler's value or the default fill's,
-whichever claims the lower expected absolute error.
+"""The guided filler with the classical fills' table (``depthloop.fill.confidence``): its
+confidence calibrated by the table, and the gated guided fill.
 
-Both fills state an expected |error| per hole pixel: the guided filler its Laplace scale,
-learned on our renders; the default fill the calibrated table of ``depthloop.fill.confidence``
-(fitted on frames no model trains on). Where the frames look like the renders the network
-learned from, its scale is about its error and mostly the lower one; on frames unlike them its
-scale grows (about twice its error on the real frames of ``evaluate_real``), and the default's
-value is kept. No threshold is fitted: the two expected errors are compared as they are.
+Both fills state an expected absolute error per hole pixel: the guided filler its Laplace scale,
+learned on our renders; the default fill the calibrated table, fitted on frames no model trains
+on. Where the frames look like the renders the network learned from, its scale is about its
+error; on frames unlike them it is not (mean b / MAE 0.36 on the randomised frames, too sure;
+2.02 on the real frames of ``evaluate_real``, too unsure), while the table's, in px, stays
+nearer (``docs/results.md``).
+
+- **The calibrated confidence** (``calibrated_finish``, the guided filler given a table): the
+  geometric mean of the two expected errors at each hole, ``sqrt(b_network * b_table)``, the
+  mean of the two log scales. The guided value is a mixture of the classical fills the table
+  bins by their spread, so the table's error at the pixel is a prior for the filler's own; on
+  the test split, the shifted camera and the real frames the mean ranks the errors better than
+  either alone (the most confident half 0.51x, 0.38x and 0.35x the MAE, against 0.65x, 0.55x
+  and 0.47x by the network's scale). Nothing is fitted for it.
+- **The gated fill** (``gated_finish``): at each hole the guided filler's value or the default
+  fill's, whichever claims the lower expected error, the two compared as they are (the same
+  choice as comparing the calibrated error with the table's); no threshold is fitted. Where the
+  network's scale grows, the default's value is kept. The confidence is the chosen claim's:
+  ``1 / (1 + b)`` with ``b`` the smaller expected error.
 
 The default is ``stereo_background`` when the right view is given (the guided filler matched
 the band again already, so it is the background fill of the map it completes) and
-``background`` without one; in both cases it is that fill's exact value. The confidence is the
-chosen fill's: ``1 / (1 + b)`` with ``b`` the smaller expected error.
+``background`` without one; in both cases it is that fill's exact value. Pixels the guided
+filler matched again from the right view count as measured (confidence 1) in both.
 
 On the frames the pipeline scores (hole MAE against ``stereo_background``, gated with the
 filler trained on our renders): 0.85x on the test split, 0.90x on the shifted camera, and
@@ -57,6 +70,45 @@ def gate_fills(
     return codes, confidence
 
 
+def default_expected_error(
+    table: ConfidenceTable,
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    holes: np.ndarray,
+    candidates: np.ndarray,
+    with_right: bool,
+) -> np.ndarray:
+    """The expected |error| (px) ``table`` states for the default fill (``GATE_DEFAULT``) at
+    the ``holes`` (flat indices) of the map the guided filler completes (``disparity`` /
+    ``valid``), its spread from the candidate fills the filler computed there
+    ((len(CANDIDATES), N))."""
+    spread = np.zeros(valid.shape, np.float32)
+    spread.ravel()[holes] = candidate_spread(candidates)
+    features = hole_features(disparity, valid, spread)
+    return table.expected_error(GATE_DEFAULT[with_right], features).ravel()[holes]
+
+
+def calibrated_finish(
+    loaded: LoadedModel,
+    network: Callable[[np.ndarray], np.ndarray],
+    table: ConfidenceTable,
+    codes: np.ndarray,
+    x: np.ndarray,
+    candidates: np.ndarray,
+    scale: float,
+    with_right: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``guided_finish`` on ``gated_prepare``'s input, its confidence at the holes calibrated:
+    the geometric mean of the network's expected error and the table's for the default."""
+    guided, confidence = guided_finish(loaded, network, codes, x, candidates, scale)
+    holes = hole_pixels(codes)
+    network_expected = scale_from_confidence(confidence.ravel()[holes])
+    disparity, valid = decode_disparity(codes)
+    table_expected = default_expected_error(table, disparity, valid, holes, candidates, with_right)
+    confidence.ravel()[holes] = confidence_from_scale(np.sqrt(network_expected * table_expected))
+    return guided, confidence
+
+
 def gated_finish(
     loaded: LoadedModel,
     network: Callable[[np.ndarray], np.ndarray],
@@ -75,17 +127,13 @@ def gated_finish(
     disparity, valid = decode_disparity(codes)
     holes = hole_pixels(codes)
     default = fill_background(disparity, valid).ravel()[holes]
-    # the table's spread from the candidates the guided filler computed for this map
-    spread = np.zeros(codes.shape, np.float32)
-    spread.ravel()[holes] = candidate_spread(candidates)
-    features = hole_features(disparity, valid, spread)
-    expected = table.expected_error(GATE_DEFAULT[with_right], features)
-    return gate_fills(guided, guided_confidence, default, expected.ravel()[holes], holes)
+    expected = default_expected_error(table, disparity, valid, holes, candidates, with_right)
+    return gate_fills(guided, guided_confidence, default, expected, holes)
 
 
 def gated_prepare(
     codes: np.ndarray, rgb: np.ndarray, right: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
     """``guided_prepare`` (the band matched again with the ``right`` view), and whether the
-    right view was given: which default the gate compares with."""
+    right view was given: which default the table is read for."""
     return (*guided_prepare(codes, rgb, right), right is not None)

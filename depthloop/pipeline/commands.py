@@ -227,10 +227,10 @@ def fill_tree(
     ``method`` is a classical fill or ``guided`` / ``completion`` / ``loop`` (the pipeline's
     checkpoint); ``model`` any guided, completion or loop checkpoint; default ``stereo_background``
     where INPUT has right views, else ``background``. ``confidence``: also write the per-pixel
-    confidence there (the guided filler's, or a classical fill's from ``confidence_table``,
-    default ``CONFIDENCE_TABLE``). ``gated``: a guided filler keeps the default fill's value
-    wherever that table expects it to err less (``depthloop.fill.gated``). Measured pixels stay
-    bit-exact.
+    confidence there (a classical fill's from ``confidence_table``, default
+    ``CONFIDENCE_TABLE``; the guided filler's calibrated by that table). ``gated``: a guided
+    filler keeps the default fill's value wherever that table expects it to err less
+    (``depthloop.fill.gated``). Measured pixels stay bit-exact.
     """
     input, output = Path(input), Path(output)
     model, loop_model, rgb, right, confidence = (
@@ -255,19 +255,22 @@ def fill_tree(
             f"--gated gates the guided filler (--method guided, or --model with a guided "
             f"checkpoint); the {recipe[0]} fill is not it"
         )
-    # a classical fill's expected errors for --confidence; the default's for --gated
-    if gated or (confidence is not None and checkpoint is None):
+    # a classical fill's expected errors for its --confidence; the default's for a guided
+    # filler's --confidence (calibrated by it) and for --gated
+    guided = checkpoint is not None and recipe[4] in (None, GUIDED_KIND)
+    if gated or (confidence is not None and (checkpoint is None or guided)):
         table = CONFIDENCE_TABLE if confidence_table is None else Path(confidence_table)
-        flag = "--gated" if gated else f"--confidence with the {recipe[0]} fill"
+        filler_name = "guided filler" if checkpoint is not None else f"{recipe[0]} fill"
+        flag = "--gated" if gated else f"--confidence with the {filler_name}"
         if not table.is_file():
             raise file_error(
                 table,
                 f"missing: {flag} reads the expected-error table calibrate_confidence "
-                "writes here; run dvc repro in the project",
+                "writes here; run dvc repro in the project, or pass --confidence-table PATH",
             )
         # absolute: a worker of --cluster, in another folder, reads the same file
         kind = recipe[4] if checkpoint is not None else None
-        recipe = (recipe[0], checkpoint, device, resize, kind, runtime, table.resolve())
+        recipe = (recipe[0], checkpoint, device, resize, kind, runtime, table.resolve(), gated)
     filler = make_filler(*recipe)
     if rgb is not None and not filler.needs_rgb:
         raise file_error(

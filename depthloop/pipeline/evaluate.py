@@ -168,11 +168,12 @@ def network_methods(
 
 
 def guided_methods(
-    models: dict[str, LoadedModel], device: torch.device, gate: ConfidenceTable | None = None
+    models: dict[str, LoadedModel], device: torch.device, table: ConfidenceTable | None = None
 ) -> dict[str, Method]:
     """One ``guided_<name>`` row per guided filler, with its confidence (it reads the right
-    view where the tree has one); with ``gate`` (the classical fills' table) also a
-    ``gated_<name>`` row: that filler gated by the default fill's expected error."""
+    view where the tree has one); with ``table`` (the classical fills' table) that confidence
+    is calibrated by it, and a ``gated_<name>`` row is added: that filler gated by the default
+    fill's expected error."""
 
     def method(filler: Filler) -> Method:
         confident = confident_fn(filler)
@@ -182,10 +183,13 @@ def guided_methods(
             confident_fill=confident,
         )
 
-    methods = {f"guided_{name}": method(network_filler(m, device)) for name, m in models.items()}
-    if gate is not None:
+    methods = {
+        f"guided_{name}": method(network_filler(m, device, table=table))
+        for name, m in models.items()
+    }
+    if table is not None:
         methods |= {
-            f"gated_{name}": method(network_filler(m, device, gate=gate))
+            f"gated_{name}": method(network_filler(m, device, table=table, gated=True))
             for name, m in models.items()
         }
     return methods

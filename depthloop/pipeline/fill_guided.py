@@ -1,5 +1,6 @@
 """``fill_guided``: the guided generation, every frame filled by a guided filler, with its
-confidence (uint16 PNGs in the same layout: 65535 = 1 = measured)."""
+confidence (uint16 PNGs in the same layout: 65535 = 1 = measured), calibrated by the classical
+fills' table where one is given (``depthloop.fill.gated``)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
+from depthloop.fill.confidence import load_confidence_table
 from depthloop.fill.filler import encode_confidence, network_filler
 from depthloop.io.cityscapes import (
     frame_path,
@@ -22,12 +24,21 @@ from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
 
 
 def fill_guided_generation(
-    model_path: Path, gen0: Path, prepared: Path, out: Path, confidence_out: Path
+    model_path: Path,
+    gen0: Path,
+    prepared: Path,
+    out: Path,
+    confidence_out: Path,
+    confidence_table: Path | None = None,
 ) -> int:
     """The guided generation: every frame of generation 0 filled by the guided filler, with
-    its confidence (uint16 PNGs in the same layout), its left-border band matched again where
-    ``prepared`` has the right views; return the frame count."""
-    filler = network_filler(load_checkpoint(model_path, GUIDED_KIND), torch.device("cpu"))
+    its confidence (uint16 PNGs in the same layout; calibrated by the table at
+    ``confidence_table`` if given), its left-border band matched again where ``prepared`` has
+    the right views; return the frame count."""
+    table = None if confidence_table is None else load_confidence_table(confidence_table)
+    filler = network_filler(
+        load_checkpoint(model_path, GUIDED_KIND), torch.device("cpu"), table=table
+    )
     frames = read_frame_index(prepared / "frames.csv")
     views = ("leftImg8bit", RIGHT_VIEWS) if has_right_views(prepared) else ("leftImg8bit",)
     with atomic_dirs([out, confidence_out]) as (tmp, confidence_tmp):  # both or neither

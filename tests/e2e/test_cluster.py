@@ -7,7 +7,12 @@ import pytest
 
 from depthloop.io.cityscapes import Frame, frame_path, write_png
 from tests.helpers import run_cli as run
-from tests.helpers import tiny_frame_arrays, tiny_guided_checkpoint, tree_files
+from tests.helpers import (
+    tiny_confidence_table,
+    tiny_frame_arrays,
+    tiny_guided_checkpoint,
+    tree_files,
+)
 
 distributed = pytest.importorskip("distributed")
 
@@ -43,6 +48,7 @@ def test_cluster_fill_is_the_local_fill_byte_for_byte(cluster, tmp_path, method)
     options = ["--method", method]
     if method == "guided":
         options += ["--model", tiny_guided_checkpoint(tmp_path / "g.pt")]
+        options += ["--confidence-table", tiny_confidence_table(tmp_path / "table.json")]
     for name, where in (("local", []), ("remote", ["--cluster", cluster])):
         confidence = ["--confidence", tmp_path / f"{name}_conf"] if method == "guided" else []
         assert run(["fill", tree, tmp_path / name, *options, *confidence, *where]) == 0

@@ -21,6 +21,7 @@ from tests.helpers import (
     ROOT,
     ForkedRun,
     forkserver,
+    tiny_confidence_table,
     tiny_frame_arrays,
     tiny_guided_checkpoint,
     write_tiny_tree,
@@ -74,6 +75,7 @@ def work(tmp_path):
     write_png(tmp_path / "one_left.png", rgb)
     write_png(tmp_path / "one_right_small.png", rgb[:, :-2])
     tiny_guided_checkpoint(tmp_path / "guided.pt")
+    tiny_confidence_table(tmp_path / "models" / "confidence.json")  # calibrates its confidence
     (tmp_path / "folder.pt").mkdir()
     return tmp_path
 

@@ -28,6 +28,7 @@ from tests.helpers import (
     forkserver,
     save_tiny_checkpoint,
     snapshot,
+    tiny_confidence_table,
     tiny_frame_arrays,
     tiny_guided_checkpoint,
     write_tiny_tree,
@@ -74,6 +75,7 @@ def work(tmp_path) -> Path:
     save(root / "models" / "completion.pt", COMPLETION_KIND, MODEL_ARGS)
     save(root / "models" / "unet.pt", LOOP_KIND, MODEL_ARGS | {"in_channels": 3})
     tiny_guided_checkpoint(root / "models" / "guided.pt")
+    tiny_confidence_table(root / "models" / "confidence.json")  # calibrates its confidence
     (root / "notes.txt").write_text("a user's own notes\n")
     return root
 

@@ -29,6 +29,7 @@ from tests.helpers import (
     ROOT,
     TINY_CAMERA,
     save_tiny_checkpoint,
+    tiny_confidence_table,
     tiny_frame_arrays,
     tiny_guided_checkpoint,
     tree_files,
@@ -299,11 +300,17 @@ def test_stereo_background_names_a_frame_without_its_right_view(tree, tmp_path, 
     assert not (tmp_path / "filled").exists()
 
 
-def test_guided_method_fills_with_its_confidence(tree, tmp_path, monkeypatch):
+def test_guided_method_fills_with_its_confidence(tree, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)  # the guided checkpoint is where the pipeline writes it
     tiny_guided_checkpoint(tmp_path / "models/guided/gt.pt")
     args = ["fill", tree, tmp_path / "filled", "--method", "guided"]
-    assert run([*args, "--confidence", tmp_path / "conf"]) == 0
+    # its confidence is calibrated by the table: without one it is refused before any output
+    assert run([*args, "--confidence", tmp_path / "conf"]) == 2
+    err = capsys.readouterr().err
+    assert "models/confidence.json: missing: --confidence with the guided filler" in err
+    assert "--confidence-table" in err and not (tmp_path / "filled").exists()
+    table = tiny_confidence_table(tmp_path / "elsewhere.json")
+    assert run([*args, "--confidence", tmp_path / "conf", "--confidence-table", table]) == 0
     for frame in FRAMES:
         measured = read_disparity(disparity(tree, frame))
         filled = read_disparity(disparity(tmp_path / "filled", frame))
@@ -323,11 +330,7 @@ def test_gated_keeps_the_default_where_the_table_expects_less_error(
     args = ["fill", tree, tmp_path / "gated", "--method", "guided", "--gated"]
     assert run(args) == 2 and "models/confidence.json: missing: --gated" in capsys.readouterr().err
     assert not (tmp_path / "gated").exists()
-    entry = {"two_sided": [[0.0]], "one_sided": [[0.0]], "remeasured": None}  # always surer
-    fills = dict.fromkeys(("background", "stereo_background"), entry)
-    edges = {"distance_edges": [], "gap_edges": [], "spread_edges": []}
-    table = {"version": 2, **edges, "fills": fills}
-    (tmp_path / "models/confidence.json").write_text(json.dumps(table))
+    tiny_confidence_table(tmp_path / "models/confidence.json", 0.0)  # always surer
     assert run([*args, "--confidence", tmp_path / "conf"]) == 0  # the tree has no right views
     assert "with gated" in capsys.readouterr().out
     assert run(["fill", tree, tmp_path / "background", "--method", "background"]) == 0
@@ -411,7 +414,8 @@ def test_default_checkpoints_follow_params(tree, tmp_path, monkeypatch, capsys):
 
 def test_shards_split_a_tree_into_disjoint_parts_that_make_up_the_whole(tree, tmp_path):
     guided = tiny_guided_checkpoint(tmp_path / "g.pt")
-    options = ["--model", guided, "--confidence"]
+    table = tiny_confidence_table(tmp_path / "table.json")
+    options = ["--model", guided, "--confidence-table", table, "--confidence"]
     assert run(["fill", tree, tmp_path / "all", *options, tmp_path / "all_conf"]) == 0
     parts: dict[str, bytes] = {}
     for index in range(2):

@@ -1,5 +1,5 @@
-"""The gated guided fill: the guided filler's value or the default's at each hole, by the lower
-expected error."""
+"""The guided filler with the classical fills' table: its calibrated confidence, and the gated
+fill (the guided filler's value or the default's at each hole, by the lower expected error)."""
 
 from __future__ import annotations
 
@@ -15,15 +15,7 @@ from depthloop.fill.gated import GATE_DEFAULT, gate_fills
 from depthloop.fill.stereo import fill_stereo_background
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.guided_encoding import confidence_from_scale, scale_from_confidence
-from tests.helpers import tiny_guided_checkpoint, tiny_loop_checkpoint
-
-
-def write_table(path, expected_px: float):
-    """A table whose every fill expects ``expected_px`` of error at every hole."""
-    entry = {"two_sided": [[expected_px]], "one_sided": [[expected_px]], "remeasured": 0.5}
-    data = {"version": 2, "distance_edges": [], "gap_edges": [], "spread_edges": []}
-    path.write_text(json.dumps(data | {"fills": dict.fromkeys(CLASSICAL_FILLS, entry)}))
-    return path
+from tests.helpers import tiny_confidence_table, tiny_guided_checkpoint, tiny_loop_checkpoint
 
 
 @pytest.fixture
@@ -60,10 +52,10 @@ def test_a_confident_default_is_the_default_fill_and_a_doubtful_one_the_guided(
     view = right if with_right else None
     checkpoint = tiny_guided_checkpoint(tmp_path / "g.pt", (80, 40))
     guided = load_filler(checkpoint, "cpu").fill(codes, left, view)
-    sure = make_filler("guided", checkpoint, "cpu", confidence_table=write_table(tmp_path / "a", 0))
-    unsure = make_filler(
-        "guided", checkpoint, "cpu", confidence_table=write_table(tmp_path / "b", 1e6)
-    )
+    sure_table = tiny_confidence_table(tmp_path / "a", 0)
+    unsure_table = tiny_confidence_table(tmp_path / "b", 1e6)
+    sure = make_filler("guided", checkpoint, "cpu", confidence_table=sure_table, gated=True)
+    unsure = make_filler("guided", checkpoint, "cpu", confidence_table=unsure_table, gated=True)
     assert sure.name == "gated" and sure.gives_confidence and sure.reads_right
     disparity, valid = decode_disparity(codes)
     default = (
@@ -83,13 +75,42 @@ def test_a_confident_default_is_the_default_fill_and_a_doubtful_one_the_guided(
 
 
 def test_only_a_guided_checkpoint_is_gated_and_the_table_must_hold_the_default(tmp_path):
-    table = write_table(tmp_path / "t.json", 1.0)
+    table = tiny_confidence_table(tmp_path / "t.json", 1.0)
     loop = tiny_loop_checkpoint(tmp_path / "loop.pt")
     with pytest.raises(DepthloopError, match="loop.pt.*only a guided filler is gated"):
-        make_filler("loop", loop, "cpu", confidence_table=table)
+        make_filler("loop", loop, "cpu", confidence_table=table, gated=True)
+    # without the gate a loop checkpoint reads no table: it gives no confidence
+    assert not make_filler("loop", loop, "cpu", confidence_table=table).gives_confidence
+    with pytest.raises(DepthloopError, match="pass its table"):
+        make_filler("guided", tiny_guided_checkpoint(tmp_path / "g0.pt"), "cpu", gated=True)
     data = json.loads(table.read_text())
     del data["fills"]["background"]
     table.write_text(json.dumps(data))
     guided = tiny_guided_checkpoint(tmp_path / "g.pt")
     with pytest.raises(DepthloopError, match="t.json.*no entry for the background fill"):
         make_filler("guided", guided, "cpu", confidence_table=table)
+
+
+@pytest.mark.parametrize("with_right", [True, False])
+def test_the_calibrated_confidence_is_the_geometric_mean_of_the_two_expected_errors(
+    pair, tmp_path, with_right
+):
+    codes, left, right = pair
+    view = right if with_right else None
+    checkpoint = tiny_guided_checkpoint(tmp_path / "g.pt", (80, 40))
+    guided = load_filler(checkpoint, "cpu").fill(codes, left, view)
+    calibrated = make_filler(
+        "guided", checkpoint, "cpu", confidence_table=tiny_confidence_table(tmp_path / "t", 4.0)
+    )
+    assert calibrated.name == "guided" and calibrated.gives_confidence and calibrated.reads_right
+    filled = calibrated.fill(codes, left, view)
+    np.testing.assert_array_equal(filled.disparity, guided.disparity)  # the same fill
+    assert guided.confidence is not None and filled.confidence is not None
+    holes = guided.confidence < 1  # the holes the network filled
+    assert holes.any()
+    network = scale_from_confidence(guided.confidence[holes])
+    np.testing.assert_allclose(
+        scale_from_confidence(filled.confidence[holes]), np.sqrt(network * 4.0), rtol=1e-4
+    )
+    # measured pixels, and the band pixels matched again, stay at confidence 1
+    np.testing.assert_array_equal(filled.confidence[~holes], 1.0)
