@@ -30,7 +30,7 @@ _PUBLIC = {
     "Filler": "depthloop.fill.filler",
     "FilledFrame": "depthloop.fill.filler",
     "fill_holes": "depthloop.fill.holes",
-    # the classical fills' expected-error table: their confidence, and load_filler's gate
+    # the classical fills' expected-error table: their confidence, and load_filler's table
     "load_confidence_table": "depthloop.fill.confidence",
     # the commands as calls: a file or a whole tree, with the command's guards and atomic output
     "fill_tree": "depthloop.pipeline.commands",
