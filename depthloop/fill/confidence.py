@@ -43,7 +43,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from depthloop.classical import line_sides
+from depthloop.classical import hole_runs, line_sides
 from depthloop.errors import file_error
 from depthloop.network.guided_encoding import candidate_fills
 
@@ -53,12 +53,19 @@ TABLE_VERSION = 2  # bumped when the JSON layout changes; an older table is refu
 @dataclass(frozen=True)
 class HoleFeatures:
     """What every classical fill sees of its hole pixels: float32 arrays (H, W) in px,
-    meaningful at holes: ``distance`` to the nearest measurement, ``gap`` between the row's
-    measured neighbours (NaN with a side missing), ``spread`` of the classical fills."""
+    meaningful at holes (or 1-D, at the holes only: ``hole_features_at``): ``distance`` to
+    the nearest measurement, ``gap`` between the row's measured neighbours (NaN with a side
+    missing), ``spread`` of the classical fills."""
 
     distance: np.ndarray
     gap: np.ndarray
     spread: np.ndarray
+
+
+def measurement_distance(valid: np.ndarray) -> np.ndarray:
+    """Euclidean distance (px, float32) of every pixel to the nearest measured one (0 on
+    measurements; OpenCV's 5x5 mask)."""
+    return cv2.distanceTransform((~valid).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
 
 
 def hole_features(
@@ -67,13 +74,24 @@ def hole_features(
     """``HoleFeatures`` of the map ``disparity`` (float32 px) / ``valid`` (bool, at least one
     pixel) a fill completes; ``spread`` when the caller has the candidate fills already
     (``candidate_spread``)."""
-    # Euclidean distance (px) of every hole to the nearest measured pixel (0 on measurements)
-    distance = cv2.distanceTransform((~valid).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
+    distance = measurement_distance(valid)
     _, before, _, after = line_sides(disparity, valid, axis=1)
     gap = np.abs(before - after)  # NaN where a side has no measurement
     if spread is None:
         spread = candidate_spread(candidate_fills(disparity, valid)[0])
     return HoleFeatures(distance, gap, spread)
+
+
+def hole_features_at(
+    disparity: np.ndarray, valid: np.ndarray, holes: np.ndarray, spread: np.ndarray
+) -> HoleFeatures:
+    """``hole_features`` at the holes only: 1-D arrays at the flat indices ``holes`` (all of
+    the map's holes, in raster order), ``spread`` given there. The same values, with the gap
+    from the ends of the rows' hole runs (``depthloop.classical.hole_runs``) instead of a scan
+    of every pixel, and no lookup at the measured pixels."""
+    length, before, after, _ = hole_runs(disparity, valid)
+    gap = np.repeat(np.abs(before - after), length)  # NaN where a side has no measurement
+    return HoleFeatures(measurement_distance(valid).ravel()[holes], gap, spread)
 
 
 def candidate_spread(candidates: np.ndarray) -> np.ndarray:

@@ -38,7 +38,7 @@ from collections.abc import Callable
 import numpy as np
 
 from depthloop.classical import fill_background
-from depthloop.fill.confidence import ConfidenceTable, candidate_spread, hole_features
+from depthloop.fill.confidence import ConfidenceTable, candidate_spread, hole_features_at
 from depthloop.fill.guided import guided_finish, guided_prepare, hole_pixels
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import LoadedModel
@@ -79,13 +79,11 @@ def default_expected_error(
     with_right: bool,
 ) -> np.ndarray:
     """The expected |error| (px) ``table`` states for the default fill (``GATE_DEFAULT``) at
-    the ``holes`` (flat indices) of the map the guided filler completes (``disparity`` /
-    ``valid``), its spread from the candidate fills the filler computed there
-    ((len(CANDIDATES), N))."""
-    spread = np.zeros(valid.shape, np.float32)
-    spread.ravel()[holes] = candidate_spread(candidates)
-    features = hole_features(disparity, valid, spread)
-    return table.expected_error(GATE_DEFAULT[with_right], features).ravel()[holes]
+    the ``holes`` (flat indices, raster order) of the map the guided filler completes
+    (``disparity`` / ``valid``), its spread from the candidate fills the filler computed there
+    ((len(CANDIDATES), N)); the table is read at the holes only (``hole_features_at``)."""
+    features = hole_features_at(disparity, valid, holes, candidate_spread(candidates))
+    return table.expected_error(GATE_DEFAULT[with_right], features)
 
 
 def calibrated_finish(

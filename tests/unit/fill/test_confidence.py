@@ -11,10 +11,14 @@ import pytest
 from depthloop.errors import DepthloopError
 from depthloop.fill.confidence import (
     Bins,
+    ConfidenceTable,
     ErrorSums,
+    FillTable,
     HoleFeatures,
+    candidate_spread,
     fit_table,
     hole_features,
+    hole_features_at,
     load_confidence_table,
 )
 from depthloop.fill.filler import (
@@ -26,7 +30,7 @@ from depthloop.fill.filler import (
 )
 from depthloop.fill.stereo import STEREO_FILLS
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
-from depthloop.network.guided_encoding import scale_from_confidence
+from depthloop.network.guided_encoding import candidate_fills, scale_from_confidence
 
 DISTANCE_EDGES = np.array([1.5, 3.5])  # bins: 1 px, 2-3 px, 4+ px from a measurement
 GAP_EDGES = np.array([1.0])  # bins: sides within 1 px, sides further apart
@@ -49,6 +53,33 @@ def test_features_table():
     flat = np.full((3, 5), 5.0, np.float32)
     flat[1, 2] = 0  # one hole in a flat surface: every fill says 5
     assert hole_features(flat, flat > 0).spread[1, 2] == 0
+
+
+def test_features_at_the_holes_are_the_whole_maps_features_there():
+    rng = np.random.default_rng(3)
+    disparity = rng.uniform(1, 40, (30, 50)).astype(np.float32)
+    valid = rng.random((30, 50)) < 0.5
+    valid[4] = False  # a row without a measurement: no side either way
+    valid[7, :20] = False  # a run from the row's start: one side only
+    disparity[~valid] = 0
+    holes = np.flatnonzero(~valid)
+    candidates = candidate_fills(disparity, valid)[0]
+    spread = candidate_spread(candidates)
+    whole = hole_features(disparity, valid, spread)
+    at = hole_features_at(disparity, valid, holes, spread.ravel()[holes])
+    for name in ("distance", "gap", "spread"):
+        np.testing.assert_array_equal(getattr(at, name), getattr(whole, name).ravel()[holes])
+    # a value of its own in every bin: the lookup at the holes reads the same bins
+    two_sided = np.arange(np.prod(BINS.two_sided_shape), dtype=np.float64)
+    one_sided = np.arange(np.prod(BINS.one_sided_shape), dtype=np.float64) + 100
+    entry = FillTable(
+        two_sided.reshape(BINS.two_sided_shape), one_sided.reshape(BINS.one_sided_shape)
+    )
+    table = ConfidenceTable(BINS, {"background": entry})
+    np.testing.assert_array_equal(
+        table.expected_error("background", at),
+        table.expected_error("background", whole).ravel()[holes],
+    )
 
 
 def test_fit_table_is_each_bins_mean_and_short_bins_take_their_row():
