@@ -29,7 +29,7 @@ from depthloop.fill.confidence import (
     hole_features,
     load_confidence_table,
 )
-from depthloop.fill.gated import GATE_DEFAULT, calibrated_finish, gated_finish, gated_prepare
+from depthloop.fill.gated import GATE_DEFAULT, gated_prepare, table_finish
 from depthloop.fill.guided import guided_finish, guided_prepare
 from depthloop.fill.inference import fill_native, needs_rgb
 from depthloop.fill.runtime import NetworkRunner
@@ -167,12 +167,11 @@ def network_filler(
     if loaded.kind == GUIDED_KIND:
         network = NetworkRunner(loaded.model, device, runtime)
         if table is not None:
-            finish = gated_finish if gated else calibrated_finish
             return Filler(
                 "gated" if gated else "guided",
                 needs_rgb=True,
                 gives_confidence=True,
-                run=functools.partial(finish, loaded, network, table),
+                run=functools.partial(table_finish, loaded, network, table, gated),
                 prepare=gated_prepare,
                 reads_right=True,
             )

@@ -8,18 +8,19 @@ error; on frames unlike them it is not (mean b / MAE 0.36 on the randomised fram
 2.02 on the real frames of ``evaluate_real``, too unsure), while the table's, in px, stays
 nearer (``docs/results.md``).
 
-- **The calibrated confidence** (``calibrated_finish``, the guided filler given a table): the
+- **The calibrated confidence** (``table_finish``, the guided filler given a table): the
   geometric mean of the two expected errors at each hole, ``sqrt(b_network * b_table)``, the
   mean of the two log scales. The guided value is a mixture of the classical fills the table
-  bins by their spread, so the table's error at the pixel is a prior for the filler's own; on
+  bins by their spread, so the table's error at the pixel is a prior for the filler's own. On
   the test split, the shifted camera and the real frames the mean ranks the errors better than
-  either alone (the most confident half 0.51x, 0.38x and 0.35x the MAE, against 0.65x, 0.55x
-  and 0.47x by the network's scale). Nothing is fitted for it.
-- **The gated fill** (``gated_finish``): at each hole the guided filler's value or the default
-  fill's, whichever claims the lower expected error, the two compared as they are (the same
-  choice as comparing the calibrated error with the table's); no threshold is fitted. Where the
-  network's scale grows, the default's value is kept. The confidence is the chosen claim's:
-  ``1 / (1 + b)`` with ``b`` the smaller expected error.
+  the network's scale (the most confident half 0.51x, 0.38x and 0.35x the MAE, against 0.65x,
+  0.55x and 0.47x), and better than the table alone on the test split and the real frames
+  (about as well on the shifted camera). Nothing is fitted for it.
+- **The gated fill** (``table_finish`` with ``gated``): at each hole the guided filler's
+  value or the default fill's, whichever claims the lower expected error, the two compared as
+  they are (the same choice as comparing the calibrated error with the table's); no threshold
+  is fitted. Where the network's scale grows, the default's value is kept. The confidence is
+  the chosen claim's: ``1 / (1 + b)`` with ``b`` the smaller expected error.
 
 The default is ``stereo_background`` when the right view is given (the guided filler matched
 the band again already, so it is the background fill of the map it completes) and
@@ -86,47 +87,33 @@ def default_expected_error(
     return table.expected_error(GATE_DEFAULT[with_right], features)
 
 
-def calibrated_finish(
+def table_finish(
     loaded: LoadedModel,
     network: Callable[[np.ndarray], np.ndarray],
     table: ConfidenceTable,
+    gated: bool,
     codes: np.ndarray,
     x: np.ndarray,
     candidates: np.ndarray,
     scale: float,
     with_right: bool,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``guided_finish`` on ``gated_prepare``'s input, its confidence at the holes calibrated:
-    the geometric mean of the network's expected error and the table's for the default."""
+    """``guided_finish`` on ``gated_prepare``'s input, with the expected error ``table`` states
+    for the default fill of the same map (``GATE_DEFAULT``) at its holes: with ``gated``,
+    ``gate_fills`` against that fill; otherwise the guided fill with its confidence at the
+    holes calibrated, the geometric mean of the network's expected error and the table's."""
     guided, confidence = guided_finish(loaded, network, codes, x, candidates, scale)
-    holes = hole_pixels(codes)
-    network_expected = scale_from_confidence(confidence.ravel()[holes])
-    disparity, valid = decode_disparity(codes)
-    table_expected = default_expected_error(table, disparity, valid, holes, candidates, with_right)
-    confidence.ravel()[holes] = confidence_from_scale(np.sqrt(network_expected * table_expected))
-    return guided, confidence
-
-
-def gated_finish(
-    loaded: LoadedModel,
-    network: Callable[[np.ndarray], np.ndarray],
-    table: ConfidenceTable,
-    codes: np.ndarray,
-    x: np.ndarray,
-    candidates: np.ndarray,
-    scale: float,
-    with_right: bool,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``guided_finish`` on ``gated_prepare``'s input, then ``gate_fills`` against the default
-    fill of the same map (``GATE_DEFAULT``) with its expected error from ``table``."""
-    guided, guided_confidence = guided_finish(loaded, network, codes, x, candidates, scale)
     # the map the guided filler completed: the input's, its band matched again with the right
     # view (those codes decode to SGBM's 1/16 px exactly, as the stereo fill holds them)
     disparity, valid = decode_disparity(codes)
     holes = hole_pixels(codes)
-    default = fill_background(disparity, valid).ravel()[holes]
     expected = default_expected_error(table, disparity, valid, holes, candidates, with_right)
-    return gate_fills(guided, guided_confidence, default, expected, holes)
+    if gated:
+        default = fill_background(disparity, valid).ravel()[holes]
+        return gate_fills(guided, confidence, default, expected, holes)
+    network_expected = scale_from_confidence(confidence.ravel()[holes])
+    confidence.ravel()[holes] = confidence_from_scale(np.sqrt(network_expected * expected))
+    return guided, confidence
 
 
 def gated_prepare(

@@ -32,6 +32,16 @@ def pair():
     return codes, left, right
 
 
+@pytest.fixture(params=[True, False], ids=["right view", "left only"])
+def plain_fill(pair, tmp_path, request):
+    """A tiny guided checkpoint, the right view or None, and its fill of ``pair`` without a
+    table."""
+    codes, left, right = pair
+    view = right if request.param else None
+    checkpoint = tiny_guided_checkpoint(tmp_path / "g.pt", (80, 40))
+    return checkpoint, view, load_filler(checkpoint, "cpu").fill(codes, left, view)
+
+
 def test_the_gate_keeps_the_fill_that_expects_the_lower_error():
     guided = np.array([[100, 200, 300, 400]], np.uint16)
     guided_confidence = confidence_from_scale(np.array([[0.0, 1.0, 2.0, 3.0]], np.float32))
@@ -44,14 +54,11 @@ def test_the_gate_keeps_the_fill_that_expects_the_lower_error():
     assert guided[0, 1] == 200  # the inputs are not changed
 
 
-@pytest.mark.parametrize("with_right", [True, False])
 def test_a_confident_default_is_the_default_fill_and_a_doubtful_one_the_guided(
-    pair, tmp_path, with_right
+    pair, plain_fill, tmp_path
 ):
     codes, left, right = pair
-    view = right if with_right else None
-    checkpoint = tiny_guided_checkpoint(tmp_path / "g.pt", (80, 40))
-    guided = load_filler(checkpoint, "cpu").fill(codes, left, view)
+    checkpoint, view, guided = plain_fill
     sure_table = tiny_confidence_table(tmp_path / "a", 0)
     unsure_table = tiny_confidence_table(tmp_path / "b", 1e6)
     sure = make_filler("guided", checkpoint, "cpu", confidence_table=sure_table, gated=True)
@@ -60,7 +67,7 @@ def test_a_confident_default_is_the_default_fill_and_a_doubtful_one_the_guided(
     disparity, valid = decode_disparity(codes)
     default = (
         fill_stereo_background(disparity, valid, left, right)
-        if with_right
+        if view is not None
         else fill_background(disparity, valid)
     )
     kept = sure.fill(codes, left, view)
@@ -71,7 +78,7 @@ def test_a_confident_default_is_the_default_fill_and_a_doubtful_one_the_guided(
     doubted = unsure.fill(codes, left, view)
     np.testing.assert_array_equal(doubted.disparity, guided.disparity)
     np.testing.assert_array_equal(doubted.confidence, guided.confidence)
-    assert GATE_DEFAULT[with_right] in CLASSICAL_FILLS
+    assert GATE_DEFAULT[view is not None] in CLASSICAL_FILLS
 
 
 def test_only_a_guided_checkpoint_is_gated_and_the_table_must_hold_the_default(tmp_path):
@@ -91,14 +98,11 @@ def test_only_a_guided_checkpoint_is_gated_and_the_table_must_hold_the_default(t
         make_filler("guided", guided, "cpu", confidence_table=table)
 
 
-@pytest.mark.parametrize("with_right", [True, False])
 def test_the_calibrated_confidence_is_the_geometric_mean_of_the_two_expected_errors(
-    pair, tmp_path, with_right
+    pair, plain_fill, tmp_path
 ):
-    codes, left, right = pair
-    view = right if with_right else None
-    checkpoint = tiny_guided_checkpoint(tmp_path / "g.pt", (80, 40))
-    guided = load_filler(checkpoint, "cpu").fill(codes, left, view)
+    codes, left, _ = pair
+    checkpoint, view, guided = plain_fill
     calibrated = make_filler(
         "guided", checkpoint, "cpu", confidence_table=tiny_confidence_table(tmp_path / "t", 4.0)
     )
