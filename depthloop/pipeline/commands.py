@@ -250,6 +250,12 @@ def fill_tree(
         input, method, model, loop_model, right, device, resize, runtime
     )
     table = None
+    if confidence_table is not None and confidence is None and not gated:
+        raise file_error(
+            confidence_table,
+            "given with --confidence-table, but neither --confidence nor --gated reads it; "
+            "drop --confidence-table",
+        )
     if gated and recipe[0] not in (None, "guided"):
         raise DepthloopError(
             f"--gated gates the guided filler (--method guided, or --model with a guided "
@@ -263,10 +269,15 @@ def fill_tree(
         filler_name = "guided filler" if checkpoint is not None else f"{recipe[0]} fill"
         flag = "--gated" if gated else f"--confidence with the {filler_name}"
         if not table.is_file():
+            fix = (
+                "run dvc repro in the project, or pass --confidence-table PATH"
+                if confidence_table is None
+                else "check the path"
+            )
             raise file_error(
                 table,
                 f"missing: {flag} reads the expected-error table calibrate_confidence "
-                "writes here; run dvc repro in the project, or pass --confidence-table PATH",
+                f"writes here; {fix}",
             )
         # absolute: a worker of --cluster, in another folder, reads the same file
         kind = recipe[4] if checkpoint is not None else None

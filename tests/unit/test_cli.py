@@ -309,7 +309,12 @@ def test_guided_method_fills_with_its_confidence(tree, tmp_path, monkeypatch, ca
     err = capsys.readouterr().err
     assert "models/confidence.json: missing: --confidence with the guided filler" in err
     assert "--confidence-table" in err and not (tmp_path / "filled").exists()
+    assert run([*args, "--confidence", tmp_path / "conf", "--confidence-table", "typo.json"]) == 2
+    assert "typo.json: missing" in capsys.readouterr().err  # a table given is not where it said
     table = tiny_confidence_table(tmp_path / "elsewhere.json")
+    assert run([*args, "--confidence-table", table]) == 2  # nothing reads it without --confidence
+    assert "drop --confidence-table" in capsys.readouterr().err
+    assert not (tmp_path / "filled").exists()
     assert run([*args, "--confidence", tmp_path / "conf", "--confidence-table", table]) == 0
     for frame in FRAMES:
         measured = read_disparity(disparity(tree, frame))
