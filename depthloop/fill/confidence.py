@@ -43,7 +43,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from depthloop.classical import hole_runs, line_sides
+from depthloop.classical import hole_runs
 from depthloop.errors import file_error
 from depthloop.network.guided_encoding import candidate_fills
 
@@ -68,30 +68,35 @@ def measurement_distance(valid: np.ndarray) -> np.ndarray:
     return cv2.distanceTransform((~valid).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
 
 
+def _gap_at_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """The gap (px) between each hole's measured row neighbours, in the raster order of the
+    holes, from the ends of the rows' hole runs (``depthloop.classical.hole_runs``); NaN where
+    a side has no measurement."""
+    length, before, after, _ = hole_runs(disparity, valid)
+    return np.repeat(np.abs(before - after), length)
+
+
 def hole_features(
     disparity: np.ndarray, valid: np.ndarray, spread: np.ndarray | None = None
 ) -> HoleFeatures:
     """``HoleFeatures`` of the map ``disparity`` (float32 px) / ``valid`` (bool, at least one
     pixel) a fill completes; ``spread`` when the caller has the candidate fills already
-    (``candidate_spread``)."""
-    distance = measurement_distance(valid)
-    _, before, _, after = line_sides(disparity, valid, axis=1)
-    gap = np.abs(before - after)  # NaN where a side has no measurement
+    (``candidate_spread``). The gap is NaN at measured pixels."""
+    gap = np.full(valid.shape, np.nan, np.float32)
+    gap.ravel()[np.flatnonzero(~valid)] = _gap_at_holes(disparity, valid)
     if spread is None:
         spread = candidate_spread(candidate_fills(disparity, valid)[0])
-    return HoleFeatures(distance, gap, spread)
+    return HoleFeatures(measurement_distance(valid), gap, spread)
 
 
 def hole_features_at(
     disparity: np.ndarray, valid: np.ndarray, holes: np.ndarray, spread: np.ndarray
 ) -> HoleFeatures:
     """``hole_features`` at the holes only: 1-D arrays at the flat indices ``holes`` (all of
-    the map's holes, in raster order), ``spread`` given there. The same values, with the gap
-    from the ends of the rows' hole runs (``depthloop.classical.hole_runs``) instead of a scan
-    of every pixel, and no lookup at the measured pixels."""
-    length, before, after, _ = hole_runs(disparity, valid)
-    gap = np.repeat(np.abs(before - after), length)  # NaN where a side has no measurement
-    return HoleFeatures(measurement_distance(valid).ravel()[holes], gap, spread)
+    the map's holes, in raster order), ``spread`` given there; no lookup at the measured
+    pixels."""
+    distance = measurement_distance(valid).ravel()[holes]
+    return HoleFeatures(distance, _gap_at_holes(disparity, valid), spread)
 
 
 def candidate_spread(candidates: np.ndarray) -> np.ndarray:

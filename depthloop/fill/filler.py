@@ -29,7 +29,7 @@ from depthloop.fill.confidence import (
     hole_features,
     load_confidence_table,
 )
-from depthloop.fill.gated import GATE_DEFAULT, gated_prepare, table_finish
+from depthloop.fill.gated import GATE_DEFAULT, table_finish, table_prepare
 from depthloop.fill.guided import guided_finish, guided_prepare
 from depthloop.fill.inference import fill_native, needs_rgb
 from depthloop.fill.runtime import NetworkRunner
@@ -172,7 +172,7 @@ def network_filler(
                 needs_rgb=True,
                 gives_confidence=True,
                 run=functools.partial(table_finish, loaded, network, table, gated),
-                prepare=gated_prepare,
+                prepare=table_prepare,
                 reads_right=True,
             )
         assert not gated, "the gate reads the default fill's expected error: pass its table"

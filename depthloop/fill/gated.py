@@ -98,7 +98,7 @@ def table_finish(
     scale: float,
     with_right: bool,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``guided_finish`` on ``gated_prepare``'s input, with the expected error ``table`` states
+    """``guided_finish`` on ``table_prepare``'s input, with the expected error ``table`` states
     for the default fill of the same map (``GATE_DEFAULT``) at its holes: with ``gated``,
     ``gate_fills`` against that fill; otherwise the guided fill with its confidence at the
     holes calibrated, the geometric mean of the network's expected error and the table's."""
@@ -116,7 +116,7 @@ def table_finish(
     return guided, confidence
 
 
-def gated_prepare(
+def table_prepare(
     codes: np.ndarray, rgb: np.ndarray, right: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
     """``guided_prepare`` (the band matched again with the ``right`` view), and whether the

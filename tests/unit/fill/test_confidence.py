@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from depthloop.classical import line_sides
 from depthloop.errors import DepthloopError
 from depthloop.fill.confidence import (
     Bins,
@@ -69,6 +70,9 @@ def test_features_at_the_holes_are_the_whole_maps_features_there():
     at = hole_features_at(disparity, valid, holes, spread.ravel()[holes])
     for name in ("distance", "gap", "spread"):
         np.testing.assert_array_equal(getattr(at, name), getattr(whole, name).ravel()[holes])
+    # the gap is the one between the row neighbours a scan of every pixel finds
+    _, before, _, after = line_sides(disparity, valid, axis=1)
+    np.testing.assert_array_equal(at.gap, np.abs(before - after).ravel()[holes])
     # a value of its own in every bin: the lookup at the holes reads the same bins
     two_sided = np.arange(np.prod(BINS.two_sided_shape), dtype=np.float64)
     one_sided = np.arange(np.prod(BINS.one_sided_shape), dtype=np.float64) + 100
