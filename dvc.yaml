@@ -110,6 +110,7 @@ stages:
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
       - depthloop/network/export.py
+      - depthloop/network/summed_skips.py
       - depthloop/network/guided_encoding.py
       - depthloop/network/unet.py
       - depthloop/params.py
@@ -411,6 +412,7 @@ stages:
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
       - depthloop/network/export.py
+      - depthloop/network/summed_skips.py
       - depthloop/network/guided_encoding.py
       - depthloop/stereo/holes.py
       - depthloop/network/unet.py
@@ -502,6 +504,7 @@ stages:
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
       - depthloop/network/export.py
+      - depthloop/network/summed_skips.py
       - depthloop/network/guided_encoding.py
       - depthloop/stereo/holes.py
       - depthloop/network/unet.py
@@ -558,6 +561,7 @@ stages:
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
       - depthloop/network/export.py
+      - depthloop/network/summed_skips.py
       - depthloop/network/guided_encoding.py
       - depthloop/stereo/holes.py
       - depthloop/network/unet.py
@@ -614,6 +618,7 @@ stages:
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
       - depthloop/network/export.py
+      - depthloop/network/summed_skips.py
       - depthloop/network/guided_encoding.py
       - depthloop/stereo/holes.py
       - depthloop/network/unet.py

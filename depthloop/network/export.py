@@ -27,11 +27,13 @@ from depthloop.network.checkpoint import (
     LoadedModel,
     load_any_checkpoint,
 )
+from depthloop.network.summed_skips import summed_skips
 
 EXPORTABLE_KINDS = (COMPLETION_KIND, LOOP_KIND, GUIDED_KIND)
 OPSET = 17  # the TorchScript exporter's well-tested opset; onnxruntime >= 1.14 runs it
 INPUT_NAME = "input"
 OUTPUT_NAME = "output"  # network units: multiply by metadata target_scale for disparity px
+BATCH_AXIS = "batch"  # the name of the input's and output's first axis, the only dynamic one
 CHECK_ATOL = 1e-4  # largest |onnxruntime - torch| accepted, in network output units
 CHECK_BATCH = 2  # checks the dynamic batch axis as well as the values
 CHECK_SEED = 0
@@ -98,10 +100,12 @@ def run_onnx(session: ort.InferenceSession, batch: np.ndarray, target_scale: flo
 
 
 def onnx_bytes(model: torch.nn.Module, shape: tuple[int, ...]) -> bytes:
-    """``model`` traced to an ONNX graph (opset ``OPSET``) for (N, *shape) inputs, N dynamic."""
+    """``model`` traced to an ONNX graph (opset ``OPSET``) for (N, *shape) inputs, N dynamic;
+    a U-Net as ``summed_skips`` rewrites it (the same function without the concatenations)."""
     plain = torch.contiguous_format
+    # the decoder's concatenations as sums (9-13 % faster in onnxruntime), on a copy
     # torch's stub omits Module.to(memory_format=...), which its docs and code accept
-    model = copy.deepcopy(model).cpu().to(memory_format=plain).eval()  # type: ignore[call-overload]
+    model = summed_skips(model).cpu().to(memory_format=plain)  # type: ignore[call-overload]
     buffer = io.BytesIO()
     # no_grad: the trace runs the network once at the full size, and with autograd on every
     # activation is kept for a backward that never comes (a 683x341 guided trace peaked about
@@ -118,9 +122,26 @@ def onnx_bytes(model: torch.nn.Module, shape: tuple[int, ...]) -> bytes:
             opset_version=OPSET,
             input_names=[INPUT_NAME],
             output_names=[OUTPUT_NAME],
-            dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
+            dynamic_axes={INPUT_NAME: {0: BATCH_AXIS}, OUTPUT_NAME: {0: BATCH_AXIS}},
         )
-    return buffer.getvalue()
+    return _with_batch_axis_named(buffer.getvalue())
+
+
+def _with_batch_axis_named(data: bytes) -> bytes:
+    """The ONNX graph ``data`` with its shapes inferred and every activation's first axis
+    named ``BATCH_AXIS``.
+
+    ONNX's shape inference loses the batch axis's name at each Resize (the decoder's
+    upsampling), so ONNX Runtime cannot show that the two inputs of a decoder block's ``Sum``
+    (``summed_skips``) have one shape, and runs each sum and its ReLU as passes of their own
+    instead of inside the convolution before them (480x320 guided filler: 11.9 -> 10.9 ms,
+    docs/speed.md). Every activation of a U-Net is (batch, C, H, W)."""
+    graph = onnx.shape_inference.infer_shapes(onnx.load_from_string(data))
+    for value in graph.graph.value_info:
+        dims = value.type.tensor_type.shape.dim
+        if len(dims) == 4 and dims[0].HasField("dim_param"):
+            dims[0].dim_param = BATCH_AXIS
+    return graph.SerializeToString()
 
 
 def _torch_reference(model: torch.nn.Module, batch: np.ndarray) -> np.ndarray:

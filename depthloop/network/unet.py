@@ -67,17 +67,22 @@ class Up(nn.Module):
         self, in_channels: int, skip_channels: int, out_channels: int, separable: bool = False
     ) -> None:
         super().__init__()
+        self.skip_channels = skip_channels  # the first skip_channels of the concatenation
         self.up = nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False)
         self.conv = DoubleConv(in_channels + skip_channels, out_channels, separable)
 
     def forward(self, x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
-        x = self.up(x)
-        diff_y = skip.shape[-2] - x.shape[-2]
-        diff_x = skip.shape[-1] - x.shape[-1]
-        # Odd skip sizes leave the upsampled map one pixel short; centre it with zero padding.
-        if diff_y or diff_x:
-            x = F.pad(x, [diff_x // 2, diff_x - diff_x // 2, diff_y // 2, diff_y - diff_y // 2])
-        return self.conv(torch.cat([skip, x], dim=1))
+        return self.conv(torch.cat([skip, pad_to(self.up(x), skip)], dim=1))
+
+
+def pad_to(x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
+    """``x`` zero-padded to ``skip``'s height and width, centred: odd skip sizes leave the
+    upsampled map one pixel short."""
+    diff_y = skip.shape[-2] - x.shape[-2]
+    diff_x = skip.shape[-1] - x.shape[-1]
+    if diff_y or diff_x:
+        x = F.pad(x, [diff_x // 2, diff_x - diff_x // 2, diff_y // 2, diff_y - diff_y // 2])
+    return x
 
 
 class OutConv(nn.Conv2d):
