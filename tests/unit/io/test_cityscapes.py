@@ -48,6 +48,9 @@ def test_every_code_round_trips():
     disparity, valid = decode_disparity(codes)
     assert not valid[0] and valid[1:].all()
     assert disparity[0] == 0.0 and disparity[1] == 0.0  # p = 1 is a valid zero disparity
+    assert disparity.dtype == np.float32 and not np.signbit(disparity).any()  # no -0.0
+    exact = (codes[1:].astype(np.float64) - 1.0) / 256.0  # every code's d, exact in float32
+    np.testing.assert_array_equal(disparity[1:], exact.astype(np.float32))
     np.testing.assert_array_equal(encode_disparity(disparity, valid), codes)
 
 
