@@ -9,6 +9,9 @@ error), read by ``guided_prediction``.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import cv2
 import numpy as np
 import torch
@@ -116,6 +119,18 @@ def _column_background_at_holes(
     return holes, runs_background(length, before, after), length, empty
 
 
+_SIDE_THREAD: tuple[int, ThreadPoolExecutor] | None = None  # (process id, its pool)
+
+
+def _side_thread() -> ThreadPoolExecutor:
+    """A one-thread pool of this process, made on first use; a forked child (a DataLoader
+    worker) makes its own, as the parent's thread does not exist in it."""
+    global _SIDE_THREAD
+    if _SIDE_THREAD is None or _SIDE_THREAD[0] != os.getpid():
+        _SIDE_THREAD = (os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="candidates"))
+    return _SIDE_THREAD[1]
+
+
 def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The ``CANDIDATES`` fills of a frame, float32 (len(CANDIDATES), H, W) in px, and the
     distance (px) of every pixel to its nearest measurement.
@@ -127,11 +142,14 @@ def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarra
     ``line_sides``, without a scan of every pixel. The nearest measurement
     (``nearest_measurement``) fills lines without one.
     """
-    nearest, distance = nearest_measurement(disparity, valid)
+    # the nearest measurement in a second thread (OpenCV's transform releases the GIL) while
+    # this one scans the runs: about 3 of the 12 ms at 480x320 (docs/speed.md)
+    nearest_future = _side_thread().submit(nearest_measurement, disparity, valid)
     holes, background, interpolated, length, empty = _row_fills_at_holes(disparity, valid)
     column_holes, column_background, column_length, column_empty = _column_background_at_holes(
         disparity, valid
     )
+    nearest, distance = nearest_future.result()
     fills = np.empty((len(CANDIDATES), *valid.shape), np.float32)
     fills[0] = nearest
     fills[1:] = disparity  # the measured pixels; every hole is written below
@@ -160,7 +178,10 @@ def guided_channels(
     x[0].ravel()[np.flatnonzero(~valid)] = 0
     x[1] = valid
     np.divide(candidates, unit, out=x[CANDIDATE_CHANNEL:DISTANCE_CHANNEL])
-    np.log1p(distance, out=x[DISTANCE_CHANNEL])  # log1p(distance) / DISTANCE_NORM
+    # log(1 + distance) / DISTANCE_NORM: np.log is vectorised where np.log1p is not (0.3
+    # against 1.2 ms at 480x320); within 1 ulp of log1p at the distances a transform gives
+    np.add(distance, np.float32(1.0), out=x[DISTANCE_CHANNEL])
+    np.log(x[DISTANCE_CHANNEL], out=x[DISTANCE_CHANNEL])
     x[DISTANCE_CHANNEL] /= np.float32(DISTANCE_NORM)
     x[DISTANCE_CHANNEL + 1] = band
     # float32(rgb) / 255 in one pass
