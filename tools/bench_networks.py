@@ -135,11 +135,17 @@ def save_random_guided(path: Path) -> Path:
     return path
 
 
+def batched(inputs: list[np.ndarray]) -> np.ndarray:
+    """(N, C, H, W) of N inputs (C, H, W): one input as a view, as ``NetworkRunner`` passes a
+    frame to the network, several stacked into one copy."""
+    return inputs[0][None] if len(inputs) == 1 else np.stack(inputs)
+
+
 def network_batch(loaded: LoadedModel, frames: list) -> np.ndarray:
     """The (N, C, H, W) input of the frames: RGB for the loop model, codes + mask otherwise."""
     if loaded.kind == LOOP_KIND:
-        return np.stack([rgb_input(rgb) for _, rgb in frames])
-    return np.stack([completion_input(measured, loaded.target_scale) for measured, _ in frames])
+        return batched([rgb_input(rgb) for _, rgb in frames])
+    return batched([completion_input(measured, loaded.target_scale) for measured, _ in frames])
 
 
 def eager_contiguous(loaded: LoadedModel, batch: np.ndarray) -> np.ndarray:
@@ -173,7 +179,7 @@ def guided_filler(loaded: LoadedModel, backend: str, session: ort.InferenceSessi
 
     def fill_frames(frames: list) -> list[np.ndarray]:
         inputs = [network_input(*decode_disparity(measured), rgb, 1) for measured, rgb in frames]
-        raw = network(np.stack([x for x, _, _ in inputs]))
+        raw = network(batched([x for x, _, _ in inputs]))
         return [
             guided_result(measured, candidates, out, scale, residual_fraction)[0]
             for (measured, _), (_, candidates, scale), out in zip(frames, inputs, raw, strict=True)
