@@ -115,7 +115,8 @@ def _column_background_at_holes(
     length, before, after, empty = hole_runs(np.ascontiguousarray(disparity.T), across_valid)
     across_holes = np.flatnonzero(~across_valid)
     height, width = valid.shape
-    holes = (across_holes % height) * width + across_holes // height  # in the frame
+    column, row = np.divmod(across_holes, height)
+    holes = row * width + column  # in the frame
     return holes, runs_background(length, before, after), length, empty
 
 
