@@ -179,10 +179,7 @@ def guided_channels(
     x[0].ravel()[np.flatnonzero(~valid)] = 0
     x[1] = valid
     np.divide(candidates, unit, out=x[CANDIDATE_CHANNEL:DISTANCE_CHANNEL])
-    # log(1 + distance) / DISTANCE_NORM: np.log is vectorised where np.log1p is not (0.3
-    # against 1.2 ms at 480x320); within 1 ulp of log1p at the distances a transform gives
-    np.add(distance, np.float32(1.0), out=x[DISTANCE_CHANNEL])
-    np.log(x[DISTANCE_CHANNEL], out=x[DISTANCE_CHANNEL])
+    np.log1p(distance, out=x[DISTANCE_CHANNEL])  # log1p(distance) / DISTANCE_NORM
     x[DISTANCE_CHANNEL] /= np.float32(DISTANCE_NORM)
     x[DISTANCE_CHANNEL + 1] = band
     # float32(rgb) / 255 in one pass
