@@ -10,6 +10,7 @@ Per-image metrics (Eq. 3, depth metrics) are averaged over images; pixel-pooled 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +22,7 @@ from depthloop.io.cityscapes import Camera
 MAX_DEPTH_M = 80.0  # depth cap for metrics, the usual driving-benchmark range
 SPARSIFICATION_FRACTIONS = np.arange(20) / 20  # shares of pixels removed: 0, 0.05, ..., 0.95
 DELTA1_RATIO = 1.25  # the standard delta < 1.25 threshold
+BY_KIND = "by_kind_"  # the per-kind hole counts and errors: by_kind_<name>_pixels, ...
 
 
 def corrected_pixels(invalid_counts: np.ndarray, corrected_counts: np.ndarray) -> float:
@@ -65,6 +67,9 @@ class FrameInputs:
     camera: Camera
     ground_truth: np.ndarray | None = None
     ground_truth_valid: np.ndarray | None = None
+    # named masks of holes (by kind: ``depthloop.stereo.holes.hole_kinds``) whose hole MAE is
+    # reported apart too: ``by_kind_<name>_hole_mae_px`` and ``by_kind_<name>_pct_of_holes``
+    kind_masks: Mapping[str, np.ndarray] | None = None
 
 
 def left_border_band(valid: np.ndarray) -> np.ndarray:
@@ -100,6 +105,10 @@ def score_frame(inputs: FrameInputs) -> dict[str, float]:
             "hole_filled": float(filled.sum()),
             "hole_rel_error": float(np.sum(np.abs(pred_depth - gt_depth) / gt_depth)),
         }
+        for name, kind in (inputs.kind_masks or {}).items():
+            of_kind = kind[scored]
+            row[f"{BY_KIND}{name}_pixels"] = float(of_kind.sum())
+            row[f"{BY_KIND}{name}_abs_error"] = float(error[of_kind].sum())
     return row
 
 
@@ -140,6 +149,11 @@ def summarise(rows: list[dict[str, float]]) -> dict[str, float]:
                 / max(columns["hole_pixels"].sum() - columns["band_pixels"].sum(), 1.0)
             ),
         }
+        # the same by kind of hole, where the frames were scored by kind
+        pixels = [key for key in columns if key.startswith(BY_KIND) and key.endswith("_pixels")]
+        for kind in (key.removesuffix("_pixels") for key in pixels):
+            summary[f"{kind}_pct_of_holes"] = ratio(f"{kind}_pixels", "hole_pixels")
+            summary[f"{kind}_hole_mae_px"] = ratio(f"{kind}_abs_error", f"{kind}_pixels", 1.0)
     return summary
 
 

@@ -149,6 +149,33 @@ def group_table(real: dict, key: str) -> str:
     return markdown(["method", *groups, "pooled"], rows)
 
 
+# the hole MAE by kind of hole (``depthloop.stereo.holes.hole_kinds``, from the map and the
+# left view alone): (MAE field, share field, title) of the band and of the holes outside it
+KIND_COLUMNS = [
+    ("band_hole_mae_px", "band_pct_of_holes", "left band"),
+    ("by_kind_occlusion_hole_mae_px", "by_kind_occlusion_pct_of_holes", "occlusion-like"),
+    ("by_kind_textureless_hole_mae_px", "by_kind_textureless_pct_of_holes", "textureless"),
+    ("by_kind_other_hole_mae_px", "by_kind_other_pct_of_holes", "other kinds"),
+]
+
+
+def kinds_table(table: dict) -> str:
+    """Hole MAE px of every method in each kind of hole, best hole MAE first; each column's
+    header gives its share of the scored holes (the same holes for every method)."""
+    methods = [n for n, v in table.items() if isinstance(v, dict) and "hole_mae_px" in v]
+    methods.sort(key=lambda name: table[name]["hole_mae_px"])
+    shares = table[methods[0]] if methods else {}
+    header = ["method", "hole MAE px"] + [
+        f"{title} ({shares[share]:.0f} % of holes)" if share in shares else title
+        for _, share, title in KIND_COLUMNS
+    ]
+    rows = [
+        [name, table[name]["hole_mae_px"], *[table[name].get(key) for key, _, _ in KIND_COLUMNS]]
+        for name in methods
+    ]
+    return markdown(header, rows)
+
+
 # the learned fill's pieces, each adding one thing to the row above it, against the default
 ABLATION_ROWS = [
     ("guided_gt", "trained on our street renders with their ground truth"),
@@ -275,6 +302,13 @@ def report(metrics: Path) -> str:
             f"({real_metrics['frames']} frames, evaluate_real):",
             "",
             method_table(real_metrics, REAL_COLUMNS),
+        ]
+        parts += [
+            "",
+            "The same frames, hole MAE px by kind of hole (told apart from the map and the left "
+            "view alone):",
+            "",
+            kinds_table(real_metrics),
         ]
         for key, title in GROUP_COLUMNS if real_metrics.get("groups") else []:
             parts += [

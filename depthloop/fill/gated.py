@@ -15,7 +15,9 @@ nearer (``docs/results.md``).
   the test split, the shifted camera and the real frames the mean ranks the errors better than
   the network's scale (the most confident half 0.51x, 0.38x and 0.35x the MAE, against 0.65x,
   0.55x and 0.47x), and better than the table alone on the test split and the real frames
-  (about as well on the shifted camera). Nothing is fitted for it.
+  (about as well on the shifted camera). Nothing is fitted for it. At occlusion-like holes,
+  where the guided fill is the default's own value (``depthloop.fill.guided``), it is the
+  table's alone.
 - **The gated fill** (``table_finish`` with ``gated``): at each hole the guided filler's
   value or the default fill's, whichever claims the lower expected error, the two compared as
   they are (the same choice as comparing the calibrated error with the table's); no threshold
@@ -44,6 +46,7 @@ from depthloop.fill.guided import guided_finish, guided_prepare, hole_pixels
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import LoadedModel
 from depthloop.network.guided_encoding import confidence_from_scale, scale_from_confidence
+from depthloop.stereo.holes import occlusion_holes
 
 # the default fill the gate keeps, by whether the right view was given: both are the background
 # fill of the map the guided filler completed (its band matched again, or as it is)
@@ -111,8 +114,11 @@ def table_finish(
     if gated:
         default = fill_background(disparity, valid).ravel()[holes]
         return gate_fills(guided, confidence, default, expected, holes)
-    network_expected = scale_from_confidence(confidence.ravel()[holes])
-    confidence.ravel()[holes] = confidence_from_scale(np.sqrt(network_expected * expected))
+    calibrated = np.sqrt(scale_from_confidence(confidence.ravel()[holes]) * expected)
+    # at occlusion-like holes the guided fill is the default's own value (``mixture_at_holes``)
+    far_side = occlusion_holes(disparity, valid).ravel()[holes]
+    calibrated[far_side] = expected[far_side]
+    confidence.ravel()[holes] = confidence_from_scale(calibrated)
     return guided, confidence
 
 

@@ -5,7 +5,9 @@ absolute error).
 The filled value is a convex mixture of classical fills (``CANDIDATES``) plus a residual bounded
 to ``residual_fraction`` of the candidates' spread at that pixel: out of its training
 distribution the network can only choose among (and slightly between) classical answers, never
-paint an arbitrary value. With ``residual_fraction`` 0 it is a pure per-pixel choice.
+paint an arbitrary value. With ``residual_fraction`` 0 it is a pure per-pixel choice. At
+occlusion-like holes (as wide as the disparity jump across them, the far side on their left) it
+is the background candidate, the far side, as in the default fill.
 
 Every frame is normalised by its own disparity unit (``frame_scale``: the median measured
 disparity), so the network sees the same numbers on any dataset, resolution and camera. The
@@ -28,19 +30,27 @@ from depthloop.fill.stereo import remeasure_band
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import LoadedModel
 from depthloop.network.guided_encoding import (
+    CANDIDATES,
     candidate_fills,
     confidence_from_scale,
     frame_scale,
     guided_channels,
     mixture_prediction,
 )
-from depthloop.stereo.holes import left_band
+from depthloop.stereo.holes import left_band, occlusion_holes
 
 # frames wider than this are seen by the network subsampled to at most this width: a 2048 px
 # Cityscapes frame at 1/3 (683 px, near the 480 px the filler is trained at). On the test
 # frames upscaled to 2048x1024 the hole error is the same or lower at 1/2 .. 1/4 as at full
 # size (docs/speed.md); every frame the pipeline scores (<= 741 px) runs at full size.
 NETWORK_MAX_WIDTH = 768
+# an occlusion-like hole (``depthloop.stereo.holes.occlusion_holes``: as wide as the disparity
+# jump across it, the far side on its left) is background the right camera cannot see: it takes
+# the background candidate, the far side. The street renders have few such holes (1 % of the
+# test split's holes, 12 % on the real frames) and the filler trained on them mixes others
+# there: 1.04 against the far side's 0.70 px on the test split, 6.11 against 3.86 on the real
+# frames (README, Headline)
+FAR_SIDE_CANDIDATE = CANDIDATES.index("background")
 
 
 def at_holes(values: np.ndarray, holes: np.ndarray) -> np.ndarray:
@@ -59,13 +69,18 @@ def mixture_at_holes(
 ) -> tuple[np.ndarray, np.ndarray]:
     """One frame's (filled codes, confidence) from the candidate fills in px and the network's
     raw output at its hole pixels (flat indices ``holes``): (len(CANDIDATES), N) and
-    (GUIDED_OUTPUTS, N). Measured pixels keep their code bit-exact and confidence 1."""
+    (GUIDED_OUTPUTS, N). Occlusion-like holes of the map (``occlusion_holes``) take the
+    background candidate, their far side, whatever the network mixes there. Measured pixels
+    keep their code bit-exact and confidence 1."""
     unit = np.float32(scale)
     predicted, log_scale = mixture_prediction(
         torch.from_numpy(raw)[None], torch.from_numpy(candidates / unit)[None], residual_fraction
     )
+    value = predicted[0, 0].numpy() * unit
+    far_side = occlusion_holes(*decode_disparity(codes)).ravel()[holes]
+    value[far_side] = candidates[FAR_SIDE_CANDIDATE, far_side]
     filled = codes.copy()
-    filled.ravel()[holes] = encode_disparity(np.maximum(predicted[0, 0].numpy() * unit, 0))
+    filled.ravel()[holes] = encode_disparity(np.maximum(value, 0))
     confidence = np.ones(codes.shape, np.float32)
     confidence.ravel()[holes] = confidence_from_scale(np.exp(log_scale[0, 0].numpy()) * unit)
     return filled, confidence

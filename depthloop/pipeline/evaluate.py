@@ -72,7 +72,7 @@ from depthloop.io.panels import colour_range, panel
 from depthloop.network.checkpoint import LoadedModel
 from depthloop.network.guided_encoding import scale_from_confidence
 from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
-from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
+from depthloop.stereo.holes import BAND, HOLE_KINDS, RIGHT_VIEWS, has_right_views, hole_kinds
 
 # (measured codes, RGB, right RGB or None) -> codes
 CodesFn = Callable[[np.ndarray, np.ndarray, np.ndarray | None], np.ndarray]
@@ -236,7 +236,15 @@ def hidden_inputs(base: FrameInputs, reduced: np.ndarray, filled: np.ndarray) ->
         filled_valid=filled_valid,
         ground_truth=base.measured,
         ground_truth_valid=base.measured_valid,
+        kind_masks=None,  # the kinds of the frame's own holes, not of the hidden pixels
     )
+
+
+def kind_masks(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> dict[str, np.ndarray]:
+    """The holes of a measured map by kind (``hole_kinds``, from the map and the left view
+    alone), each scored apart (``by_kind_*``); the band is scored apart already (``band_*``)."""
+    kinds = hole_kinds(disparity, valid, rgb)
+    return {name: kinds == code for code, name in HOLE_KINDS.items() if code != BAND}
 
 
 def hidden_summary(rows: list[dict[str, float]], prefix: str = "") -> dict[str, float]:
@@ -363,8 +371,9 @@ def evaluate(
             )
         hidden_pixels += int(np.count_nonzero((measured > 0) & (reduced == 0)))
         measured_pixels += int(np.count_nonzero(measured > 0))
+        disparity, valid = decode_disparity(measured)
         like_holes = hide_like_kinds(
-            *decode_disparity(measured), rgb, np.random.default_rng([KIND_HIDING_SEED, index])
+            disparity, valid, rgb, np.random.default_rng([KIND_HIDING_SEED, index])
         )
         reduced_like = np.where(like_holes, np.uint16(0), measured)
         kind_hidden_pixels += int(np.count_nonzero(like_holes))
@@ -375,6 +384,7 @@ def evaluate(
         base = score_inputs(
             prepared, frame, target=target, predicted=target, measured=measured, filled=measured
         )
+        base = dataclasses.replace(base, kind_masks=kind_masks(disparity, valid, rgb))
         for name, method in methods.items():
             confidence = None
             if method.stored is not None:

@@ -77,6 +77,41 @@ def run_means(values: np.ndarray, rows: np.ndarray, starts: np.ndarray, ends: np
     return (sums[rows, ends] - sums[rows, starts]) / np.maximum(ends - starts, 1)
 
 
+def occlusion_runs(
+    disparity: np.ndarray, rows: np.ndarray, starts: np.ndarray, ends: np.ndarray
+) -> np.ndarray:
+    """Which row runs of holes (``row_runs(~valid)``) are occlusion-like: measured on both
+    sides, the measurement right of the run nearer than the one left of it (the far side on the
+    left, as the left camera sees background the right camera cannot) by a jump as wide as the
+    run, within ``OCCLUSION_TOLERANCE_PX`` or ``OCCLUSION_TOLERANCE_SHARE`` of the jump."""
+    width = disparity.shape[1]
+    inside = (starts > 0) & (ends < width)  # measured on both sides
+    near_left = disparity[rows, np.maximum(starts - 1, 0)]
+    near_right = disparity[rows, np.minimum(ends, width - 1)]
+    jump = near_right - near_left
+    tolerance = np.maximum(OCCLUSION_TOLERANCE_PX, OCCLUSION_TOLERANCE_SHARE * jump)
+    return inside & (jump >= MIN_OCCLUSION_JUMP_PX) & (np.abs(ends - starts - jump) <= tolerance)
+
+
+def paint_runs(
+    shape: tuple[int, ...], rows: np.ndarray, starts: np.ndarray, ends: np.ndarray, values
+) -> np.ndarray:
+    """Each pixel of the row runs (``row_runs``) set to its run's value (int), 0 elsewhere:
+    +value at each run's start and -value one past its end, summed along the rows."""
+    height, width = shape
+    paint = np.zeros((height, width + 1), np.int16)
+    np.add.at(paint, (rows, starts), values)
+    np.add.at(paint, (rows, ends), -values)
+    return np.cumsum(paint[:, :width], axis=1)
+
+
+def occlusion_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """The holes of occlusion-like row runs (``occlusion_runs``), from the map alone: bool."""
+    rows, starts, ends = row_runs(~valid)
+    occlusion = occlusion_runs(disparity, rows, starts, ends).astype(np.int16)
+    return paint_runs(valid.shape, rows, starts, ends, occlusion) > 0
+
+
 def hole_kinds(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
     """Each pixel's kind (uint8 codes of ``HOLE_KINDS``, ``MEASURED`` for measured pixels),
     from the map and the left view alone, one row run of holes at a time.
@@ -88,25 +123,13 @@ def hole_kinds(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.
     ``TEXTURELESS_GRADIENT``. ``OTHER``: the rest (thin structures, speckle, the right border).
     ``disparity`` float32 px, ``valid`` bool, ``rgb`` uint8 (H, W, 3), all the same size.
     """
-    height, width = valid.shape
     rows, starts, ends = row_runs(~valid)
     kinds = np.full(rows.shape, OTHER, np.uint8)
-    inside = (starts > 0) & (ends < width)  # measured on both sides
-    near_left = disparity[rows, np.maximum(starts - 1, 0)]
-    near_right = disparity[rows, np.minimum(ends, width - 1)]
-    jump = near_right - near_left
-    runs_width = ends - starts
-    tolerance = np.maximum(OCCLUSION_TOLERANCE_PX, OCCLUSION_TOLERANCE_SHARE * jump)
-    occlusion = inside & (jump >= MIN_OCCLUSION_JUMP_PX) & (np.abs(runs_width - jump) <= tolerance)
     flat = run_means(grey_gradient(rgb), rows, starts, ends) < TEXTURELESS_GRADIENT
     kinds[flat] = TEXTURELESS
-    kinds[occlusion] = OCCLUSION
+    kinds[occlusion_runs(disparity, rows, starts, ends)] = OCCLUSION
     kinds[starts == 0] = BAND
-    # paint each run's kind over its pixels: +kind at its start, -kind one past its end
-    paint = np.zeros((height, width + 1), np.int16)
-    np.add.at(paint, (rows, starts), kinds.astype(np.int16))
-    np.add.at(paint, (rows, ends), -kinds.astype(np.int16))
-    return np.cumsum(paint[:, :width], axis=1).astype(np.uint8)
+    return paint_runs(valid.shape, rows, starts, ends, kinds.astype(np.int16)).astype(np.uint8)
 
 
 def kind_shares(kinds: np.ndarray) -> dict[str, float]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -90,6 +91,45 @@ def test_hole_errors_count_unfilled_holes_as_wrong():
     assert summary["corrected_pixels"] == pytest.approx(200 / 3)
     # depth: truth 2 m; fills 2 m and 20/7.5 m; unfilled is left out of AbsRel
     assert summary["hole_absrel"] == pytest.approx((0 + (20 / 7.5 - 2) / 2) / 2)
+
+
+def test_hole_errors_by_kind_pool_each_kind_over_frames():
+    """Each kind's MAE and share pool its scored holes over the frames; a kind without a hole
+    in any frame reads NaN, and the frames' other fields do not change."""
+    truth = [[10, 10, 10, 10, 10]]
+    first = frame_inputs(
+        [[10, 0, 0, 0, 10]], [[1, 0, 0, 0, 1]], [[10, 9, 7, 13, 10]], [[1] * 5], truth
+    )
+    second = frame_inputs(
+        [[0, 10, 0, 10, 10]], [[0, 1, 0, 1, 1]], [[14, 10, 8, 10, 10]], [[1] * 5], truth
+    )
+    masks = [
+        {
+            "occlusion": np.array([[0, 1, 0, 0, 0]], bool),
+            "other": np.array([[0, 0, 1, 1, 0]], bool),
+            "empty": np.zeros((1, 5), bool),
+        },
+        {
+            "occlusion": np.array([[1, 0, 1, 0, 0]], bool),
+            "other": np.zeros((1, 5), bool),
+            "empty": np.zeros((1, 5), bool),
+        },
+    ]
+    plain = summarise([score_frame(first), score_frame(second)])
+    split = summarise(
+        [
+            score_frame(dataclasses.replace(inputs, kind_masks=kinds))
+            for inputs, kinds in zip((first, second), masks, strict=True)
+        ]
+    )
+    # occlusion: errors 1 (first frame), 4 and 2 (second); other: 3 and 3 (first frame)
+    assert split["by_kind_occlusion_hole_mae_px"] == pytest.approx((1 + 4 + 2) / 3)
+    assert split["by_kind_other_hole_mae_px"] == pytest.approx(3.0)
+    assert split["by_kind_occlusion_pct_of_holes"] == pytest.approx(60.0)
+    assert split["by_kind_other_pct_of_holes"] == pytest.approx(40.0)
+    assert math.isnan(split["by_kind_empty_hole_mae_px"])
+    assert split["by_kind_empty_pct_of_holes"] == 0.0
+    assert {k: v for k, v in split.items() if not k.startswith("by_kind_")} == plain
 
 
 def test_summary_of_no_hole_and_all_hole_frames():

@@ -118,3 +118,33 @@ def test_the_calibrated_confidence_is_the_geometric_mean_of_the_two_expected_err
     )
     # measured pixels, and the band pixels matched again, stay at confidence 1
     np.testing.assert_array_equal(filled.confidence[~holes], 1.0)
+
+
+def test_occlusion_like_holes_take_the_far_side_and_the_table_s_confidence(tmp_path):
+    """A hole as wide as the jump across it, the far side on its left, is filled with the far
+    side's disparity by the guided filler, calibrated or not, and the calibrated confidence
+    there is the table's own: the fill is the default's value."""
+    rng = np.random.default_rng(3)
+    left = rng.integers(0, 256, (40, 80, 3), dtype=np.uint8)
+    disparity = np.where(np.arange(80) < 50, 6.0, 12.0).astype(np.float32)[None].repeat(40, 0)
+    valid = np.ones((40, 80), bool)
+    valid[:, :20] = False  # the band
+    valid[10:20, 44:50] = False  # 6 px wide, a 6 px jump, far on the left: occlusion-like
+    valid[25:30, 30:36] = False  # on the plane: not occlusion-like
+    codes = encode_disparity(disparity, valid)
+    checkpoint = tiny_guided_checkpoint(tmp_path / "g.pt", (80, 40))
+    table = tiny_confidence_table(tmp_path / "t", 4.0)
+    plain = load_filler(checkpoint, "cpu").fill(codes, left)
+    calibrated = make_filler("guided", checkpoint, "cpu", confidence_table=table).fill(codes, left)
+    occlusion = np.zeros_like(valid)
+    occlusion[10:20, 44:50] = True
+    for filled in (plain, calibrated):
+        np.testing.assert_array_equal(decode_disparity(filled.disparity)[0][occlusion], 6.0)
+    assert calibrated.confidence is not None and plain.confidence is not None
+    np.testing.assert_allclose(calibrated.confidence[occlusion], confidence_from_scale(4.0))
+    # elsewhere the network's mixture and the geometric mean of the two expected errors
+    other = ~valid & ~occlusion
+    network = scale_from_confidence(plain.confidence[other])
+    np.testing.assert_allclose(
+        scale_from_confidence(calibrated.confidence[other]), np.sqrt(network * 4.0), rtol=1e-4
+    )

@@ -242,6 +242,24 @@ def test_hidden_protocol_scores_only_the_hidden_pixels(tree):
     assert 0.0 < metrics["protocol"]["hidden_pct_of_measured"] < 100.0
 
 
+def test_hole_errors_are_split_by_kind_of_hole(tree):
+    """The band and the three kinds outside it share out the scored holes; a fill off by 1.5
+    px everywhere is 1.5 px off in each kind that has holes."""
+    truth = ramp_codes()
+
+    def off_by_1_5(measured, rgb, right):
+        return np.where(measured > 0, measured, truth + np.uint16(1.5 * 256)).astype(np.uint16)
+
+    row = run(tree, {"off": Method(fill=off_by_1_5)})[0]["off"]
+    kinds = ("occlusion", "textureless", "other")
+    shares = [row[f"by_kind_{kind}_pct_of_holes"] for kind in kinds]
+    assert row["band_pct_of_holes"] + sum(shares) == pytest.approx(100.0)
+    for kind, share in zip(kinds, shares, strict=True):
+        mae = row[f"by_kind_{kind}_hole_mae_px"]
+        assert (mae == pytest.approx(1.5, abs=1e-9)) if share > 0 else np.isnan(mae), kind
+    assert sum(share > 0 for share in shares) >= 2  # the tiny tree has holes of several kinds
+
+
 def test_planar_ramp_is_recovered_by_the_baselines(tree):
     metrics, _ = run(tree, baseline_methods())
     for name, tolerance in RAMP_TOLERANCE_PX.items():
