@@ -46,7 +46,6 @@ from depthloop.fill.guided import guided_finish, guided_prepare, hole_pixels
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import LoadedModel
 from depthloop.network.guided_encoding import confidence_from_scale, scale_from_confidence
-from depthloop.stereo.holes import occlusion_holes
 
 # the default fill the gate keeps, by whether the right view was given: both are the background
 # fill of the map the guided filler completed (its band matched again, or as it is)
@@ -99,13 +98,14 @@ def table_finish(
     x: np.ndarray,
     candidates: np.ndarray,
     scale: float,
+    far_side: np.ndarray,
     with_right: bool,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``guided_finish`` on ``table_prepare``'s input, with the expected error ``table`` states
     for the default fill of the same map (``GATE_DEFAULT``) at its holes: with ``gated``,
     ``gate_fills`` against that fill; otherwise the guided fill with its confidence at the
     holes calibrated, the geometric mean of the network's expected error and the table's."""
-    guided, confidence = guided_finish(loaded, network, codes, x, candidates, scale)
+    guided, confidence = guided_finish(loaded, network, codes, x, candidates, scale, far_side)
     # the map the guided filler completed: the input's, its band matched again with the right
     # view (those codes decode to SGBM's 1/16 px exactly, as the stereo fill holds them)
     disparity, valid = decode_disparity(codes)
@@ -116,7 +116,6 @@ def table_finish(
         return gate_fills(guided, confidence, default, expected, holes)
     calibrated = np.sqrt(scale_from_confidence(confidence.ravel()[holes]) * expected)
     # at occlusion-like holes the guided fill is the default's own value (``mixture_at_holes``)
-    far_side = occlusion_holes(disparity, valid).ravel()[holes]
     calibrated[far_side] = expected[far_side]
     confidence.ravel()[holes] = confidence_from_scale(calibrated)
     return guided, confidence
@@ -124,7 +123,7 @@ def table_finish(
 
 def table_prepare(
     codes: np.ndarray, rgb: np.ndarray, right: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, bool]:
     """``guided_prepare`` (the band matched again with the ``right`` view), and whether the
     right view was given: which default the table is read for."""
     return (*guided_prepare(codes, rgb, right), right is not None)

@@ -37,14 +37,14 @@ from depthloop.network.guided_encoding import (
     guided_channels,
     mixture_prediction,
 )
-from depthloop.stereo.holes import left_band, occlusion_holes
+from depthloop.stereo.holes import left_band, occlusion_at_holes
 
 # frames wider than this are seen by the network subsampled to at most this width: a 2048 px
 # Cityscapes frame at 1/3 (683 px, near the 480 px the filler is trained at). On the test
 # frames upscaled to 2048x1024 the hole error is the same or lower at 1/2 .. 1/4 as at full
 # size (docs/speed.md); every frame the pipeline scores (<= 741 px) runs at full size.
 NETWORK_MAX_WIDTH = 768
-# an occlusion-like hole (``depthloop.stereo.holes.occlusion_holes``: as wide as the disparity
+# an occlusion-like hole (``depthloop.stereo.holes.occlusion_like``: as wide as the disparity
 # jump across it, the far side on its left) is background the right camera cannot see: it takes
 # the background candidate, the far side. The street renders have few such holes (1 % of the
 # test split's holes, 12 % on the real frames) and the filler trained on them mixes others
@@ -66,18 +66,18 @@ def mixture_at_holes(
     raw: np.ndarray,
     scale: float,
     residual_fraction: float,
+    far_side: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One frame's (filled codes, confidence) from the candidate fills in px and the network's
     raw output at its hole pixels (flat indices ``holes``): (len(CANDIDATES), N) and
-    (GUIDED_OUTPUTS, N). Occlusion-like holes of the map (``occlusion_holes``) take the
-    background candidate, their far side, whatever the network mixes there. Measured pixels
-    keep their code bit-exact and confidence 1."""
+    (GUIDED_OUTPUTS, N). The holes flagged ``far_side`` (bool (N,): the occlusion-like ones,
+    ``occlusion_at_holes``) take the background candidate, whatever the network mixes there.
+    Measured pixels keep their code bit-exact and confidence 1."""
     unit = np.float32(scale)
     predicted, log_scale = mixture_prediction(
         torch.from_numpy(raw)[None], torch.from_numpy(candidates / unit)[None], residual_fraction
     )
     value = predicted[0, 0].numpy() * unit
-    far_side = occlusion_holes(*decode_disparity(codes)).ravel()[holes]
     value[far_side] = candidates[FAR_SIDE_CANDIDATE, far_side]
     filled = codes.copy()
     filled.ravel()[holes] = encode_disparity(np.maximum(value, 0))
@@ -96,12 +96,20 @@ def guided_result(
     """One frame's (filled codes, confidence) from its candidate fills (len(CANDIDATES), H, W)
     in px and the network's raw output (GUIDED_OUTPUTS, H, W), whichever runtime produced it.
 
-    The mixture is evaluated at the hole pixels only (``mixture_at_holes``); measured pixels
-    keep their code bit-exact and confidence 1.
+    The mixture is evaluated at the hole pixels only (``mixture_at_holes``), the
+    occlusion-like ones at their far side; measured pixels keep their code bit-exact and
+    confidence 1.
     """
     holes = hole_pixels(codes)
+    far_side = occlusion_at_holes(*decode_disparity(codes))
     return mixture_at_holes(
-        codes, holes, at_holes(candidates, holes), at_holes(raw, holes), scale, residual_fraction
+        codes,
+        holes,
+        at_holes(candidates, holes),
+        at_holes(raw, holes),
+        scale,
+        residual_fraction,
+        far_side,
     )
 
 
@@ -169,11 +177,12 @@ def guided_prepare(
     rgb: np.ndarray,
     right: np.ndarray | None = None,
     max_width: int | None = NETWORK_MAX_WIDTH,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
     """Everything of a frame's guided fill before the network: (codes, network input,
     candidate fills at the holes (len(CANDIDATES), N) in the raster order of ``hole_pixels``,
-    disparity unit); ``network_input`` at the frame's stride. A prepared frame waiting for the
-    network holds the candidates at its holes only.
+    disparity unit, which holes are occlusion-like (``occlusion_at_holes``)); ``network_input``
+    at the frame's stride. A prepared frame waiting for the network holds the candidates at its
+    holes only.
 
     With the ``right`` view, the left-border band is matched again first
     (``depthloop.fill.stereo.remeasure_band``) and the re-measured pixels count as measured
@@ -185,7 +194,8 @@ def guided_prepare(
         codes = encode_disparity(disparity, valid)  # measured codes survive the round trip
     stride = network_stride(codes.shape[1], max_width)
     x, candidates, scale = network_input(disparity, valid, rgb, stride)
-    return codes, x, at_holes(candidates, hole_pixels(codes)), scale
+    far_side = occlusion_at_holes(disparity, valid)
+    return codes, x, at_holes(candidates, hole_pixels(codes)), scale, far_side
 
 
 def guided_finish(
@@ -195,12 +205,14 @@ def guided_finish(
     x: np.ndarray,
     candidates: np.ndarray,
     scale: float,
+    far_side: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The network on ``guided_prepare``'s input, its output resized to the frame at the holes,
     and the mixture: (filled uint16 codes, float32 confidence)."""
     holes = hole_pixels(codes)
     raw = upsampled_at_holes(network(x), holes, *codes.shape)
-    return mixture_at_holes(codes, holes, candidates, raw, scale, residual_fraction_of(loaded))
+    fraction = residual_fraction_of(loaded)
+    return mixture_at_holes(codes, holes, candidates, raw, scale, fraction, far_side)
 
 
 def guided_fill(

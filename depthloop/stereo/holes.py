@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from depthloop.classical import hole_runs
+
 RIGHT_VIEWS = "rightImg8bit"  # the Cityscapes folder of the right camera's images
 
 
@@ -77,39 +79,23 @@ def run_means(values: np.ndarray, rows: np.ndarray, starts: np.ndarray, ends: np
     return (sums[rows, ends] - sums[rows, starts]) / np.maximum(ends - starts, 1)
 
 
-def occlusion_runs(
-    disparity: np.ndarray, rows: np.ndarray, starts: np.ndarray, ends: np.ndarray
-) -> np.ndarray:
-    """Which row runs of holes (``row_runs(~valid)``) are occlusion-like: measured on both
-    sides, the measurement right of the run nearer than the one left of it (the far side on the
-    left, as the left camera sees background the right camera cannot) by a jump as wide as the
-    run, within ``OCCLUSION_TOLERANCE_PX`` or ``OCCLUSION_TOLERANCE_SHARE`` of the jump."""
-    width = disparity.shape[1]
-    inside = (starts > 0) & (ends < width)  # measured on both sides
-    near_left = disparity[rows, np.maximum(starts - 1, 0)]
-    near_right = disparity[rows, np.minimum(ends, width - 1)]
-    jump = near_right - near_left
+def occlusion_like(width: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Which runs of holes along a row are occlusion-like, from their width (px) and the
+    measurements left (``before``) and right (``after``) of them, NaN where a side has none:
+    measured on both sides, the right one nearer than the left (the far side on the left, as
+    the left camera sees background the right camera cannot) by a jump as wide as the run,
+    within ``OCCLUSION_TOLERANCE_PX`` or ``OCCLUSION_TOLERANCE_SHARE`` of the jump."""
+    jump = after - before  # NaN where a side is missing: never an occlusion
     tolerance = np.maximum(OCCLUSION_TOLERANCE_PX, OCCLUSION_TOLERANCE_SHARE * jump)
-    return inside & (jump >= MIN_OCCLUSION_JUMP_PX) & (np.abs(ends - starts - jump) <= tolerance)
+    with np.errstate(invalid="ignore"):
+        return (jump >= MIN_OCCLUSION_JUMP_PX) & (np.abs(width - jump) <= tolerance)
 
 
-def paint_runs(
-    shape: tuple[int, ...], rows: np.ndarray, starts: np.ndarray, ends: np.ndarray, values
-) -> np.ndarray:
-    """Each pixel of the row runs (``row_runs``) set to its run's value (int), 0 elsewhere:
-    +value at each run's start and -value one past its end, summed along the rows."""
-    height, width = shape
-    paint = np.zeros((height, width + 1), np.int16)
-    np.add.at(paint, (rows, starts), values)
-    np.add.at(paint, (rows, ends), -values)
-    return np.cumsum(paint[:, :width], axis=1)
-
-
-def occlusion_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """The holes of occlusion-like row runs (``occlusion_runs``), from the map alone: bool."""
-    rows, starts, ends = row_runs(~valid)
-    occlusion = occlusion_runs(disparity, rows, starts, ends).astype(np.int16)
-    return paint_runs(valid.shape, rows, starts, ends, occlusion) > 0
+def occlusion_at_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Whether each hole lies in an occlusion-like run (``occlusion_like``), from the map
+    alone: bool, one per hole in the raster order of ``np.flatnonzero(~valid)``."""
+    length, before, after, _ = hole_runs(disparity, valid)
+    return np.repeat(occlusion_like(length, before, after), length)
 
 
 def hole_kinds(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
@@ -127,9 +113,16 @@ def hole_kinds(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.
     kinds = np.full(rows.shape, OTHER, np.uint8)
     flat = run_means(grey_gradient(rgb), rows, starts, ends) < TEXTURELESS_GRADIENT
     kinds[flat] = TEXTURELESS
-    kinds[occlusion_runs(disparity, rows, starts, ends)] = OCCLUSION
+    width, missing = valid.shape[1], np.float32(np.nan)
+    before = np.where(starts > 0, disparity[rows, np.maximum(starts - 1, 0)], missing)
+    after = np.where(ends < width, disparity[rows, np.minimum(ends, width - 1)], missing)
+    kinds[occlusion_like(ends - starts, before, after)] = OCCLUSION
     kinds[starts == 0] = BAND
-    return paint_runs(valid.shape, rows, starts, ends, kinds.astype(np.int16)).astype(np.uint8)
+    # paint each run's kind over its pixels: +kind at its start, -kind one past its end
+    paint = np.zeros((valid.shape[0], width + 1), np.int16)
+    np.add.at(paint, (rows, starts), kinds.astype(np.int16))
+    np.add.at(paint, (rows, ends), -kinds.astype(np.int16))
+    return np.cumsum(paint[:, :width], axis=1).astype(np.uint8)
 
 
 def kind_shares(kinds: np.ndarray) -> dict[str, float]:

@@ -14,7 +14,7 @@ from depthloop.stereo.holes import (
     hole_kinds,
     kind_shares,
     left_band,
-    occlusion_holes,
+    occlusion_at_holes,
     row_runs,
 )
 
@@ -60,22 +60,22 @@ def test_hole_kinds_of_one_run(left_px, right_px, start, end, textured, kind):
     assert (kinds[~valid] == kind).all()
 
 
-def test_occlusion_holes_are_the_occlusion_kind_from_the_map_alone():
-    """The same holes as ``hole_kinds``' occlusion kind, whatever the texture: it reads the
-    map only (a textureless occlusion is an occlusion here, ``hole_kinds`` gives it the
-    occlusion kind too)."""
+def test_occlusion_at_holes_is_the_occlusion_kind_from_the_map_alone():
+    """The same holes as ``hole_kinds``' occlusion kind, one flag per hole in raster order,
+    whatever the texture: it reads the map only (``hole_kinds`` gives a textureless
+    occlusion-like hole the occlusion kind too)."""
     rng = np.random.default_rng(1)
     valid = rng.random((16, 40)) < 0.7
     # steps of several px along the rows, so that some holes match their jump in width
     disparity = (rng.integers(1, 6, valid.shape) * 2.0).astype(np.float32)
     rgb = rng.integers(0, 255, (*valid.shape, 3), dtype=np.uint8)
-    found = occlusion_holes(disparity, valid)
-    assert found.dtype == np.bool_ and not found[valid].any()
+    found = occlusion_at_holes(disparity, valid)
+    assert found.dtype == np.bool_ and found.shape == ((~valid).sum(),)
     assert found.any(), "the random map holds occlusion-like holes"
-    np.testing.assert_array_equal(found, hole_kinds(disparity, valid, rgb) == OCCLUSION)
+    kinds = hole_kinds(disparity, valid, rgb).ravel()[np.flatnonzero(~valid)]
+    np.testing.assert_array_equal(found, kinds == OCCLUSION)
     for textured in (True, False):
-        one = one_row(10.0, 16.0, 6, 12, textured)
-        assert occlusion_holes(*one[:2])[0, 6:12].all()
+        assert occlusion_at_holes(*one_row(10.0, 16.0, 6, 12, textured)[:2]).all()
 
 
 def test_band_kind_is_left_band():
