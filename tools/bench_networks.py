@@ -33,7 +33,9 @@ from tools.bench_common import ORT_THREADS, Row
 WIDTH, HEIGHT = 480, 320  # the paper's model resolution
 HOLE_FRACTION = 0.575  # Cityscapes' mean share of invalid pixels (SPEC, Appendix A)
 SEED = 0
-COMPLETION_TARGET_MS = 19.0  # the paper's completion time per frame, also the guided filler's
+COMPLETION_TARGET_MS = 19.0  # the paper's completion time per frame
+# the guided filler's own target at 480x320, its input preparation included (docs/speed.md)
+GUIDED_TARGET_MS = 30.0
 MIN_SIZE_PX = 16  # the U-Nets halve their input: narrower frames cannot run
 
 

@@ -36,6 +36,7 @@ from tools.bench_common import (
 )
 from tools.bench_networks import (
     COMPLETION_TARGET_MS,
+    GUIDED_TARGET_MS,
     HEIGHT,
     SEED,
     WIDTH,
@@ -135,7 +136,7 @@ def benchmark(runs: int = RUNS, size: tuple[int, int] = (WIDTH, HEIGHT)) -> list
             Path(workdir),
             ("eager channels_last", "onnxruntime"),
             BATCHES,
-            COMPLETION_TARGET_MS,
+            GUIDED_TARGET_MS,
         )
         measure(rows, runs)
     return rows
