@@ -22,7 +22,8 @@ nearer (``docs/results.md``).
   value or the default fill's, whichever claims the lower expected error, the two compared as
   they are (the same choice as comparing the calibrated error with the table's); no threshold
   is fitted. Where the network's scale grows, the default's value is kept. The confidence is
-  the chosen claim's: ``1 / (1 + b)`` with ``b`` the smaller expected error.
+  the chosen claim's: ``1 / (1 + b)`` with ``b`` the smaller expected error; at occlusion-like
+  holes, where both values are the default's, the table's.
 
 The default is ``stereo_background`` when the right view is given (the guided filler matched
 the band again already, so it is the background fill of the map it completes) and
@@ -111,11 +112,13 @@ def table_finish(
     disparity, valid = decode_disparity(codes)
     holes = hole_pixels(codes)
     expected = default_expected_error(table, disparity, valid, holes, candidates, with_right)
+    # at occlusion-like holes the guided fill is the default's own value (``mixture_at_holes``):
+    # it states the table's expected error there, calibrated or gated
     if gated:
+        confidence.ravel()[holes[far_side]] = confidence_from_scale(expected[far_side])
         default = fill_background(disparity, valid).ravel()[holes]
         return gate_fills(guided, confidence, default, expected, holes)
     calibrated = np.sqrt(scale_from_confidence(confidence.ravel()[holes]) * expected)
-    # at occlusion-like holes the guided fill is the default's own value (``mixture_at_holes``)
     calibrated[far_side] = expected[far_side]
     confidence.ravel()[holes] = confidence_from_scale(calibrated)
     return guided, confidence

@@ -122,8 +122,8 @@ def test_the_calibrated_confidence_is_the_geometric_mean_of_the_two_expected_err
 
 def test_occlusion_like_holes_take_the_far_side_and_the_table_s_confidence(tmp_path):
     """A hole as wide as the jump across it, the far side on its left, is filled with the far
-    side's disparity by the guided filler, calibrated or not, and the calibrated confidence
-    there is the table's own: the fill is the default's value."""
+    side's disparity by the guided filler, calibrated, gated or neither, and the calibrated and
+    the gated confidence there are the table's own: the fill is the default's value."""
     rng = np.random.default_rng(3)
     left = rng.integers(0, 256, (40, 80, 3), dtype=np.uint8)
     disparity = np.where(np.arange(80) < 50, 6.0, 12.0).astype(np.float32)[None].repeat(40, 0)
@@ -136,12 +136,20 @@ def test_occlusion_like_holes_take_the_far_side_and_the_table_s_confidence(tmp_p
     table = tiny_confidence_table(tmp_path / "t", 4.0)
     plain = load_filler(checkpoint, "cpu").fill(codes, left)
     calibrated = make_filler("guided", checkpoint, "cpu", confidence_table=table).fill(codes, left)
+    # a table that expects more error than the network anywhere: the gate keeps every guided
+    # value, and at the occlusion-like holes states the table's error, not the network's
+    doubtful = tiny_confidence_table(tmp_path / "doubtful", 1000.0)
+    gated = make_filler("guided", checkpoint, "cpu", confidence_table=doubtful, gated=True)
+    gated_fill = gated.fill(codes, left)
     occlusion = np.zeros_like(valid)
     occlusion[10:20, 44:50] = True
-    for filled in (plain, calibrated):
+    for filled in (plain, calibrated, gated_fill):
         np.testing.assert_array_equal(decode_disparity(filled.disparity)[0][occlusion], 6.0)
     assert calibrated.confidence is not None and plain.confidence is not None
+    assert gated_fill.confidence is not None
     np.testing.assert_allclose(calibrated.confidence[occlusion], confidence_from_scale(4.0))
+    np.testing.assert_allclose(gated_fill.confidence[occlusion], confidence_from_scale(1000.0))
+    np.testing.assert_array_equal(gated_fill.disparity, plain.disparity)
     # elsewhere the network's mixture and the geometric mean of the two expected errors
     other = ~valid & ~occlusion
     network = scale_from_confidence(plain.confidence[other])
