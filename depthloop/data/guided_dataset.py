@@ -210,10 +210,12 @@ def hide_like_kinds(
     rgb: np.ndarray,
     rng: np.random.Generator,
     shares: dict[str, float] | None = None,
+    kinds: np.ndarray | None = None,
 ) -> np.ndarray:
     """The measured pixels of ``valid`` to hide, in the kinds of hole of the frame
     (``depthloop.stereo.holes.hole_kinds``) and in their shares (``shares``: e.g. a whole
-    tree's ``kind_shares``; default the frame's own).
+    tree's ``kind_shares``; default the frame's own). ``kinds``: the frame's ``hole_kinds``, if
+    the caller has them already.
 
     As many pixels as the frame has holes (between MIN_ and MAX_HIDDEN_OF_MEASURED of its
     measurements) split by kind: a fresh left band right of the frame's own (band); whole
@@ -224,7 +226,7 @@ def hide_like_kinds(
     """
     height, width = valid.shape
     measured = int(valid.sum())
-    kinds = hole_kinds(disparity, valid, rgb)
+    kinds = hole_kinds(disparity, valid, rgb) if kinds is None else kinds
     shares = shares or kind_shares(kinds)
     holes = int((~valid).sum())
     total = np.clip(holes, MIN_HIDDEN_OF_MEASURED * measured, MAX_HIDDEN_OF_MEASURED * measured)

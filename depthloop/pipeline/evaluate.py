@@ -240,10 +240,9 @@ def hidden_inputs(base: FrameInputs, reduced: np.ndarray, filled: np.ndarray) ->
     )
 
 
-def kind_masks(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> dict[str, np.ndarray]:
-    """The holes of a measured map by kind (``hole_kinds``, from the map and the left view
+def kind_masks(kinds: np.ndarray) -> dict[str, np.ndarray]:
+    """The holes of a measured map by kind (its ``hole_kinds``, from the map and the left view
     alone), each scored apart (``by_kind_*``); the band is scored apart already (``band_*``)."""
-    kinds = hole_kinds(disparity, valid, rgb)
     return {name: kinds == code for code, name in HOLE_KINDS.items() if code != BAND}
 
 
@@ -372,8 +371,9 @@ def evaluate(
         hidden_pixels += int(np.count_nonzero((measured > 0) & (reduced == 0)))
         measured_pixels += int(np.count_nonzero(measured > 0))
         disparity, valid = decode_disparity(measured)
+        kinds = hole_kinds(disparity, valid, rgb)
         like_holes = hide_like_kinds(
-            disparity, valid, rgb, np.random.default_rng([KIND_HIDING_SEED, index])
+            disparity, valid, rgb, np.random.default_rng([KIND_HIDING_SEED, index]), kinds=kinds
         )
         reduced_like = np.where(like_holes, np.uint16(0), measured)
         kind_hidden_pixels += int(np.count_nonzero(like_holes))
@@ -384,7 +384,7 @@ def evaluate(
         base = score_inputs(
             prepared, frame, target=target, predicted=target, measured=measured, filled=measured
         )
-        base = dataclasses.replace(base, kind_masks=kind_masks(disparity, valid, rgb))
+        base = dataclasses.replace(base, kind_masks=kind_masks(kinds))
         for name, method in methods.items():
             confidence = None
             if method.stored is not None:

@@ -113,13 +113,12 @@ def hole_kinds(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.
     kinds = np.full(rows.shape, OTHER, np.uint8)
     flat = run_means(grey_gradient(rgb), rows, starts, ends) < TEXTURELESS_GRADIENT
     kinds[flat] = TEXTURELESS
-    width, missing = valid.shape[1], np.float32(np.nan)
-    before = np.where(starts > 0, disparity[rows, np.maximum(starts - 1, 0)], missing)
-    after = np.where(ends < width, disparity[rows, np.minimum(ends, width - 1)], missing)
-    kinds[occlusion_like(ends - starts, before, after)] = OCCLUSION
+    # the same runs in the same raster order, with the measurement either side of each
+    kinds[occlusion_like(*hole_runs(disparity, valid)[:3])] = OCCLUSION
     kinds[starts == 0] = BAND
     # paint each run's kind over its pixels: +kind at its start, -kind one past its end
-    paint = np.zeros((valid.shape[0], width + 1), np.int16)
+    height, width = valid.shape
+    paint = np.zeros((height, width + 1), np.int16)
     np.add.at(paint, (rows, starts), kinds.astype(np.int16))
     np.add.at(paint, (rows, ends), -kinds.astype(np.int16))
     return np.cumsum(paint[:, :width], axis=1).astype(np.uint8)
