@@ -253,6 +253,7 @@ def guided_pieces(
     from depthloop.fill.guided import (
         NETWORK_MAX_WIDTH,
         at_holes,
+        fixed_at_holes,
         hole_pixels,
         mixture_at_holes,
         network_input,
@@ -263,7 +264,6 @@ def guided_pieces(
     from depthloop.fill.runtime import NetworkRunner
     from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint
     from depthloop.network.guided_encoding import candidate_fills, nearest_measurement
-    from depthloop.stereo.holes import occlusion_at_holes
 
     codes, rgb = upscaled(*source_frames(1, prepared, gen0)[0][:2], size)
     loaded = load_checkpoint(checkpoint, GUIDED_KIND)
@@ -276,9 +276,9 @@ def guided_pieces(
     hole_candidates = at_holes(candidates, holes)
     raw = upsampled_at_holes(coarse, holes, *codes.shape)
     fraction = residual_fraction_of(loaded)
-    far_side = occlusion_at_holes(disparity, valid)
+    fixed = fixed_at_holes(disparity, valid, holes, hole_candidates)
     filled, confidence = mixture_at_holes(
-        codes, holes, hole_candidates, raw, scale, fraction, far_side
+        codes, holes, hole_candidates, raw, scale, fraction, fixed
     )
     with tempfile.TemporaryDirectory(prefix="pieces-") as work:
         # the pieces of ``guided_prepare`` (without the band match) and ``guided_finish``
@@ -288,11 +288,11 @@ def guided_pieces(
             "candidate_fills": lambda: candidate_fills(disparity, valid),
             "network_input_total": lambda: network_input(disparity, valid, rgb, stride),
             "candidates_at_holes": lambda: at_holes(candidates, hole_pixels(codes)),
-            "occlusion_at_holes": lambda: occlusion_at_holes(disparity, valid),
+            "fixed_at_holes": lambda: fixed_at_holes(disparity, valid, holes, hole_candidates),
             f"network_1/{stride}": lambda: network(x),
             "upsample_at_holes": lambda: upsampled_at_holes(coarse, holes, *codes.shape),
             "mixture_at_holes": lambda: mixture_at_holes(
-                codes, holes, hole_candidates, raw, scale, fraction, far_side
+                codes, holes, hole_candidates, raw, scale, fraction, fixed
             ),
             "write_png_pair": lambda: (
                 write_png(Path(work) / "d.png", filled),

@@ -15,7 +15,7 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import cast
+from typing import NamedTuple, cast
 
 import numpy as np
 import torch
@@ -33,7 +33,7 @@ from depthloop.fill.gated import GATE_DEFAULT, table_finish, table_prepare
 from depthloop.fill.guided import guided_finish, guided_prepare
 from depthloop.fill.inference import fill_native, needs_rgb
 from depthloop.fill.runtime import NetworkRunner
-from depthloop.fill.stereo import STEREO_FILLS, remeasure_band
+from depthloop.fill.stereo import STEREO_COMPLETIONS, STEREO_FILLS, remeasure_band
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
@@ -47,9 +47,6 @@ from depthloop.network.guided_encoding import confidence_from_scale
 FILLER_KINDS = (GUIDED_KIND, COMPLETION_KIND, LOOP_KIND)  # checkpoints ``load_filler`` accepts
 CLASSICAL_FILLS = (*BASELINES, *GUIDED_BASELINES, *STEREO_FILLS)  # ``classical_filler``'s names
 CONFIDENCE_MAX_CODE = 65535  # confidence PNG: uint16 code = round(confidence * 65535)
-# each stereo fill is its band matched again, then this classical fill of the rest: the
-# confidence of a stereo fill bins the holes of the re-measured map
-STEREO_FOLLOW_UP = {"stereo_background": "background"}
 
 
 @dataclass(frozen=True)
@@ -255,29 +252,38 @@ def make_filler(
     return classical_filler(name, table)
 
 
+class ClassicalParts(NamedTuple):
+    """A classical fill with what its confidence reads (``classical_parts``)."""
+
+    filled: np.ndarray  # float32 px
+    features: HoleFeatures  # ``hole_features`` of the map the fill completes
+    remeasured: np.ndarray | None  # bool: matched again from the right view; None: map alone
+    seen_through: np.ndarray | None  # bool: took a surface seen through a gap; None: map alone
+
+
 def classical_parts(
     name: str,
     disparity: np.ndarray,
     valid: np.ndarray,
     rgb: np.ndarray | None,
     right: np.ndarray | None,
-) -> tuple[np.ndarray, HoleFeatures, np.ndarray | None]:
+) -> ClassicalParts:
     """The classical fill ``name`` of ``disparity`` / ``valid`` (float32 px, bool) with what its
-    confidence reads: (filled float32 px, ``hole_features`` of the map the fill completes, the
-    pixels matched again from the right view or None for a fill of the map alone)."""
+    confidence reads."""
     if name in STEREO_FILLS:
         assert rgb is not None and right is not None, f"{name} reads both views"
+        # the band matched again, then the fill of the rest: its confidence bins the holes of
+        # the re-measured map
         remeasured, remeasured_valid = remeasure_band(disparity, valid, rgb, right)
-        follow_up = BASELINES[STEREO_FOLLOW_UP[name]]
-        filled = follow_up(remeasured, remeasured_valid)
+        filled, seen = STEREO_COMPLETIONS[name](remeasured, remeasured_valid, rgb, right)
         features = hole_features(remeasured, remeasured_valid)
-        return filled, features, remeasured_valid & ~valid
+        return ClassicalParts(filled, features, remeasured_valid & ~valid, seen)
     if name in GUIDED_BASELINES:
         assert rgb is not None, f"{name} reads the RGB image"
         filled = GUIDED_BASELINES[name](disparity, valid, rgb)
     else:
         filled = BASELINES[name](disparity, valid)
-    return filled, hole_features(disparity, valid), None
+    return ClassicalParts(filled, hole_features(disparity, valid), None, None)
 
 
 def _confident_classical(name: str, table: ConfidenceTable) -> Callable[..., tuple]:
@@ -287,10 +293,10 @@ def _confident_classical(name: str, table: ConfidenceTable) -> Callable[..., tup
         codes: np.ndarray, rgb: np.ndarray | None = None, right: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         disparity, valid = decode_disparity(codes)
-        filled, features, remeasured = classical_parts(name, disparity, valid, rgb, right)
-        expected = table.expected_error(name, features, remeasured)
+        parts = classical_parts(name, disparity, valid, rgb, right)
+        expected = table.expected_error(name, parts.features, parts.remeasured, parts.seen_through)
         confidence = np.where(valid, np.float32(1.0), confidence_from_scale(expected))
-        return encode_disparity(filled), confidence.astype(np.float32)
+        return encode_disparity(parts.filled), confidence.astype(np.float32)
 
     return run
 
@@ -310,14 +316,16 @@ def classical_filler(name: str, confidence_table: ConfidenceTable | None = None)
         )
     if name in STEREO_FILLS:
         # ``STEREO_FILLS[name]`` in two halves: the band matched again (in a tree, in the
-        # reading thread for the next frames), then the classical fill of the rest
-        follow_up = BASELINES[STEREO_FOLLOW_UP[name]]
+        # reading thread for the next frames), then the fill of the rest
+        complete = STEREO_COMPLETIONS[name]
 
         def remeasure(codes: np.ndarray, rgb: np.ndarray, right: np.ndarray) -> tuple:
-            return remeasure_band(*decode_disparity(codes), rgb, right)
+            return (*remeasure_band(*decode_disparity(codes), rgb, right), rgb, right)
 
-        def run_stereo(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
-            return encode_disparity(follow_up(disparity, valid))
+        def run_stereo(
+            disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray, right: np.ndarray
+        ) -> np.ndarray:
+            return encode_disparity(complete(disparity, valid, rgb, right)[0])
 
         return Filler(
             name, True, gives_confidence=False, run=run_stereo, prepare=remeasure, needs_right=True

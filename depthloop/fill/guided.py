@@ -5,9 +5,11 @@ absolute error).
 The filled value is a convex mixture of classical fills (``CANDIDATES``) plus a residual bounded
 to ``residual_fraction`` of the candidates' spread at that pixel: out of its training
 distribution the network can only choose among (and slightly between) classical answers, never
-paint an arbitrary value. With ``residual_fraction`` 0 it is a pure per-pixel choice. At
-occlusion-like holes (as wide as the disparity jump across them, the far side on their left) it
-is the background candidate, the far side, as in the default fill.
+paint an arbitrary value. With ``residual_fraction`` 0 it is a pure per-pixel choice. Two
+kinds of hole take the default fill's value whatever the network mixes (``fixed_at_holes``):
+occlusion-like holes (as wide as the disparity jump across them, the far side on their left)
+the background candidate, the far side; and with the right view, the holes where it shows a
+farther surface through a gap (``depthloop.fill.stereo.see_through_at_holes``) that surface.
 
 Every frame is normalised by its own disparity unit (``frame_scale``: the median measured
 disparity), so the network sees the same numbers on any dataset, resolution and camera. The
@@ -26,7 +28,7 @@ import cv2
 import numpy as np
 import torch
 
-from depthloop.fill.stereo import remeasure_band
+from depthloop.fill.stereo import remeasure_band, see_through_at_holes
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import LoadedModel
 from depthloop.network.guided_encoding import (
@@ -66,19 +68,19 @@ def mixture_at_holes(
     raw: np.ndarray,
     scale: float,
     residual_fraction: float,
-    far_side: np.ndarray,
+    fixed: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One frame's (filled codes, confidence) from the candidate fills in px and the network's
     raw output at its hole pixels (flat indices ``holes``): (len(CANDIDATES), N) and
-    (GUIDED_OUTPUTS, N). The holes flagged ``far_side`` (bool (N,): the occlusion-like ones,
-    ``occlusion_at_holes``) take the background candidate, whatever the network mixes there.
-    Measured pixels keep their code bit-exact and confidence 1."""
+    (GUIDED_OUTPUTS, N). The holes whose ``fixed`` value (float32 (N,) px, ``fixed_at_holes``)
+    is not NaN take it, whatever the network mixes there. Measured pixels keep their code
+    bit-exact and confidence 1."""
     unit = np.float32(scale)
     predicted, log_scale = mixture_prediction(
         torch.from_numpy(raw)[None], torch.from_numpy(candidates / unit)[None], residual_fraction
     )
     value = predicted[0, 0].numpy() * unit
-    value[far_side] = candidates[FAR_SIDE_CANDIDATE, far_side]
+    value = np.where(np.isnan(fixed), value, fixed)
     filled = codes.copy()
     filled.ravel()[holes] = encode_disparity(np.maximum(value, 0))
     confidence = np.ones(codes.shape, np.float32)
@@ -97,20 +99,46 @@ def guided_result(
     in px and the network's raw output (GUIDED_OUTPUTS, H, W), whichever runtime produced it.
 
     The mixture is evaluated at the hole pixels only (``mixture_at_holes``), the
-    occlusion-like ones at their far side; measured pixels keep their code bit-exact and
-    confidence 1.
+    occlusion-like ones at their far side (``fixed_at_holes`` without a right view); measured
+    pixels keep their code bit-exact and confidence 1.
     """
     holes = hole_pixels(codes)
-    far_side = occlusion_at_holes(*decode_disparity(codes))
+    hole_candidates = at_holes(candidates, holes)
+    disparity, valid = decode_disparity(codes)
+    fixed = fixed_at_holes(disparity, valid, holes, hole_candidates)
     return mixture_at_holes(
-        codes,
-        holes,
-        at_holes(candidates, holes),
-        at_holes(raw, holes),
-        scale,
-        residual_fraction,
-        far_side,
+        codes, holes, hole_candidates, at_holes(raw, holes), scale, residual_fraction, fixed
     )
+
+
+def fixed_at_holes(
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    holes: np.ndarray,
+    candidates: np.ndarray,
+    left: np.ndarray | None = None,
+    right: np.ndarray | None = None,
+) -> np.ndarray:
+    """The value each of the ``holes`` (flat indices, raster order) takes whatever the network
+    mixes, float32 (N,) px, NaN where the network decides; ``candidates`` the candidate fills
+    there ((len(CANDIDATES), N)). Occlusion-like holes (``occlusion_at_holes``) take the
+    background candidate, the far side; with both views, the holes where the right view shows
+    a farther surface through a gap take it (``see_through_at_holes``, against the background
+    candidate). Both are the default fill's own values there."""
+    background = candidates[FAR_SIDE_CANDIDATE]
+    fixed = np.where(occlusion_at_holes(disparity, valid), background, np.float32(np.nan))
+    if left is not None and right is not None:
+        through = see_through_at_holes(disparity, valid, holes, background, left, right)
+        fixed = np.where(np.isnan(through), fixed, through)
+    return fixed.astype(np.float32)
+
+
+def seen_through_fixed(fixed: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+    """Which of the holes ``fixed_at_holes`` fixed hold a surface seen through a gap, bool
+    (N,): those whose value is not the background candidate (the far side of an
+    occlusion-like hole is; a surface seen through is more than
+    ``depthloop.fill.stereo.SEE_THROUGH_MIN_STEP_PX`` behind it)."""
+    return ~np.isnan(fixed) & (fixed != candidates[FAR_SIDE_CANDIDATE])
 
 
 def hole_pixels(codes: np.ndarray) -> np.ndarray:
@@ -180,8 +208,8 @@ def guided_prepare(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
     """Everything of a frame's guided fill before the network: (codes, network input,
     candidate fills at the holes (len(CANDIDATES), N) in the raster order of ``hole_pixels``,
-    disparity unit, which holes are occlusion-like (``occlusion_at_holes``)); ``network_input``
-    at the frame's stride. A prepared frame waiting for the network holds the candidates at its
+    disparity unit, the holes' fixed values (``fixed_at_holes``)); ``network_input`` at the
+    frame's stride. A prepared frame waiting for the network holds the candidates at its
     holes only.
 
     With the ``right`` view, the left-border band is matched again first
@@ -194,8 +222,10 @@ def guided_prepare(
         codes = encode_disparity(disparity, valid)  # measured codes survive the round trip
     stride = network_stride(codes.shape[1], max_width)
     x, candidates, scale = network_input(disparity, valid, rgb, stride)
-    far_side = occlusion_at_holes(disparity, valid)
-    return codes, x, at_holes(candidates, hole_pixels(codes)), scale, far_side
+    holes = hole_pixels(codes)
+    hole_candidates = at_holes(candidates, holes)
+    fixed = fixed_at_holes(disparity, valid, holes, hole_candidates, rgb, right)
+    return codes, x, hole_candidates, scale, fixed
 
 
 def guided_finish(
@@ -205,14 +235,14 @@ def guided_finish(
     x: np.ndarray,
     candidates: np.ndarray,
     scale: float,
-    far_side: np.ndarray,
+    fixed: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The network on ``guided_prepare``'s input, its output resized to the frame at the holes,
     and the mixture: (filled uint16 codes, float32 confidence)."""
     holes = hole_pixels(codes)
     raw = upsampled_at_holes(network(x), holes, *codes.shape)
     fraction = residual_fraction_of(loaded)
-    return mixture_at_holes(codes, holes, candidates, raw, scale, fraction, far_side)
+    return mixture_at_holes(codes, holes, candidates, raw, scale, fraction, fixed)
 
 
 def guided_fill(

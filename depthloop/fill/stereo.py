@@ -26,10 +26,14 @@ import cv2
 import numpy as np
 
 from depthloop.classical import fill_background
-from depthloop.stereo.holes import band_widths
+from depthloop.stereo.holes import OTHER, band_widths, kinds_of_holes
 from depthloop.stereo.matcher import SGBM_LR_MAX_DIFF_PX, measure_disparity
 
 StereoFill = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+# a stereo fill's second half: (filled, the holes that took a surface seen through a gap)
+StereoCompletion = Callable[
+    [np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]
+]
 
 SEARCH_STEP_PX = 16  # StereoSGBM's search range is a multiple of 16
 # the search range: the frame's largest measured disparity plus this, rounded up to the step
@@ -68,6 +72,27 @@ BAND_RANGE_MARGIN_PX = 2.0
 # right of it on its row (the ordering constraint: a point that would land at or right of it
 # is hidden behind that nearer surface), give or take SGBM's own left-right tolerance
 BAND_ORDER_TOLERANCE_PX = float(SGBM_LR_MAX_DIFF_PX)
+
+# A hole of the other kinds (``depthloop.stereo.holes.run_kinds``: not the band, not
+# occlusion-like, not textureless) may be a gap in a nearer object (between the spokes of a
+# wheel, the tubes of a frame) through which a farther surface is seen: behind both of its row
+# neighbours, where the background fill (the farther neighbour) cannot reach. On the real
+# frames a quarter of these holes' pixels lie more than 1 px behind both neighbours, by 14-22 px
+# on average, most of the default's error there. ``see_through_at_holes`` offers the deepest
+# measurement within ``SEE_THROUGH_RADIUS_PX`` (a square window) and takes it where its match
+# in the right view costs a ``SEE_THROUGH_BIAS``-th of the fill's own, over a
+# ``2 SEE_THROUGH_PATCH_PX + 1`` square patch. Hole MAE of the default without -> with it: real
+# frames 3.255 -> 2.942 px (0.95x / 0.87x / 0.92x under the project SGBM / block matching /
+# 8-path SGBM), the same pair at half size 0.95x, the test split, the shifted camera and the
+# randomised frames 1.00x. Of radius 10 / 20 / 40 px, bias 1.25 / 1.5 / 2 and patch 3 / 5 px,
+# these change nothing on the renders (a larger radius or a smaller bias lose up to 1 % there)
+# and gain within 2 % of the best on the real frames.
+SEE_THROUGH_RADIUS_PX = 20
+SEE_THROUGH_BIAS = 1.5
+SEE_THROUGH_PATCH_PX = 1
+SEE_THROUGH_MIN_STEP_PX = 1.0  # a candidate less than this behind the fill is the same surface
+# a patch pixel whose match falls outside the right image: the largest RGB difference
+OUTSIDE_COST = 3 * 255.0
 
 
 def consistent_with_map(
@@ -206,14 +231,99 @@ def remeasure_band(
     return remeasured, now_valid
 
 
+def deepest_nearby(disparity: np.ndarray, valid: np.ndarray, radius: int) -> np.ndarray:
+    """The smallest measured disparity within ``radius`` px of each pixel (a square window),
+    float32 (H, W), inf where there is none."""
+    window = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * radius + 1, 2 * radius + 1))
+    holes_at_inf = np.where(valid, disparity, np.float32(np.inf)).astype(np.float32)
+    # the window clipped at the image's edges: a replicated border adds no value
+    return cv2.erode(holes_at_inf, window, borderType=cv2.BORDER_REPLICATE)
+
+
+def photometric_cost(
+    left: np.ndarray, right: np.ndarray, pixels: np.ndarray, values: np.ndarray
+) -> np.ndarray:
+    """Sum of |left - right| over RGB and the ``2 SEE_THROUGH_PATCH_PX + 1`` square patch
+    around each of the ``pixels`` (flat indices) with its disparity ``values`` (px) for the
+    whole patch, the right view linearly interpolated along its row; float32, one per pixel.
+    A patch pixel whose match falls outside the right image costs ``OUTSIDE_COST``."""
+    height, width = left.shape[:2]
+    rows, columns = np.divmod(pixels, width)
+    cost = np.zeros(pixels.size, np.float32)
+    span = range(-SEE_THROUGH_PATCH_PX, SEE_THROUGH_PATCH_PX + 1)
+    for dy in span:
+        y = np.clip(rows + dy, 0, height - 1)
+        for dx in span:
+            x = np.clip(columns + dx, 0, width - 1)
+            matched = x - values
+            x0 = np.floor(matched).astype(np.intp)
+            inside = (x0 >= 0) & (x0 + 1 < width)
+            x0 = np.clip(x0, 0, width - 2)
+            weight = (matched - x0).astype(np.float32)[:, None]
+            seen = right[y, x0] * (1 - weight) + right[y, x0 + 1] * weight
+            difference = np.abs(left[y, x].astype(np.float32) - seen).sum(axis=1)
+            cost += np.where(inside, difference, np.float32(OUTSIDE_COST))
+    return cost
+
+
+def see_through_at_holes(
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    holes: np.ndarray,
+    filled: np.ndarray,
+    left: np.ndarray,
+    right: np.ndarray,
+) -> np.ndarray:
+    """The farther surface the right view shows through a gap, at each of the ``holes`` (flat
+    indices, raster order, every hole of the map): float32 (N,) px, NaN where the fill's own
+    value ``filled`` ((N,) px) stays.
+
+    A hole of the other kinds (``kinds_of_holes``) takes the deepest measurement within
+    ``SEE_THROUGH_RADIUS_PX`` where that is more than ``SEE_THROUGH_MIN_STEP_PX`` behind its
+    fill and its ``photometric_cost`` times ``SEE_THROUGH_BIAS`` is below the fill's.
+    """
+    through = np.full(holes.size, np.nan, np.float32)
+    deepest = deepest_nearby(disparity, valid, SEE_THROUGH_RADIUS_PX).ravel()[holes]
+    asked = np.flatnonzero(deepest < filled - SEE_THROUGH_MIN_STEP_PX)  # never where inf
+    asked = asked[kinds_of_holes(disparity, valid, left, holes, asked) == OTHER]
+    if asked.size == 0:
+        return through
+    pixels = holes[asked]
+    far_cost = photometric_cost(left, right, pixels, deepest[asked])
+    own_cost = photometric_cost(left, right, pixels, filled[asked])
+    taken = asked[far_cost * np.float32(SEE_THROUGH_BIAS) < own_cost]
+    through[taken] = deepest[taken]
+    return through
+
+
+def complete_stereo_background(
+    disparity: np.ndarray, valid: np.ndarray, left: np.ndarray, right: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The second half of ``fill_stereo_background``, on the map whose band ``remeasure_band``
+    matched again: ``fill_background``, and the farther surface at the holes the right view
+    sees it through (``see_through_at_holes``). (filled float32 px, bool (H, W): the holes
+    that took that surface.)"""
+    filled = fill_background(disparity, valid)
+    holes = np.flatnonzero(~valid)
+    through = see_through_at_holes(disparity, valid, holes, filled.ravel()[holes], left, right)
+    taken = ~np.isnan(through)
+    np.put(filled, holes[taken], through[taken])
+    seen = np.zeros(valid.shape, bool)
+    np.put(seen, holes[taken], True)
+    return filled, seen
+
+
 def fill_stereo_background(
     disparity: np.ndarray, valid: np.ndarray, left: np.ndarray, right: np.ndarray
 ) -> np.ndarray:
-    """``fill_background`` of the map whose left-border band ``remeasure_band`` matched again:
-    measured pixels bit-exact, re-measured band pixels SGBM's disparity, every other hole the
-    farther of its row neighbours."""
-    return fill_background(*remeasure_band(disparity, valid, left, right))
+    """The default fill: the left-border band matched again (``remeasure_band``), then
+    ``complete_stereo_background``. Measured pixels bit-exact, re-measured band pixels SGBM's
+    disparity, every other hole the farther of its row neighbours, or the farther surface the
+    right view shows through a gap."""
+    remeasured = remeasure_band(disparity, valid, left, right)
+    return complete_stereo_background(*remeasured, left, right)[0]
 
 
-# fills of (disparity, valid, left RGB, right RGB), by the name ``depthloop fill`` knows them by
 STEREO_FILLS: dict[str, StereoFill] = {"stereo_background": fill_stereo_background}
+# each stereo fill's second half, on the map whose band was matched again
+STEREO_COMPLETIONS: dict[str, StereoCompletion] = {"stereo_background": complete_stereo_background}

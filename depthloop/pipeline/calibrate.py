@@ -63,15 +63,20 @@ def calibrate_confidence(
             continue  # nothing any fill starts from
         scored = ~valid & truth_valid
         for name in names:
-            filled, features, remeasured = classical_parts(name, disparity, valid, rgb, right)
-            error = np.abs(filled - truth)
-            sums[name].add(features, error, scored, bins, remeasured)
+            parts = classical_parts(name, disparity, valid, rgb, right)
+            error = np.abs(parts.filled - truth)
+            sums[name].add(
+                parts.features, error, scored, bins, parts.remeasured, parts.seen_through
+            )
     table = fit_table(sums, bins, min_pixels)
     summary: dict[str, Any] = {"frames": len(frames), "split": split}
     for name, total in sums.items():
         pixels = total.two_sided_count.sum() + total.one_sided_count.sum()
-        summary[name] = {"pixels": int(pixels + total.remeasured_count)}
+        summary[name] = {"pixels": int(pixels + total.remeasured_count + total.seen_through_count)}
         if total.remeasured_count:
             summary[name]["remeasured_pixels"] = total.remeasured_count
             summary[name]["remeasured_mae_px"] = total.remeasured / total.remeasured_count
+        if total.seen_through_count:
+            summary[name]["seen_through_pixels"] = total.seen_through_count
+            summary[name]["seen_through_mae_px"] = total.seen_through / total.seen_through_count
     return table, summary

@@ -61,15 +61,46 @@ def row_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rows, starts, ends
 
 
+def grey_image(rgb: np.ndarray) -> np.ndarray:
+    """The mean of the channels of uint8 RGB, float32 (H, W): the values of
+    ``rgb.astype(np.float32).mean(axis=2)`` (the sum is exact), in place in half the time."""
+    grey = rgb[:, :, 0].astype(np.float32)
+    grey += rgb[:, :, 1]
+    grey += rgb[:, :, 2]
+    grey /= np.float32(3)
+    return grey
+
+
 def grey_gradient(rgb: np.ndarray) -> np.ndarray:
     """Per-pixel grey-level gradient magnitude (float32, grey levels per px) of uint8 RGB."""
-    grey = rgb.astype(np.float32).mean(axis=2)
+    grey = grey_image(rgb)
     # central differences: the 3-tap derivative, the same scale as one grey level per px
     gx = np.zeros_like(grey)
     gy = np.zeros_like(grey)
-    gx[:, 1:-1] = (grey[:, 2:] - grey[:, :-2]) / 2
-    gy[1:-1] = (grey[2:] - grey[:-2]) / 2
-    return np.hypot(gx, gy)
+    np.subtract(grey[:, 2:], grey[:, :-2], out=gx[:, 1:-1])
+    np.subtract(grey[2:], grey[:-2], out=gy[1:-1])
+    gx *= np.float32(0.5)
+    gy *= np.float32(0.5)
+    return np.hypot(gx, gy, out=gx)
+
+
+def grey_gradient_at(grey: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """``grey_gradient`` at the ``pixels`` (flat indices) of the ``grey_image`` ``grey`` only:
+    the same float32 values, from each pixel's four neighbours."""
+    height, width = grey.shape
+    flat = grey.ravel()
+    rows, columns = np.divmod(pixels, width)
+    inner_x = (columns > 0) & (columns < width - 1)
+    inner_y = (rows > 0) & (rows < height - 1)
+    gx = flat.take(np.where(inner_x, pixels + 1, pixels)) - flat.take(
+        np.where(inner_x, pixels - 1, pixels)
+    )
+    gy = flat.take(np.where(inner_y, pixels + width, pixels)) - flat.take(
+        np.where(inner_y, pixels - width, pixels)
+    )
+    gx *= np.float32(0.5)
+    gy *= np.float32(0.5)
+    return np.hypot(gx, gy, out=gx)
 
 
 def run_means(values: np.ndarray, rows: np.ndarray, starts: np.ndarray, ends: np.ndarray):
@@ -98,16 +129,19 @@ def occlusion_at_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.repeat(occlusion_like(length, before, after), length)
 
 
-def hole_kinds(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
-    """Each pixel's kind (uint8 codes of ``HOLE_KINDS``, ``MEASURED`` for measured pixels),
-    from the map and the left view alone, one row run of holes at a time.
+def run_kinds(
+    disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The kind of each row run of holes (uint8 codes of ``HOLE_KINDS``), with the runs
+    (``row_runs``: rows, starts, ends, in raster order), from the map and the left view alone.
 
     ``BAND``: the run has no measurement left of it (``left_band``). ``OCCLUSION``: the
     measurement right of the run is nearer than the one left of it (the far side on the left,
     as the left camera sees background the right camera cannot) by a jump as wide as the run.
     ``TEXTURELESS``: the left view's mean gradient over the run is below
-    ``TEXTURELESS_GRADIENT``. ``OTHER``: the rest (thin structures, speckle, the right border).
-    ``disparity`` float32 px, ``valid`` bool, ``rgb`` uint8 (H, W, 3), all the same size.
+    ``TEXTURELESS_GRADIENT``. ``OTHER``: the rest (thin structures, gaps in a nearer object,
+    speckle, the right border). ``disparity`` float32 px, ``valid`` bool, ``rgb`` uint8
+    (H, W, 3), all the same size.
     """
     rows, starts, ends = row_runs(~valid)
     kinds = np.full(rows.shape, OTHER, np.uint8)
@@ -116,6 +150,51 @@ def hole_kinds(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.
     # the same runs in the same raster order, with the measurement either side of each
     kinds[occlusion_like(*hole_runs(disparity, valid)[:3])] = OCCLUSION
     kinds[starts == 0] = BAND
+    return kinds, rows, starts, ends
+
+
+def kinds_at_holes(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+    """Each hole's kind (``run_kinds``), one per hole in the raster order of
+    ``np.flatnonzero(~valid)``."""
+    kinds, _, starts, ends = run_kinds(disparity, valid, rgb)
+    return np.repeat(kinds, ends - starts)
+
+
+def kinds_of_holes(
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    rgb: np.ndarray,
+    holes: np.ndarray,
+    asked: np.ndarray,
+) -> np.ndarray:
+    """``kinds_at_holes`` at the ``asked`` holes only (int positions, rising, in the raster
+    order of ``holes``, the flat indices of every hole): uint8, one per asked hole. Only the
+    runs holding them are told apart, and the textureless test is summed over the pixels of
+    those the other tests leave open: on a 2048x1024 frame about half the time of
+    ``kinds_at_holes``."""
+    length, before, after, _ = hole_runs(disparity, valid)
+    ends = np.cumsum(length)
+    runs, which = np.unique(np.searchsorted(ends, asked, side="right"), return_inverse=True)
+    length, before, after = length[runs], before[runs], after[runs]
+    kinds = np.full(runs.size, OTHER, np.uint8)
+    kinds[occlusion_like(length, before, after)] = OCCLUSION
+    kinds[np.isnan(before)] = BAND  # no measurement left of the run: it starts the row
+    open_runs = np.flatnonzero(kinds == OTHER)  # the textureless test, where it decides
+    sizes = length[open_runs]
+    first = holes[ends[runs[open_runs]] - sizes]  # flat index of each run's first pixel
+    within = np.arange(sizes.sum()) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+    if sizes.size:
+        pixels = np.repeat(first, sizes) + within
+        gradient = grey_gradient_at(grey_image(rgb), pixels).astype(np.float64)
+        means = np.add.reduceat(gradient, np.cumsum(sizes) - sizes) / sizes
+        kinds[open_runs[means < TEXTURELESS_GRADIENT]] = TEXTURELESS
+    return kinds[which]
+
+
+def hole_kinds(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+    """Each pixel's kind (uint8 codes of ``HOLE_KINDS``, ``MEASURED`` for measured pixels):
+    ``run_kinds`` painted over the pixels of each run."""
+    kinds, rows, starts, ends = run_kinds(disparity, valid, rgb)
     # paint each run's kind over its pixels: +kind at its start, -kind one past its end
     height, width = valid.shape
     paint = np.zeros((height, width + 1), np.int16)

@@ -24,12 +24,11 @@ from depthloop.fill.confidence import (
 )
 from depthloop.fill.filler import (
     CLASSICAL_FILLS,
-    STEREO_FOLLOW_UP,
     classical_filler,
     classical_parts,
     make_filler,
 )
-from depthloop.fill.stereo import STEREO_FILLS
+from depthloop.fill.stereo import STEREO_COMPLETIONS, STEREO_FILLS
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.guided_encoding import candidate_fills, scale_from_confidence
 
@@ -107,22 +106,48 @@ def test_fit_table_is_each_bins_mean_and_short_bins_take_their_row():
     # a one-pixel bin takes its row's mean; a row of one pixel the overall 16.5 / 6
     assert short.two_sided.tolist() == [[2.75, 2.75], [2.0, 2.0]]
     assert short.one_sided.tolist() == [[2.75, 2.75]] * 3
-    assert short.remeasured is None
+    assert short.remeasured is None and short.seen_through is None
     expected = fit_table({"f": sums}, BINS, 1).expected_error("f", features)
     np.testing.assert_allclose(expected[scored], [2.0, 2.0, 2.0, 0.5, 4.0, 6.0])
+
+
+def test_holes_seen_through_a_gap_have_an_error_of_their_own():
+    features = HoleFeatures(
+        distance=np.ones((1, 4), np.float32),
+        gap=np.full((1, 4), 8.0, np.float32),
+        spread=np.full((1, 4), 8.0, np.float32),
+    )
+    error = np.array([[10.0, 12.0, 1.0, 2.0]], np.float32)
+    seen = np.array([[False, False, True, True]])
+    sums = ErrorSums.empty(BINS)
+    sums.add(features, error, np.ones((1, 4), bool), BINS, seen_through=seen)
+    assert (sums.seen_through, sums.seen_through_count) == (3.0, 2)
+    table = fit_table({"f": sums}, BINS, min_pixels=2)
+    assert table.fills["f"].seen_through == 1.5
+    assert table.fills["f"].two_sided[-1, -1] == 11.0  # the bins hold the other pixels only
+    expected = table.expected_error("f", features, seen_through=seen)
+    np.testing.assert_allclose(expected, [[11.0, 11.0, 1.5, 1.5]])
+    np.testing.assert_allclose(table.expected_error("f", features), 11.0)
+    # fewer than min_pixels seen through: they take their bins
+    assert fit_table({"f": sums}, BINS, min_pixels=3).fills["f"].seen_through is None
 
 
 @pytest.fixture
 def table_path(tmp_path):
     """A table for every classical fill: 0 px within 1 px gaps and 0.25 across wider ones
-    (whatever the spread), 9 px one-sided, 0.5 matched."""
+    (whatever the spread), 9 px one-sided, 0.5 matched, 3 seen through a gap."""
     two = [[0.0, 0.0], [0.25, 0.25]]
     fills = {
-        name: {"two_sided": two, "one_sided": [[9.0, 9.0]] * 3, "remeasured": 0.5}
+        name: {
+            "two_sided": two,
+            "one_sided": [[9.0, 9.0]] * 3,
+            "remeasured": 0.5,
+            "seen_through": 3.0,
+        }
         for name in CLASSICAL_FILLS
     }
     data = {
-        "version": 2,
+        "version": 3,
         "distance_edges": DISTANCE_EDGES.tolist(),
         "gap_edges": GAP_EDGES.tolist(),
         "spread_edges": SPREAD_EDGES.tolist(),
@@ -140,6 +165,7 @@ def test_a_table_round_trips_and_bad_tables_are_named(table_path, tmp_path):
     loaded = load_confidence_table(again)
     for name in CLASSICAL_FILLS:
         np.testing.assert_array_equal(loaded.fills[name].two_sided, table.fills[name].two_sided)
+        assert loaded.fills[name].seen_through == table.fills[name].seen_through == 3.0
     with pytest.raises(DepthloopError, match="missing; run dvc repro calibrate_confidence"):
         load_confidence_table(tmp_path / "none.json")
     data = json.loads(table_path.read_text())
@@ -148,7 +174,7 @@ def test_a_table_round_trips_and_bad_tables_are_named(table_path, tmp_path):
     with pytest.raises(DepthloopError, match="fill nearest: bins"):
         load_confidence_table(table_path)
     table_path.write_text(json.dumps({"version": 0}))
-    with pytest.raises(DepthloopError, match="version 2, found 0"):
+    with pytest.raises(DepthloopError, match="version 3, found 0"):
         load_confidence_table(table_path)
 
 
@@ -195,9 +221,10 @@ def stereo_pair():
 @pytest.mark.parametrize("name", list(STEREO_FILLS))
 def test_a_stereo_fills_parts_are_its_fill_and_its_matched_pixels(stereo_pair, name):
     disparity, valid, left, right = stereo_pair
-    filled, features, remeasured = classical_parts(name, disparity, valid, left, right)
+    filled, features, remeasured, seen = classical_parts(name, disparity, valid, left, right)
     np.testing.assert_array_equal(filled, STEREO_FILLS[name](disparity, valid, left, right))
-    assert name in STEREO_FOLLOW_UP and remeasured is not None
+    assert name in STEREO_COMPLETIONS and remeasured is not None
+    assert seen is not None and not (seen & valid).any()
     assert remeasured[:, :20].mean() > 0.3 and not remeasured[:, 20:].any()
     assert features.distance[15, 45] > 0 and np.all(features.distance[remeasured] == 0)
 
@@ -210,7 +237,7 @@ def test_the_stereo_fills_confidence_states_the_matchers_error_on_matched_pixels
     filler = classical_filler("stereo_background", load_confidence_table(table_path))
     assert filler.needs_right and filler.gives_confidence
     frame = filler.fill(codes, left, right)
-    _, remeasured_band = classical_parts("stereo_background", disparity, valid, left, right)[1:]
+    remeasured_band = classical_parts("stereo_background", disparity, valid, left, right)[2]
     assert remeasured_band is not None
     expected = scale_from_confidence(frame.confidence)
     np.testing.assert_allclose(expected[remeasured_band], 0.5, atol=1e-4)

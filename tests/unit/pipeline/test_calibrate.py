@@ -97,7 +97,7 @@ def test_stage_writes_the_table_that_fill_tree_reads(tmp_path, monkeypatch):
     argv += ["--table", "models/confidence.json", "--metrics", "metrics/calibrate.json"]
     monkeypatch.setattr(sys, "argv", argv)
     calibrate_stage.main()
-    assert json.loads((tmp_path / "models/confidence.json").read_text())["version"] == 2
+    assert json.loads((tmp_path / "models/confidence.json").read_text())["version"] == 3
     assert json.loads((tmp_path / "metrics/calibrate.json").read_text())["frames"] == 2
     # the default fill of a tree with right views, with the table where the pipeline writes it
     tree = tmp_path / "user"
