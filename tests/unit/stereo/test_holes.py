@@ -11,8 +11,13 @@ from depthloop.stereo.holes import (
     OCCLUSION,
     OTHER,
     TEXTURELESS,
+    grey_gradient,
+    grey_gradient_at,
+    grey_image,
     hole_kinds,
     kind_shares,
+    kinds_at_holes,
+    kinds_of_holes,
     left_band,
     occlusion_at_holes,
     row_runs,
@@ -93,3 +98,42 @@ def test_band_kind_is_left_band():
 
 def test_kind_shares_without_holes_are_zero():
     assert set(kind_shares(np.zeros((3, 4), np.uint8)).values()) == {0.0}
+
+
+def random_map(seed: int, plain_rows: int = 0):
+    """A random map with every kind of hole: steps of a few px along the rows (occlusion-like
+    runs), holes at the left border, and the first ``plain_rows`` rows of the view grey."""
+    rng = np.random.default_rng(seed)
+    valid = rng.random((16, 40)) < 0.6
+    disparity = (rng.integers(1, 6, valid.shape) * 2.0).astype(np.float32)
+    rgb = rng.integers(0, 255, (*valid.shape, 3), dtype=np.uint8)
+    rgb[:plain_rows] = 90
+    return disparity, valid, rgb
+
+
+def test_the_grey_image_and_its_gradient_at_pixels_are_the_frame_s():
+    _, _, rgb = random_map(2)
+    grey = grey_image(rgb)
+    np.testing.assert_array_equal(grey, rgb.astype(np.float32).mean(axis=2))
+    pixels = np.arange(grey.size)  # the borders included
+    np.testing.assert_array_equal(grey_gradient_at(grey, pixels), grey_gradient(rgb).ravel())
+    for shape in ((1, 1, 3), (1, 6, 3), (6, 1, 3)):  # no neighbour on an axis: 0 along it
+        tiny = np.arange(np.prod(shape), dtype=np.uint8).reshape(shape) * 7
+        flat = grey_gradient_at(grey_image(tiny), np.arange(shape[0] * shape[1]))
+        np.testing.assert_array_equal(flat, grey_gradient(tiny).ravel())
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_kinds_of_some_holes_are_their_kinds_in_the_whole_map(seed):
+    disparity, valid, rgb = random_map(seed, plain_rows=5)
+    holes = np.flatnonzero(~valid)
+    every = kinds_at_holes(disparity, valid, rgb)
+    np.testing.assert_array_equal(every, hole_kinds(disparity, valid, rgb).ravel()[holes])
+    assert set(np.unique(every)) == {BAND, OCCLUSION, TEXTURELESS, OTHER}
+    np.testing.assert_array_equal(
+        kinds_of_holes(disparity, valid, rgb, holes, np.arange(holes.size)), every
+    )
+    some = np.sort(np.random.default_rng(seed).choice(holes.size, holes.size // 4, False))
+    np.testing.assert_array_equal(kinds_of_holes(disparity, valid, rgb, holes, some), every[some])
+    none = kinds_of_holes(disparity, valid, rgb, holes, np.zeros(0, np.intp))
+    assert none.shape == (0,) and none.dtype == np.uint8
