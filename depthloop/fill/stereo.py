@@ -1,5 +1,5 @@
 """Fills that read the right view as well: the left-border band re-measured, then a classical
-fill of what is left.
+fill of what is left, and the farther surface the right view shows through a gap.
 
 A matcher searching ``D`` disparities leaves the first columns of every row unmeasured: OpenCV's
 StereoSGBM gives no disparity at a column below its search range, whatever the scene. Yet a
@@ -11,10 +11,13 @@ inside the right image, SGBM's own checks (uniqueness, left-right, texture) pass
 with the map's own measurements (``consistent_with_map``: inside the frame's measured range, and
 in order with the first measurement right of it on its row). The rest of the band (surfaces the
 right camera does not see, matches the map contradicts) and every other hole are left to the
-classical fill, as is a whole map smaller than the matcher's window.
+classical fill, as is a whole map smaller than the matcher's window. At the holes between
+measurements where a nearer object has a gap, the right view tells whether the surface seen
+through it lies behind both row neighbours (``see_through_at_holes``).
 
-On the real frames of ``evaluate_real`` the band's hole error falls from 2.60 to 0.59 px, and
-the whole fill's to 0.70x the background fill's (README, Headline).
+On the real frames of ``evaluate_real`` the band's hole error falls from 2.60 to 0.59 px with
+the band matched again, and the whole fill's to 0.69x the background fill's with both steps
+(README, Headline).
 """
 
 from __future__ import annotations
