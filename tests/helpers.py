@@ -88,17 +88,17 @@ def tiny_confidence_table(
     path: Path,
     expected_px: float = 1.0,
     remeasured_px: float | None = 0.5,
-    seen_through_px: float | None = None,
+    nearby_surface_px: float | None = None,
 ) -> Path:
     """A confidence table (one bin) in which every classical fill expects ``expected_px`` of
-    error at every hole, ``remeasured_px`` at a pixel matched again and ``seen_through_px``
-    at a hole that took a surface seen through a gap, as calibrate_confidence writes one."""
+    error at every hole, ``remeasured_px`` at a pixel matched again and ``nearby_surface_px``
+    at a hole that took another surface nearby, as calibrate_confidence writes one."""
     from depthloop.fill.confidence import TABLE_VERSION
     from depthloop.fill.filler import CLASSICAL_FILLS
 
     entry = {"two_sided": [[expected_px]], "one_sided": [[expected_px]]}
     data = {"version": TABLE_VERSION, "distance_edges": [], "gap_edges": [], "spread_edges": []}
-    entry |= {"remeasured": remeasured_px, "seen_through": seen_through_px}
+    entry |= {"remeasured": remeasured_px, "nearby_surface": nearby_surface_px}
     fills = dict.fromkeys(CLASSICAL_FILLS, entry)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data | {"fills": fills}))

@@ -14,10 +14,9 @@ evidence, and its error follows a few facts about the hole pixel that any fill c
   gap and is binned by ``distance`` instead, how far it lies from the nearest measurement;
 - for a stereo fill, whether the pixel was matched again from the right view
   (``depthloop.fill.stereo.remeasure_band``): then it holds a matcher's disparity, with a
-  matcher's error; and whether it took the farther surface the right view shows through a gap
-  (``depthloop.fill.stereo.see_through_at_holes``): then it holds a nearby measurement of that
-  surface, with an error of its own (on the real frames of ``evaluate_real`` 5.2 px where the
-  background fill there had erred 16.1 px and its bins had stated 8.2).
+  matcher's error; and whether it took another surface nearby the right view shows
+  (``depthloop.fill.stereo.nearby_surface_at_holes``: seen through a gap, or thin): then it
+  holds a nearby measurement of that surface, with an error of its own.
 
 Two-sided pixels are binned by (gap, spread), one-sided ones by (distance, spread). The spread
 was added to the table in 0.13.0: on held-out randomised frames (two folds) the most confident
@@ -142,13 +141,13 @@ class Bins:
 class FillTable:
     """One fill's expected |error| (px) by bin: ``two_sided[gap bin, spread bin]``,
     ``one_sided[distance bin, spread bin]``, ``remeasured`` (a matcher's error; None for a
-    fill that matches nothing again) and ``seen_through`` (at the holes that took a farther
-    surface seen through a gap; None for a fill that takes none)."""
+    fill that matches nothing again) and ``nearby_surface`` (at the holes that took a farther
+    surface nearby; None for a fill that takes none)."""
 
     two_sided: np.ndarray  # float64 (gap bins, spread bins)
     one_sided: np.ndarray  # float64 (distance bins, spread bins)
     remeasured: float | None = None
-    seen_through: float | None = None
+    nearby_surface: float | None = None
 
 
 @dataclass(frozen=True)
@@ -163,12 +162,11 @@ class ConfidenceTable:
         name: str,
         features: HoleFeatures,
         remeasured: np.ndarray | None = None,
-        seen_through: np.ndarray | None = None,
+        nearby_surface: np.ndarray | None = None,
     ) -> np.ndarray:
         """Expected |error| (float32 px, shape of the features) of fill ``name``: the table's
         value for each pixel's bins; ``remeasured`` (bool) pixels take the fill's matcher
-        error, ``seen_through`` (bool) ones its error where it took a surface seen through a
-        gap."""
+        error, ``nearby_surface`` (bool) ones its error where it took another surface nearby."""
         table = self.fills[name]
         one_sided, row, column = self.bins.index(features)
         expected = np.empty(row.shape, np.float32)
@@ -176,8 +174,8 @@ class ConfidenceTable:
             expected[kind] = values[row[kind], column[kind]]
         if remeasured is not None and table.remeasured is not None:
             expected = np.where(remeasured, np.float32(table.remeasured), expected)
-        if seen_through is not None and table.seen_through is not None:
-            expected = np.where(seen_through, np.float32(table.seen_through), expected)
+        if nearby_surface is not None and table.nearby_surface is not None:
+            expected = np.where(nearby_surface, np.float32(table.nearby_surface), expected)
         return expected
 
     def to_json(self) -> dict:
@@ -192,7 +190,7 @@ class ConfidenceTable:
                     "two_sided": table.two_sided.tolist(),
                     "one_sided": table.one_sided.tolist(),
                     "remeasured": table.remeasured,
-                    "seen_through": table.seen_through,
+                    "nearby_surface": table.nearby_surface,
                 }
                 for name, table in self.fills.items()
             },
@@ -223,7 +221,7 @@ def load_confidence_table(path: str | Path) -> ConfidenceTable:
                 np.asarray(entry["two_sided"], np.float64),
                 np.asarray(entry["one_sided"], np.float64),
                 None if entry["remeasured"] is None else float(entry["remeasured"]),
-                None if entry["seen_through"] is None else float(entry["seen_through"]),
+                None if entry["nearby_surface"] is None else float(entry["nearby_surface"]),
             )
             for name, entry in data["fills"].items()
         }
@@ -252,8 +250,8 @@ class ErrorSums:
     one_sided_count: np.ndarray
     remeasured: float = 0.0
     remeasured_count: int = 0
-    seen_through: float = 0.0
-    seen_through_count: int = 0
+    nearby_surface: float = 0.0
+    nearby_surface_count: int = 0
 
     @classmethod
     def empty(cls, bins: Bins) -> ErrorSums:
@@ -267,21 +265,21 @@ class ErrorSums:
         scored: np.ndarray,
         bins: Bins,
         remeasured: np.ndarray | None = None,
-        seen_through: np.ndarray | None = None,
+        nearby_surface: np.ndarray | None = None,
     ) -> None:
         """Add the |error| (px) of the ``scored`` pixels (bool: holes with ground truth) of one
         frame, binned by ``features``; ``remeasured`` pixels to the matcher's sum,
-        ``seen_through`` ones to theirs."""
+        ``nearby_surface`` ones to theirs."""
         if remeasured is not None:
             again = scored & remeasured
             self.remeasured += float(error[again].sum())
             self.remeasured_count += int(again.sum())
             scored = scored & ~remeasured
-        if seen_through is not None:
-            through = scored & seen_through
-            self.seen_through += float(error[through].sum())
-            self.seen_through_count += int(through.sum())
-            scored = scored & ~seen_through
+        if nearby_surface is not None:
+            through = scored & nearby_surface
+            self.nearby_surface += float(error[through].sum())
+            self.nearby_surface_count += int(through.sum())
+            scored = scored & ~nearby_surface
         binned = error[scored].astype(np.float64)
         one, row, column = (index[scored] for index in bins.index(features))
         for sums, counts, kind in (
@@ -309,7 +307,7 @@ def fit_table(sums: dict[str, ErrorSums], bins: Bins, min_pixels: int) -> Confid
         two_sided = _bin_means(total.two_sided, total.two_sided_count, overall, min_pixels)
         one_sided = _bin_means(total.one_sided, total.one_sided_count, overall, min_pixels)
         remeasured = total.remeasured / total.remeasured_count if total.remeasured_count else None
-        seen = total.seen_through_count
-        seen_through = total.seen_through / seen if seen >= min_pixels else None
-        fills[name] = FillTable(two_sided, one_sided, remeasured, seen_through)
+        seen = total.nearby_surface_count
+        nearby_surface = total.nearby_surface / seen if seen >= min_pixels else None
+        fills[name] = FillTable(two_sided, one_sided, remeasured, nearby_surface)
     return ConfidenceTable(bins, fills)

@@ -258,7 +258,7 @@ class ClassicalParts(NamedTuple):
     filled: np.ndarray  # float32 px
     features: HoleFeatures  # ``hole_features`` of the map the fill completes
     remeasured: np.ndarray | None  # bool: matched again from the right view; None: map alone
-    seen_through: np.ndarray | None  # bool: took a surface seen through a gap; None: map alone
+    nearby_surface: np.ndarray | None  # bool: took another surface nearby; None: map alone
 
 
 def classical_parts(
@@ -294,7 +294,9 @@ def _confident_classical(name: str, table: ConfidenceTable) -> Callable[..., tup
     ) -> tuple[np.ndarray, np.ndarray]:
         disparity, valid = decode_disparity(codes)
         parts = classical_parts(name, disparity, valid, rgb, right)
-        expected = table.expected_error(name, parts.features, parts.remeasured, parts.seen_through)
+        expected = table.expected_error(
+            name, parts.features, parts.remeasured, parts.nearby_surface
+        )
         confidence = np.where(valid, np.float32(1.0), confidence_from_scale(expected))
         return encode_disparity(parts.filled), confidence.astype(np.float32)
 

@@ -16,7 +16,7 @@ nearer (``docs/results.md``).
   the network's scale (the most confident half 0.51x, 0.38x and 0.35x the MAE, against 0.65x,
   0.55x and 0.47x), and better than the table alone on the test split and the real frames
   (about as well on the shifted camera). Nothing is fitted for it. At the fixed holes
-  (occlusion-like, and a farther surface seen through a gap), where the guided fill is the
+  (occlusion-like, and another surface nearby the right view shows), where the guided fill is the
   default's own value (``depthloop.fill.guided.fixed_at_holes``), it is the table's alone.
 - **The gated fill** (``table_finish`` with ``gated``): at each hole the guided filler's
   value or the default fill's, whichever claims the lower expected error, the two compared as
@@ -26,9 +26,9 @@ nearer (``docs/results.md``).
   holes, where both values are the default's, the table's.
 
 The default is ``stereo_background`` when the right view is given (the guided filler matched
-the band again already, so it is the background fill of the map it completes, with the
-farther surface where the right view sees one through a gap) and ``background`` without one;
-in both cases it is that fill's exact value. Pixels the guided
+the band again already, so it is the background fill of the map it completes, with another
+surface nearby where the right view shows one) and ``background`` without one; in both cases
+it is that fill's exact value. Pixels the guided
 filler matched again from the right view count as measured (confidence 1) in both.
 
 On the frames the pipeline scores (hole MAE against ``stereo_background``, gated with the
@@ -44,7 +44,7 @@ import numpy as np
 
 from depthloop.classical import fill_background
 from depthloop.fill.confidence import ConfidenceTable, candidate_spread, hole_features_at
-from depthloop.fill.guided import guided_finish, guided_prepare, hole_pixels, seen_through_fixed
+from depthloop.fill.guided import guided_finish, guided_prepare, hole_pixels, nearby_surface_fixed
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import LoadedModel
 from depthloop.network.guided_encoding import confidence_from_scale, scale_from_confidence
@@ -82,15 +82,15 @@ def default_expected_error(
     holes: np.ndarray,
     candidates: np.ndarray,
     with_right: bool,
-    seen_through: np.ndarray | None = None,
+    nearby_surface: np.ndarray | None = None,
 ) -> np.ndarray:
     """The expected |error| (px) ``table`` states for the default fill (``GATE_DEFAULT``) at
     the ``holes`` (flat indices, raster order) of the map the guided filler completes
     (``disparity`` / ``valid``), its spread from the candidate fills the filler computed there
-    ((len(CANDIDATES), N)), the ``seen_through`` holes (bool (N,)) at the table's error there;
+    ((len(CANDIDATES), N)), the ``nearby_surface`` holes (bool (N,)) at the table's error there;
     the table is read at the holes only (``hole_features_at``)."""
     features = hole_features_at(disparity, valid, holes, candidate_spread(candidates))
-    return table.expected_error(GATE_DEFAULT[with_right], features, seen_through=seen_through)
+    return table.expected_error(GATE_DEFAULT[with_right], features, nearby_surface=nearby_surface)
 
 
 def table_finish(
@@ -114,13 +114,13 @@ def table_finish(
     # view (those codes decode to SGBM's 1/16 px exactly, as the stereo fill holds them)
     disparity, valid = decode_disparity(codes)
     holes = hole_pixels(codes)
-    seen_through = seen_through_fixed(fixed, candidates)
+    nearby_surface = nearby_surface_fixed(fixed, candidates)
     expected = default_expected_error(
-        table, disparity, valid, holes, candidates, with_right, seen_through
+        table, disparity, valid, holes, candidates, with_right, nearby_surface
     )
-    # at the fixed holes (``fixed_at_holes``: occlusion-like, and the farther surface seen
-    # through a gap) the guided fill is the default's own value: it states the table's
-    # expected error there, calibrated or gated
+    # at the fixed holes (``fixed_at_holes``: occlusion-like, and another surface nearby) the
+    # guided fill is the default's own value: it states the table's expected error there,
+    # calibrated or gated
     default_there = ~np.isnan(fixed)
     if gated:
         confidence.ravel()[holes[default_there]] = confidence_from_scale(expected[default_there])

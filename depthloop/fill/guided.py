@@ -8,8 +8,9 @@ distribution the network can only choose among (and slightly between) classical 
 paint an arbitrary value. With ``residual_fraction`` 0 it is a pure per-pixel choice. Two
 kinds of hole take the default fill's value whatever the network mixes (``fixed_at_holes``):
 occlusion-like holes (as wide as the disparity jump across them, the far side on their left)
-the background candidate, the far side; and with the right view, the holes where it shows a
-farther surface through a gap (``depthloop.fill.stereo.see_through_at_holes``) that surface.
+the background candidate, the far side; and with the right view, the holes where it shows
+another surface nearby (``depthloop.fill.stereo.nearby_surface_at_holes``: seen through a gap,
+or thin) that surface.
 
 Every frame is normalised by its own disparity unit (``frame_scale``: the median measured
 disparity), so the network sees the same numbers on any dataset, resolution and camera. The
@@ -28,7 +29,7 @@ import cv2
 import numpy as np
 import torch
 
-from depthloop.fill.stereo import remeasure_band, see_through_at_holes
+from depthloop.fill.stereo import nearby_surface_at_holes, remeasure_band
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import LoadedModel
 from depthloop.network.guided_encoding import (
@@ -123,21 +124,20 @@ def fixed_at_holes(
     mixes, float32 (N,) px, NaN where the network decides; ``candidates`` the candidate fills
     there ((len(CANDIDATES), N)). Occlusion-like holes (``occlusion_at_holes``) take the
     background candidate, the far side; with both views, the holes where the right view shows
-    a farther surface through a gap take it (``see_through_at_holes``, against the background
+    another surface nearby take it (``nearby_surface_at_holes``, against the background
     candidate). Both are the default fill's own values there."""
     background = candidates[FAR_SIDE_CANDIDATE]
     fixed = np.where(occlusion_at_holes(disparity, valid), background, np.float32(np.nan))
     if left is not None and right is not None:
-        through = see_through_at_holes(disparity, valid, holes, background, left, right)
+        through = nearby_surface_at_holes(disparity, valid, holes, background, left, right)
         fixed = np.where(np.isnan(through), fixed, through)
     return fixed.astype(np.float32)
 
 
-def seen_through_fixed(fixed: np.ndarray, candidates: np.ndarray) -> np.ndarray:
-    """Which of the holes ``fixed_at_holes`` fixed hold a surface seen through a gap, bool
-    (N,): those whose value is not the background candidate (the far side of an
-    occlusion-like hole is; a surface seen through is more than
-    ``depthloop.fill.stereo.SEE_THROUGH_MIN_STEP_PX`` behind it)."""
+def nearby_surface_fixed(fixed: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+    """Which of the holes ``fixed_at_holes`` fixed hold another surface nearby, bool (N,):
+    those whose value is not the background candidate (the far side of an occlusion-like hole
+    is; another surface is more than ``depthloop.fill.stereo.SURFACE_MIN_STEP_PX`` from it)."""
     return ~np.isnan(fixed) & (fixed != candidates[FAR_SIDE_CANDIDATE])
 
 

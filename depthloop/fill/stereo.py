@@ -1,5 +1,5 @@
 """Fills that read the right view as well: the left-border band re-measured, then a classical
-fill of what is left, and the farther surface the right view shows through a gap.
+fill of what is left, and another surface nearby where the right view shows it.
 
 A matcher searching ``D`` disparities leaves the first columns of every row unmeasured: OpenCV's
 StereoSGBM gives no disparity at a column below its search range, whatever the scene. Yet a
@@ -12,11 +12,11 @@ with the map's own measurements (``consistent_with_map``: inside the frame's mea
 in order with the first measurement right of it on its row). The rest of the band (surfaces the
 right camera does not see, matches the map contradicts) and every other hole are left to the
 classical fill, as is a whole map smaller than the matcher's window. At the holes between
-measurements where a nearer object has a gap, the right view tells whether the surface seen
-through it lies behind both row neighbours (``see_through_at_holes``).
+measurements the right view tells whether a surface behind both row neighbours (seen through a
+gap) or in front of both (a thin one the matcher lost) is there (``nearby_surface_at_holes``).
 
 On the real frames of ``evaluate_real`` the band's hole error falls from 2.60 to 0.59 px with
-the band matched again, and the whole fill's to 0.69x the background fill's with both steps
+the band matched again, and the whole fill's to 0.61x the background fill's with both steps
 (README, Headline).
 """
 
@@ -77,23 +77,28 @@ BAND_RANGE_MARGIN_PX = 2.0
 BAND_ORDER_TOLERANCE_PX = float(SGBM_LR_MAX_DIFF_PX)
 
 # A hole of the other kinds (``depthloop.stereo.holes.run_kinds``: not the band, not
-# occlusion-like, not textureless) may be a gap in a nearer object (between the spokes of a
-# wheel, the tubes of a frame) through which a farther surface is seen: behind both of its row
-# neighbours, where the background fill (the farther neighbour) cannot reach. On the real
-# frames a quarter of these holes' pixels lie more than 1 px behind both neighbours, by 14-22 px
-# on average, most of the default's error there. ``see_through_at_holes`` offers the deepest
-# measurement within ``SEE_THROUGH_RADIUS_PX`` (a square window) and takes it where its match
-# in the right view costs a ``SEE_THROUGH_BIAS``-th of the fill's own, over a
-# ``2 SEE_THROUGH_PATCH_PX + 1`` square patch. Hole MAE of the default without -> with it: real
-# frames 3.255 -> 2.942 px (0.95x / 0.87x / 0.92x under the project SGBM / block matching /
-# 8-path SGBM), the same pair at half size 0.95x, the test split, the shifted camera and the
-# randomised frames 1.00x. Of radius 10 / 20 / 40 px, bias 1.25 / 1.5 / 2 and patch 3 / 5 px,
-# these change nothing on the renders (a larger radius or a smaller bias lose up to 1 % there)
+# occlusion-like, not textureless) may hold another surface than either of its row neighbours:
+# a farther one seen through a gap in a nearer object (between the spokes of a wheel, the tubes
+# of a frame), or a nearer thin one the matcher lost (a spoke, a cable). On the real frames
+# 18-34 % of these holes' pixels lie more than 1 px behind both neighbours (by 14-22 px on
+# average) and 6-10 % in front of both (by 7-17 px), most of the default's error there; the
+# background fill (the farther neighbour) reaches neither. ``nearby_surface_at_holes`` offers
+# the deepest measurement within ``FARTHER_RADIUS_PX`` and the nearest within
+# ``NEARER_RADIUS_PX`` (square windows) and takes the one whose match in the right view costs
+# less, where that is below a ``SURFACE_BIAS``-th of the fill's own, over a
+# ``2 SURFACE_PATCH_PX + 1`` square patch. Hole MAE of the default (the real frames pooled;
+# under the project SGBM / block matching / 8-path SGBM; the test split, the shifted camera and
+# the randomised frames): the background value 3.255 px; with the farther surface 2.942
+# (0.95x / 0.87x / 0.92x; 1.00x on the renders); with both 2.599 (0.92x / 0.77x / 0.77x;
+# 1.00x). The same pair at half size: 1.978 -> 1.870 -> 1.667. Of the farther radius 10 / 20 /
+# 40 px, the nearer 3 / 5 / 8 px, bias 1.25 / 1.5 / 2 and patch 3 / 5 px, these change nothing
+# on the renders (a larger radius or a smaller bias lose up to 7 % in their other-kind holes)
 # and gain within 2 % of the best on the real frames.
-SEE_THROUGH_RADIUS_PX = 20
-SEE_THROUGH_BIAS = 1.5
-SEE_THROUGH_PATCH_PX = 1
-SEE_THROUGH_MIN_STEP_PX = 1.0  # a candidate less than this behind the fill is the same surface
+FARTHER_RADIUS_PX = 20
+NEARER_RADIUS_PX = 5
+SURFACE_BIAS = 1.5
+SURFACE_PATCH_PX = 1
+SURFACE_MIN_STEP_PX = 1.0  # a candidate less than this from the fill is the same surface
 # a patch pixel whose match falls outside the right image: the largest RGB difference
 OUTSIDE_COST = 3 * 255.0
 
@@ -234,26 +239,42 @@ def remeasure_band(
     return remeasured, now_valid
 
 
+def _measured_window(
+    disparity: np.ndarray, valid: np.ndarray, radius: int, deepest: bool
+) -> np.ndarray:
+    """The smallest (``deepest``) or largest measured disparity within ``radius`` px of each
+    pixel (a square window), float32 (H, W); +inf (-inf) where there is none."""
+    window = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * radius + 1, 2 * radius + 1))
+    none = np.float32(np.inf if deepest else -np.inf)
+    holes_at_none = np.where(valid, disparity, none).astype(np.float32)
+    # the window clipped at the image's edges: a replicated border adds no value
+    extreme = cv2.erode if deepest else cv2.dilate
+    return extreme(holes_at_none, window, borderType=cv2.BORDER_REPLICATE)
+
+
 def deepest_nearby(disparity: np.ndarray, valid: np.ndarray, radius: int) -> np.ndarray:
     """The smallest measured disparity within ``radius`` px of each pixel (a square window),
     float32 (H, W), inf where there is none."""
-    window = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * radius + 1, 2 * radius + 1))
-    holes_at_inf = np.where(valid, disparity, np.float32(np.inf)).astype(np.float32)
-    # the window clipped at the image's edges: a replicated border adds no value
-    return cv2.erode(holes_at_inf, window, borderType=cv2.BORDER_REPLICATE)
+    return _measured_window(disparity, valid, radius, deepest=True)
+
+
+def nearest_nearby(disparity: np.ndarray, valid: np.ndarray, radius: int) -> np.ndarray:
+    """The largest measured disparity within ``radius`` px of each pixel (a square window),
+    float32 (H, W), -inf where there is none."""
+    return _measured_window(disparity, valid, radius, deepest=False)
 
 
 def photometric_cost(
     left: np.ndarray, right: np.ndarray, pixels: np.ndarray, values: np.ndarray
 ) -> np.ndarray:
-    """Sum of |left - right| over RGB and the ``2 SEE_THROUGH_PATCH_PX + 1`` square patch
-    around each of the ``pixels`` (flat indices) with its disparity ``values`` (px) for the
-    whole patch, the right view linearly interpolated along its row; float32, one per pixel.
-    A patch pixel whose match falls outside the right image costs ``OUTSIDE_COST``."""
+    """Sum of |left - right| over RGB and the ``2 SURFACE_PATCH_PX + 1`` square patch around
+    each of the ``pixels`` (flat indices) with its disparity ``values`` (px) for the whole
+    patch, the right view linearly interpolated along its row; float32, one per pixel. A patch
+    pixel whose match falls outside the right image costs ``OUTSIDE_COST``."""
     height, width = left.shape[:2]
     rows, columns = np.divmod(pixels, width)
     cost = np.zeros(pixels.size, np.float32)
-    span = range(-SEE_THROUGH_PATCH_PX, SEE_THROUGH_PATCH_PX + 1)
+    span = range(-SURFACE_PATCH_PX, SURFACE_PATCH_PX + 1)
     for dy in span:
         y = np.clip(rows + dy, 0, height - 1)
         for dx in span:
@@ -269,7 +290,7 @@ def photometric_cost(
     return cost
 
 
-def see_through_at_holes(
+def nearby_surface_at_holes(
     disparity: np.ndarray,
     valid: np.ndarray,
     holes: np.ndarray,
@@ -277,43 +298,55 @@ def see_through_at_holes(
     left: np.ndarray,
     right: np.ndarray,
 ) -> np.ndarray:
-    """The farther surface the right view shows through a gap, at each of the ``holes`` (flat
+    """Another surface nearby where the right view shows it, at each of the ``holes`` (flat
     indices, raster order, every hole of the map): float32 (N,) px, NaN where the fill's own
     value ``filled`` ((N,) px) stays.
 
-    A hole of the other kinds (``kinds_of_holes``) takes the deepest measurement within
-    ``SEE_THROUGH_RADIUS_PX`` where that is more than ``SEE_THROUGH_MIN_STEP_PX`` behind its
-    fill and its ``photometric_cost`` times ``SEE_THROUGH_BIAS`` is below the fill's.
+    A hole of the other kinds (``kinds_of_holes``) has two candidates: the deepest measurement
+    within ``FARTHER_RADIUS_PX`` where that is more than ``SURFACE_MIN_STEP_PX`` behind its fill
+    (a surface seen through a gap), and the nearest within ``NEARER_RADIUS_PX`` where that is as
+    far in front of it (a thin surface the matcher lost). It takes the one with the lower
+    ``photometric_cost`` where that cost times ``SURFACE_BIAS`` is below the fill's.
     """
-    through = np.full(holes.size, np.nan, np.float32)
-    deepest = deepest_nearby(disparity, valid, SEE_THROUGH_RADIUS_PX).ravel()[holes]
-    asked = np.flatnonzero(deepest < filled - SEE_THROUGH_MIN_STEP_PX)  # never where inf
+    surface = np.full(holes.size, np.nan, np.float32)
+    farther = deepest_nearby(disparity, valid, FARTHER_RADIUS_PX).ravel()[holes]
+    nearer = nearest_nearby(disparity, valid, NEARER_RADIUS_PX).ravel()[holes]
+    has_farther = farther < filled - SURFACE_MIN_STEP_PX  # never where there is none (inf)
+    has_nearer = nearer > filled + SURFACE_MIN_STEP_PX
+    asked = np.flatnonzero(has_farther | has_nearer)
     asked = asked[kinds_of_holes(disparity, valid, left, holes, asked) == OTHER]
     if asked.size == 0:
-        return through
+        return surface
     pixels = holes[asked]
-    far_cost = photometric_cost(left, right, pixels, deepest[asked])
+    never = np.float32(np.inf)
+    costs = []
+    for candidate, has in ((farther, has_farther), (nearer, has_nearer)):
+        values = np.where(has[asked], candidate[asked], filled[asked])  # finite everywhere
+        costs.append(np.where(has[asked], photometric_cost(left, right, pixels, values), never))
+    take_nearer = costs[1] < costs[0]
+    best = np.where(take_nearer, costs[1], costs[0])
+    value = np.where(take_nearer, nearer[asked], farther[asked])
     own_cost = photometric_cost(left, right, pixels, filled[asked])
-    taken = asked[far_cost * np.float32(SEE_THROUGH_BIAS) < own_cost]
-    through[taken] = deepest[taken]
-    return through
+    taken = best * np.float32(SURFACE_BIAS) < own_cost
+    surface[asked[taken]] = value[taken]
+    return surface
 
 
 def complete_stereo_background(
     disparity: np.ndarray, valid: np.ndarray, left: np.ndarray, right: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The second half of ``fill_stereo_background``, on the map whose band ``remeasure_band``
-    matched again: ``fill_background``, and the farther surface at the holes the right view
-    sees it through (``see_through_at_holes``). (filled float32 px, bool (H, W): the holes
-    that took that surface.)"""
+    matched again: ``fill_background``, and another surface nearby at the holes where the
+    right view shows it (``nearby_surface_at_holes``). (filled float32 px, bool (H, W): the
+    holes that took such a surface.)"""
     filled = fill_background(disparity, valid)
     holes = np.flatnonzero(~valid)
-    through = see_through_at_holes(disparity, valid, holes, filled.ravel()[holes], left, right)
-    taken = ~np.isnan(through)
-    np.put(filled, holes[taken], through[taken])
-    seen = np.zeros(valid.shape, bool)
-    np.put(seen, holes[taken], True)
-    return filled, seen
+    surface = nearby_surface_at_holes(disparity, valid, holes, filled.ravel()[holes], left, right)
+    taken = ~np.isnan(surface)
+    np.put(filled, holes[taken], surface[taken])
+    took = np.zeros(valid.shape, bool)
+    np.put(took, holes[taken], True)
+    return filled, took
 
 
 def fill_stereo_background(
@@ -321,8 +354,8 @@ def fill_stereo_background(
 ) -> np.ndarray:
     """The default fill: the left-border band matched again (``remeasure_band``), then
     ``complete_stereo_background``. Measured pixels bit-exact, re-measured band pixels SGBM's
-    disparity, every other hole the farther of its row neighbours, or the farther surface the
-    right view shows through a gap."""
+    disparity, every other hole the farther of its row neighbours, or another surface nearby
+    the right view shows (seen through a gap, or thin)."""
     remeasured = remeasure_band(disparity, valid, left, right)
     return complete_stereo_background(*remeasured, left, right)[0]
 

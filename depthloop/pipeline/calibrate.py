@@ -66,17 +66,21 @@ def calibrate_confidence(
             parts = classical_parts(name, disparity, valid, rgb, right)
             error = np.abs(parts.filled - truth)
             sums[name].add(
-                parts.features, error, scored, bins, parts.remeasured, parts.seen_through
+                parts.features, error, scored, bins, parts.remeasured, parts.nearby_surface
             )
     table = fit_table(sums, bins, min_pixels)
     summary: dict[str, Any] = {"frames": len(frames), "split": split}
     for name, total in sums.items():
         pixels = total.two_sided_count.sum() + total.one_sided_count.sum()
-        summary[name] = {"pixels": int(pixels + total.remeasured_count + total.seen_through_count)}
+        summary[name] = {
+            "pixels": int(pixels + total.remeasured_count + total.nearby_surface_count)
+        }
         if total.remeasured_count:
             summary[name]["remeasured_pixels"] = total.remeasured_count
             summary[name]["remeasured_mae_px"] = total.remeasured / total.remeasured_count
-        if total.seen_through_count:
-            summary[name]["seen_through_pixels"] = total.seen_through_count
-            summary[name]["seen_through_mae_px"] = total.seen_through / total.seen_through_count
+        if total.nearby_surface_count:
+            summary[name]["nearby_surface_pixels"] = total.nearby_surface_count
+            summary[name]["nearby_surface_mae_px"] = (
+                total.nearby_surface / total.nearby_surface_count
+            )
     return table, summary

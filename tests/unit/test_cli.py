@@ -362,7 +362,7 @@ def test_classical_method_fills_and_gives_a_confidence_from_the_table(
     assert run(["fill", source, tmp_path / "n2.png", "--method", "nearest", "--confidence", conf])
     assert "expected-error table calibrate_confidence writes" in capsys.readouterr().err
     assert not conf.exists() and not (tmp_path / "n2.png").exists()
-    table = {"two_sided": [[1.0]], "one_sided": [[2.0]], "remeasured": None, "seen_through": None}
+    table = {"two_sided": [[1.0]], "one_sided": [[2.0]], "remeasured": None, "nearby_surface": None}
     (tmp_path / "models").mkdir()
     (tmp_path / "models/confidence.json").write_text(
         json.dumps(

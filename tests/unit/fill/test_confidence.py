@@ -106,12 +106,12 @@ def test_fit_table_is_each_bins_mean_and_short_bins_take_their_row():
     # a one-pixel bin takes its row's mean; a row of one pixel the overall 16.5 / 6
     assert short.two_sided.tolist() == [[2.75, 2.75], [2.0, 2.0]]
     assert short.one_sided.tolist() == [[2.75, 2.75]] * 3
-    assert short.remeasured is None and short.seen_through is None
+    assert short.remeasured is None and short.nearby_surface is None
     expected = fit_table({"f": sums}, BINS, 1).expected_error("f", features)
     np.testing.assert_allclose(expected[scored], [2.0, 2.0, 2.0, 0.5, 4.0, 6.0])
 
 
-def test_holes_seen_through_a_gap_have_an_error_of_their_own():
+def test_holes_on_another_surface_nearby_have_an_error_of_their_own():
     features = HoleFeatures(
         distance=np.ones((1, 4), np.float32),
         gap=np.full((1, 4), 8.0, np.float32),
@@ -120,29 +120,29 @@ def test_holes_seen_through_a_gap_have_an_error_of_their_own():
     error = np.array([[10.0, 12.0, 1.0, 2.0]], np.float32)
     seen = np.array([[False, False, True, True]])
     sums = ErrorSums.empty(BINS)
-    sums.add(features, error, np.ones((1, 4), bool), BINS, seen_through=seen)
-    assert (sums.seen_through, sums.seen_through_count) == (3.0, 2)
+    sums.add(features, error, np.ones((1, 4), bool), BINS, nearby_surface=seen)
+    assert (sums.nearby_surface, sums.nearby_surface_count) == (3.0, 2)
     table = fit_table({"f": sums}, BINS, min_pixels=2)
-    assert table.fills["f"].seen_through == 1.5
+    assert table.fills["f"].nearby_surface == 1.5
     assert table.fills["f"].two_sided[-1, -1] == 11.0  # the bins hold the other pixels only
-    expected = table.expected_error("f", features, seen_through=seen)
+    expected = table.expected_error("f", features, nearby_surface=seen)
     np.testing.assert_allclose(expected, [[11.0, 11.0, 1.5, 1.5]])
     np.testing.assert_allclose(table.expected_error("f", features), 11.0)
-    # fewer than min_pixels seen through: they take their bins
-    assert fit_table({"f": sums}, BINS, min_pixels=3).fills["f"].seen_through is None
+    # fewer than min_pixels on another surface: they take their bins
+    assert fit_table({"f": sums}, BINS, min_pixels=3).fills["f"].nearby_surface is None
 
 
 @pytest.fixture
 def table_path(tmp_path):
     """A table for every classical fill: 0 px within 1 px gaps and 0.25 across wider ones
-    (whatever the spread), 9 px one-sided, 0.5 matched, 3 seen through a gap."""
+    (whatever the spread), 9 px one-sided, 0.5 matched, 3 on another surface nearby."""
     two = [[0.0, 0.0], [0.25, 0.25]]
     fills = {
         name: {
             "two_sided": two,
             "one_sided": [[9.0, 9.0]] * 3,
             "remeasured": 0.5,
-            "seen_through": 3.0,
+            "nearby_surface": 3.0,
         }
         for name in CLASSICAL_FILLS
     }
@@ -165,7 +165,7 @@ def test_a_table_round_trips_and_bad_tables_are_named(table_path, tmp_path):
     loaded = load_confidence_table(again)
     for name in CLASSICAL_FILLS:
         np.testing.assert_array_equal(loaded.fills[name].two_sided, table.fills[name].two_sided)
-        assert loaded.fills[name].seen_through == table.fills[name].seen_through == 3.0
+        assert loaded.fills[name].nearby_surface == table.fills[name].nearby_surface == 3.0
     with pytest.raises(DepthloopError, match="missing; run dvc repro calibrate_confidence"):
         load_confidence_table(tmp_path / "none.json")
     data = json.loads(table_path.read_text())

@@ -1,4 +1,5 @@
-"""The farther surface seen through a gap in a nearer object, told by the right view."""
+"""Another surface nearby, told by the right view: a farther one seen through a gap in a nearer
+object, and a nearer thin one the matcher lost."""
 
 from __future__ import annotations
 
@@ -9,12 +10,13 @@ from depthloop.classical import fill_background
 from depthloop.fill.filler import classical_filler, load_filler
 from depthloop.fill.guided import fixed_at_holes
 from depthloop.fill.stereo import (
-    SEE_THROUGH_RADIUS_PX,
+    FARTHER_RADIUS_PX,
     complete_stereo_background,
     deepest_nearby,
     fill_stereo_background,
+    nearby_surface_at_holes,
+    nearest_nearby,
     photometric_cost,
-    see_through_at_holes,
 )
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.guided_encoding import CANDIDATES, candidate_fills
@@ -66,6 +68,39 @@ def scene() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     return left, right, np.where(valid, truth, 0).astype(np.float32), valid, truth
 
 
+def pole_scene() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(left, right, measured disparity, valid): a 3 px wide pole at NEAR_PX + 2 px in front of
+    the far plane, lost by the matcher over 5 rows (with some of the plane either side)."""
+    near = NEAR_PX + 2
+    pole = slice(50, 53)
+    rng = np.random.default_rng(1)
+    texture_far = rng.integers(0, 256, (HEIGHT, WIDTH + 16, 3), dtype=np.uint8)
+    texture_pole = rng.integers(0, 256, (HEIGHT, WIDTH + 16, 3), dtype=np.uint8)
+    columns = np.arange(WIDTH)
+    left = texture_far[:, :WIDTH].copy()
+    left[:, pole] = texture_pole[:, pole]
+    right = texture_far[:, columns + int(FAR_PX)].copy()
+    on_pole = (columns + int(near) >= pole.start) & (columns + int(near) < pole.stop)
+    right[:, on_pole] = texture_pole[:, columns[on_pole] + int(near)]
+    truth = np.full((HEIGHT, WIDTH), FAR_PX, np.float32)
+    truth[:, pole] = near
+    valid = np.ones((HEIGHT, WIDTH), bool)
+    valid[20:25, 47:56] = False
+    return left, right, np.where(valid, truth, 0).astype(np.float32), valid
+
+
+def test_a_thin_nearer_surface_the_matcher_lost_is_taken_from_nearby():
+    left, right, disparity, valid = pole_scene()
+    assert (fill_background(disparity, valid)[20:25, 47:56] == FAR_PX).all()
+    filled = fill_stereo_background(disparity, valid, left, right)
+    np.testing.assert_array_equal(filled[20:25, 51], NEAR_PX + 2)  # the pole's middle column
+    np.testing.assert_array_equal(filled[20:25, 47:49], FAR_PX)  # the plane left of it
+    np.testing.assert_array_equal(filled[valid], disparity[valid])
+    nearest = nearest_nearby(disparity, valid, 3)  # 3 rows up or down reach the measured pole
+    assert nearest[22, 51] == NEAR_PX + 2 and nearest[22, 45] == FAR_PX  # 45: 5 px from it
+    assert np.isneginf(nearest_nearby(disparity, np.zeros_like(valid), 2)).all()
+
+
 def test_the_deepest_measurement_nearby_is_the_window_s_smallest():
     disparity = np.full((9, 9), 7.0, np.float32)
     disparity[0, 0] = 2.0
@@ -107,21 +142,24 @@ def test_only_holes_of_the_other_kinds_farther_than_the_fill_are_asked(scene):
     holes = np.flatnonzero(~valid)
     assert (kinds_at_holes(disparity, valid, left) == OTHER).all()
     background = fill_background(disparity, valid).ravel()[holes]
-    through = see_through_at_holes(disparity, valid, holes, background, left, right)
+    through = nearby_surface_at_holes(disparity, valid, holes, background, left, right)
     assert through.shape == holes.shape and through.dtype == np.float32
     assert (through[~np.isnan(through)] == FAR_PX).all()
-    # a fill already at the far plane has nothing farther within the window
+    # a fill at the far plane has nothing farther within the window, and the board in front of
+    # it matches nowhere in the window (the right view sees the plane there)
     at_far = np.full(holes.size, FAR_PX, np.float32)
-    assert np.isnan(see_through_at_holes(disparity, valid, holes, at_far, left, right)).all()
+    window = np.isin(holes, (np.mgrid[SEEN_ROWS, SEEN][0] * WIDTH + np.mgrid[SEEN_ROWS, SEEN][1]))
+    kept = nearby_surface_at_holes(disparity, valid, holes, at_far, left, right)
+    assert np.isnan(kept[window]).all()
     # textureless holes (a flat grey left view) are not asked
     grey = np.full_like(left, 128)
-    assert np.isnan(see_through_at_holes(disparity, valid, holes, background, grey, grey)).all()
+    assert np.isnan(nearby_surface_at_holes(disparity, valid, holes, background, grey, grey)).all()
     # nor is a hole with no measurement within the radius
     lone = np.zeros((HEIGHT, WIDTH), bool)
     lone[0, 0] = True
     lone_holes = np.flatnonzero(~lone)
-    far = lone_holes > SEE_THROUGH_RADIUS_PX * (WIDTH + 1)  # past the radius of (0, 0)
-    through = see_through_at_holes(
+    far = lone_holes > FARTHER_RADIUS_PX * (WIDTH + 1)  # past the radius of (0, 0)
+    through = nearby_surface_at_holes(
         np.where(lone, 1.0, 0).astype(np.float32), lone, lone_holes,
         np.full(lone_holes.size, 50.0, np.float32), left, right,
     )  # fmt: skip
