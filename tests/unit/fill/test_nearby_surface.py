@@ -178,7 +178,7 @@ def test_the_classical_filler_gives_the_stereo_fill(scene):
     assert not seen[PATCH_ON_BOARD].any()
 
 
-def test_the_guided_fill_fixes_the_see_through_holes_to_the_default_s_value(scene, tmp_path):
+def test_the_guided_fill_fixes_the_nearby_surface_holes_to_the_default_s_value(scene, tmp_path):
     left, right, disparity, valid, _ = scene
     holes = np.flatnonzero(~valid)
     candidates, _ = candidate_fills(disparity, valid)
