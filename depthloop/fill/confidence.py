@@ -21,8 +21,8 @@ evidence, and its error follows a few facts about the hole pixel that any fill c
 Two-sided pixels are binned by (gap, spread), one-sided ones by (distance, spread). The spread
 was added to the table in 0.13.0: on held-out randomised frames (two folds) the most confident
 half of the default's pixels had 0.23x the MAE by (gap, spread) against 0.28x by the earlier
-(distance, gap) bins (docs/results.md). The matcher's and the seen-through errors are one
-mean each; the seen-through one needs ``min_pixels`` pixels too, else those pixels take their
+(distance, gap) bins (docs/results.md). The matcher's and the nearby surface's errors are one
+mean each; the nearby surface's needs ``min_pixels`` pixels too, else those pixels take their
 bins.
 
 The features and the errors are in px, as measured. Dividing them by a disparity unit of the
@@ -141,7 +141,7 @@ class Bins:
 class FillTable:
     """One fill's expected |error| (px) by bin: ``two_sided[gap bin, spread bin]``,
     ``one_sided[distance bin, spread bin]``, ``remeasured`` (a matcher's error; None for a
-    fill that matches nothing again) and ``nearby_surface`` (at the holes that took a farther
+    fill that matches nothing again) and ``nearby_surface`` (at the holes that took another
     surface nearby; None for a fill that takes none)."""
 
     two_sided: np.ndarray  # float64 (gap bins, spread bins)
@@ -276,9 +276,9 @@ class ErrorSums:
             self.remeasured_count += int(again.sum())
             scored = scored & ~remeasured
         if nearby_surface is not None:
-            through = scored & nearby_surface
-            self.nearby_surface += float(error[through].sum())
-            self.nearby_surface_count += int(through.sum())
+            other = scored & nearby_surface
+            self.nearby_surface += float(error[other].sum())
+            self.nearby_surface_count += int(other.sum())
             scored = scored & ~nearby_surface
         binned = error[scored].astype(np.float64)
         one, row, column = (index[scored] for index in bins.index(features))
