@@ -318,11 +318,12 @@ def nearby_surface_at_holes(
     if asked.size == 0:
         return surface
     pixels = holes[asked]
-    never = np.float32(np.inf)
     costs = []
     for candidate, has in ((farther, has_farther), (nearer, has_nearer)):
-        values = np.where(has[asked], candidate[asked], filled[asked])  # finite everywhere
-        costs.append(np.where(has[asked], photometric_cost(left, right, pixels, values), never))
+        cost = np.full(asked.size, np.inf, np.float32)  # no such candidate: never taken
+        offered = np.flatnonzero(has[asked])
+        cost[offered] = photometric_cost(left, right, pixels[offered], candidate[asked][offered])
+        costs.append(cost)
     take_nearer = costs[1] < costs[0]
     best = np.where(take_nearer, costs[1], costs[0])
     value = np.where(take_nearer, nearer[asked], farther[asked])

@@ -129,6 +129,19 @@ def occlusion_at_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.repeat(occlusion_like(length, before, after), length)
 
 
+def kinds_of_runs(
+    length: np.ndarray, before: np.ndarray, after: np.ndarray, textureless: np.ndarray
+) -> np.ndarray:
+    """The kind of each row run of holes (uint8 codes of ``HOLE_KINDS``) from its ``hole_runs``
+    (length, the measurement before and after it, NaN where there is none) and whether the left
+    view is ``textureless`` over it (bool): the rules of ``run_kinds``, in their order (the band
+    over an occlusion-like run over a textureless one)."""
+    kinds = np.where(textureless, TEXTURELESS, OTHER).astype(np.uint8)
+    kinds[occlusion_like(length, before, after)] = OCCLUSION
+    kinds[np.isnan(before)] = BAND  # no measurement left of the run: it starts the row
+    return kinds
+
+
 def run_kinds(
     disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -144,12 +157,9 @@ def run_kinds(
     (H, W, 3), all the same size.
     """
     rows, starts, ends = row_runs(~valid)
-    kinds = np.full(rows.shape, OTHER, np.uint8)
     flat = run_means(grey_gradient(rgb), rows, starts, ends) < TEXTURELESS_GRADIENT
-    kinds[flat] = TEXTURELESS
     # the same runs in the same raster order, with the measurement either side of each
-    kinds[occlusion_like(*hole_runs(disparity, valid)[:3])] = OCCLUSION
-    kinds[starts == 0] = BAND
+    kinds = kinds_of_runs(*hole_runs(disparity, valid)[:3], flat)
     return kinds, rows, starts, ends
 
 
@@ -176,19 +186,17 @@ def kinds_of_holes(
     ends = np.cumsum(length)
     runs, which = np.unique(np.searchsorted(ends, asked, side="right"), return_inverse=True)
     length, before, after = length[runs], before[runs], after[runs]
-    kinds = np.full(runs.size, OTHER, np.uint8)
-    kinds[occlusion_like(length, before, after)] = OCCLUSION
-    kinds[np.isnan(before)] = BAND  # no measurement left of the run: it starts the row
-    open_runs = np.flatnonzero(kinds == OTHER)  # the textureless test, where it decides
+    # the textureless test only where the band and the occlusion test leave it to decide
+    textureless = np.zeros(runs.size, bool)
+    open_runs = np.flatnonzero(~(np.isnan(before) | occlusion_like(length, before, after)))
     sizes = length[open_runs]
-    first = holes[ends[runs[open_runs]] - sizes]  # flat index of each run's first pixel
-    within = np.arange(sizes.sum()) - np.repeat(np.cumsum(sizes) - sizes, sizes)
     if sizes.size:
-        pixels = np.repeat(first, sizes) + within
-        gradient = grey_gradient_at(grey_image(rgb), pixels).astype(np.float64)
-        means = np.add.reduceat(gradient, np.cumsum(sizes) - sizes) / sizes
-        kinds[open_runs[means < TEXTURELESS_GRADIENT]] = TEXTURELESS
-    return kinds[which]
+        first = holes[ends[runs[open_runs]] - sizes]  # flat index of each run's first pixel
+        within = np.arange(sizes.sum()) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+        gradient = grey_gradient_at(grey_image(rgb), np.repeat(first, sizes) + within)
+        means = np.add.reduceat(gradient.astype(np.float64), np.cumsum(sizes) - sizes) / sizes
+        textureless[open_runs] = means < TEXTURELESS_GRADIENT
+    return kinds_of_runs(length, before, after, textureless)[which]
 
 
 def hole_kinds(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
