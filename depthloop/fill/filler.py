@@ -317,8 +317,8 @@ def classical_filler(name: str, confidence_table: ConfidenceTable | None = None)
             needs_right=name in STEREO_FILLS,
         )
     if name in STEREO_FILLS:
-        # ``STEREO_FILLS[name]`` in two halves: the band matched again (in a tree, in the
-        # reading thread for the next frames), then the fill of the rest
+        # ``STEREO_FILLS[name]`` in two halves: the band matched again (in a tree, in a thread
+        # of its own beside the reading of the next frame), then the fill of the rest
         complete = STEREO_COMPLETIONS[name]
 
         def remeasure(codes: np.ndarray, rgb: np.ndarray, right: np.ndarray) -> tuple:

@@ -270,23 +270,32 @@ def photometric_cost(
     """Sum of |left - right| over RGB and the ``2 SURFACE_PATCH_PX + 1`` square patch around
     each of the ``pixels`` (flat indices) with its disparity ``values`` (px) for the whole
     patch, the right view linearly interpolated along its row; float32, one per pixel. A patch
-    pixel whose match falls outside the right image costs ``OUTSIDE_COST``."""
+    pixel whose match falls outside the right image costs ``OUTSIDE_COST``.
+
+    Every patch pixel is a column of (pixels, patch) arrays, read from the flat views in one
+    gather each; the patch's costs are summed in its raster order, one float32 sum at a time.
+    """
     height, width = left.shape[:2]
     rows, columns = np.divmod(pixels, width)
+    span = np.arange(-SURFACE_PATCH_PX, SURFACE_PATCH_PX + 1)
+    y = np.clip(rows[:, None] + np.repeat(span, span.size)[None], 0, height - 1)
+    x = np.clip(columns[:, None] + np.tile(span, span.size)[None], 0, width - 1)
+    matched = x - values[:, None]
+    x0 = np.floor(matched).astype(np.intp)
+    inside = (x0 >= 0) & (x0 + 1 < width)
+    x0 = np.clip(x0, 0, width - 2)
+    weight = (matched - x0).astype(np.float32)[..., None]
+    rgb = np.arange(3)
+    at = ((y * width + x0) * 3)[..., None] + rgb  # (pixels, patch, RGB) in the flat views
+    right_flat = right.reshape(-1)
+    seen = right_flat.take(at) * (1 - weight) + right_flat.take(at + 3) * weight
+    own = left.reshape(-1).take(((y * width + x) * 3)[..., None] + rgb).astype(np.float32)
+    channels = np.abs(own - seen)
+    difference = channels[..., 0] + channels[..., 1] + channels[..., 2]
+    patch = np.where(inside, difference, np.float32(OUTSIDE_COST))
     cost = np.zeros(pixels.size, np.float32)
-    span = range(-SURFACE_PATCH_PX, SURFACE_PATCH_PX + 1)
-    for dy in span:
-        y = np.clip(rows + dy, 0, height - 1)
-        for dx in span:
-            x = np.clip(columns + dx, 0, width - 1)
-            matched = x - values
-            x0 = np.floor(matched).astype(np.intp)
-            inside = (x0 >= 0) & (x0 + 1 < width)
-            x0 = np.clip(x0, 0, width - 2)
-            weight = (matched - x0).astype(np.float32)[:, None]
-            seen = right[y, x0] * (1 - weight) + right[y, x0 + 1] * weight
-            difference = np.abs(left[y, x].astype(np.float32) - seen).sum(axis=1)
-            cost += np.where(inside, difference, np.float32(OUTSIDE_COST))
+    for column in patch.T:
+        cost += column
     return cost
 
 

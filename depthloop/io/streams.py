@@ -18,21 +18,43 @@ DEPTH = 2  # frames read ahead / writes pending
 
 
 def prefetched(
-    items: Iterable[Item], load: Callable[[Item], Loaded], depth: int = DEPTH
+    items: Iterable[Item],
+    load: Callable[[Item], Any],
+    depth: int = DEPTH,
+    then: Callable[[Any], Loaded] | None = None,
 ) -> Generator[tuple[Item, Future[Loaded]], None, None]:
     """Yield ``(item, future of load(item))`` in order while the next ``depth`` items load in
-    a background thread; ``future.result()`` gives the value or raises the load's error."""
-    with ThreadPoolExecutor(1, thread_name_prefix="read") as pool:
+    a background thread; ``future.result()`` gives the value or raises the load's error.
+
+    With ``then``, the future is of ``then(load(item))``, ``then`` running in a second thread:
+    an item goes through ``then`` while the next one loads (a filler's ``start`` beside the
+    reading of the next frame's PNGs), and an error of either stage is raised by its item's
+    future.
+    """
+    with (
+        ThreadPoolExecutor(1, thread_name_prefix="read") as pool,
+        ThreadPoolExecutor(1, thread_name_prefix="prepare") as second,
+    ):
         pending: deque[tuple[Item, Future[Loaded]]] = deque()
+        loads: deque[Future[Any]] = deque(maxlen=depth + 1)  # the loads that may not have run
+
+        def submit(item: Item) -> Future[Loaded]:
+            loaded = pool.submit(load, item)
+            if then is None:
+                return loaded
+            loads.append(loaded)
+            stage = then
+            return second.submit(lambda: stage(loaded.result()))
+
         try:
             for item in items:
-                pending.append((item, pool.submit(load, item)))
+                pending.append((item, submit(item)))
                 if len(pending) > depth:
                     yield pending.popleft()
             while pending:
                 yield pending.popleft()
         finally:
-            for _, future in pending:
+            for future in (*loads, *(future for _, future in pending)):
                 future.cancel()
 
 

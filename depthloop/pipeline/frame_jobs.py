@@ -119,7 +119,8 @@ def write_jobs(
     ``output`` file, atomically: an error leaves no output. ``fn`` returns codes or a
     ``FilledFrame``; with ``confidence``, its confidence goes to the same relative path there.
     With ``start``, the result is ``fn(start(codes, rgb))`` and, in a tree, ``start`` runs for
-    the next frames in the reading thread (a filler's ``start`` and ``finish``).
+    the next frame in a thread of its own while the one after is read (a filler's ``start`` and
+    ``finish``).
     ``replace``: an existing output (for a folder, one depthloop wrote) may be replaced;
     otherwise the run fails and keeps it. A frame of a tree with no measured pixel is skipped:
     the others are written, then ``Incomplete`` names the skipped ones."""
@@ -150,15 +151,13 @@ def write_pipelined(
     the next frames are read (and ``start``ed) and the last ones written; return the skipped
     frames' maps."""
 
-    def load(job: Job) -> tuple:
-        inputs = read_inputs(job)
-        return inputs if start is None else (start(*inputs),)
-
+    # a filler's ``start`` in a thread of its own, beside the reading of the next frames
+    prepare = None if start is None else functools.partial(_started, start)
     skipped: list[Path] = []
     try:
         with (
             BackgroundWriter() as writer,
-            contextlib.closing(prefetched(jobs, load)) as frames,
+            contextlib.closing(prefetched(jobs, read_inputs, then=prepare)) as frames,
             tqdm(total=len(jobs), desc=description, unit="frame") as progress,
         ):
             for job, inputs in frames:
@@ -178,6 +177,11 @@ def write_pipelined(
         sys.stderr.write("\n")
         raise
     return skipped
+
+
+def _started(start: Callable[..., tuple], inputs: tuple) -> tuple:
+    """``fn``'s arguments from a frame's inputs: ``start``'s result, alone."""
+    return (start(*inputs),)
 
 
 def write_tree(

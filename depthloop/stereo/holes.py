@@ -184,7 +184,11 @@ def kinds_of_holes(
     ``kinds_at_holes``."""
     length, before, after, _ = hole_runs(disparity, valid)
     ends = np.cumsum(length)
-    runs, which = np.unique(np.searchsorted(ends, asked, side="right"), return_inverse=True)
+    # each asked hole's run: rising with the holes, so its distinct values need no sort
+    run_of = np.searchsorted(ends, asked, side="right")
+    new_run = np.ones(run_of.size, bool)
+    np.not_equal(run_of[1:], run_of[:-1], out=new_run[1:])
+    runs, which = run_of[new_run], np.cumsum(new_run) - 1
     length, before, after = length[runs], before[runs], after[runs]
     # the textureless test only where the band and the occlusion test leave it to decide
     textureless = np.zeros(runs.size, bool)
