@@ -134,3 +134,49 @@ def test_scale_small_files_runs_dvc_on_a_tiny_folder(tmp_path, monkeypatch, caps
     result = json.loads(capsys.readouterr().out)
     assert result["files"] == 2 and result["status_clean"] and result["status_saw_change"]
     assert result["status_clean_after_commit"]
+
+
+def test_learned_choice_scores_the_default_as_the_default_fill_does(tmp_path, monkeypatch, capsys):
+    from depthloop.fill.stereo import fill_stereo_background
+    from depthloop.io.cityscapes import (
+        decode_disparity,
+        frame_path,
+        read_disparity,
+        read_frame_index,
+        read_rgb,
+        write_frame_index,
+    )
+    from tests.helpers import write_tiny_tree
+    from tools import learned_choice
+
+    data = tmp_path / "data"
+    for tree, counts in [
+        ("prepared", {"train": 2, "test": 2}),
+        ("gen_0", {"train": 2, "test": 2}),
+        ("real", {"test": 2}),
+        ("shifted", {"test": 1}),
+    ]:
+        write_frame_index(data / tree / "frames.csv", write_tiny_tree(data / tree, counts))
+    argv = ["--data", tmp_path, "--train-frames", "2", "--eval-frames", "2", "--steps", "3"]
+    run_tool(learned_choice.main, argv, monkeypatch)
+    rows = [line.split("|")[1:-1] for line in capsys.readouterr().out.splitlines()[2:-1]]
+    cells = {(row[0].strip(), row[1].strip()): row[2:] for row in rows}
+    # the default column is the default fill's hole MAE over every hole of the real frames
+    errors = []
+    for frame in read_frame_index(data / "real" / "frames.csv", ["test"]):
+        views = [
+            read_rgb(frame_path(data / "real", view, frame))
+            for view in ("leftImg8bit", "rightImg8bit")
+        ]
+        disparity, valid = decode_disparity(
+            read_disparity(frame_path(data / "real", "disparity", frame))
+        )
+        truth, truth_valid = decode_disparity(
+            read_disparity(frame_path(data / "real", "disparity_gt", frame))
+        )
+        filled = fill_stereo_background(disparity, valid, *views)
+        errors.append(np.abs(filled - truth)[~valid & truth_valid])
+    default = float(cells[("street renders, ground truth -> real", "pooled")][0])
+    assert default == pytest.approx(np.concatenate(errors).mean(), abs=1e-3)
+    learned, oracle = (cells[("real's own hidden pixels -> real", "pooled")][i] for i in (1, 2))
+    assert float(oracle) <= default + 1e-3 and np.isfinite(float(learned.split()[0]))
