@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TypeVar
 
 from depthloop.data.synthetic.randomised import RandomisedRanges
 from depthloop.errors import run_stage
@@ -11,6 +12,14 @@ from depthloop.io.cityscapes import TREE_ENTRIES
 from depthloop.io.outputs import check_stage_outputs
 from depthloop.params import load_params
 from depthloop.pipeline.synthesize_randomised import synthesize_randomised
+
+T = TypeVar("T")
+
+
+def low_high(values: list[T]) -> tuple[T, T]:
+    """A params.yaml range ``[low, high]`` (two values: ``load_params`` checks it) as a pair."""
+    low, high = values
+    return low, high
 
 
 def main() -> None:
@@ -20,11 +29,11 @@ def main() -> None:
     check_stage_outputs([], folders=[(args.out, TREE_ENTRIES)])
     section = load_params().randomised
     ranges = RandomisedRanges(
-        fx_px=tuple(section.fx_px),
-        baseline_m=tuple(section.baseline_m),
-        nearest_disparity_px=tuple(section.nearest_disparity_px),
-        background_disparity_px=tuple(section.background_disparity_px),
-        objects=tuple(section.objects),
+        fx_px=low_high(section.fx_px),
+        baseline_m=low_high(section.baseline_m),
+        nearest_disparity_px=low_high(section.nearest_disparity_px),
+        background_disparity_px=low_high(section.background_disparity_px),
+        objects=low_high(section.objects),
         plain_probability=section.plain_probability,
     )
     summary = synthesize_randomised(

@@ -35,7 +35,7 @@ def main() -> None:
         raise DepthloopError(
             f"--name {args.name}: not a key of guided.supervisions {list(section.supervisions)}"
         )
-    extra_trees = ()
+    extra_trees: tuple[Path, ...] = ()
     if section.use_randomised:
         if args.randomised is None:
             raise DepthloopError(

@@ -214,7 +214,8 @@ def filler(loaded: LoadedModel, backend: str, session: ort.InferenceSession | No
 
 def layout_copy(loaded: LoadedModel, memory_format: torch.memory_format) -> LoadedModel:
     """A copy of ``loaded`` whose weights are in ``memory_format``."""
-    model = copy.deepcopy(loaded.model).to(memory_format=memory_format)
+    # Module.to takes memory_format (torch's docs); its type stubs do not list it
+    model = copy.deepcopy(loaded.model).to(memory_format=memory_format)  # type: ignore[call-overload]
     return dataclasses.replace(loaded, model=model)
 
 
@@ -239,6 +240,8 @@ def network_rows(
             layout = torch.channels_last if "channels_last" in backend else torch.contiguous_format
             model, session = layout_copy(loaded, layout), None
         fn = filler(model, backend, session)
-        calls = {batch: functools.partial(fn, frames[:batch]) for batch in batches}
+        calls: dict[int, Callable[[], object]] = {
+            batch: functools.partial(fn, frames[:batch]) for batch in batches
+        }
         rows.append(Row(name, backend, calls, target_ms, parameter_count(loaded)))
     return rows

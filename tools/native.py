@@ -32,7 +32,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import cast
 
 import cv2
 import numpy as np
@@ -202,11 +204,11 @@ def native_rows(
                 runs[name].append(((written[-1] - written[0]) / (frames - 1), written[0], peak))
     report: dict[str, float] = {}
     for name, samples in runs.items():
-        per_frame, startup, peak = zip(*samples, strict=True)
+        per_frame, startups, peaks = zip(*samples, strict=True)
         report[f"{name}_native_s_per_frame"] = statistics.median(per_frame)
         report[f"{name}_native_min_s_per_frame"] = min(per_frame)
-        report[f"{name}_native_startup_s"] = statistics.median(startup)
-        report[f"{name}_native_peak_rss_mb"] = max(peak)
+        report[f"{name}_native_startup_s"] = statistics.median(startups)
+        report[f"{name}_native_peak_rss_mb"] = max(peaks)
     return report
 
 
@@ -280,6 +282,11 @@ def guided_pieces(
     filled, confidence = mixture_at_holes(
         codes, holes, hole_candidates, raw, scale, fraction, fixed
     )
+
+    def write_pair(work: Path) -> None:
+        write_png(work / "d.png", filled)
+        write_png(work / "c.png", encode_confidence(confidence))
+
     with tempfile.TemporaryDirectory(prefix="pieces-") as work:
         # the pieces of ``guided_prepare`` (without the band match) and ``guided_finish``
         pieces = {
@@ -294,10 +301,7 @@ def guided_pieces(
             "mixture_at_holes": lambda: mixture_at_holes(
                 codes, holes, hole_candidates, raw, scale, fraction, fixed
             ),
-            "write_png_pair": lambda: (
-                write_png(Path(work) / "d.png", filled),
-                write_png(Path(work) / "c.png", encode_confidence(confidence)),
-            ),
+            "write_png_pair": lambda: write_pair(Path(work)),
         }
         times = {}
         for name, piece in pieces.items():
@@ -311,20 +315,21 @@ def guided_pieces(
     return times
 
 
-def floor_ratios(report: dict[str, float]) -> dict[str, float]:
+def floor_ratios(report: Mapping[str, object]) -> dict[str, float]:
     """``<method>_native_floor_ratio``: each method's time per frame over the I/O floor's
     (which reads all three PNGs); ``<method>_native_own_floor_ratio``: over the floor that
     reads what the method reads (``OWN_FLOORS``), where the report has it."""
     suffix = "_native_s_per_frame"
-    floor = report[IO_FLOOR + suffix]
+    times = {key: cast(float, value) for key, value in report.items() if key.endswith(suffix)}
+    floor = times[IO_FLOOR + suffix]
     ratios = {}
-    for key, seconds in report.items():
+    for key, seconds in times.items():
         method = key.removesuffix(suffix)
-        if key.endswith(suffix) and not key.startswith(IO_FLOOR):
+        if not key.startswith(IO_FLOOR):
             ratios[f"{method}_native_floor_ratio"] = seconds / floor
             own = OWN_FLOORS.get(method, "") + suffix
-            if own in report:
-                ratios[f"{method}_native_own_floor_ratio"] = seconds / report[own]
+            if own in times:
+                ratios[f"{method}_native_own_floor_ratio"] = seconds / times[own]
     return ratios
 
 

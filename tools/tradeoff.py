@@ -14,6 +14,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import torch
 
@@ -151,9 +152,9 @@ def tradeoff(
                 result |= train_and_score(data, model_args, Path(workdir))
             results.append(result)
     if data is not None:
-        reference = results[0]["accuracy"]
+        reference = cast(float, results[0]["accuracy"])  # set by train_and_score
         for result in results:
-            result["accuracy_loss"] = reference - result["accuracy"]
+            result["accuracy_loss"] = reference - cast(float, result["accuracy"])
     return results
 
 
