@@ -13,6 +13,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -54,7 +55,7 @@ def save_tiny_checkpoint(
     """Save a test model as the stages do (completion checkpoints without RGB)."""
     from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, save_checkpoint
 
-    extra = {"use_rgb": False} if kind == COMPLETION_KIND else {}
+    extra: dict[str, Any] = {"use_rgb": False} if kind == COMPLETION_KIND else {}
     if kind == GUIDED_KIND:
         extra = {"residual_fraction": 0.25}
     save_checkpoint(
@@ -79,8 +80,8 @@ def tiny_guided_checkpoint(path: Path, input_size: tuple = (32, 16)) -> Path:
     from depthloop.network.unet import UNet
 
     torch.manual_seed(0)
-    args = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS, "base_width": 4}
-    args |= {"depth": 2, "separable": True}
+    args: dict[str, Any] = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS}
+    args |= {"base_width": 4, "depth": 2, "separable": True}
     return save_tiny_checkpoint(path, UNet(**args).eval(), GUIDED_KIND, args, input_size, 1.0)
 
 
@@ -96,13 +97,20 @@ def tiny_confidence_table(
     from depthloop.fill.confidence import TABLE_VERSION
     from depthloop.fill.filler import CLASSICAL_FILLS
 
-    entry = {"two_sided": [[expected_px]], "one_sided": [[expected_px]]}
+    entry: dict[str, Any] = {"two_sided": [[expected_px]], "one_sided": [[expected_px]]}
     data = {"version": TABLE_VERSION, "distance_edges": [], "gap_edges": [], "spread_edges": []}
     entry |= {"remeasured": remeasured_px, "nearby_surface": nearby_surface_px}
     fills = dict.fromkeys(CLASSICAL_FILLS, entry)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data | {"fills": fills}))
     return path
+
+
+def output_bias(model) -> Any:
+    """The bias of a U-Net's output convolution (``outc``: a 1x1 convolution with a bias)."""
+    bias = model.outc.bias
+    assert bias is not None, "the output convolution has a bias"
+    return bias
 
 
 def tiny_loop_checkpoint(path: Path, seed: int = 0) -> Path:
@@ -113,10 +121,11 @@ def tiny_loop_checkpoint(path: Path, seed: int = 0) -> Path:
     from depthloop.network.unet import UNet
 
     torch.manual_seed(seed)
-    args = {"in_channels": 3, "out_channels": 1, "base_width": 4, "depth": 2, "separable": False}
+    args: dict[str, Any] = {"in_channels": 3, "out_channels": 1, "base_width": 4, "depth": 2}
+    args["separable"] = False
     model = UNet(**args)
     with torch.no_grad():
-        model.outc.bias.fill_(0.2)  # predictions around 6 px: most holes get a value
+        output_bias(model).fill_(0.2)  # predictions around 6 px: most holes get a value
     save_checkpoint(
         path,
         model,
@@ -363,9 +372,9 @@ class ForkedRun:
         self.log = logs / f"run{len(list(logs.iterdir()))}.log"
         self.err_log = self.log.with_suffix(".err") if separate_stderr else None
         self.timeout_s = timeout_s
+        err_log = None if self.err_log is None else str(self.err_log)
         args = ([str(a) for a in argv], str(cwd), str(self.log), stage, umask, threads, setup)
-        args += (None if self.err_log is None else str(self.err_log),)
-        self.process = context.Process(target=forked_child, args=args)
+        self.process = context.Process(target=forked_child, args=(*args, err_log))
         self.process.start()
 
     def wait(self) -> int:

@@ -17,6 +17,7 @@ import signal
 import sys
 import time
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pytest
@@ -34,6 +35,7 @@ from tests.helpers import (
     ForkedRun,
     base_params,
     forkserver,
+    output_bias,
     prepare_args,
     save_tiny_checkpoint,
     shown,
@@ -79,7 +81,7 @@ def save(path: Path, kind: str, args: dict) -> Path:
     torch.manual_seed(0)
     model = UNet(**args).eval()
     with torch.no_grad():
-        model.outc.bias.fill_(0.2)  # about 6 px: holes get a positive value
+        output_bias(model).fill_(0.2)  # about 6 px: holes get a positive value
     save_tiny_checkpoint(path, model, kind, args, MODEL_SIZE, 32.0)
     if args["in_channels"] == 5:  # completion with RGB: what the stage stores for use_rgb
         raw = torch.load(path, weights_only=True)
@@ -100,7 +102,9 @@ def one_disparity(work: Path) -> Path:
     return frame_path(tree(work), "disparity", Frame("test", "city1", 0, 0))
 
 
-def assert_refused(result: Run, code: int, path, problem: str, prog: str = "depthloop") -> None:
+def assert_refused(
+    result: ForkedRun, code: int, path, problem: str, prog: str = "depthloop"
+) -> None:
     assert result.wait() == code, result.output
     assert "Traceback" not in result.output, result.output
     assert result.last_line.startswith(f"{prog}: error: {shown(path)}: "), result.last_line
@@ -191,7 +195,7 @@ def test_split_that_is_a_path_is_refused(work, tmp_path, command, split):
 # ----------------------------------------------------- 4. two runs on one OUTPUT at once
 
 
-def wait_for_temporary(folder: Path, name: str, run: Run, files: bool) -> Path:
+def wait_for_temporary(folder: Path, name: str, run: ForkedRun, files: bool) -> Path:
     """Poll until ``run``'s temporary of ``folder/name`` exists (and holds a PNG if ``files``)."""
     deadline = time.monotonic() + CASE_TIMEOUT_S
     while time.monotonic() < deadline and run.process.is_alive():
@@ -308,7 +312,7 @@ def test_tree_with_a_non_utf8_name_is_refused(work, tmp_path):
     refuse_case(work, tmp_path, argv, bad, "name is not valid UTF-8; rename it")
 
 
-def run_prepare(work: Path, tmp_path: Path) -> tuple[Run, dict]:
+def run_prepare(work: Path, tmp_path: Path) -> tuple[ForkedRun, dict]:
     """Start the prepare stage on the work tree; return it and the tree's snapshot before."""
     params = base_params()
     params["data"] |= {"source": "cityscapes", "root": str(tree(work)), "splits": ["val", "test"]}
@@ -494,7 +498,7 @@ def run_in_process(argv: list) -> int:
     try:
         cli_main([str(arg) for arg in argv])
     except SystemExit as exit_:
-        return exit_.code
+        return cast(int, exit_.code)  # argparse and the command exit with an int
     return 0
 
 

@@ -12,6 +12,7 @@ import functools
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -26,6 +27,7 @@ from depthloop.pipeline.frame_jobs import Job
 from tests.helpers import (
     ForkedRun,
     forkserver,
+    output_bias,
     save_tiny_checkpoint,
     snapshot,
     tiny_confidence_table,
@@ -52,7 +54,7 @@ def without(entries: dict[str, str], top: str) -> dict[str, str]:
     return {k: v for k, v in entries.items() if k != top and not k.startswith(top + os.sep)}
 
 
-def refused(result: Run, code: int, path, problem: str) -> None:
+def refused(result: ForkedRun, code: int, path, problem: str) -> None:
     assert result.wait() == code, result.output
     assert "Traceback" not in result.output, result.output
     assert result.last_line.startswith(f"depthloop: error: {path}: "), result.last_line
@@ -63,7 +65,7 @@ def save(path: Path, kind: str, args: dict) -> Path:
     torch.manual_seed(0)
     model = UNet(**args).eval()
     with torch.no_grad():
-        model.outc.bias.fill_(0.2)  # about 6 px: holes get a positive value
+        output_bias(model).fill_(0.2)  # about 6 px: holes get a positive value
     return save_tiny_checkpoint(path, model, kind, args, MODEL_SIZE, 32.0)
 
 
@@ -297,7 +299,8 @@ def tiny_map(work: Path, height: int, width: int) -> list:
     codes[::2, -1] = 3 * 256 + 1
     view = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
     paths = [work / f"tiny_{name}.png" for name in ("map", "left", "right")]
-    for path, image in zip(paths, (codes, view, view), strict=True):
+    images: list[np.ndarray] = [codes, view, view]
+    for path, image in zip(paths, images, strict=True):
         write_png(path, image)
     return [paths[0], "--rgb", paths[1], "--right", paths[2]]
 
@@ -358,7 +361,8 @@ def write_decoy(root: Path) -> None:
     for path in (root / "cityscapes").rglob("*_disparity.png"):
         write_png(path, tiny_frame_arrays(99)[1])  # other maps
     torch.manual_seed(5)
-    args = {"in_channels": 3, "out_channels": 1, "base_width": 4, "depth": 2, "separable": False}
+    args: dict[str, Any] = {"in_channels": 3, "out_channels": 1, "base_width": 4, "depth": 2}
+    args["separable"] = False
     save_tiny_checkpoint(
         root / "models" / "unet.pt", UNet(**args), LOOP_KIND, args, MODEL_SIZE, 9.0
     )

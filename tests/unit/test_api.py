@@ -26,7 +26,9 @@ from tests.helpers import (
 def readme_example() -> str:
     """The first ```python block under the README's ``## Python API`` heading."""
     section = (ROOT / "README.md").read_text().split("## Python API", 1)[1]
-    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    match = re.search(r"```python\n(.*?)```", section, re.S)
+    assert match is not None, "the README's Python API section holds a python block"
+    return match.group(1)
 
 
 def test_readme_example_fills_a_frame_as_written(tmp_path, monkeypatch):

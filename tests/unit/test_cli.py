@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -28,6 +29,7 @@ from depthloop.network.unet import UNet
 from tests.helpers import (
     ROOT,
     TINY_CAMERA,
+    output_bias,
     save_tiny_checkpoint,
     tiny_confidence_table,
     tiny_frame_arrays,
@@ -46,14 +48,14 @@ FRAMES = [Frame("test", "lindau", 0, 0), Frame("val", "ulm", 3, 7)]
 def tiny_checkpoint(path: Path, kind: str, in_channels: int, constant: float | None = None):
     """A random tiny U-Net checkpoint; ``constant`` makes its output that value everywhere."""
     torch.manual_seed(0)
-    args = {"in_channels": in_channels, "out_channels": 1, "base_width": 4, "depth": 2}
-    args["separable"] = False
+    args: dict[str, Any] = {"in_channels": in_channels, "out_channels": 1, "base_width": 4}
+    args |= {"depth": 2, "separable": False}
     model = UNet(**args).eval()
     with torch.no_grad():
-        model.outc.bias.fill_(0.2)  # about 6 px: most holes get a positive prediction
+        output_bias(model).fill_(0.2)  # about 6 px: most holes get a positive prediction
         if constant is not None:
             model.outc.weight.zero_()
-            model.outc.bias.fill_(constant)
+            output_bias(model).fill_(constant)
     return save_tiny_checkpoint(path, model, kind, args, MODEL_SIZE, TARGET_SCALE)
 
 
@@ -462,7 +464,9 @@ def test_onnxruntime_and_torch_fill_a_tree_within_one_code(tree, tmp_path):
 def read_disparity_bytes(png: bytes) -> np.ndarray:
     import cv2
 
-    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+    decoded = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert decoded is not None, "a PNG the command wrote decodes"
+    return decoded
 
 
 def test_a_right_view_of_another_size_is_named_and_nothing_is_written(tree, tmp_path, capsys):

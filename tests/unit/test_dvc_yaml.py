@@ -18,7 +18,7 @@ def module_path(module: str) -> str:
 
 
 def _is_project(module: str | None) -> bool:
-    return bool(module) and module.split(".")[0] in PROJECT_PACKAGES
+    return module is not None and module.split(".")[0] in PROJECT_PACKAGES
 
 
 def project_imports(module: str, seen: set[str] | None = None) -> set[str]:
@@ -32,7 +32,7 @@ def project_imports(module: str, seen: set[str] | None = None) -> set[str]:
         return seen
     seen.add(path)
     for node in ast.walk(ast.parse((ROOT / path).read_text())):
-        if isinstance(node, ast.ImportFrom) and _is_project(node.module):
+        if isinstance(node, ast.ImportFrom) and node.module and _is_project(node.module):
             project_imports(node.module, seen)
         elif isinstance(node, ast.Import):
             for alias in node.names:

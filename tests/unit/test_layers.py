@@ -36,8 +36,12 @@ def imported_modules(source: str) -> list[tuple[int, str]]:
     """(line, module) of every project import in ``source``, nested ones included."""
     found = []
     for node in ast.walk(ast.parse(source)):
-        names = [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 else []
-        names += [alias.name for alias in node.names] if isinstance(node, ast.Import) else []
+        if isinstance(node, ast.ImportFrom) and node.level == 0:
+            names = [node.module]
+        elif isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        else:
+            continue
         found += [(node.lineno, n) for n in names if n and n.split(".")[0] in PROJECT_PACKAGES]
     return found
 

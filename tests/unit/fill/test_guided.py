@@ -3,6 +3,8 @@ classical fills it is measured against (background, weighted median)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 import torch
@@ -73,8 +75,8 @@ def plane(height: int = 24, width: int = 40, seed: int = 0):
 
 def tiny_guided(seed: int = 0) -> LoadedModel:
     torch.manual_seed(seed)
-    args = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS, "base_width": 4}
-    args |= {"depth": 2, "separable": True}
+    args: dict[str, Any] = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS}
+    args |= {"base_width": 4, "depth": 2, "separable": True}
     model = UNet(**args).eval()
     return LoadedModel(model, GUIDED_KIND, args, 1.0, (40, 24), {}, {"residual_fraction": 0.25})
 

@@ -5,15 +5,16 @@ from __future__ import annotations
 import dataclasses
 import re
 from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
-from torch import nn
 
 from depthloop.errors import DepthloopError
 from depthloop.network import checkpoint as checkpoint_module
 from depthloop.network.checkpoint import build_model, load_checkpoint, save_checkpoint
 from depthloop.network.unet import UNet
+from tests.helpers import output_bias
 
 torch.set_num_threads(1)
 
@@ -33,8 +34,8 @@ def trained_model() -> UNet:
     return model.eval()
 
 
-def save(path: Path, model: nn.Module, **overrides) -> None:
-    values = {
+def save(path: Path, model: Any, **overrides) -> None:
+    values: dict[str, Any] = {
         "kind": "completion_unet",
         "model_args": MODEL_ARGS,
         "target_scale": 64.0,
@@ -198,7 +199,7 @@ def test_target_scale_must_be_positive_and_finite(
 
 def test_non_finite_weights_are_refused_before_writing(tmp_path: Path, trained_model: UNet) -> None:
     with torch.no_grad():
-        trained_model.outc.bias.fill_(float("nan"))
+        output_bias(trained_model).fill_(float("nan"))
     with pytest.raises(ValueError, match=r"weights \['outc.bias'\] hold NaN or inf; not saved"):
         save(tmp_path / "model.pt", trained_model)
     assert list(tmp_path.iterdir()) == []

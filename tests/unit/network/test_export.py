@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import onnx
@@ -28,8 +29,8 @@ TARGET_SCALE = 32.0
 def tiny_checkpoint(path: Path, kind: str, in_channels: int, separable: bool) -> Path:
     """A tiny U-Net with non-trivial BatchNorm statistics, so eval differs from train mode."""
     torch.manual_seed(1)
-    args = {"in_channels": in_channels, "out_channels": 1, "base_width": 4, "depth": 2}
-    args["separable"] = separable
+    args: dict[str, Any] = {"in_channels": in_channels, "out_channels": 1, "base_width": 4}
+    args |= {"depth": 2, "separable": separable}
     model = UNet(**args).train()
     with torch.no_grad():
         model(torch.rand(4, in_channels, 16, 32) * 3.0)  # moves the running stats

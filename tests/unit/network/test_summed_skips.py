@@ -21,6 +21,7 @@ def trained_unet(in_channels: int, separable: bool) -> UNet:
     with torch.no_grad():
         for module in model.modules():
             if isinstance(module, torch.nn.BatchNorm2d):
+                assert module.running_mean is not None and module.running_var is not None
                 module.weight.uniform_(0.5, 1.5)
                 module.bias.uniform_(-0.3, 0.3)
                 module.running_mean.uniform_(-0.5, 0.5)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from typing import Any
 
 import pytest
 import torch
@@ -19,6 +20,7 @@ def randomize_batchnorm(model: nn.Module, seed: int = 0) -> nn.Module:
     for module in model.modules():
         if isinstance(module, nn.BatchNorm2d):
             size = module.num_features
+            assert module.running_mean is not None and module.running_var is not None
             module.running_mean.copy_(torch.randn(size, generator=generator) * 0.1)
             module.running_var.copy_(torch.rand(size, generator=generator) + 0.5)
             module.weight.data.copy_(torch.rand(size, generator=generator) + 0.5)
@@ -43,7 +45,8 @@ def test_out_channels_and_widths_follow_base_width() -> None:
     model = UNet(in_channels=3, out_channels=2, base_width=4, depth=3)
     assert model(torch.randn(1, 3, 16, 16)).shape == (1, 2, 16, 16)
     # The deepest encoder level is base_width * 2**depth wide.
-    assert model.downs[-1][1][1][0].out_channels == 4 * 2**3
+    deepest: Any = model.downs[-1]  # Down: pooling, then the DoubleConv of ConvBlocks
+    assert deepest[1][1][0].out_channels == 4 * 2**3
     assert len(model.downs) == len(model.ups) == 3
 
 
@@ -55,12 +58,14 @@ def test_up_pads_to_odd_skip_and_keeps_matching_sizes() -> None:
 
 def test_blocks_follow_their_recipes() -> None:
     block = DoubleConv(3, 8)
-    assert [type(m) for m in block[0]] == [nn.Conv2d, nn.BatchNorm2d, nn.ReLU]
+    first: Any = block[0]
+    assert [type(m) for m in first] == [nn.Conv2d, nn.BatchNorm2d, nn.ReLU]
     assert len(block) == 2 and isinstance(block[1], ConvBlock)
     assert isinstance(Down(3, 8)[0], nn.MaxPool2d)
     assert Down(3, 8)(torch.randn(1, 3, 9, 9)).shape == (1, 8, 4, 4)
     assert OutConv(8, 1).kernel_size == (1, 1)
-    depthwise, pointwise = ConvBlock(4, 8, separable=True)[0]
+    convolutions: Any = ConvBlock(4, 8, separable=True)[0]
+    depthwise, pointwise = convolutions
     assert depthwise.groups == 4 and depthwise.kernel_size == (3, 3)
     assert pointwise.kernel_size == (1, 1) and pointwise.out_channels == 8
 
@@ -74,7 +79,8 @@ def test_backward_gives_finite_gradients_everywhere(separable: bool) -> None:
     for name, parameter in model.named_parameters():
         assert parameter.grad is not None, name
         assert torch.isfinite(parameter.grad).all(), name
-    assert any(parameter.grad.abs().sum() > 0 for parameter in model.parameters())
+    grads = [parameter.grad for parameter in model.parameters() if parameter.grad is not None]
+    assert any(grad.abs().sum() > 0 for grad in grads)
 
 
 @pytest.mark.parametrize("separable", [False, True])
@@ -85,7 +91,8 @@ def test_channels_last_matches_contiguous(separable: bool) -> None:
     batch = torch.randn(2, 2, 23, 37)
     with torch.no_grad():
         expected = model(batch)
-        model = model.to(memory_format=torch.channels_last)
+        # Module.to takes memory_format (torch's docs); its type stubs do not list it
+        model = model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         actual = model(batch.contiguous(memory_format=torch.channels_last))
     assert actual.shape == expected.shape
     torch.testing.assert_close(actual, expected, rtol=1e-4, atol=1e-5)
@@ -133,7 +140,7 @@ def test_onnx_export_matches_torch(separable: bool) -> None:
     torch.onnx.export(
         model,
         (batch,),
-        buffer,
+        buffer,  # type: ignore[arg-type]  # a file object, as torch's docs allow
         opset_version=17,
         dynamo=False,
         input_names=["x"],

@@ -6,6 +6,7 @@ import json
 import shutil
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -45,7 +46,7 @@ from depthloop.pipeline.evaluate import (
     protocol_agreement,
 )
 from stages import evaluate as evaluate_stage
-from tests.helpers import ROOT
+from tests.helpers import ROOT, output_bias
 
 WIDTH, HEIGHT = 48, 32
 TEST_FRAMES = 3
@@ -125,7 +126,7 @@ def tiny_checkpoint(
 ) -> Path:
     """A random small U-Net whose outputs sit around 10 px, so every hole gets a value."""
     torch.manual_seed(0)
-    args = {
+    args: dict[str, Any] = {
         "in_channels": in_channels,
         "out_channels": out_channels,
         "base_width": 4,
@@ -135,7 +136,7 @@ def tiny_checkpoint(
     model = UNet(**args)
     with torch.no_grad():
         model.outc.weight.mul_(0.1)
-        model.outc.bias.fill_(0.3)
+        output_bias(model).fill_(0.3)
     save_checkpoint(
         path,
         model,
