@@ -124,6 +124,8 @@ def table_finish(
     default_there = ~np.isnan(fixed)
     if gated:
         confidence.ravel()[holes[default_there]] = confidence_from_scale(expected[default_there])
+        # the background fill itself, not the filler's background candidate: in rows with no
+        # measurement the candidate holds OpenCV's nearest measurement, the fill the exact one
         default = fill_background(disparity, valid).ravel()[holes]
         default[default_there] = fixed[default_there]
         return gate_fills(guided, confidence, default, expected, holes)

@@ -33,7 +33,7 @@ from depthloop.stereo.holes import OTHER, band_widths, kinds_of_holes
 from depthloop.stereo.matcher import SGBM_LR_MAX_DIFF_PX, measure_disparity
 
 StereoFill = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-# a stereo fill's second half: (filled, the holes that took a surface seen through a gap)
+# a stereo fill's second half: (filled, the holes that took another surface nearby)
 StereoCompletion = Callable[
     [np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]
 ]

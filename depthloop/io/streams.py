@@ -43,7 +43,7 @@ def prefetched(
             if then is None:
                 return loaded
             loads.append(loaded)
-            stage = then
+            stage = then  # bound for the lambda, which runs in the second thread later
             return second.submit(lambda: stage(loaded.result()))
 
         try:
