@@ -117,6 +117,8 @@ stages:
       - depthloop/pipeline/calibrate.py
       - depthloop/stereo/holes.py
       - depthloop/stereo/matcher.py
+      - depthloop/data/guided_dataset.py
+      - depthloop/fill/level.py
     params:
       - confidence
     outs:
@@ -417,6 +419,8 @@ stages:
       - depthloop/stereo/holes.py
       - depthloop/network/unet.py
       - depthloop/pipeline/fill_guided.py
+      - depthloop/data/guided_dataset.py
+      - depthloop/fill/level.py
     outs:
       - data/guided
       - data/guided_confidence
@@ -512,6 +516,7 @@ stages:
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
       - depthloop/data/guided_dataset.py
+      - depthloop/fill/level.py
     params:
       - evaluate
       - completion.timing_frames
@@ -569,6 +574,7 @@ stages:
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
       - depthloop/data/guided_dataset.py
+      - depthloop/fill/level.py
     params:
       - evaluate
       - completion.timing_frames
@@ -626,6 +632,7 @@ stages:
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
       - depthloop/data/guided_dataset.py
+      - depthloop/fill/level.py
     params:
       - evaluate
       - completion.timing_frames

@@ -12,6 +12,7 @@ appear complete or not at all.
 from __future__ import annotations
 
 import argparse
+import math
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
@@ -60,6 +61,7 @@ def fill_command(args: argparse.Namespace) -> str:
         runtime=args.runtime,
         confidence_table=args.confidence_table,
         gated=args.gated,
+        confidence_level=args.confidence_level,
     ).summary
 
 
@@ -110,6 +112,16 @@ def _positive(text: str) -> int:
     value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
     return value
 
 
@@ -177,6 +189,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=_path,
         help="the expected-error table calibrate_confidence writes (default "
         "models/confidence.json): read by --confidence and --gated",
+    )
+    fill.add_argument(
+        "--confidence-level",
+        type=_positive_float,
+        help="state the table's expected errors at this multiple of its calibration frames' "
+        "(1: as calibrated); default: the input's own level, measured on up to 16 of its frames "
+        "(their measured pixels hidden like their holes, filled by the table's fill)",
     )
     fill.add_argument(
         "--gated",

@@ -7,6 +7,7 @@ The methods and both scoring protocols are described in ``depthloop.pipeline.eva
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import cv2
@@ -28,6 +29,7 @@ from depthloop.pipeline.evaluate import (
     evaluate,
     guided_methods,
     network_methods,
+    tree_levels,
     write_panels,
 )
 from depthloop.stereo.holes import has_right_views
@@ -83,15 +85,18 @@ def main() -> None:
     if args.adapted is not None:
         guided["adapted"] = load_checkpoint(args.adapted, GUIDED_KIND)
     table = None if args.confidence_table is None else load_confidence_table(args.confidence_table)
+    right = has_right_views(args.prepared)
+    # the table at the scored tree's own level, as depthloop fill --confidence states it
+    levels = None if table is None else tree_levels(args.prepared, args.gen0, table, right)
     methods = (
-        baseline_methods(has_right_views(args.prepared), table)
+        baseline_methods(right, table, levels)
         | network_methods(
             load_checkpoint(args.loop_model, LOOP_KIND),
             load_checkpoint(args.completion_model, COMPLETION_KIND),
             args.final,
             device,
         )
-        | guided_methods(guided, device, table)
+        | guided_methods(guided, device, table, levels, right)
     )
     metrics, panels = evaluate(
         args.prepared,
@@ -104,6 +109,10 @@ def main() -> None:
         frame_panels=args.frame_panels,
         group_by_city=args.group_by_city,
     )
+    if levels is not None:
+        metrics["confidence_levels"] = {
+            name: dataclasses.asdict(level) for name, level in levels.items()
+        }
     metrics["threads"] = torch.get_num_threads()
     metrics["opencv_threads"] = cv2.getNumThreads()
     write_json(args.metrics, metrics)
@@ -112,6 +121,8 @@ def main() -> None:
         row = metrics[name]
         scores = [f"{key} {row[key]:.4g}" for key in ("hole_mae_px", "hidden_mae_px") if key in row]
         print(f"evaluate {name}: " + ", ".join([*scores, f"ms {row['ms_per_frame']:.3g}"]))
+    for name, level in (levels or {}).items():
+        print(f"evaluate {level.describe(name)}")
     print("evaluate protocol: " + ", ".join(f"{k} {v:.4g}" for k, v in metrics["protocol"].items()))
     for city, group in metrics.get("groups", {}).items():
         scores = [f"{name} {group[name].get('hole_mae_px', float('nan')):.4g}" for name in methods]

@@ -90,16 +90,20 @@ def tiny_confidence_table(
     expected_px: float = 1.0,
     remeasured_px: float | None = 0.5,
     nearby_surface_px: float | None = None,
+    hidden_mae_px: float | None = None,
 ) -> Path:
     """A confidence table (one bin) in which every classical fill expects ``expected_px`` of
     error at every hole, ``remeasured_px`` at a pixel matched again and ``nearby_surface_px``
-    at a hole that took another surface nearby, as calibrate_confidence writes one."""
+    at a hole that took another surface nearby, as calibrate_confidence writes one; with
+    ``hidden_mae_px`` its fills' MAE at hidden measurements (a tree's level is measured against
+    it; None: every tree is at level 1)."""
     from depthloop.fill.confidence import TABLE_VERSION
     from depthloop.fill.filler import CLASSICAL_FILLS
 
     entry: dict[str, Any] = {"two_sided": [[expected_px]], "one_sided": [[expected_px]]}
     data = {"version": TABLE_VERSION, "distance_edges": [], "gap_edges": [], "spread_edges": []}
     entry |= {"remeasured": remeasured_px, "nearby_surface": nearby_surface_px}
+    entry |= {"hidden_mae": hidden_mae_px}
     fills = dict.fromkeys(CLASSICAL_FILLS, entry)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data | {"fills": fills}))

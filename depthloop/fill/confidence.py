@@ -36,10 +36,19 @@ pixels is their MAE; a bin with fewer than ``min_pixels`` pixels takes its row's
 or distance bin over every spread; the fill's whole mean where the row is short too).
 ``expected_error`` reads it back; the confidence is ``1 / (1 + b)``, the guided filler's
 encoding (``depthloop.network.guided_encoding.confidence_from_scale``), 1 at measured pixels.
+
+The table's level is the calibration frames'; a tree's own holes may be easier or harder. Each
+fill's entry also holds its MAE at the calibration frames' measured pixels hidden in their own
+kinds of hole (``hidden_mae``), and ``depthloop.fill.level`` measures the same on the tree a
+fill completes: their ratio is the tree's ``level``, and the table ``at_level`` states every
+expected error times it (``expected_error``). ``fitted_error`` is the table as fitted: the gate
+(``depthloop.fill.gated``) compares it with the guided filler's own error, which knows no tree's
+level either.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,7 +60,7 @@ from depthloop.classical import hole_runs
 from depthloop.errors import file_error
 from depthloop.network.guided_encoding import candidate_fills
 
-TABLE_VERSION = 3  # bumped when the JSON layout changes; an older table is refused
+TABLE_VERSION = 4  # bumped when the JSON layout changes; an older table is refused
 
 
 @dataclass(frozen=True)
@@ -142,20 +151,31 @@ class FillTable:
     """One fill's expected |error| (px) by bin: ``two_sided[gap bin, spread bin]``,
     ``one_sided[distance bin, spread bin]``, ``remeasured`` (a matcher's error; None for a
     fill that matches nothing again) and ``nearby_surface`` (at the holes that took another
-    surface nearby; None for a fill that takes none)."""
+    surface nearby; None for a fill that takes none); ``hidden_mae``: its MAE (px) at the
+    calibration frames' measured pixels hidden in their kinds of hole, the reference of a
+    tree's level (None: not measured, the level stays 1)."""
 
     two_sided: np.ndarray  # float64 (gap bins, spread bins)
     one_sided: np.ndarray  # float64 (distance bins, spread bins)
     remeasured: float | None = None
     nearby_surface: float | None = None
+    hidden_mae: float | None = None
 
 
 @dataclass(frozen=True)
 class ConfidenceTable:
-    """The ``bins`` and a ``FillTable`` per classical fill, by name."""
+    """The ``bins`` and a ``FillTable`` per classical fill, by name; ``level``: the tree's
+    (``depthloop.fill.level``), 1 as fitted on the calibration frames."""
 
     bins: Bins
     fills: dict[str, FillTable]
+    level: float = 1.0
+
+    def at_level(self, level: float) -> ConfidenceTable:
+        """The same table stating its errors at ``level`` (> 0) times the calibration frames'."""
+        if not (np.isfinite(level) and level > 0):
+            raise ValueError(f"a confidence level must be positive, got {level}")
+        return dataclasses.replace(self, level=float(level))
 
     def expected_error(
         self,
@@ -164,9 +184,22 @@ class ConfidenceTable:
         remeasured: np.ndarray | None = None,
         nearby_surface: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Expected |error| (float32 px, shape of the features) of fill ``name``: the table's
-        value for each pixel's bins; ``remeasured`` (bool) pixels take the fill's matcher
-        error, ``nearby_surface`` (bool) ones its error where it took another surface nearby."""
+        """Expected |error| (float32 px, shape of the features) of fill ``name`` on the tree:
+        ``fitted_error`` times the table's ``level``."""
+        fitted = self.fitted_error(name, features, remeasured, nearby_surface)
+        return fitted if self.level == 1.0 else fitted * np.float32(self.level)
+
+    def fitted_error(
+        self,
+        name: str,
+        features: HoleFeatures,
+        remeasured: np.ndarray | None = None,
+        nearby_surface: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Expected |error| (float32 px, shape of the features) of fill ``name`` as fitted on
+        the calibration frames: the table's value for each pixel's bins; ``remeasured`` (bool)
+        pixels take the fill's matcher error, ``nearby_surface`` (bool) ones its error where it
+        took another surface nearby."""
         table = self.fills[name]
         one_sided, row, column = self.bins.index(features)
         expected = np.empty(row.shape, np.float32)
@@ -191,6 +224,7 @@ class ConfidenceTable:
                     "one_sided": table.one_sided.tolist(),
                     "remeasured": table.remeasured,
                     "nearby_surface": table.nearby_surface,
+                    "hidden_mae": table.hidden_mae,
                 }
                 for name, table in self.fills.items()
             },
@@ -222,6 +256,7 @@ def load_confidence_table(path: str | Path) -> ConfidenceTable:
                 np.asarray(entry["one_sided"], np.float64),
                 None if entry["remeasured"] is None else float(entry["remeasured"]),
                 None if entry["nearby_surface"] is None else float(entry["nearby_surface"]),
+                None if entry["hidden_mae"] is None else float(entry["hidden_mae"]),
             )
             for name, entry in data["fills"].items()
         }
@@ -297,9 +332,14 @@ def _bin_means(sums: np.ndarray, counts: np.ndarray, overall: float, min_pixels:
     return np.where(counts >= min_pixels, sums / np.maximum(counts, 1), row_mean[:, None])
 
 
-def fit_table(sums: dict[str, ErrorSums], bins: Bins, min_pixels: int) -> ConfidenceTable:
+def fit_table(
+    sums: dict[str, ErrorSums],
+    bins: Bins,
+    min_pixels: int,
+    hidden_mae: dict[str, float] | None = None,
+) -> ConfidenceTable:
     """The table of mean |error| per bin from ``sums`` (see the module doc for bins
-    with fewer than ``min_pixels`` pixels)."""
+    with fewer than ``min_pixels`` pixels), with each fill's ``hidden_mae`` where given."""
     fills = {}
     for name, total in sums.items():
         count = total.two_sided_count.sum() + total.one_sided_count.sum()
@@ -309,5 +349,6 @@ def fit_table(sums: dict[str, ErrorSums], bins: Bins, min_pixels: int) -> Confid
         remeasured = total.remeasured / total.remeasured_count if total.remeasured_count else None
         seen = total.nearby_surface_count
         nearby_surface = total.nearby_surface / seen if seen >= min_pixels else None
-        fills[name] = FillTable(two_sided, one_sided, remeasured, nearby_surface)
+        hidden = None if hidden_mae is None else hidden_mae.get(name)
+        fills[name] = FillTable(two_sided, one_sided, remeasured, nearby_surface, hidden)
     return ConfidenceTable(bins, fills)

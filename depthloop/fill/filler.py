@@ -225,19 +225,21 @@ def make_filler(
     runtime: str = "auto",
     confidence_table: str | Path | None = None,
     gated: bool = False,
+    confidence_level: float = 1.0,
 ) -> Filler:
     """The classical fill ``name`` (no ``checkpoint``; with the confidence table at
     ``confidence_table``, if given, it gives its confidence), or ``load_filler`` of
     ``checkpoint`` (a guided one's confidence calibrated by the table at ``confidence_table``,
-    if given, or with ``gated`` gated by it): one recipe in plain values, so a worker process
-    can build the same filler."""
+    if given, or with ``gated`` gated by it), the table stating its errors at
+    ``confidence_level`` (the tree's, ``depthloop.fill.level``): one recipe in plain values, so
+    a worker process can build the same filler."""
     if confidence_table is None:
         if gated:
             raise DepthloopError("gating reads the default fill's expected error: pass its table")
         if checkpoint is None:
             return classical_filler(name)
         return load_filler(checkpoint, device, resize, kind, runtime)
-    table = load_confidence_table(confidence_table)
+    table = load_confidence_table(confidence_table).at_level(confidence_level)
     # a guided filler reads the default fill's entry; a classical fill its own
     needed = GATE_DEFAULT.values() if checkpoint is not None else [name]
     missing = [fill for fill in needed if fill not in table.fills]
@@ -278,12 +280,25 @@ def classical_parts(
         filled, seen = STEREO_COMPLETIONS[name](remeasured, remeasured_valid, rgb, right)
         features = hole_features(remeasured, remeasured_valid)
         return ClassicalParts(filled, features, remeasured_valid & ~valid, seen)
+    filled = classical_fill(name, disparity, valid, rgb, right)
+    return ClassicalParts(filled, hole_features(disparity, valid), None, None)
+
+
+def classical_fill(
+    name: str,
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    rgb: np.ndarray | None,
+    right: np.ndarray | None,
+) -> np.ndarray:
+    """The classical fill ``name`` of ``disparity`` / ``valid`` (float32 px, bool): float32 px."""
+    if name in STEREO_FILLS:
+        assert rgb is not None and right is not None, f"{name} reads both views"
+        return STEREO_FILLS[name](disparity, valid, rgb, right)
     if name in GUIDED_BASELINES:
         assert rgb is not None, f"{name} reads the RGB image"
-        filled = GUIDED_BASELINES[name](disparity, valid, rgb)
-    else:
-        filled = BASELINES[name](disparity, valid)
-    return ClassicalParts(filled, hole_features(disparity, valid), None, None)
+        return GUIDED_BASELINES[name](disparity, valid, rgb)
+    return BASELINES[name](disparity, valid)
 
 
 def _confident_classical(name: str, table: ConfidenceTable) -> Callable[..., tuple]:

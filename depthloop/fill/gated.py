@@ -25,6 +25,12 @@ nearer (``docs/results.md``).
   the chosen claim's: ``1 / (1 + b)`` with ``b`` the smaller expected error; at the fixed
   holes, where both values are the default's, the table's.
 
+At a tree's level (``depthloop.fill.level``: ``ConfidenceTable.at_level``) every error the
+table states is the fitted one times the level: the calibrated confidence is the geometric mean
+with that, and a gated hole that keeps the default states it. The gate itself compares the
+fitted error with the network's, which is at no tree's level either, so the values of both
+fills are the same at every level.
+
 The default is ``stereo_background`` when the right view is given (the guided filler matched
 the band again already, so it is the background fill of the map it completes, with another
 surface nearby where the right view shows one) and ``background`` without one; in both cases
@@ -60,18 +66,22 @@ def gate_fills(
     default: np.ndarray,
     default_expected: np.ndarray,
     holes: np.ndarray,
+    default_stated: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(codes, confidence) taking, at each of the ``holes`` (flat indices), the guided fill
     (uint16 codes, float32 confidence, whole frame) or the default (float32 px and its
     expected |error| px, at the holes), whichever expects the lower error (a tie keeps the
-    guided fill). Every other pixel keeps the guided fill's code and confidence."""
+    guided fill); where the default is taken its confidence states ``default_stated`` (px, at
+    the holes: its error at the tree's level) where given, else ``default_expected``. Every
+    other pixel keeps the guided fill's code and confidence."""
     guided_expected = scale_from_confidence(guided_confidence.ravel()[holes])
     take_default = default_expected < guided_expected
     codes = guided.copy()
     confidence = guided_confidence.copy()
     chosen = holes[take_default]
     codes.ravel()[chosen] = encode_disparity(default[take_default])
-    confidence.ravel()[chosen] = confidence_from_scale(default_expected[take_default])
+    stated = default_expected if default_stated is None else default_stated
+    confidence.ravel()[chosen] = confidence_from_scale(stated[take_default])
     return codes, confidence
 
 
@@ -84,13 +94,14 @@ def default_expected_error(
     with_right: bool,
     nearby_surface: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The expected |error| (px) ``table`` states for the default fill (``GATE_DEFAULT``) at
-    the ``holes`` (flat indices, raster order) of the map the guided filler completes
+    """The expected |error| (px) ``table`` holds for the default fill (``GATE_DEFAULT``) as
+    fitted (``fitted_error``: the tree's level is applied by the caller, where it states an
+    error) at the ``holes`` (flat indices, raster order) of the map the guided filler completes
     (``disparity`` / ``valid``), its spread from the candidate fills the filler computed there
     ((len(CANDIDATES), N)), the ``nearby_surface`` holes (bool (N,)) at the table's error there;
     the table is read at the holes only (``hole_features_at``)."""
     features = hole_features_at(disparity, valid, holes, candidate_spread(candidates))
-    return table.expected_error(GATE_DEFAULT[with_right], features, nearby_surface=nearby_surface)
+    return table.fitted_error(GATE_DEFAULT[with_right], features, nearby_surface=nearby_surface)
 
 
 def table_finish(
@@ -118,19 +129,30 @@ def table_finish(
     expected = default_expected_error(
         table, disparity, valid, holes, candidates, with_right, nearby_surface
     )
+    # what the table states on this tree: its fitted error at the tree's level (the gate
+    # compares the fitted one with the network's, which knows no tree's level either)
+    stated = expected * np.float32(table.level) if table.level != 1.0 else expected
     # at the fixed holes (``fixed_at_holes``: occlusion-like, and another surface nearby) the
     # guided fill is the default's own value: it states the table's expected error there,
     # calibrated or gated
     default_there = ~np.isnan(fixed)
     if gated:
+        # at the fixed holes both values are the default's: equal claims, the guided one kept
         confidence.ravel()[holes[default_there]] = confidence_from_scale(expected[default_there])
         # the background fill itself, not the filler's background candidate: in rows with no
         # measurement the candidate holds OpenCV's nearest measurement, the fill the exact one
         default = fill_background(disparity, valid).ravel()[holes]
         default[default_there] = fixed[default_there]
-        return gate_fills(guided, confidence, default, expected, holes)
-    calibrated = np.sqrt(scale_from_confidence(confidence.ravel()[holes]) * expected)
-    calibrated[default_there] = expected[default_there]
+        gated_codes, gated_confidence = gate_fills(
+            guided, confidence, default, expected, holes, stated
+        )
+        gated_confidence.ravel()[holes[default_there]] = confidence_from_scale(
+            stated[default_there]
+        )
+        return gated_codes, gated_confidence
+    own = scale_from_confidence(confidence.ravel()[holes])
+    calibrated = np.sqrt(own * stated)
+    calibrated[default_there] = stated[default_there]
     confidence.ravel()[holes] = confidence_from_scale(calibrated)
     return guided, confidence
 

@@ -4,7 +4,9 @@
 Every classical fill of ``depthloop.fill.filler.CLASSICAL_FILLS`` fills every frame of one split
 of a Cityscapes tree with ``disparity_gt/`` (and ``rightImg8bit/`` for the stereo fills); the
 |error| of each hole pixel with ground truth is binned by the features its confidence reads
-(``classical_parts``), and ``fit_table`` turns the sums into the table.
+(``classical_parts``), and ``fit_table`` turns the sums into the table. Each fill's MAE at
+the frames' measured pixels hidden in their kinds of hole goes with it (``hidden_mae``: the
+reference of a tree's level, ``depthloop.fill.level``).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from tqdm import tqdm
 from depthloop.errors import file_error
 from depthloop.fill.confidence import Bins, ConfidenceTable, ErrorSums, fit_table
 from depthloop.fill.filler import CLASSICAL_FILLS, classical_parts
+from depthloop.fill.level import hidden_error, level_rng
 from depthloop.fill.stereo import STEREO_FILLS
 from depthloop.io.cityscapes import (
     decode_disparity,
@@ -51,7 +54,8 @@ def calibrate_confidence(
     if any(np.any(np.diff(edges) <= 0) for edges in (bins.distance, bins.gap, bins.spread)):
         raise file_error(tree, "confidence bin edges must rise; fix params.yaml's confidence")
     sums = {name: ErrorSums.empty(bins) for name in names}
-    for frame in tqdm(frames, desc="calibrate_confidence"):
+    hidden = {name: [0.0, 0] for name in names}  # |error| sum and pixels, hidden measurements
+    for index, frame in enumerate(tqdm(frames, desc="calibrate_confidence")):
         gt_path = frame_path(tree, "disparity_gt", frame)
         if not gt_path.is_file():
             raise file_error(gt_path, "missing: the calibration frames need their ground truth")
@@ -68,12 +72,18 @@ def calibrate_confidence(
             sums[name].add(
                 parts.features, error, scored, bins, parts.remeasured, parts.nearby_surface
             )
-    table = fit_table(sums, bins, min_pixels)
+            error_sum, pixels = hidden_error(name, disparity, valid, rgb, right, level_rng(index))
+            hidden[name][0] += error_sum
+            hidden[name][1] += pixels
+    hidden_mae = {name: total / max(pixels, 1) for name, (total, pixels) in hidden.items()}
+    table = fit_table(sums, bins, min_pixels, hidden_mae)
     summary: dict[str, Any] = {"frames": len(frames), "split": split}
     for name, total in sums.items():
         pixels = total.two_sided_count.sum() + total.one_sided_count.sum()
         summary[name] = {
-            "pixels": int(pixels + total.remeasured_count + total.nearby_surface_count)
+            "pixels": int(pixels + total.remeasured_count + total.nearby_surface_count),
+            "hidden_pixels": int(hidden[name][1]),
+            "hidden_mae_px": hidden_mae[name],
         }
         if total.remeasured_count:
             summary[name]["remeasured_pixels"] = total.remeasured_count

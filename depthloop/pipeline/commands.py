@@ -21,7 +21,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from depthloop.errors import DepthloopError, file_error
+from depthloop.fill.confidence import load_confidence_table
 from depthloop.fill.filler import CLASSICAL_FILLS, make_filler
+from depthloop.fill.gated import GATE_DEFAULT
+from depthloop.fill.level import Level, sampled, tree_level
+from depthloop.io.cityscapes import decode_disparity
 from depthloop.io.outputs import check_output, normalised
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.params import PARAMS_FILE, load_params
@@ -35,6 +39,7 @@ from depthloop.pipeline.frame_jobs import (
     FrameFunction,
     Job,
     parse_shard,
+    read_inputs,
     shard_jobs,
     tree_jobs,
     write_jobs,
@@ -220,6 +225,7 @@ def fill_tree(
     runtime: str = "auto",
     confidence_table: str | Path | None = None,
     gated: bool = False,
+    confidence_level: float | None = None,
 ) -> Report:
     """Fill the holes of one disparity PNG (``rgb``, ``right``: its views) or of every frame
     of a Cityscapes tree into ``output``, as ``depthloop fill`` does.
@@ -228,9 +234,11 @@ def fill_tree(
     checkpoint); ``model`` any guided, completion or loop checkpoint; default ``stereo_background``
     where INPUT has right views, else ``background``. ``confidence``: also write the per-pixel
     confidence there (a classical fill's from ``confidence_table``, default
-    ``CONFIDENCE_TABLE``; the guided filler's calibrated by that table). ``gated``: a guided
-    filler keeps the default fill's value wherever that table expects it to err less
-    (``depthloop.fill.gated``). Measured pixels stay bit-exact.
+    ``CONFIDENCE_TABLE``; the guided filler's calibrated by that table), the table at the
+    input's level (``depthloop.fill.level``: measured on up to ``LEVEL_FRAMES`` of its frames
+    with their left views, 1 without one) or at ``confidence_level`` where given (1: as
+    calibrated). ``gated``: a guided filler keeps the default fill's value wherever that table
+    expects it to err less (``depthloop.fill.gated``). Measured pixels stay bit-exact.
     """
     input, output = Path(input), Path(output)
     model, loop_model, rgb, right, confidence = (
@@ -328,6 +336,20 @@ def fill_tree(
     if confidence is not None:
         _check_confidence_output(confidence, output)
         check_output(confidence, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
+    level_note = ""
+    if table is not None and confidence is not None:  # the gate alone reads the fitted table
+        # the table's fill: a classical fill's own, the default's for a guided filler
+        name = recipe[0] if checkpoint is None else GATE_DEFAULT[jobs[0].right is not None]
+        level = confidence_level
+        if level is None:
+            measured, why_not = _input_level(table, name, jobs, input, folder, splits, shard)
+            level = 1.0 if measured is None else measured.level
+            level_note = f"; {measured.describe(name) if measured else why_not}"
+        else:
+            level_note = f"; confidence level {level:g} (given)"
+        if level != 1.0:
+            recipe = (*recipe, level)
+            filler = make_filler(*recipe)
     task = WorkerTask(fill_function, recipe)
     _write(
         jobs,
@@ -346,8 +368,49 @@ def fill_tree(
     if method is None and filler.name == DEFAULT_WITHOUT_RIGHT:
         missing = f"INPUT has no {RIGHT_VIEWS}/" if folder else "no --right"
         fallback = f" ({missing}: the default, {DEFAULT_METHOD}, reads the right views)"
-    summary = f"filled {len(jobs)} frame(s) with {filler.name} into {output}{written}{fallback}"
+    summary = (
+        f"filled {len(jobs)} frame(s) with {filler.name} into {output}{written}{fallback}"
+        f"{level_note}"
+    )
     return Report(len(jobs), filler.name, output, summary)
+
+
+def _input_level(
+    table: Path,
+    name: str,
+    jobs: list[Job],
+    input: Path,
+    folder: bool,
+    splits: list[str] | None,
+    shard: str | None,
+) -> tuple[Level | None, str]:
+    """The level (``depthloop.fill.level``) of fill ``name`` of ``table`` on up to
+    ``LEVEL_FRAMES`` of the input's frames (``sampled``), with their left views; None and why
+    where it cannot be measured (an input without left views: a tree without
+    ``leftImg8bit/``, one PNG without ``rgb``; a table without the fill's hidden MAE)."""
+    calibrated = "confidence level 1 (as calibrated)"
+    loaded = load_confidence_table(table)
+    if not (loaded.fills[name].hidden_mae or 0.0) > 0:
+        return None, (
+            f"{calibrated}: {table} holds no hidden-measurement MAE of the {name} fill to "
+            "measure the level against"
+        )
+    no_view = f"{calibrated}: no left view to measure the input's level on"
+    if folder and jobs[0].rgb is None:
+        # a fill of the map alone: its jobs read no left view, the level's do
+        try:
+            jobs = _tree_jobs(input, splits, shard, True, True, jobs[0].right is not None)
+        except DepthloopError:
+            return None, no_view
+    if jobs[0].rgb is None:
+        return None, no_view
+    chosen = [jobs[index] for index in sampled(len(jobs))]
+    frames = []
+    for job in chosen:
+        codes, rgb, *right = read_inputs(job)
+        assert codes is not None and rgb is not None, "a fill's job reads its map and left view"
+        frames.append((*decode_disparity(codes), rgb, right[0] if right else None))
+    return tree_level(loaded, name, frames), calibrated
 
 
 def predict_tree(

@@ -54,7 +54,10 @@ from depthloop.evaluation.metrics import (
 from depthloop.evaluation.timing import median_ms
 from depthloop.fill.confidence import ConfidenceTable
 from depthloop.fill.filler import CLASSICAL_FILLS, Filler, classical_filler, network_filler
+from depthloop.fill.gated import GATE_DEFAULT
 from depthloop.fill.inference import predict_native
+from depthloop.fill.level import Level, sampled, tree_level
+from depthloop.fill.stereo import STEREO_FILLS
 from depthloop.io.cityscapes import (
     Frame,
     decode_disparity,
@@ -122,18 +125,42 @@ def confident_fn(filler: Filler) -> ConfidentFn:
     return cast(ConfidentFn, filler.result)
 
 
+def tree_levels(
+    prepared: Path, gen0: Path, table: ConfidenceTable, right_views: bool
+) -> dict[str, Level]:
+    """The level (``depthloop.fill.level``) of each fill of ``table`` on the scored frames of
+    ``prepared`` (measured maps in ``gen0``), as ``depthloop fill`` measures it on a tree: on
+    up to ``LEVEL_FRAMES`` of them (``sampled``); the stereo fills only with ``right_views``,
+    and only the fills whose hidden MAE the table holds."""
+    frames = read_frame_index(prepared / "frames.csv", [SCORED_SPLIT])
+    chosen = [frames[index] for index in sampled(len(frames))]
+    inputs = []
+    for frame in chosen:
+        measured, rgb, right = _read_frame(prepared, gen0, frame, right_views)
+        inputs.append((*decode_disparity(measured), rgb, right))
+    names = [n for n in table.fills if right_views or n not in STEREO_FILLS]
+    levels = {name: tree_level(table, name, inputs) for name in names}
+    return {name: level for name, level in levels.items() if level is not None}
+
+
 def baseline_methods(
-    right_views: bool = True, confidence_table: ConfidenceTable | None = None
+    right_views: bool = True,
+    confidence_table: ConfidenceTable | None = None,
+    levels: dict[str, Level] | None = None,
 ) -> dict[str, Method]:
     """The classical fills, each judged on its own fill; those that read the right view only
     with ``right_views``. With ``confidence_table`` the fills it holds are scored on their
-    confidence too (timed, and run by the hidden protocol, without it)."""
+    confidence too (timed, and run by the hidden protocol, without it), each at its level of
+    ``levels`` (``tree_levels``) where given."""
 
     def method(name: str) -> Method:
         filler = classical_filler(name)
         confident = None
         if confidence_table is not None and name in confidence_table.fills:
-            confident = confident_fn(classical_filler(name, confidence_table))
+            table = confidence_table
+            if levels is not None and name in levels:
+                table = table.at_level(levels[name].level)
+            confident = confident_fn(classical_filler(name, table))
         return Method(
             fill=codes_fn(filler), confident_fill=confident, needs_right=filler.needs_right
         )
@@ -168,12 +195,20 @@ def network_methods(
 
 
 def guided_methods(
-    models: dict[str, LoadedModel], device: torch.device, table: ConfidenceTable | None = None
+    models: dict[str, LoadedModel],
+    device: torch.device,
+    table: ConfidenceTable | None = None,
+    levels: dict[str, Level] | None = None,
+    right_views: bool = True,
 ) -> dict[str, Method]:
     """One ``guided_<name>`` row per guided filler, with its confidence (it reads the right
-    view where the tree has one); with ``table`` (the classical fills' table) that confidence
-    is calibrated by it, and a ``gated_<name>`` row is added: that filler gated by the default
-    fill's expected error."""
+    view where the tree has one, ``right_views``); with ``table`` (the classical fills' table)
+    that confidence is calibrated by it, at the default fill's level of ``levels``
+    (``tree_levels``) where given, and a ``gated_<name>`` row is added: that filler gated by the
+    default fill's expected error."""
+    default = GATE_DEFAULT[right_views]
+    if table is not None and levels is not None and default in levels:
+        table = table.at_level(levels[default].level)
 
     def method(filler: Filler) -> Method:
         confident = confident_fn(filler)

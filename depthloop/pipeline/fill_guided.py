@@ -1,17 +1,23 @@
 """``fill_guided``: the guided generation, every frame filled by a guided filler, with its
 confidence (uint16 PNGs in the same layout: 65535 = 1 = measured), calibrated by the classical
-fills' table where one is given (``depthloop.fill.gated``)."""
+fills' table where one is given (``depthloop.fill.gated``), at the tree's level
+(``depthloop.fill.level``)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import torch
 from tqdm import tqdm
 
 from depthloop.fill.confidence import load_confidence_table
 from depthloop.fill.filler import encode_confidence, network_filler
+from depthloop.fill.gated import GATE_DEFAULT
+from depthloop.fill.level import sampled, tree_level
 from depthloop.io.cityscapes import (
+    Frame,
+    decode_disparity,
     frame_path,
     read_disparity,
     read_frame_index,
@@ -35,16 +41,27 @@ def fill_guided_generation(
     its confidence (uint16 PNGs in the same layout; calibrated by the table at
     ``confidence_table`` if given), its left-border band matched again where ``prepared`` has
     the right views; return the frame count."""
+    frames = read_frame_index(prepared / "frames.csv")
+    right = has_right_views(prepared)
+    views = ("leftImg8bit", RIGHT_VIEWS) if right else ("leftImg8bit",)
+
+    def read(frame: Frame) -> tuple[np.ndarray, list[np.ndarray]]:
+        measured = read_disparity(frame_path(gen0, "disparity", frame))
+        return measured, [read_rgb(frame_path(prepared, view, frame)) for view in views]
+
     table = None if confidence_table is None else load_confidence_table(confidence_table)
+    if table is not None:
+        # the table at this tree's level (depthloop.fill.level), as depthloop fill states it
+        sample = [read(frames[index]) for index in sampled(len(frames))]
+        inputs = [(*decode_disparity(m), v[0], v[1] if right else None) for m, v in sample]
+        level = tree_level(table, GATE_DEFAULT[right], inputs)
+        table = table if level is None else table.at_level(level.level)
     filler = network_filler(
         load_checkpoint(model_path, GUIDED_KIND), torch.device("cpu"), table=table
     )
-    frames = read_frame_index(prepared / "frames.csv")
-    views = ("leftImg8bit", RIGHT_VIEWS) if has_right_views(prepared) else ("leftImg8bit",)
     with atomic_dirs([out, confidence_out]) as (tmp, confidence_tmp):  # both or neither
         for frame in tqdm(frames, desc="fill_guided"):
-            measured = read_disparity(frame_path(gen0, "disparity", frame))
-            images = [read_rgb(frame_path(prepared, view, frame)) for view in views]
+            measured, images = read(frame)
             filled = filler.fill(measured, *images)
             # a guided filler gives a confidence with every fill (gives_confidence)
             assert filled.confidence is not None, f"{model_path}: a fill without its confidence"

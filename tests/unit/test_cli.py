@@ -13,6 +13,8 @@ import torch
 import yaml
 
 from depthloop.classical import fill_background
+from depthloop.fill.confidence import TABLE_VERSION
+from depthloop.fill.filler import decode_confidence
 from depthloop.fill.stereo import fill_stereo_background
 from depthloop.io.cityscapes import (
     Frame,
@@ -25,6 +27,7 @@ from depthloop.io.cityscapes import (
 )
 from depthloop.io.outputs import MARKER
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
+from depthloop.network.guided_encoding import scale_from_confidence
 from depthloop.network.unet import UNet
 from tests.helpers import (
     ROOT,
@@ -365,11 +368,12 @@ def test_classical_method_fills_and_gives_a_confidence_from_the_table(
     assert "expected-error table calibrate_confidence writes" in capsys.readouterr().err
     assert not conf.exists() and not (tmp_path / "n2.png").exists()
     table = {"two_sided": [[1.0]], "one_sided": [[2.0]], "remeasured": None, "nearby_surface": None}
+    table["hidden_mae"] = 0.5  # a map without its left view: the level stays 1
     (tmp_path / "models").mkdir()
     (tmp_path / "models/confidence.json").write_text(
         json.dumps(
             {
-                "version": 3,
+                "version": TABLE_VERSION,
                 "distance_edges": [],
                 "gap_edges": [],
                 "spread_edges": [],
@@ -383,6 +387,42 @@ def test_classical_method_fills_and_gives_a_confidence_from_the_table(
     confidence = read_disparity(conf)
     assert np.all(confidence[measured > 0] == 65535)
     assert set(np.unique(confidence[measured == 0])) <= {round(65535 / 2), round(65535 / 3)}
+    assert "confidence level 1 (as calibrated): no left view" in capsys.readouterr().out
+
+
+def test_a_trees_confidence_is_stated_at_its_level(tree, tmp_path, capsys):
+    """--confidence measures the tree's level on its own frames (with their left views, even
+    for a fill of the map alone) and states the table's errors times it; --confidence-level
+    gives it instead."""
+    from depthloop.fill.level import hidden_mae
+
+    frames = []
+    for frame in FRAMES:
+        codes = read_disparity(disparity(tree, frame))
+        rgb = read_rgb(frame_path(tree, "leftImg8bit", frame))
+        frames.append((*decode_disparity(codes), rgb, None))
+    mae = hidden_mae("background", frames)[0]  # the level's frames: both, in the tree's order
+    table = tiny_confidence_table(tmp_path / "t.json", 1.0, hidden_mae_px=mae / 2)
+    args = ["fill", tree, "--method", "background", "--confidence-table", table]
+    stated = {}
+    for name, extra in (("auto", []), ("given", ["--confidence-level", "2"])):
+        out, conf = tmp_path / f"f_{name}", tmp_path / f"c_{name}"
+        assert run([*args[:2], out, *args[2:], "--confidence", conf, *extra]) == 0
+        summary = capsys.readouterr().out
+        if name == "auto":  # measured on both frames: twice the table's hidden MAE
+            assert "confidence level 2: the background fill errs" in summary
+            assert "of 2 frame(s) hidden like their holes" in summary
+        stated[name] = [
+            scale_from_confidence(decode_confidence(read_disparity(disparity(conf, frame))))
+            for frame in FRAMES
+        ]
+        holes = [read_disparity(disparity(tree, frame)) == 0 for frame in FRAMES]
+        for b, hole in zip(stated[name], holes, strict=True):
+            np.testing.assert_allclose(b[hole], 2.0, rtol=1e-3)  # the table's 1 px, times 2
+            assert np.all(b[~hole] == 0)
+    assert "confidence level 2 (given)" in summary
+    assert run([*args[:2], tmp_path / "bad", *args[2:], "--confidence-level", "0"]) == 2
+    assert "must be a positive number" in capsys.readouterr().err
 
 
 def test_model_runs_the_kind_its_checkpoint_holds(tree, models, tmp_path, capsys):

@@ -11,6 +11,7 @@ import pytest
 from depthloop.classical import line_sides
 from depthloop.errors import DepthloopError
 from depthloop.fill.confidence import (
+    TABLE_VERSION,
     Bins,
     ConfidenceTable,
     ErrorSums,
@@ -143,11 +144,12 @@ def table_path(tmp_path):
             "one_sided": [[9.0, 9.0]] * 3,
             "remeasured": 0.5,
             "nearby_surface": 3.0,
+            "hidden_mae": 2.0,
         }
         for name in CLASSICAL_FILLS
     }
     data = {
-        "version": 3,
+        "version": TABLE_VERSION,
         "distance_edges": DISTANCE_EDGES.tolist(),
         "gap_edges": GAP_EDGES.tolist(),
         "spread_edges": SPREAD_EDGES.tolist(),
@@ -166,6 +168,7 @@ def test_a_table_round_trips_and_bad_tables_are_named(table_path, tmp_path):
     for name in CLASSICAL_FILLS:
         np.testing.assert_array_equal(loaded.fills[name].two_sided, table.fills[name].two_sided)
         assert loaded.fills[name].nearby_surface == table.fills[name].nearby_surface == 3.0
+        assert loaded.fills[name].hidden_mae == table.fills[name].hidden_mae == 2.0
     with pytest.raises(DepthloopError, match="missing; run dvc repro calibrate_confidence"):
         load_confidence_table(tmp_path / "none.json")
     data = json.loads(table_path.read_text())
@@ -174,7 +177,7 @@ def test_a_table_round_trips_and_bad_tables_are_named(table_path, tmp_path):
     with pytest.raises(DepthloopError, match="fill nearest: bins"):
         load_confidence_table(table_path)
     table_path.write_text(json.dumps({"version": 0}))
-    with pytest.raises(DepthloopError, match="version 3, found 0"):
+    with pytest.raises(DepthloopError, match=f"version {TABLE_VERSION}, found 0"):
         load_confidence_table(table_path)
 
 
@@ -242,3 +245,20 @@ def test_the_stereo_fills_confidence_states_the_matchers_error_on_matched_pixels
     expected = scale_from_confidence(frame.confidence)
     np.testing.assert_allclose(expected[remeasured_band], 0.5, atol=1e-4)
     assert np.array_equal(decode_disparity(frame.disparity)[1], np.ones_like(valid))
+
+
+def test_a_table_at_a_level_states_its_fitted_errors_times_the_level(table_path):
+    table = load_confidence_table(table_path)
+    features = hole_features(*(lambda d: (d, d > 0))(np.array([[4, 0, 0, 8]], np.float32)))
+    leveled = table.at_level(0.5)
+    assert (table.level, leveled.level) == (1.0, 0.5)
+    np.testing.assert_array_equal(
+        leveled.fitted_error("background", features), table.expected_error("background", features)
+    )
+    np.testing.assert_allclose(
+        leveled.expected_error("background", features),
+        0.5 * table.expected_error("background", features),
+    )
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="must be positive"):
+            table.at_level(bad)

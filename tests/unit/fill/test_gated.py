@@ -156,3 +156,41 @@ def test_occlusion_like_holes_take_the_far_side_and_the_table_s_confidence(tmp_p
     np.testing.assert_allclose(
         scale_from_confidence(calibrated.confidence[other]), np.sqrt(network * 4.0), rtol=1e-4
     )
+
+
+def test_at_a_level_the_gate_keeps_the_same_values_and_states_the_table_times_it(
+    pair, plain_fill, tmp_path
+):
+    codes, left, _ = pair
+    checkpoint, view, guided = plain_fill
+    holes = guided.confidence < 1
+    # the table's error: the median of the network's, so that each wins at some holes
+    middle = float(np.median(scale_from_confidence(guided.confidence[holes])))
+    table = tiny_confidence_table(tmp_path / "t", middle)
+    fills = {}
+    for level in (1.0, 0.25):
+        for gated in (True, False):
+            filler = make_filler(
+                "guided",
+                checkpoint,
+                "cpu",
+                confidence_table=table,
+                gated=gated,
+                confidence_level=level,
+            )
+            fills[level, gated] = filler.fill(codes, left, view)
+    for gated in (True, False):
+        # the same values at every level: the gate compares the fitted errors
+        np.testing.assert_array_equal(fills[1.0, gated].disparity, fills[0.25, gated].disparity)
+    at_one, at_quarter = (
+        scale_from_confidence(fills[level, True].confidence[holes]) for level in (1.0, 0.25)
+    )
+    took_default = np.isclose(at_one, middle, rtol=1e-4) & np.isclose(at_quarter, middle / 4)
+    # where the default is kept its error is stated at the level, the network's as it is
+    assert took_default.any() and (at_one < middle).any()  # both values are kept somewhere
+    kept = at_one < middle
+    assert took_default.sum() + kept.sum() == holes.sum()
+    np.testing.assert_allclose(at_quarter[kept], at_one[kept], rtol=1e-5)
+    # the calibrated confidence: the geometric mean with the table at the level
+    calibrated = [scale_from_confidence(fills[k, False].confidence[holes]) for k in (1.0, 0.25)]
+    np.testing.assert_allclose(calibrated[1], calibrated[0] * 0.5, rtol=1e-4)

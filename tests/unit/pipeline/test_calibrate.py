@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from depthloop.errors import DepthloopError
+from depthloop.fill.confidence import TABLE_VERSION
 from depthloop.fill.filler import CLASSICAL_FILLS, classical_filler, classical_parts
 from depthloop.io.cityscapes import (
     Frame,
@@ -97,13 +98,23 @@ def test_stage_writes_the_table_that_fill_tree_reads(tmp_path, monkeypatch):
     argv += ["--table", "models/confidence.json", "--metrics", "metrics/calibrate.json"]
     monkeypatch.setattr(sys, "argv", argv)
     calibrate_stage.main()
-    assert json.loads((tmp_path / "models/confidence.json").read_text())["version"] == 3
-    assert json.loads((tmp_path / "metrics/calibrate.json").read_text())["frames"] == 2
+    written = json.loads((tmp_path / "models/confidence.json").read_text())
+    summary = json.loads((tmp_path / "metrics/calibrate.json").read_text())
+    assert written["version"] == TABLE_VERSION and summary["frames"] == 2
+    for name, entry in written["fills"].items():  # the reference of a tree's level
+        assert entry["hidden_mae"] == summary[name]["hidden_mae_px"] >= 0, name
+    assert summary["stereo_background"]["hidden_pixels"] > 0
     # the default fill of a tree with right views, with the table where the pipeline writes it
     tree = tmp_path / "user"
     frames = write_tree(tree, split="test")
     report = fill_tree(tree, tmp_path / "filled", confidence=tmp_path / "conf")
     assert report.method == "stereo_background"
+    # on these planes it fills every hidden measurement exactly: no level to measure against
+    assert "confidence level 1 (as calibrated): " in report.summary
+    assert "no hidden-measurement MAE of the stereo_background fill" in report.summary
+    # the same frames as the calibration's, hidden the same way: the tree is at level 1
+    again = fill_tree(tree, tmp_path / "bg", method="background", confidence=tmp_path / "bgc")
+    assert "; confidence level 1: the background fill errs 1.48 px at" in again.summary
     for frame in frames:
         measured = read_disparity(frame_path(tree, "disparity", frame))
         confidence = read_disparity(frame_path(tmp_path / "conf", "disparity", frame))

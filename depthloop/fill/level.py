@@ -1,0 +1,110 @@
+"""A tree's level: how hard the holes of the tree a fill completes are, against the confidence
+table's calibration frames, from the tree's own measured pixels.
+
+A tree has no ground truth at its holes, but it has measurements. Hidden in the tree's own kinds
+and shares of hole (``depthloop.data.guided_dataset.hide_like_kinds``, the hiding ``depthloop
+adapt`` trains with and the evaluate stages score by), a fill's MAE at them says how hard the
+tree is for that fill. ``calibrate_confidence`` measures the same on its calibration frames
+(each fill's ``hidden_mae`` in the table). The ratio of the two is the tree's ``level``, and the
+table states its expected errors at that level (``ConfidenceTable.at_level``).
+
+Hidden measurements err less than true holes (the matcher found them: 0.2-0.5x), but by a
+similar factor on every set, so their ratio carries over from the calibration frames to the
+tree: it moves the default's mean b / MAE from 1.60 to 0.88 on the real frames of
+``evaluate_real``, from 2.09 to 1.41 on the shifted camera and from 3.47 to 0.67 on the test
+split (docs/results.md). The level is one number per tree; nothing in it is fitted.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from depthloop.data.guided_dataset import hide_like_kinds
+from depthloop.errors import DepthloopError
+from depthloop.fill.confidence import ConfidenceTable
+from depthloop.fill.filler import classical_fill
+
+LEVEL_SEED = 11  # the i-th frame a level is measured on hides with default_rng([LEVEL_SEED, i])
+LEVEL_FRAMES = 16  # a tree's level is measured on at most this many of its frames, spread evenly
+
+# (disparity float32 px, valid bool, left RGB, right RGB or None) of one frame
+LevelFrame = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
+
+
+@dataclass(frozen=True)
+class Level:
+    """A tree's level for one fill: ``level`` = ``hidden_mae`` (px, the fill's MAE at the
+    tree's hidden measurements, ``pixels`` of them over ``frames`` frames) over the table's."""
+
+    level: float
+    hidden_mae: float
+    pixels: int
+    frames: int
+
+    def describe(self, name: str) -> str:
+        """One line for the command's output."""
+        return (
+            f"confidence level {self.level:.3g}: the {name} fill errs {self.hidden_mae:.3g} px "
+            f"at {self.pixels} measured pixels of {self.frames} frame(s) hidden like their holes"
+        )
+
+
+def hidden_error(
+    name: str,
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    rgb: np.ndarray,
+    right: np.ndarray | None,
+    rng: np.random.Generator,
+) -> tuple[float, int]:
+    """(sum of |error| px, pixels) of the classical fill ``name`` at the measured pixels of one
+    frame hidden in its own kinds of hole (``hide_like_kinds`` drawing from ``rng``), against
+    their measurement."""
+    hidden = hide_like_kinds(disparity, valid, rgb, rng)
+    kept = valid & ~hidden
+    if not kept.any():
+        return 0.0, 0
+    reduced = np.where(kept, disparity, np.float32(0)).astype(np.float32)
+    filled = classical_fill(name, reduced, kept, rgb, right)
+    return float(np.abs(filled - disparity)[hidden].sum(dtype=np.float64)), int(hidden.sum())
+
+
+def level_rng(index: int) -> np.random.Generator:
+    """The hiding of the ``index``-th frame a level (or a table's ``hidden_mae``) is measured on."""
+    return np.random.default_rng([LEVEL_SEED, index])
+
+
+def sampled(count: int, limit: int = LEVEL_FRAMES) -> list[int]:
+    """Indices of at most ``limit`` of ``count`` frames, spread evenly (all when fewer)."""
+    if count <= limit:
+        return list(range(count))
+    return sorted({int(i) for i in np.linspace(0, count - 1, limit).round()})
+
+
+def hidden_mae(name: str, frames: Iterable[LevelFrame]) -> tuple[float, int, int]:
+    """(MAE px, pixels, frames) of the classical fill ``name`` at the hidden measurements of
+    ``frames``, the i-th hiding with ``level_rng(i)``."""
+    total, pixels, count = 0.0, 0, 0
+    for index, (disparity, valid, rgb, right) in enumerate(frames):
+        error, hidden = hidden_error(name, disparity, valid, rgb, right, level_rng(index))
+        total, pixels, count = total + error, pixels + hidden, count + 1
+    return (total / pixels if pixels else float("nan")), pixels, count
+
+
+def tree_level(table: ConfidenceTable, name: str, frames: Iterable[LevelFrame]) -> Level | None:
+    """The level of the tree ``frames`` come from (``sampled`` ones: the caller picks them) for
+    the classical fill ``name`` of ``table``: its hidden MAE there over the table's; None where
+    the table holds no hidden MAE for the fill (nothing to measure the level against)."""
+    reference = table.fills[name].hidden_mae
+    if reference is None or not reference > 0:
+        return None
+    mae, pixels, count = hidden_mae(name, frames)
+    if pixels == 0:
+        raise DepthloopError(
+            f"no measured pixel to hide in {count} frame(s): the tree's confidence level "
+            "cannot be measured; give it with --confidence-level (1: as calibrated)"
+        )
+    return Level(mae / reference, mae, pixels, count)
