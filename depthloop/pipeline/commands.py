@@ -342,7 +342,7 @@ def fill_tree(
         name = recipe[0] if checkpoint is None else GATE_DEFAULT[jobs[0].right is not None]
         level = confidence_level
         if level is None:
-            measured, why_not = _input_level(table, name, jobs, input, folder, splits, shard)
+            measured, why_not = _input_level(table, name, jobs, input, folder, splits)
             level = 1.0 if measured is None else measured.level
             level_note = f"; {measured.describe(name) if measured else why_not}"
         else:
@@ -382,12 +382,12 @@ def _input_level(
     input: Path,
     folder: bool,
     splits: list[str] | None,
-    shard: str | None,
 ) -> tuple[Level | None, str]:
     """The level (``depthloop.fill.level``) of fill ``name`` of ``table`` on up to
-    ``LEVEL_FRAMES`` of the input's frames (``sampled``), with their left views; None and why
-    where it cannot be measured (an input without left views: a tree without
-    ``leftImg8bit/``, one PNG without ``rgb``; a table without the fill's hidden MAE)."""
+    ``LEVEL_FRAMES`` of the input's frames (``sampled``; a tree's whole, not its shard's),
+    with their left views; None and why where it cannot be measured (an input without left
+    views: a tree without ``leftImg8bit/``, one PNG without ``rgb``; a table without the fill's
+    hidden MAE)."""
     calibrated = "confidence level 1 (as calibrated)"
     loaded = load_confidence_table(table)
     if not (loaded.fills[name].hidden_mae or 0.0) > 0:
@@ -396,12 +396,13 @@ def _input_level(
             "measure the level against"
         )
     no_view = f"{calibrated}: no left view to measure the input's level on"
-    if folder and jobs[0].rgb is None:
-        # a fill of the map alone: its jobs read no left view, the level's do
+    if folder:
+        # the whole tree's frames, whatever the shard (every shard states the same level),
+        # with their left views (a fill of the map alone reads none, its level does)
         try:
-            jobs = _tree_jobs(input, splits, shard, True, True, jobs[0].right is not None)
-        except DepthloopError:
-            return None, no_view
+            jobs = _tree_jobs(input, splits, None, True, True, jobs[0].right is not None)
+        except DepthloopError as error:  # e.g. no leftImg8bit/: named, the fill goes on
+            return None, f"{calibrated}: {error}"
     if jobs[0].rgb is None:
         return None, no_view
     chosen = [jobs[index] for index in sampled(len(jobs))]

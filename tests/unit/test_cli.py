@@ -461,10 +461,13 @@ def test_default_checkpoints_follow_params(tree, tmp_path, monkeypatch, capsys):
 
 def test_shards_split_a_tree_into_disjoint_parts_that_make_up_the_whole(tree, tmp_path):
     guided = tiny_guided_checkpoint(tmp_path / "g.pt")
-    table = tiny_confidence_table(tmp_path / "table.json")
+    # with a hidden MAE the confidence is stated at the tree's level: the whole tree's, in
+    # every shard
+    table = tiny_confidence_table(tmp_path / "table.json", hidden_mae_px=1.0)
     options = ["--model", guided, "--confidence-table", table, "--confidence"]
     assert run(["fill", tree, tmp_path / "all", *options, tmp_path / "all_conf"]) == 0
     parts: dict[str, bytes] = {}
+    confidences: dict[str, bytes] = {}
     for index in range(2):
         out = tmp_path / f"shard_{index}"
         argv = ["fill", tree, out, *options, tmp_path / f"conf_{index}", "--shard", f"{index}/2"]
@@ -472,7 +475,9 @@ def test_shards_split_a_tree_into_disjoint_parts_that_make_up_the_whole(tree, tm
         files = tree_files(out)
         assert len(files) == 1 and not set(files) & set(parts)  # one of the two frames each
         parts |= files
+        confidences |= tree_files(tmp_path / f"conf_{index}")
     assert parts == tree_files(tmp_path / "all")
+    assert confidences == tree_files(tmp_path / "all_conf")
 
 
 @pytest.mark.parametrize("shard", ["2/2", "1", "a/2", "-1/2", "0/0"])
