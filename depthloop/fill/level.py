@@ -8,11 +8,13 @@ tree is for that fill. ``calibrate_confidence`` measures the same on its calibra
 (each fill's ``hidden_mae`` in the table). The ratio of the two is the tree's ``level``, and the
 table states its expected errors at that level (``ConfidenceTable.at_level``).
 
-Hidden measurements err less than true holes (the matcher found them: 0.2-0.5x), but by a
-similar factor on every set, so their ratio carries over from the calibration frames to the
-tree: it moves the default's mean b / MAE from 1.60 to 0.88 on the real frames of
-``evaluate_real``, from 2.09 to 1.41 on the shifted camera and from 3.47 to 0.67 on the test
-split (docs/results.md). The level is one number per tree; nothing in it is fitted.
+Hidden measurements err less than true holes (the matcher found them: 0.2-0.5x for the
+default), by a similar factor on every set, so their ratio carries over from the calibration
+frames to the tree: the default's mean b / MAE goes from 1.60 to 0.83 on the real frames of
+``evaluate_real``, from 2.09 to 1.43 on the shifted camera and from 3.47 to 0.66 on the test
+split. For the fills of the map alone it does not carry over to the real frames (their hidden
+band errs more than their true band there): 1.32-1.49 -> 1.45-2.16 (docs/results.md, 0.18.0).
+The level is one number per tree and fill; nothing in it is fitted.
 """
 
 from __future__ import annotations
