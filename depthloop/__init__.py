@@ -32,6 +32,8 @@ _PUBLIC = {
     "fill_holes": "depthloop.fill.holes",
     # the classical fills' expected-error table: their confidence, and load_filler's table
     "load_confidence_table": "depthloop.fill.confidence",
+    # a tree's level against that table: table.at_level(tree_level(...).level)
+    "tree_level": "depthloop.fill.level",
     # the commands as calls: a file or a whole tree, with the command's guards and atomic output
     "fill_tree": "depthloop.pipeline.commands",
     "predict_tree": "depthloop.pipeline.commands",
