@@ -48,9 +48,11 @@ class Level:
 
     def describe(self, name: str) -> str:
         """One line for the command's output."""
+        reference = self.hidden_mae / self.level
         return (
             f"confidence level {self.level:.3g}: the {name} fill errs {self.hidden_mae:.3g} px "
-            f"at {self.pixels} measured pixels of {self.frames} frame(s) hidden like their holes"
+            f"at {self.pixels} measured pixels of {self.frames} frame(s) hidden like their "
+            f"holes, {reference:.3g} px at the table's calibration frames"
         )
 
 

@@ -52,7 +52,9 @@ def test_the_level_is_the_trees_hidden_mae_over_the_tables(tmp_path):
     level = tree_level(table, "background", frames)
     assert level is not None and level.level == pytest.approx(0.5)
     assert (level.hidden_mae, level.pixels, level.frames) == (mae, pixels, 3)
-    assert "confidence level 0.5: the background fill errs" in level.describe("background")
+    line = level.describe("background")
+    assert "confidence level 0.5: the background fill errs" in line
+    assert f"{2 * mae:.3g} px at the table's calibration frames" in line
     # a tree with more depth steps is harder for the fill: its level is higher
     harder = tree_level(table, "background", [frame(seed, 24) for seed in range(3)])
     assert harder is not None and harder.level > level.level
