@@ -63,6 +63,7 @@ SETS = {
     "real": ("data/real", "data/real", "test"),
     "test split": ("data/prepared", "data/gen_0", "test"),
     "shifted camera": ("data/shifted", "data/shifted", "test"),
+    "randomised": ("data/randomised", "data/randomised", "val"),
 }
 CANDIDATES = (
     "background",

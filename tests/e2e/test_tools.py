@@ -180,3 +180,50 @@ def test_learned_choice_scores_the_default_as_the_default_fill_does(tmp_path, mo
     assert default == pytest.approx(np.concatenate(errors).mean(), abs=1e-3)
     learned, oracle = (cells[("real's own hidden pixels -> real", "pooled")][i] for i in (1, 2))
     assert float(oracle) <= default + 1e-3 and np.isfinite(float(learned.split()[0]))
+
+
+def test_hole_probes_score_the_default_as_the_default_fill_does(tmp_path, monkeypatch, capsys):
+    from depthloop.fill.stereo import fill_stereo_background
+    from depthloop.io.cityscapes import frame_path, read_rgb, write_frame_index, write_png
+    from tests.helpers import tiny_confidence_table, tiny_guided_checkpoint, write_tiny_tree
+    from tools import hole_probes
+    from tools.learned_choice import tree_frames
+
+    data = tmp_path / "data"
+    for tree, counts in [
+        ("prepared", {"test": 2}),
+        ("gen_0", {"test": 2}),
+        ("real", {"test": 2}),
+        ("shifted", {"test": 1}),
+        ("randomised", {"val": 1}),
+    ]:
+        frames = write_tiny_tree(data / tree, counts)
+        write_frame_index(data / tree / "frames.csv", frames)
+        for frame in frames:  # a right view 4 px away, so that a stricter SGBM measures some
+            left = read_rgb(frame_path(data / tree, "leftImg8bit", frame))
+            write_png(frame_path(data / tree, "rightImg8bit", frame), np.roll(left, -4, axis=1))
+    for model in ("guided/gt.pt", "adapted/real.pt", "adapted/shifted.pt"):
+        (tmp_path / "models" / model).parent.mkdir(parents=True, exist_ok=True)
+        tiny_guided_checkpoint(tmp_path / "models" / model)
+    tiny_confidence_table(tmp_path / "models" / "confidence.json", hidden_mae_px=1.0)
+    run_tool(hole_probes.main, ["--data", tmp_path, "--frames", "2"], monkeypatch)
+    lines = capsys.readouterr().out.splitlines()
+    rows = [[cell.strip() for cell in line.split("|")[1:-1]] for line in lines if "|" in line]
+    # the default's hole MAE over every hole of the real frames, as the default fill gives it
+    frames = list(tree_frames(tmp_path, "real", 2))
+    errors = [
+        np.abs(fill_stereo_background(f.disparity, f.valid, f.left, f.right) - f.truth)[
+            ~f.valid & f.truth_valid
+        ]
+        for f in frames
+    ]
+    default = np.concatenate(errors).mean()
+    checked = [row for row in rows if row[:2] == ["real", "other"]]
+    assert float(checked[0][3]) == pytest.approx(default, abs=1e-3)
+    blended = [row for row in rows if row[:2] == ["real", "guided/gt.pt"]][0]
+    mae = [float(cell) for cell in blended[2:]]
+    assert mae[0] == pytest.approx(default, abs=1e-3)  # weight 0: the default's values
+    assert mae[-1] <= min(mae[0], mae[len(hole_probes.BLEND_WEIGHTS) - 1]) + 1e-6  # the oracle
+    stricter = [row for row in rows if row[0] == "real" and row[1] == "its failures"]
+    assert len(stricter) == 1 and float(stricter[0][2].rstrip(" %")) >= 0
+    assert any(row[0] == "real" and row[1].startswith("band:") for row in rows)  # slope
