@@ -53,6 +53,9 @@ BILATERAL_SIGMA_SPACE = 2.0
 # one every run has used: a 25.0 once written here went to the call in dst's place, ignored.
 WEIGHTED_MEDIAN_RADIUS_PX = 7
 WEIGHTED_MEDIAN_SIGMA = 25.5
+# the weighted median's seed of OpenCV's random generator: 0 stands for its default state, the
+# one a fresh thread starts with
+WEIGHTED_MEDIAN_SEED = 0
 # IP-Basic marks empty pixels with 0 in its working image; every filled value is shifted to
 # at least this, so a measured disparity of exactly 0 (Cityscapes p = 1) is not taken for a hole.
 FILLED_OFFSET = 1.0
@@ -431,6 +434,9 @@ def fill_weighted_median(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarr
     if rgb.dtype != np.uint8 or rgb.shape != (*disparity.shape, 3):
         raise ValueError(f"rgb must be uint8 of shape {(*disparity.shape, 3)}, got {rgb.shape}")
     nearest = _nearest_filled(disparity, valid)
+    # the filter draws from OpenCV's random generator of the calling thread: seeded on each
+    # call, a frame's fill no longer depends on what the thread filled before
+    cv2.setRNGSeed(WEIGHTED_MEDIAN_SEED)
     # median weighted by colour similarity to the centre pixel, over a (2r+1)^2 window
     smoothed = cv2.ximgproc.weightedMedianFilter(
         np.ascontiguousarray(rgb), nearest, WEIGHTED_MEDIAN_RADIUS_PX, sigma=WEIGHTED_MEDIAN_SIGMA

@@ -302,6 +302,21 @@ def test_weighted_median_follows_colour_edges_and_keeps_measured_pixels():
     assert np.all(filled[:, 13] == 4.0)  # the colour says near, whatever the nearest pixel says
 
 
+def test_weighted_median_fills_the_same_input_the_same_whatever_was_filled_before():
+    # OpenCV's filter draws from the calling thread's random generator: unseeded, each call
+    # filled the same frame differently (at 6-12 % of a frame's holes, by up to 43 px)
+    rng = np.random.default_rng(0)
+    frames = []
+    for _ in range(2):
+        disparity = rng.uniform(1, 30, (48, 64)).astype(np.float32)
+        valid = rng.random((48, 64)) > 0.3
+        rgb = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
+        frames.append((np.where(valid, disparity, 0).astype(np.float32), valid, rgb))
+    first = fill_weighted_median(*frames[0])
+    fill_weighted_median(*frames[1])
+    np.testing.assert_array_equal(fill_weighted_median(*frames[0]), first)
+
+
 @pytest.mark.parametrize("supervision", ["ground_truth", "hidden_measurements"])
 def test_training_writes_a_guided_checkpoint_with_its_best_epoch(
     prepared_tree, tmp_path, supervision
