@@ -11,6 +11,7 @@ read as a valid, infinitely far measurement).
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 
 import cv2
@@ -56,6 +57,7 @@ WEIGHTED_MEDIAN_SIGMA = 25.5
 # the weighted median's seed of OpenCV's random generator: 0 stands for its default state, the
 # one a fresh thread starts with
 WEIGHTED_MEDIAN_SEED = 0
+_WEIGHTED_MEDIAN_TURN = threading.Lock()  # one weighted median filter at a time per process
 # IP-Basic marks empty pixels with 0 in its working image; every filled value is shifted to
 # at least this, so a measured disparity of exactly 0 (Cityscapes p = 1) is not taken for a hole.
 FILLED_OFFSET = 1.0
@@ -429,18 +431,26 @@ def fill_row_interpolation(disparity: np.ndarray, valid: np.ndarray) -> np.ndarr
 
 def fill_weighted_median(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
     """Nearest fill, then a weighted median guided by the RGB image: hole values follow the
-    colour edges of the image instead of the nearest measurement's Voronoi cells."""
+    colour edges of the image instead of the nearest measurement's Voronoi cells.
+
+    OpenCV's filter draws from the calling thread's OpenCV random generator, which this seeds
+    (``cv2.setRNGSeed(WEIGHTED_MEDIAN_SEED)``) so that a frame's fill does not depend on what
+    the thread filled before; and it corrupts memory when two threads run it at once, so calls
+    in one process take turns (a Dask worker with several threads, a thread pool of the API).
+    """
     _check_inputs(disparity, valid)
     if rgb.dtype != np.uint8 or rgb.shape != (*disparity.shape, 3):
         raise ValueError(f"rgb must be uint8 of shape {(*disparity.shape, 3)}, got {rgb.shape}")
     nearest = _nearest_filled(disparity, valid)
-    # the filter draws from OpenCV's random generator of the calling thread: seeded on each
-    # call, a frame's fill no longer depends on what the thread filled before
-    cv2.setRNGSeed(WEIGHTED_MEDIAN_SEED)
-    # median weighted by colour similarity to the centre pixel, over a (2r+1)^2 window
-    smoothed = cv2.ximgproc.weightedMedianFilter(
-        np.ascontiguousarray(rgb), nearest, WEIGHTED_MEDIAN_RADIUS_PX, sigma=WEIGHTED_MEDIAN_SIGMA
-    )
+    with _WEIGHTED_MEDIAN_TURN:
+        cv2.setRNGSeed(WEIGHTED_MEDIAN_SEED)
+        # median weighted by colour similarity to the centre pixel, over a (2r+1)^2 window
+        smoothed = cv2.ximgproc.weightedMedianFilter(
+            np.ascontiguousarray(rgb),
+            nearest,
+            WEIGHTED_MEDIAN_RADIUS_PX,
+            sigma=WEIGHTED_MEDIAN_SIGMA,
+        )
     return np.where(valid, disparity, smoothed).astype(np.float32)
 
 

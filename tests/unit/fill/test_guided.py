@@ -3,6 +3,7 @@ classical fills it is measured against (background, weighted median)."""
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -302,9 +303,9 @@ def test_weighted_median_follows_colour_edges_and_keeps_measured_pixels():
     assert np.all(filled[:, 13] == 4.0)  # the colour says near, whatever the nearest pixel says
 
 
-def test_weighted_median_fills_the_same_input_the_same_whatever_was_filled_before():
+def test_weighted_median_fills_an_input_the_same_after_other_fills_and_in_threads():
     # OpenCV's filter draws from the calling thread's random generator: unseeded, each call
-    # filled the same frame differently (at 6-12 % of a frame's holes, by up to 43 px)
+    # filled the same frame differently (at 6-12 % of a frame's holes, by up to 43 px) ...
     rng = np.random.default_rng(0)
     frames = []
     for _ in range(2):
@@ -313,8 +314,13 @@ def test_weighted_median_fills_the_same_input_the_same_whatever_was_filled_befor
         rgb = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
         frames.append((np.where(valid, disparity, 0).astype(np.float32), valid, rgb))
     first = fill_weighted_median(*frames[0])
-    fill_weighted_median(*frames[1])
+    second = fill_weighted_median(*frames[1])
     np.testing.assert_array_equal(fill_weighted_median(*frames[0]), first)
+    # ... and run in two threads at once it corrupted memory (a crash, or other values)
+    with ThreadPoolExecutor(4) as pool:
+        filled = list(pool.map(lambda i: fill_weighted_median(*frames[i % 2]), range(32)))
+    for i, fill in enumerate(filled):
+        np.testing.assert_array_equal(fill, (first, second)[i % 2])
 
 
 @pytest.mark.parametrize("supervision", ["ground_truth", "hidden_measurements"])
