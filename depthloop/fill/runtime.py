@@ -2,18 +2,21 @@
 faster CPU runtime, ``docs/speed.md``), torch otherwise and on CUDA.
 
 ONNX graphs of the U-Net hold one input size (``depthloop.network.export``), so a session is
-traced for each size it meets and kept; a tree of same-size frames traces once.
+traced for each size it meets and kept; a tree of same-size frames traces once, also where
+several threads share the runner (a Dask worker's).
 """
 
 from __future__ import annotations
 
 import importlib.util
+import threading
 from typing import Any
 
 import numpy as np
 import torch
 
 RUNTIMES = ("auto", "torch", "onnxruntime")
+_TRACING = threading.Lock()  # one trace at a time per process (a runner's threads share it)
 
 
 def resolve_runtime(runtime: str, device: torch.device) -> str:
@@ -57,6 +60,10 @@ class NetworkRunner:
         # imported here: onnx and onnxruntime take about a second to import
         from depthloop.network.export import onnx_bytes, ort_session
 
-        session = ort_session(onnx_bytes(self.model, x.shape), threads=torch.get_num_threads())
-        self._sessions[x.shape] = session
+        with _TRACING:  # threads that meet a new size at once trace it once
+            session = self._sessions.get(x.shape)
+            if session is None:
+                model = onnx_bytes(self.model, x.shape)
+                session = ort_session(model, threads=torch.get_num_threads())
+                self._sessions[x.shape] = session
         return session

@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import io
 import json
+import threading
 import warnings
 from pathlib import Path
 
@@ -99,9 +100,15 @@ def run_onnx(session: ort.InferenceSession, batch: np.ndarray, target_scale: flo
     return run_onnx_raw(session, batch)[:, 0] * np.float32(target_scale)
 
 
+# torch.onnx.export keeps its state in module globals and catch_warnings swaps the process's
+# warning filters: two threads exporting at once fail, so the exports of a process take turns
+_EXPORT_TURN = threading.Lock()
+
+
 def onnx_bytes(model: torch.nn.Module, shape: tuple[int, ...]) -> bytes:
     """``model`` traced to an ONNX graph (opset ``OPSET``) for (N, *shape) inputs, N dynamic;
-    a U-Net as ``summed_skips`` rewrites it (the same function without the concatenations)."""
+    a U-Net as ``summed_skips`` rewrites it (the same function without the concatenations).
+    Safe to call from several threads (they take turns)."""
     plain = torch.contiguous_format
     # the decoder's concatenations as sums (9-13 % faster in onnxruntime), on a copy
     # torch's stub omits Module.to(memory_format=...), which its docs and code accept
@@ -110,7 +117,7 @@ def onnx_bytes(model: torch.nn.Module, shape: tuple[int, ...]) -> bytes:
     # no_grad: the trace runs the network once at the full size, and with autograd on every
     # activation is kept for a backward that never comes (a 683x341 guided trace peaked about
     # 170 MB higher); the graph is the same byte for byte
-    with warnings.catch_warnings(), torch.no_grad():
+    with _EXPORT_TURN, warnings.catch_warnings(), torch.no_grad():
         # the fixed-size trace is intended (see the module docstring); say nothing about it
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
         warnings.simplefilter("ignore", DeprecationWarning)

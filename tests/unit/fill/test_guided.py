@@ -3,6 +3,7 @@ classical fills it is measured against (background, weighted median)."""
 
 from __future__ import annotations
 
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -209,6 +210,24 @@ def test_onnxruntime_fills_as_torch_does_within_one_code():
     assert resolve_runtime("auto", torch.device("cuda")) == "torch"
     with pytest.raises(ValueError, match="CPU"):
         resolve_runtime("onnxruntime", torch.device("cuda"))
+
+
+def test_onnxruntime_runner_traces_for_threads_that_meet_a_size_at_once():
+    # torch.onnx.export keeps its state in module globals: two threads tracing at once (the
+    # first frames on a Dask worker with two threads) failed with "GLOBALS.in_onnx_export"
+    loaded = tiny_guided()
+    x = np.random.default_rng(0).random((GUIDED_CHANNELS, 16, 24), dtype=np.float32)
+    expected = NetworkRunner(loaded.model, torch.device("cpu"), "onnxruntime")(x)
+    runner = NetworkRunner(loaded.model, torch.device("cpu"), "onnxruntime")
+    start = threading.Barrier(4)
+
+    def run(_: int) -> np.ndarray:
+        start.wait()
+        return runner(x)
+
+    with ThreadPoolExecutor(4) as pool:
+        for out in pool.map(run, range(4)):
+            np.testing.assert_array_equal(out, expected)
 
 
 def test_prediction_mixes_the_candidates_within_a_bounded_residual():
