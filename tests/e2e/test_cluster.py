@@ -1,5 +1,6 @@
 """``depthloop fill --cluster``: a tree filled by a local Dask cluster of two worker processes
-is byte for byte the local fill, and keeps the local fill's guarantees."""
+(or of one worker with two threads) is byte for byte the local fill, and keeps the local
+fill's guarantees."""
 
 from __future__ import annotations
 
@@ -54,6 +55,22 @@ def test_cluster_fill_is_the_local_fill_byte_for_byte(cluster, tmp_path, method)
         assert run(["fill", tree, tmp_path / name, *options, *confidence, *where]) == 0
     assert tree_files(tmp_path / "remote") == tree_files(tmp_path / "local") != {}
     assert tree_files(tmp_path / "remote_conf") == tree_files(tmp_path / "local_conf")
+
+
+@pytest.mark.parametrize("method", ["guided", "weighted_median"])
+def test_a_worker_of_two_threads_fills_as_the_local_fill_does(tmp_path, method):
+    # two frames at once in one process: the guided filler's first ONNX traces ran together
+    # (and failed), OpenCV's weighted median filter corrupted memory (the worker crashed)
+    tree = write_tree(tmp_path / "tree")
+    options = ["--method", method]
+    if method == "guided":
+        options += ["--model", tiny_guided_checkpoint(tmp_path / "g.pt")]
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None
+    ) as local:
+        for name, where in (("local", []), ("remote", ["--cluster", local.scheduler_address])):
+            assert run(["fill", tree, tmp_path / name, *options, *where]) == 0
+    assert tree_files(tmp_path / "remote") == tree_files(tmp_path / "local") != {}
 
 
 @SHARED_CLUSTER
