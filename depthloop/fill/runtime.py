@@ -3,13 +3,16 @@ faster CPU runtime, ``docs/speed.md``), torch otherwise and on CUDA.
 
 ONNX graphs of the U-Net hold one input size (``depthloop.network.export``), so a session is
 traced for each size it meets and kept; a tree of same-size frames traces once, also where
-several threads share the runner (a Dask worker's).
+several threads share the runner (a Dask worker's). A session holds about 100 MB (the guided
+filler at 700-766x384), so a runner keeps the ``MAX_SESSIONS`` sizes it used last: a tree of
+many sizes traces again (0.4 s) where it would otherwise grow by 100 MB with each size.
 """
 
 from __future__ import annotations
 
 import importlib.util
 import threading
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
@@ -17,6 +20,7 @@ import torch
 
 RUNTIMES = ("auto", "torch", "onnxruntime")
 _TRACING = threading.Lock()  # one trace at a time per process (a runner's threads share it)
+MAX_SESSIONS = 4  # sessions a runner keeps, the sizes it used last
 
 
 def resolve_runtime(runtime: str, device: torch.device) -> str:
@@ -41,13 +45,14 @@ class NetworkRunner:
         if device.type == "cpu" and self.runtime == "torch":
             # channels_last runs the convolutions about 2x faster on CPU
             self.model = self.model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
-        self._sessions: dict[tuple[int, ...], Any] = {}  # input shape -> onnxruntime session
+        # input shape -> onnxruntime session, the last used last
+        self._sessions: OrderedDict[tuple[int, ...], Any] = OrderedDict()
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         if self.runtime == "onnxruntime":
             from depthloop.network.export import INPUT_NAME, OUTPUT_NAME
 
-            session = self._sessions.get(x.shape) or self._trace(x)
+            session = self._session(x)
             batch = np.ascontiguousarray(x[None], np.float32)
             return session.run([OUTPUT_NAME], {INPUT_NAME: batch})[0][0]
         tensor = torch.from_numpy(np.ascontiguousarray(x[None])).to(self.device)
@@ -56,7 +61,9 @@ class NetworkRunner:
         with torch.inference_mode():
             return self.model(tensor).float()[0].cpu().numpy()
 
-    def _trace(self, x: np.ndarray) -> Any:
+    def _session(self, x: np.ndarray) -> Any:
+        """The session of ``x``'s size: kept, or traced (and the least recently used dropped
+        beyond ``MAX_SESSIONS``)."""
         # imported here: onnx and onnxruntime take about a second to import
         from depthloop.network.export import onnx_bytes, ort_session
 
@@ -66,4 +73,7 @@ class NetworkRunner:
                 model = onnx_bytes(self.model, x.shape)
                 session = ort_session(model, threads=torch.get_num_threads())
                 self._sessions[x.shape] = session
+                while len(self._sessions) > MAX_SESSIONS:
+                    self._sessions.popitem(last=False)
+            self._sessions.move_to_end(x.shape)
         return session

@@ -32,7 +32,7 @@ from depthloop.fill.guided import (
     residual_fraction_of,
     upsampled,
 )
-from depthloop.fill.runtime import NetworkRunner, resolve_runtime
+from depthloop.fill.runtime import MAX_SESSIONS, NetworkRunner, resolve_runtime
 from depthloop.io.cityscapes import (
     decode_disparity,
     encode_disparity,
@@ -228,6 +228,22 @@ def test_onnxruntime_runner_traces_for_threads_that_meet_a_size_at_once():
     with ThreadPoolExecutor(4) as pool:
         for out in pool.map(run, range(4)):
             np.testing.assert_array_equal(out, expected)
+
+
+def test_onnxruntime_runner_keeps_the_sizes_it_used_last():
+    # a session holds about 100 MB at a frame's network size: a tree of many sizes must not
+    # keep one for each
+    loaded = tiny_guided()
+    runner = NetworkRunner(loaded.model, torch.device("cpu"), "onnxruntime")
+    rng = np.random.default_rng(0)
+    inputs = [rng.random((GUIDED_CHANNELS, 8, 8 + i), dtype=np.float32) for i in range(6)]
+    first = [runner(x) for x in inputs]
+    assert list(runner._sessions) == [x.shape for x in inputs[-MAX_SESSIONS:]]
+    runner(inputs[-MAX_SESSIONS])  # used again: the last to go
+    assert next(reversed(runner._sessions)) == inputs[-MAX_SESSIONS].shape
+    # a size dropped and met again is traced again, to the same output
+    np.testing.assert_array_equal(runner(inputs[0]), first[0])
+    assert len(runner._sessions) == MAX_SESSIONS and inputs[0].shape in runner._sessions
 
 
 def test_prediction_mixes_the_candidates_within_a_bounded_residual():
