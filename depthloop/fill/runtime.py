@@ -19,7 +19,9 @@ import numpy as np
 import torch
 
 RUNTIMES = ("auto", "torch", "onnxruntime")
-_TRACING = threading.Lock()  # one trace at a time per process (a runner's threads share it)
+# held to look up, trace and drop sessions, for every runner of the process: threads that meet
+# a new size at once trace it once (exports take turns in any case, network/export.py)
+_TRACING = threading.Lock()
 MAX_SESSIONS = 4  # sessions a runner keeps, the sizes it used last
 
 
@@ -67,7 +69,7 @@ class NetworkRunner:
         # imported here: onnx and onnxruntime take about a second to import
         from depthloop.network.export import onnx_bytes, ort_session
 
-        with _TRACING:  # threads that meet a new size at once trace it once
+        with _TRACING:
             session = self._sessions.get(x.shape)
             if session is None:
                 model = onnx_bytes(self.model, x.shape)
