@@ -102,22 +102,10 @@ def sgbm(
     """The project SGBM (``depthloop.stereo.matcher``) with its uniqueness and speckle window
     set, without its texture test (the tree's holes hold those failures already): (disparity
     float32 px, bool valid)."""
-    block, channels = MATCH_BLOCK_SIZE, 3
-    sgbm_matcher = cv2.StereoSGBM.create(
-        minDisparity=0,
-        numDisparities=search,
-        blockSize=block,
-        P1=matcher.SGBM_P1 * channels * block**2,
-        P2=matcher.SGBM_P2 * channels * block**2,
-        disp12MaxDiff=matcher.SGBM_LR_MAX_DIFF_PX,
-        preFilterCap=matcher.SGBM_PREFILTER_CAP,
-        uniquenessRatio=uniqueness,
-        speckleWindowSize=speckle_window,
-        speckleRange=matcher.SGBM_SPECKLE_RANGE_PX,
-        mode=cv2.STEREO_SGBM_MODE_SGBM,
+    mode = cv2.STEREO_SGBM_MODE_SGBM
+    disparity = matcher.sgbm_disparity(
+        left, right, search, MATCH_BLOCK_SIZE, mode, uniqueness, speckle_window
     )
-    fixed = sgbm_matcher.compute(left[..., ::-1].copy(), right[..., ::-1].copy())
-    disparity = fixed.astype(np.float32) / matcher.FIXED_POINT_SCALE
     valid = disparity >= matcher.MIN_MEASURED_DISPARITY_PX
     return np.where(valid, disparity, np.float32(0)), valid
 

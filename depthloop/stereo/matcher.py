@@ -57,7 +57,7 @@ def measure_disparity(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Match a rectified RGB pair with StereoSGBM: (disparity float32 px, bool valid)."""
     _check_arguments(max_disparity, block_size)
-    disparity = _sgbm(left, right, max_disparity, block_size, cv2.STEREO_SGBM_MODE_SGBM)
+    disparity = sgbm_disparity(left, right, max_disparity, block_size, cv2.STEREO_SGBM_MODE_SGBM)
     valid = (disparity >= MIN_MEASURED_DISPARITY_PX) & (
         _texture(left, block_size) >= TEXTURE_THRESHOLD
     )
@@ -72,10 +72,17 @@ def _check_arguments(max_disparity: int, block_size: int) -> None:
         raise ValueError(f"block_size must be odd and positive, got {block_size}")
 
 
-def _sgbm(
-    left: np.ndarray, right: np.ndarray, max_disparity: int, block_size: int, mode: int
+def sgbm_disparity(
+    left: np.ndarray,
+    right: np.ndarray,
+    max_disparity: int,
+    block_size: int,
+    mode: int,
+    uniqueness: int = SGBM_UNIQUENESS_PERCENT,
+    speckle_window: int = SGBM_SPECKLE_WINDOW_PX,
 ) -> np.ndarray:
-    """StereoSGBM's disparity (float32 px, negative at its holes) in OpenCV mode ``mode``."""
+    """StereoSGBM's disparity (float32 px, negative at its holes) in OpenCV mode ``mode``, with
+    the project's settings (its uniqueness and speckle window may be given instead)."""
     channels = 3
     matcher = cv2.StereoSGBM.create(
         minDisparity=0,
@@ -85,8 +92,8 @@ def _sgbm(
         P2=SGBM_P2 * channels * block_size**2,
         disp12MaxDiff=SGBM_LR_MAX_DIFF_PX,
         preFilterCap=SGBM_PREFILTER_CAP,
-        uniquenessRatio=SGBM_UNIQUENESS_PERCENT,
-        speckleWindowSize=SGBM_SPECKLE_WINDOW_PX,
+        uniquenessRatio=uniqueness,
+        speckleWindowSize=speckle_window,
         speckleRange=SGBM_SPECKLE_RANGE_PX,
         mode=mode,
     )
@@ -107,7 +114,9 @@ def measure_sgbm_8path(
     """Match a rectified RGB pair with StereoSGBM in its full 8-path mode (``MODE_HH``), with
     SGBM's own checks and no texture test: (disparity float32 px, bool valid)."""
     _check_arguments(max_disparity, block_size)
-    return _measured(_sgbm(left, right, max_disparity, block_size, cv2.STEREO_SGBM_MODE_HH))
+    return _measured(
+        sgbm_disparity(left, right, max_disparity, block_size, cv2.STEREO_SGBM_MODE_HH)
+    )
 
 
 def measure_block_matching(
