@@ -1,10 +1,11 @@
+# The paper and the best fills. The learned guided family is a pipeline of its own,
+# experiments/guided/dvc.yaml (dvc repro experiments/guided/dvc.yaml), run after this one.
 # synthesize -> prepare -> train@1 -> predict@1 -> fill@1 -> ... -> fill@K -> train_completion
 #   -> evaluate, figures
-# prepare -> train_guided@gt, train_guided@self -> evaluate
 # synthesize_shifted (a camera no model trains on) -> evaluate_shifted
 # real_frames (real stereo pairs with ground truth, a test set) -> evaluate_real
 # synthesize_randomised (FlyingThings3D-like scenes, random rigs) -> data/randomised
-#   -> calibrate_confidence (the classical fills' expected-error table) -> fill_guided, evaluate*
+#   -> calibrate_confidence (the classical fills' expected-error table) -> evaluate*
 # Paths live here and reach the code on the command line. Each stage lists the params keys it
 # reads and every project module it imports (tests/unit/test_dvc_yaml.py checks the modules).
 stages:
@@ -95,35 +96,28 @@ stages:
       - stages/calibrate_confidence.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
-      - depthloop/device.py
       - depthloop/errors.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
-      - depthloop/fill/gated.py
-      - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
-      - depthloop/fill/runtime.py
       - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
-      - depthloop/network/export.py
-      - depthloop/network/summed_skips.py
-      - depthloop/network/guided_encoding.py
       - depthloop/network/unet.py
       - depthloop/params.py
       - depthloop/pipeline/calibrate.py
       - depthloop/stereo/holes.py
       - depthloop/stereo/matcher.py
-      - depthloop/data/guided_dataset.py
       - depthloop/fill/level.py
+      - depthloop/data/hiding.py
+      - depthloop/fill/candidates.py
     params:
       - confidence
     outs:
       - models/confidence.json
-    metrics:
       - metrics/calibrate_confidence.json:
           cache: false
 
@@ -173,7 +167,6 @@ stages:
       - data/gen_0
       - metrics/panels/prepare:
           cache: false
-    metrics:
       - metrics/prepare.json:
           cache: false
 
@@ -255,7 +248,8 @@ stages:
       cmd: >-
         python -m stages.fill --k ${key} --gen0 data/gen_0 --prediction data/pred_${key}
         --target data/gen_${item.prev} --prepared data/prepared --out data/gen_${key}
-        --metrics metrics/iter_${key}.json --panels metrics/panels/iter_${key}
+        --metrics metrics/iter_${key}.json --scores metrics/scores/iter_${key}.json
+        --panels metrics/panels/iter_${key}
       deps:
         - data/gen_0
         - data/gen_${item.prev}
@@ -280,6 +274,8 @@ stages:
         - data/gen_${key}
         - metrics/panels/iter_${key}:
             cache: false
+        - metrics/scores/iter_${key}.json:
+            cache: false
       metrics:
         - metrics/iter_${key}.json:
             cache: false
@@ -289,7 +285,8 @@ stages:
       python -m stages.train_completion --prepared data/prepared --gen0 data/gen_0
       --target data/gen_${loop.final} --loop-model models/unet_${loop.final}.pt
       --model models/completion.pt --log metrics/train/completion.tsv
-      --metrics metrics/completion.json --resume models/resume_completion.pt
+      --metrics metrics/completion.json --scores metrics/scores/completion.json
+      --resume models/resume_completion.pt
     deps:
       - data/prepared
       - data/gen_0
@@ -324,6 +321,8 @@ stages:
       - train.device
     outs:
       - models/completion.pt
+      - metrics/scores/completion.json:
+          cache: false
     plots:
       - metrics/train/completion.tsv:
           cache: false
@@ -332,150 +331,12 @@ stages:
       - metrics/completion.json:
           cache: false
 
-  train_guided:
-    foreach: ${guided.supervisions}
-    do:
-      cmd: >-
-        python -m stages.train_guided --name ${key} --prepared data/prepared --gen0 data/gen_0
-        --model models/guided/${key}.pt --log metrics/train/guided_${key}.tsv
-        --resume models/resume_guided_${key}.pt --randomised data/randomised
-      deps:
-        - data/prepared
-        - data/gen_0
-        - data/randomised
-        - stages/train_guided.py
-        - depthloop/accuracy.py
-        - depthloop/classical.py
-        - depthloop/data/dataset.py
-        - depthloop/data/guided_dataset.py
-        - depthloop/device.py
-        - depthloop/errors.py
-        - depthloop/io/cityscapes.py
-        - depthloop/io/outputs.py
-        - depthloop/network/checkpoint.py
-        - depthloop/network/encodings.py
-        - depthloop/network/guided_encoding.py
-        - depthloop/stereo/holes.py
-        - depthloop/network/unet.py
-        - depthloop/params.py
-        - depthloop/pipeline/guided.py
-        - depthloop/training/distributed.py
-        - depthloop/training/fit.py
-        - depthloop/training/guided_loss.py
-        - depthloop/training/trainer.py
-      params:
-        - guided.supervisions
-        - guided.base_width
-        - guided.depth
-        - guided.separable
-        - guided.epochs
-        - guided.batch_size
-        - guided.lr
-        - guided.photometric_weight
-        - guided.residual_fraction
-        - guided.use_randomised
-        - guided.seed
-        - train.num_workers  # hidden_measurements draws its hole shapes in the loader workers
-        - train.nproc
-        - train.device
-      outs:
-        - models/guided/${key}.pt
-      plots:
-        - metrics/train/guided_${key}.tsv:
-            cache: false
-            x: epoch
-
-  fill_guided:
-    cmd: >-
-      python -m stages.fill_guided --model models/guided/${guided.default}.pt --gen0 data/gen_0
-      --prepared data/prepared --out data/guided --confidence data/guided_confidence
-      --confidence-table models/confidence.json
-    deps:
-      - models/guided/${guided.default}.pt
-      - models/confidence.json
-      - data/gen_0
-      - data/prepared
-      - stages/fill_guided.py
-      - depthloop/classical.py
-      - depthloop/data/dataset.py
-      - depthloop/stereo/matcher.py
-      - depthloop/device.py
-      - depthloop/errors.py
-      - depthloop/fill/confidence.py
-      - depthloop/fill/filler.py
-      - depthloop/fill/gated.py
-      - depthloop/fill/guided.py
-      - depthloop/fill/holes.py
-      - depthloop/fill/inference.py
-      - depthloop/fill/runtime.py
-      - depthloop/fill/stereo.py
-      - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
-      - depthloop/network/checkpoint.py
-      - depthloop/network/encodings.py
-      - depthloop/network/export.py
-      - depthloop/network/summed_skips.py
-      - depthloop/network/guided_encoding.py
-      - depthloop/stereo/holes.py
-      - depthloop/network/unet.py
-      - depthloop/pipeline/fill_guided.py
-      - depthloop/data/guided_dataset.py
-      - depthloop/fill/level.py
-    outs:
-      - data/guided
-      - data/guided_confidence
-
-  adapt:
-    foreach: ${adapt.trees}
-    do:
-      cmd: >-
-        python -m stages.adapt --tree ${item} --start models/guided/${guided.default}.pt
-        --model models/adapted/${key}.pt --log metrics/train/adapted_${key}.tsv
-      deps:
-        - ${item}
-        - models/guided/${guided.default}.pt
-        - stages/adapt.py
-        - depthloop/accuracy.py
-        - depthloop/classical.py
-        - depthloop/data/dataset.py
-        - depthloop/data/guided_dataset.py
-        - depthloop/device.py
-        - depthloop/errors.py
-        - depthloop/io/cityscapes.py
-        - depthloop/io/outputs.py
-        - depthloop/network/checkpoint.py
-        - depthloop/network/encodings.py
-        - depthloop/network/guided_encoding.py
-        - depthloop/network/unet.py
-        - depthloop/params.py
-        - depthloop/fill/stereo.py
-        - depthloop/pipeline/adapt.py
-        - depthloop/stereo/holes.py
-        - depthloop/stereo/matcher.py
-        - depthloop/training/fit.py
-        - depthloop/training/distributed.py
-        - depthloop/training/guided_loss.py
-        - depthloop/training/trainer.py
-      params:
-        - adapt.epochs
-        - adapt.steps_per_epoch
-        - adapt.batch_size
-        - adapt.lr
-        - adapt.seed
-        - train.device
-      outs:
-        - models/adapted/${key}.pt
-      plots:
-        - metrics/train/adapted_${key}.tsv:
-            cache: false
-            x: epoch
-
   evaluate:
     cmd: >-
       python -m stages.evaluate --prepared data/prepared --gen0 data/gen_0
       --final data/gen_${loop.final} --loop-model models/unet_${loop.final}.pt
-      --completion-model models/completion.pt --guided models/guided
-      --metrics metrics/evaluate.json --panels metrics/panels/evaluate
+      --completion-model models/completion.pt --metrics metrics/evaluate.json
+      --plot metrics/hole_mae/evaluate.csv --panels metrics/panels/evaluate
       --confidence-table models/confidence.json
     deps:
       - data/prepared
@@ -483,167 +344,155 @@ stages:
       - data/gen_${loop.final}
       - models/unet_${loop.final}.pt
       - models/completion.pt
-      - models/guided
       - models/confidence.json
       - stages/evaluate.py
       - depthloop/accuracy.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
       - depthloop/stereo/matcher.py
-      - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
-      - depthloop/fill/gated.py
-      - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
-      - depthloop/fill/runtime.py
       - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
-      - depthloop/network/export.py
-      - depthloop/network/summed_skips.py
-      - depthloop/network/guided_encoding.py
       - depthloop/stereo/holes.py
       - depthloop/network/unet.py
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
-      - depthloop/data/guided_dataset.py
       - depthloop/fill/level.py
+      - depthloop/data/hiding.py
+      - depthloop/fill/candidates.py
     params:
       - evaluate
       - completion.timing_frames
       - loop.final
-      - guided.supervisions
     outs:
       - metrics/panels/evaluate:
           cache: false
-    metrics:
       - metrics/evaluate.json:
           cache: false
+    plots:
+      - metrics/hole_mae/evaluate.csv:
+          cache: false
+          template: bar_horizontal
+          x: hole_mae_px
+          y: method
 
   evaluate_shifted:
     cmd: >-
       python -m stages.evaluate --prepared data/shifted --gen0 data/shifted
       --loop-model models/unet_${loop.final}.pt --completion-model models/completion.pt
-      --guided models/guided --adapted models/adapted/shifted.pt
-      --metrics metrics/evaluate_shifted.json --panels metrics/panels/evaluate_shifted
-      --confidence-table models/confidence.json
+      --metrics metrics/evaluate_shifted.json --plot metrics/hole_mae/evaluate_shifted.csv
+      --panels metrics/panels/evaluate_shifted --confidence-table models/confidence.json
     deps:
       - data/shifted
-      - models/adapted/shifted.pt
       - models/unet_${loop.final}.pt
       - models/completion.pt
-      - models/guided
       - models/confidence.json
       - stages/evaluate.py
       - depthloop/accuracy.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
       - depthloop/stereo/matcher.py
-      - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
-      - depthloop/fill/gated.py
-      - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
-      - depthloop/fill/runtime.py
       - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
-      - depthloop/network/export.py
-      - depthloop/network/summed_skips.py
-      - depthloop/network/guided_encoding.py
       - depthloop/stereo/holes.py
       - depthloop/network/unet.py
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
-      - depthloop/data/guided_dataset.py
       - depthloop/fill/level.py
+      - depthloop/data/hiding.py
+      - depthloop/fill/candidates.py
     params:
       - evaluate
       - completion.timing_frames
       - loop.final
-      - guided.supervisions
     outs:
       - metrics/panels/evaluate_shifted:
           cache: false
-    metrics:
       - metrics/evaluate_shifted.json:
           cache: false
+    plots:
+      - metrics/hole_mae/evaluate_shifted.csv:
+          cache: false
+          template: bar_horizontal
+          x: hole_mae_px
+          y: method
 
   evaluate_real:
     cmd: >-
       python -m stages.evaluate --prepared data/real --gen0 data/real
       --loop-model models/unet_${loop.final}.pt --completion-model models/completion.pt
-      --guided models/guided --adapted models/adapted/real.pt --metrics metrics/evaluate_real.json
+      --metrics metrics/evaluate_real.json --plot metrics/hole_mae/evaluate_real.csv
       --panels metrics/panels/evaluate_real --frame-panels --group-by-city
       --confidence-table models/confidence.json
     deps:
       - data/real
-      - models/adapted/real.pt
       - models/unet_${loop.final}.pt
       - models/completion.pt
-      - models/guided
       - models/confidence.json
       - stages/evaluate.py
       - depthloop/accuracy.py
       - depthloop/classical.py
       - depthloop/data/dataset.py
       - depthloop/stereo/matcher.py
-      - depthloop/device.py
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
-      - depthloop/fill/gated.py
-      - depthloop/fill/guided.py
       - depthloop/fill/holes.py
       - depthloop/fill/inference.py
-      - depthloop/fill/runtime.py
       - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
       - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
-      - depthloop/network/export.py
-      - depthloop/network/summed_skips.py
-      - depthloop/network/guided_encoding.py
       - depthloop/stereo/holes.py
       - depthloop/network/unet.py
       - depthloop/params.py
       - depthloop/pipeline/evaluate.py
       - depthloop/pipeline/scoring.py
-      - depthloop/data/guided_dataset.py
       - depthloop/fill/level.py
+      - depthloop/data/hiding.py
+      - depthloop/fill/candidates.py
     params:
       - evaluate
       - completion.timing_frames
       - loop.final
-      - guided.supervisions
     outs:
       - metrics/panels/evaluate_real:
           cache: false
-    metrics:
       - metrics/evaluate_real.json:
           cache: false
+    plots:
+      - metrics/hole_mae/evaluate_real.csv:
+          cache: false
+          template: bar_horizontal
+          x: hole_mae_px
+          y: method
 
   figures:
     cmd: >-

@@ -10,14 +10,7 @@ synthesize:
   width: 480  # native resolution of the embedded dataset: 2:1 like Cityscapes' 2048x1024
   height: 240
   seed: 0  # every frame's scene derives from it: same seed, same bytes
-  # 200/50 -> 100/25 train/val frames for the first run's time (every training step, predict
-  # and fill scale with them; the test split stays 50 for the scores). What it cost, with the
-  # other cuts of that run (0.10.0's committed metrics -> 0.11.0's): Table 2 accuracy 42.65 ->
-  # 20.34 % at k = 1 and 78.43 -> 74.82 % at k = 5 (hole MAE 2.57 -> 2.13 px); completion
-  # accuracy 78.04 -> 65.86 % (hole MAE 2.58 -> 2.32 px); guided_gt 0.556 -> 0.547 px on the
-  # test split, 4.15 -> 3.68 on the real frames. 150/35 ran the first command in 19.6 min
-  # against 14.6 and scored no better (k = 5 71.96 %, guided_gt 0.56 px): within the spread
-  frames: {train: 100, val: 25, test: 50}
+  frames: {train: 200, val: 50, test: 50}
   workers: 2  # rendering processes; output does not depend on it
   baseline_m: 0.209  # Cityscapes' stereo baseline (the paper's "22 cm" is a rounding)
   fx_px: 530.16  # Cityscapes' 2262 px focal length scaled to 480 px width
@@ -42,9 +35,7 @@ loop:
   final: 5  # K, the generation the completion network learns; must be the last key above
 
 train:
-  # 8 -> 6 for the first run's time (2 x ~12 s per iteration): val accuracy at 6 against 8 was
-  # 44.2 vs 46.3 % (k = 1) and 76.5 vs 79.2 % (k = 5) in the logs of the run before the cut
-  epochs: 6
+  epochs: 8
   batch_size: 8  # fits 2 CPU cores; BatchNorm is stable from 8
   lr: 0.001  # Adam's default, as the paper trains with Adam
   base_width: 8  # channels of the first level, doubling per level; 16 costs 2.5x the time on CPU
@@ -68,9 +59,7 @@ completion:
   base_width: 16  # base 8 runs ~20 % faster but loses ~10 accuracy points (README, Speed)
   depth: 4
   separable: true  # depthwise-separable convs: ~8x fewer FLOPs, the ms/frame target needs it
-  # input already holds the measured half: it converges faster than the loop model; 10 -> 8
-  # for the first run's time (~20 s): val accuracy 78.5 vs 80.0 % in the log before the cut
-  epochs: 8
+  epochs: 10
   batch_size: 8
   lr: 0.001
   seed: 0
@@ -175,23 +164,4 @@ confidence:
 evaluate:
   donor_offset: 1  # hidden-mask protocol: frame i borrows the hole pattern of frame i + offset
   panel_frame: 0  # index of the test frame drawn for every method
-
-adapt:
-  # The committed guided filler (guided.default) adapted on a test tree's own measured pixels,
-  # hidden like its own holes, and its right views (depthloop adapt; never its ground truth):
-  # name -> tree; each makes a stage adapt@name and models/adapted/name.pt, which the tree's
-  # evaluate stage scores as guided_adapted.
-  trees:
-    real: data/real
-    shifted: data/shifted
-  # 2 epochs of 15 steps of 8 crops (256x160, 4 per hidden frame, the band matched again):
-  # ~1.7 CPU-s a step; adapt@real took 34 s and adapt@shifted 37 s of the first run on 2 quiet
-  # cores; 2 x 10 steps moved the filler almost nowhere (README, adapt)
-  epochs: 2
-  # 20 -> 15 for the first run's time (~15 s per tree), with the filler's own cuts:
-  # guided_adapted 3.61 -> 3.84 px on the real frames, 1.85 -> 1.84 px on the shifted camera
-  steps_per_epoch: 15
-  batch_size: 8  # the guided filler's own batch size
-  lr: 0.003  # guided.lr, the one-cycle peak the filler was trained with
-  seed: 0
 

@@ -6,8 +6,9 @@ importing ``depthloop`` stays cheap and a DVC stage depends only on the modules 
     import depthloop
 
     disparity = depthloop.read_disparity("frame_disparity.png")  # uint16 codes, 0 = hole
-    rgb = depthloop.read_rgb("frame_leftImg8bit.png")
-    filled = depthloop.load_filler("models/guided/gt.pt").fill(disparity, rgb)
+    left = depthloop.read_rgb("frame_leftImg8bit.png")
+    right = depthloop.read_rgb("frame_rightImg8bit.png")
+    filled = depthloop.classical_filler("stereo_background").fill(disparity, left, right)
     depthloop.write_png("filled_disparity.png", filled.disparity)
     depthloop.fill_tree("cityscapes", "filled")  # a whole tree, as ``depthloop fill`` does
 """
@@ -24,8 +25,8 @@ _PUBLIC = {
     "encode_disparity": "depthloop.io.cityscapes",
     "decode_disparity": "depthloop.io.cityscapes",
     "Camera": "depthloop.io.cityscapes",
-    # filling holes: any filler checkpoint, at the frame's native resolution
-    "load_filler": "depthloop.fill.filler",
+    # filling holes: a classical fill by name, or a network's checkpoint, at the frame's own size
+    "load_filler": "depthloop.pipeline.fillers",
     "classical_filler": "depthloop.fill.filler",
     "Filler": "depthloop.fill.filler",
     "FilledFrame": "depthloop.fill.filler",
@@ -38,7 +39,6 @@ _PUBLIC = {
     "fill_tree": "depthloop.pipeline.commands",
     "predict_tree": "depthloop.pipeline.commands",
     "export_checkpoint": "depthloop.pipeline.commands",
-    "adapt_tree": "depthloop.pipeline.commands",
     "DepthloopError": "depthloop.errors",
 }
 __all__ = sorted(_PUBLIC)

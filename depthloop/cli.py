@@ -1,8 +1,7 @@
-"""The ``depthloop`` command: fill holes, predict disparity, export ONNX, adapt the guided filler.
+"""The ``depthloop`` command: fill holes, predict disparity, export ONNX.
 
 Each command parses its arguments and makes one library call of
-``depthloop.pipeline.commands`` (``fill_tree``, ``predict_tree``, ``export_checkpoint``,
-``adapt_tree``), which
+``depthloop.pipeline.commands`` (``fill_tree``, ``predict_tree``, ``export_checkpoint``), which
 a Python user makes the same way; the guards, ``--shard``, ``--cluster``, the pipelined reading
 and writing and the atomic commit all live there. Inputs are one PNG or a Cityscapes tree
 (``leftImg8bit/``, ``disparity/``); outputs use the Cityscapes uint16 encoding and layout, and
@@ -23,7 +22,6 @@ from depthloop.pipeline.commands import (
     DEFAULT_METHOD,
     METHODS,
     NETWORK_METHODS,
-    adapt_tree,
     export_checkpoint,
     fill_tree,
     predict_tree,
@@ -85,20 +83,6 @@ def export_command(args: argparse.Namespace) -> str:
         width=args.width,
         height=args.height,
         overwrite=args.overwrite,
-    ).summary
-
-
-def adapt_command(args: argparse.Namespace) -> str:
-    return adapt_tree(
-        args.tree,
-        args.model,
-        from_checkpoint=args.from_checkpoint,
-        epochs=args.epochs,
-        steps_per_epoch=args.steps_per_epoch,
-        splits=args.splits,
-        overwrite=args.overwrite,
-        device=args.device,
-        seed=args.seed,
     ).summary
 
 
@@ -248,35 +232,6 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")
     export.set_defaults(run=export_command)
 
-    adapt = commands.add_parser(
-        "adapt",
-        help="fit the guided filler to a tree of your own frames (no ground truth needed)",
-        description="Fit the guided filler on a Cityscapes tree's own measured pixels, hidden "
-        "like its own holes, and its right views where there; MODEL.pt is written after "
-        "every epoch (an interrupt leaves the last good one). Fill with --model MODEL.pt.",
-    )
-    adapt.add_argument("tree", type=_path, metavar="TREE", help="Cityscapes root (leftImg8bit/)")
-    adapt.add_argument("model", type=_path, metavar="MODEL.pt", help="checkpoint to write")
-    adapt.add_argument(
-        "--from",
-        dest="from_checkpoint",
-        type=_path,
-        metavar="CKPT",
-        help="guided checkpoint to start from (e.g. models/guided/gt.pt; default: a fresh network)",
-    )
-    adapt.add_argument("--epochs", type=_positive, help="passes over the tree (default 2)")
-    adapt.add_argument(
-        "--steps-per-epoch",
-        type=_positive,
-        help="at least this many batches per epoch (default 25)",
-    )
-    adapt.add_argument("--seed", type=int, default=0, help="crops, hiding and fresh weights")
-    adapt.add_argument(
-        "--splits", nargs="+", help="splits of TREE to learn from (default: every folder)"
-    )
-    adapt.add_argument("--overwrite", action="store_true", help="replace an existing MODEL.pt")
-    adapt.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
-    adapt.set_defaults(run=adapt_command)
     return parser
 
 

@@ -352,21 +352,6 @@ class EvaluateParams(Section):
     panel_frame: NonNegativeInt
 
 
-class AdaptParams(Section):
-    """The adapt stages: the guided filler fitted to a test tree's own measured pixels and
-    views (``depthloop.pipeline.adapt``), one stage per tree."""
-
-    trees: Annotated[
-        dict[Name, Name],
-        Field(min_length=1, description="a mapping name -> the tree's folder"),
-    ]
-    epochs: PositiveInt
-    steps_per_epoch: PositiveInt
-    batch_size: PositiveInt
-    lr: PositiveNumber
-    seed: NonNegativeInt
-
-
 class Params(Section):
     """The whole params.yaml, one typed section per stage."""
 
@@ -383,7 +368,6 @@ class Params(Section):
     randomised: RandomisedParams
     confidence: ConfidenceParams
     evaluate: EvaluateParams
-    adapt: AdaptParams
 
 
 def _section_types() -> dict[str, type[Section]]:

@@ -1,5 +1,7 @@
-"""Stages ``evaluate`` and ``evaluate_shifted``: every hole-filling method on the same test
-holes, scored honestly (``evaluate_shifted``: on the shifted camera, without ``--final``).
+"""Stages ``evaluate``, ``evaluate_shifted`` and ``evaluate_real``: every classical fill and the
+paper's networks on the same test holes, scored honestly (``evaluate_shifted``: on the shifted
+camera, ``evaluate_real``: on the real frames, both without ``--final``). ``--plot`` also
+writes each method's hole MAE as a CSV that ``dvc plots show`` draws as a bar chart.
 
 The methods and both scoring protocols are described in ``depthloop.pipeline.evaluate``.
 """
@@ -17,20 +19,16 @@ from depthloop.errors import run_stage
 from depthloop.fill.confidence import load_confidence_table
 from depthloop.io.outputs import check_stage_outputs, write_json
 from depthloop.io.panels import PANEL_ENTRIES
-from depthloop.network.checkpoint import (
-    COMPLETION_KIND,
-    GUIDED_KIND,
-    LOOP_KIND,
-    load_checkpoint,
-)
+from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, load_checkpoint
 from depthloop.params import load_params
 from depthloop.pipeline.evaluate import (
     baseline_methods,
     evaluate,
-    guided_methods,
     network_methods,
+    print_scores,
     tree_levels,
     write_panels,
+    write_plot,
 )
 from depthloop.stereo.holes import has_right_views
 
@@ -44,19 +42,13 @@ def main() -> None:
     )
     parser.add_argument("--loop-model", type=Path, required=True, help="loop model K")
     parser.add_argument("--completion-model", type=Path, required=True)
-    parser.add_argument("--guided", type=Path, required=True, help="folder of guided fillers")
     parser.add_argument(
         "--confidence-table",
         type=Path,
-        help="the classical fills' expected-error table (calibrate_confidence): their "
-        "confidence, and the gated_<name> rows of the guided fillers",
-    )
-    parser.add_argument(
-        "--adapted",
-        type=Path,
-        help="the guided filler adapted on these frames (adapt@name), scored as guided_adapted",
+        help="the classical fills' expected-error table (calibrate_confidence): their confidence",
     )
     parser.add_argument("--metrics", type=Path, required=True)
+    parser.add_argument("--plot", type=Path, required=True, help="CSV: hole MAE per method")
     parser.add_argument("--panels", type=Path, required=True)
     parser.add_argument(
         "--frame-panels",
@@ -71,32 +63,22 @@ def main() -> None:
     args = parser.parse_args()
     inputs = [args.prepared, args.gen0, args.final, args.loop_model, args.completion_model]
     check_stage_outputs(
-        [*inputs, args.guided, args.adapted],
+        inputs,
         folders=[(args.panels, PANEL_ENTRIES)],
-        files=[(args.metrics, ".json")],
+        files=[(args.metrics, ".json"), (args.plot, ".csv")],
     )
     params = load_params()
     device = torch.device("cpu")  # every method on the same threads of the same device
     cv2.setNumThreads(torch.get_num_threads())
-    guided = {
-        name: load_checkpoint(args.guided / f"{name}.pt", GUIDED_KIND)
-        for name in params.guided.supervisions
-    }
-    if args.adapted is not None:
-        guided["adapted"] = load_checkpoint(args.adapted, GUIDED_KIND)
     table = None if args.confidence_table is None else load_confidence_table(args.confidence_table)
     right = has_right_views(args.prepared)
     # the table at the scored tree's own level, as depthloop fill --confidence states it
     levels = None if table is None else tree_levels(args.prepared, args.gen0, table, right)
-    methods = (
-        baseline_methods(right, table, levels)
-        | network_methods(
-            load_checkpoint(args.loop_model, LOOP_KIND),
-            load_checkpoint(args.completion_model, COMPLETION_KIND),
-            args.final,
-            device,
-        )
-        | guided_methods(guided, device, table, levels, right)
+    methods = baseline_methods(right, table, levels) | network_methods(
+        load_checkpoint(args.loop_model, LOOP_KIND),
+        load_checkpoint(args.completion_model, COMPLETION_KIND),
+        args.final,
+        device,
     )
     metrics, panels = evaluate(
         args.prepared,
@@ -116,17 +98,9 @@ def main() -> None:
     metrics["threads"] = torch.get_num_threads()
     metrics["opencv_threads"] = cv2.getNumThreads()
     write_json(args.metrics, metrics)
+    write_plot(args.plot, metrics)
     write_panels(args.panels, panels)
-    for name in methods:
-        row = metrics[name]
-        scores = [f"{key} {row[key]:.4g}" for key in ("hole_mae_px", "hidden_mae_px") if key in row]
-        print(f"evaluate {name}: " + ", ".join([*scores, f"ms {row['ms_per_frame']:.3g}"]))
-    for name, level in (levels or {}).items():
-        print(f"evaluate {level.describe(name)}")
-    print("evaluate protocol: " + ", ".join(f"{k} {v:.4g}" for k, v in metrics["protocol"].items()))
-    for city, group in metrics.get("groups", {}).items():
-        scores = [f"{name} {group[name].get('hole_mae_px', float('nan')):.4g}" for name in methods]
-        print(f"evaluate {city} hole_mae_px: " + ", ".join(scores))
+    print_scores(metrics, list(methods), levels)
 
 
 if __name__ == "__main__":

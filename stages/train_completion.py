@@ -16,6 +16,7 @@ from depthloop.pipeline.completion import (
     score_completion,
     train_completion_unet,
 )
+from depthloop.pipeline.scoring import COMPLETION_TIMING, TABLE_FIELDS, table_row
 from depthloop.training.distributed import (
     init_process_group,
     is_main_process,
@@ -32,10 +33,12 @@ def main() -> None:
     parser.add_argument("--loop-model", type=Path, required=True, help="loop model K (timing)")
     parser.add_argument("--model", type=Path, required=True)
     parser.add_argument("--log", type=Path, required=True)
-    parser.add_argument("--metrics", type=Path, required=True)
+    parser.add_argument("--metrics", type=Path, required=True, help="JSON: the Table 2 row")
+    parser.add_argument("--scores", type=Path, required=True, help="JSON: every score")
     parser.add_argument("--resume", type=Path)
     args = parser.parse_args()
     outputs = [(args.model, ".pt"), (args.log, ".tsv"), (args.metrics, ".json")]
+    outputs += [(args.scores, ".json")]
     outputs += [(args.resume, ".pt")] * bool(args.resume)
     check_stage_outputs([args.prepared, args.gen0, args.target, args.loop_model], files=outputs)
     params = load_params()
@@ -66,7 +69,8 @@ def main() -> None:
             args.loop_model,
             section.timing_frames,
         )
-        write_json(args.metrics, metrics)
+        write_json(args.scores, metrics)
+        write_json(args.metrics, table_row(metrics, TABLE_FIELDS + COMPLETION_TIMING))
         print("train_completion: " + ", ".join(f"{k} {v:.4g}" for k, v in metrics.items()))
 
 

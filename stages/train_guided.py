@@ -7,8 +7,8 @@ from pathlib import Path
 
 from depthloop.errors import DepthloopError, run_stage
 from depthloop.io.outputs import check_stage_outputs
+from depthloop.learned.train import guided_config, train_guided_filler
 from depthloop.params import load_params
-from depthloop.pipeline.guided import guided_config, train_guided_filler
 from depthloop.training.distributed import init_process_group, relaunch_under_torchrun, shutdown
 
 

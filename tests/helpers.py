@@ -34,6 +34,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("depthloop.network",),
     ("depthloop.data",),
     ("depthloop.fill", "depthloop.training"),
+    # the learned guided family (opt in): over the fills and the training loop it extends
+    ("depthloop.learned",),
     ("depthloop.evaluation",),
     ("depthloop.pipeline",),
     # the command line, and the package's lazy public API (depthloop/__init__.py only)
@@ -76,7 +78,7 @@ def tiny_guided_checkpoint(path: Path, input_size: tuple = (32, 16)) -> Path:
     import torch
 
     from depthloop.network.checkpoint import GUIDED_KIND
-    from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+    from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
     from depthloop.network.unet import UNet
 
     torch.manual_seed(0)

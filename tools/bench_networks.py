@@ -18,14 +18,14 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from depthloop.fill.guided import guided_result, network_input, residual_fraction_of
 from depthloop.fill.holes import fill_holes
 from depthloop.fill.inference import run_network
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
+from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+from depthloop.learned.guided import guided_result, network_input, residual_fraction_of
 from depthloop.network.checkpoint import GUIDED_KIND, LOOP_KIND, LoadedModel, save_checkpoint
 from depthloop.network.encodings import completion_input, input_channels, rgb_input
 from depthloop.network.export import export_onnx, ort_session, run_onnx, run_onnx_raw
-from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 from depthloop.params import load_params
 from tools.bench_common import ORT_THREADS, Row

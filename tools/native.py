@@ -251,8 +251,10 @@ def guided_pieces(
     ``size``, in this process, as ``depthloop fill`` runs them."""
     import torch
 
+    from depthloop.fill.candidates import candidate_fills, nearest_measurement
     from depthloop.fill.filler import encode_confidence
-    from depthloop.fill.guided import (
+    from depthloop.fill.runtime import NetworkRunner
+    from depthloop.learned.guided import (
         NETWORK_MAX_WIDTH,
         at_holes,
         fixed_at_holes,
@@ -263,9 +265,7 @@ def guided_pieces(
         residual_fraction_of,
         upsampled_at_holes,
     )
-    from depthloop.fill.runtime import NetworkRunner
     from depthloop.network.checkpoint import GUIDED_KIND, load_checkpoint
-    from depthloop.network.guided_encoding import candidate_fills, nearest_measurement
 
     codes, rgb = upscaled(*source_frames(1, prepared, gen0)[0][:2], size)
     loaded = load_checkpoint(checkpoint, GUIDED_KIND)

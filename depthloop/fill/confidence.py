@@ -4,7 +4,7 @@ A classical fill gives no error of its own, but every one of them fills a hole f
 evidence, and its error follows a few facts about the hole pixel that any fill can see:
 
 - ``spread``: how far apart the classical fills are at the pixel (px): the largest minus the
-  smallest of the guided filler's candidates (``depthloop.network.guided_encoding.CANDIDATES``:
+  smallest of the guided filler's candidates (``depthloop.fill.candidates.CANDIDATES``:
   the nearest measurement, the row and column backgrounds, the row interpolation). Where they
   agree every fill is close; where they disagree a fill has to choose, and a wrong choice costs
   about the spread;
@@ -35,14 +35,14 @@ each bin holds the mean |error| of its pixels, so the mean expected error over t
 pixels is their MAE; a bin with fewer than ``min_pixels`` pixels takes its row's value (its gap
 or distance bin over every spread; the fill's whole mean where the row is short too).
 ``expected_error`` reads it back; the confidence is ``1 / (1 + b)``, the guided filler's
-encoding (``depthloop.network.guided_encoding.confidence_from_scale``), 1 at measured pixels.
+encoding (``depthloop.fill.confidence.confidence_from_scale``), 1 at measured pixels.
 
 The table's level is the calibration frames'; a tree's own holes may be easier or harder. Each
 fill's entry also holds its MAE at the calibration frames' measured pixels hidden in their own
 kinds of hole (``hidden_mae``), and ``depthloop.fill.level`` measures the same on the tree a
 fill completes: their ratio is the tree's ``level``, and the table ``at_level`` states every
 expected error times it (``expected_error``). ``fitted_error`` is the table as fitted: the gate
-(``depthloop.fill.gated``) compares it with the guided filler's own error, which knows no tree's
+(``depthloop.learned.gated``) compares it with the guided filler's own error, which knows no tree's
 level either.
 """
 
@@ -58,7 +58,7 @@ import numpy as np
 
 from depthloop.classical import hole_runs
 from depthloop.errors import file_error
-from depthloop.network.guided_encoding import candidate_fills
+from depthloop.fill.candidates import candidate_fills
 
 TABLE_VERSION = 4  # bumped when the JSON layout changes; an older table is refused
 
@@ -352,3 +352,13 @@ def fit_table(
         hidden = None if hidden_mae is None else hidden_mae.get(name)
         fills[name] = FillTable(two_sided, one_sided, remeasured, nearby_surface, hidden)
     return ConfidenceTable(bins, fills)
+
+
+def confidence_from_scale(scale_px: np.ndarray) -> np.ndarray:
+    """Confidence in [0, 1] of a Laplace scale b (the expected |error| in px): 1 / (1 + b)."""
+    return (np.float32(1.0) / (np.float32(1.0) + scale_px)).astype(np.float32)
+
+
+def scale_from_confidence(confidence: np.ndarray) -> np.ndarray:
+    """The expected |error| b in px that a confidence 1 / (1 + b) stands for."""
+    return (np.float32(1.0) / np.maximum(confidence, np.float32(1e-6)) - 1).astype(np.float32)

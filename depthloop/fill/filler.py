@@ -1,50 +1,41 @@
-"""One interface for every way of filling a frame's holes: ``load_filler(path).fill(...)``.
+"""One interface for every way of filling a frame's holes: ``Filler.fill(...)``.
 
 A filler takes a disparity map of any resolution as Cityscapes uint16 codes (``0`` a hole) and,
 when it reads them, the left and right RGB images of the same size; it returns the filled codes
-with every measured pixel bit-exact, and a per-pixel confidence when the method gives one (the
-guided filler, calibrated by a confidence table when given one; a classical fill given a
-confidence table, ``depthloop.fill.confidence``).
-``load_filler`` rebuilds a network filler from its checkpoint; ``classical_filler`` names a
-classical fill. The ``depthloop`` command is a thin layer over these functions.
+with every measured pixel bit-exact, and a per-pixel confidence when the method gives one (a
+classical fill given a confidence table, ``depthloop.fill.confidence``).
+``classical_filler`` names a classical fill, ``network_filler`` runs one of the paper's
+networks; ``depthloop.pipeline.fillers.load_filler`` builds either (or the learned guided
+filler) from a name or a checkpoint.
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import NamedTuple, cast
 
 import numpy as np
 import torch
 
 from depthloop.classical import BASELINES, GUIDED_BASELINES
-from depthloop.device import pick_device
-from depthloop.errors import DepthloopError, file_error
+from depthloop.errors import DepthloopError
 from depthloop.fill.confidence import (
     ConfidenceTable,
     HoleFeatures,
+    confidence_from_scale,
     hole_features,
-    load_confidence_table,
 )
-from depthloop.fill.gated import GATE_DEFAULT, table_finish, table_prepare
-from depthloop.fill.guided import guided_finish, guided_prepare
 from depthloop.fill.inference import fill_native, needs_rgb
-from depthloop.fill.runtime import NetworkRunner
 from depthloop.fill.stereo import STEREO_COMPLETIONS, STEREO_FILLS, remeasure_band
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
-    GUIDED_KIND,
     LOOP_KIND,
     LoadedModel,
-    load_any_checkpoint,
 )
-from depthloop.network.guided_encoding import confidence_from_scale
 
-FILLER_KINDS = (GUIDED_KIND, COMPLETION_KIND, LOOP_KIND)  # checkpoints ``load_filler`` accepts
+PAPER_KINDS = (COMPLETION_KIND, LOOP_KIND)  # the checkpoints ``network_filler`` runs
 CLASSICAL_FILLS = (*BASELINES, *GUIDED_BASELINES, *STEREO_FILLS)  # ``classical_filler``'s names
 CONFIDENCE_MAX_CODE = 65535  # confidence PNG: uint16 code = round(confidence * 65535)
 
@@ -146,42 +137,14 @@ class Filler:
         return self.finish(self.start(disparity, rgb, right))
 
 
-def network_filler(
-    loaded: LoadedModel,
-    device: torch.device,
-    resize: str = "nearest",
-    runtime: str = "auto",
-    table: ConfidenceTable | None = None,
-    gated: bool = False,
-) -> Filler:
-    """The filler of a loaded checkpoint: the guided filler runs at the frame's own size (in
-    ``runtime``: ``depthloop.fill.runtime``; its left-border band matched again when it is given
-    the right view), the paper's networks at their input size
-    (disparity resized by ``resize``, output rescaled). With ``table`` (the classical fills'
-    confidence table) the guided filler's confidence is calibrated by it, or with ``gated`` the
-    filler is gated by the default fill's expected error (``depthloop.fill.gated``); the
-    paper's networks give no confidence and read no table."""
-    if loaded.kind == GUIDED_KIND:
-        network = NetworkRunner(loaded.model, device, runtime)
-        if table is not None:
-            return Filler(
-                "gated" if gated else "guided",
-                needs_rgb=True,
-                gives_confidence=True,
-                run=functools.partial(table_finish, loaded, network, table, gated),
-                prepare=table_prepare,
-                reads_right=True,
-            )
-        assert not gated, "the gate reads the default fill's expected error: pass its table"
-        return Filler(
-            "guided",
-            needs_rgb=True,
-            gives_confidence=True,
-            run=functools.partial(guided_finish, loaded, network),
-            prepare=guided_prepare,
-            reads_right=True,
+def network_filler(loaded: LoadedModel, device: torch.device, resize: str = "nearest") -> Filler:
+    """The filler of one of the paper's networks (a loop or completion checkpoint), run at its
+    input size: the disparity resized by ``resize``, the output rescaled to the frame's. They
+    give no confidence; the learned guided filler is ``depthloop.learned.filler``."""
+    if loaded.kind not in PAPER_KINDS:
+        raise DepthloopError(
+            f"a {loaded.kind} checkpoint is not one of the paper's networks ({PAPER_KINDS})"
         )
-    assert not gated, f"only the guided filler is gated, not the {loaded.kind} one"
     name = "completion" if loaded.kind == COMPLETION_KIND else "loop"
     return Filler(
         name,
@@ -189,69 +152,6 @@ def network_filler(
         gives_confidence=False,
         run=lambda codes, rgb: fill_native(loaded, codes, rgb, device, resize),
     )
-
-
-def load_filler(
-    path: str | Path,
-    device: str = "auto",
-    resize: str = "nearest",
-    kind: str | None = None,
-    runtime: str = "auto",
-    table: ConfidenceTable | None = None,
-    gated: bool = False,
-) -> Filler:
-    """The filler a checkpoint holds (guided, completion or loop; ``kind`` to require one);
-    ``runtime`` runs the guided filler's network (``depthloop.fill.runtime.RUNTIMES``);
-    ``table`` calibrates a guided filler's confidence, or with ``gated`` gates it
-    (``network_filler``)."""
-    if resize not in ("nearest", "linear"):
-        raise file_error(path, f"resize must be 'nearest' or 'linear', found {resize!r}")
-    loaded = load_any_checkpoint(path, FILLER_KINDS if kind is None else (kind,))
-    if gated and loaded.kind != GUIDED_KIND:
-        raise file_error(path, f"holds a {loaded.kind} network; only a guided filler is gated")
-    if gated and table is None:
-        raise file_error(path, "gating reads the default fill's expected error: pass its table")
-    if loaded.kind != GUIDED_KIND:
-        table = None  # the paper's networks give no confidence
-    return network_filler(loaded, pick_device(device), resize, runtime, table, gated)
-
-
-def make_filler(
-    name: str,
-    checkpoint: str | Path | None,
-    device: str = "auto",
-    resize: str = "nearest",
-    kind: str | None = None,
-    runtime: str = "auto",
-    confidence_table: str | Path | None = None,
-    gated: bool = False,
-    confidence_level: float = 1.0,
-) -> Filler:
-    """The classical fill ``name`` (no ``checkpoint``; with the confidence table at
-    ``confidence_table``, if given, it gives its confidence), or ``load_filler`` of
-    ``checkpoint`` (a guided one's confidence calibrated by the table at ``confidence_table``,
-    if given, or with ``gated`` gated by it), the table stating its errors at
-    ``confidence_level`` (the tree's, ``depthloop.fill.level``): one recipe in plain values, so
-    a worker process can build the same filler."""
-    if confidence_table is None:
-        if gated:
-            raise DepthloopError("gating reads the default fill's expected error: pass its table")
-        if checkpoint is None:
-            return classical_filler(name)
-        return load_filler(checkpoint, device, resize, kind, runtime)
-    table = load_confidence_table(confidence_table).at_level(confidence_level)
-    # a guided filler reads the default fill's entry; a classical fill its own
-    needed = GATE_DEFAULT.values() if checkpoint is not None else [name]
-    missing = [fill for fill in needed if fill not in table.fills]
-    if missing:
-        raise file_error(
-            confidence_table,
-            f"holds no entry for the {' and '.join(missing)} fill; run dvc repro "
-            "calibrate_confidence",
-        )
-    if checkpoint is not None:
-        return load_filler(checkpoint, device, resize, kind, runtime, table, gated)
-    return classical_filler(name, table)
 
 
 class ClassicalParts(NamedTuple):

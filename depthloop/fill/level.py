@@ -2,7 +2,7 @@
 table's calibration frames, from the tree's own measured pixels.
 
 A tree has no ground truth at its holes, but it has measurements. Hidden in the tree's own kinds
-and shares of hole (``depthloop.data.guided_dataset.hide_like_kinds``, the hiding ``depthloop
+and shares of hole (``depthloop.data.hiding.hide_like_kinds``, the hiding ``depthloop
 adapt`` trains with and the evaluate stages score by), a fill's MAE at them says how hard the
 tree is for that fill. ``calibrate_confidence`` measures the same on its calibration frames
 (each fill's ``hidden_mae`` in the table). The ratio of the two is the tree's ``level``, and the
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from depthloop.data.guided_dataset import hide_like_kinds
+from depthloop.data.hiding import hide_like_kinds
 from depthloop.errors import DepthloopError
 from depthloop.fill.confidence import ConfidenceTable
 from depthloop.fill.filler import classical_fill

@@ -36,11 +36,12 @@ import torch
 
 from depthloop.device import pick_device
 from depthloop.errors import DepthloopError, file_error
-from depthloop.fill.filler import NoMeasuredPixel, encode_confidence, make_filler
+from depthloop.fill.filler import NoMeasuredPixel, encode_confidence
 from depthloop.fill.inference import predict_native
 from depthloop.io.cityscapes import encode_png
 from depthloop.io.outputs import TMP_MARKER
 from depthloop.network.checkpoint import LOOP_KIND, load_checkpoint
+from depthloop.pipeline.fillers import make_filler
 from depthloop.pipeline.frame_jobs import FrameFunction, Job, read_inputs, write_tree
 
 CLUSTER_EXTRA = "pip install 'depthloop[cluster]' (Dask distributed)"

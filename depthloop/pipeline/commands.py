@@ -22,8 +22,7 @@ from pathlib import Path
 
 from depthloop.errors import DepthloopError, file_error
 from depthloop.fill.confidence import load_confidence_table
-from depthloop.fill.filler import CLASSICAL_FILLS, make_filler
-from depthloop.fill.gated import GATE_DEFAULT
+from depthloop.fill.filler import CLASSICAL_FILLS
 from depthloop.fill.level import Level, sampled, tree_level
 from depthloop.io.cityscapes import decode_disparity
 from depthloop.io.outputs import check_output, normalised
@@ -35,6 +34,7 @@ from depthloop.pipeline.cluster import (
     predict_function,
     write_jobs_on_cluster,
 )
+from depthloop.pipeline.fillers import make_filler
 from depthloop.pipeline.frame_jobs import (
     FrameFunction,
     Job,
@@ -46,10 +46,12 @@ from depthloop.pipeline.frame_jobs import (
 )
 from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
 
-# method -> the checkpoint kind it needs and where the pipeline writes it (run from the repo;
-# <default> and <final> are params.yaml's guided.default and loop.final, as in dvc.yaml)
+# method -> the checkpoint kind it needs and where a pipeline writes it (run from the repo;
+# <default> and <final> are params.yaml's guided.default and loop.final, as in the dvc.yaml
+# files): the paper's networks by the default pipeline, the guided filler by the learned one
+LEARNED_PIPELINE = "experiments/guided/dvc.yaml"
 NETWORK_METHODS = {
-    "guided": (GUIDED_KIND, "models/guided/{default}.pt"),
+    "guided": (GUIDED_KIND, "experiments/guided/models/{default}.pt"),
     "completion": (COMPLETION_KIND, "models/completion.pt"),
     "loop": (LOOP_KIND, "models/unet_{final}.pt"),
 }
@@ -141,10 +143,11 @@ def filler_recipe(
     kind = NETWORK_METHODS[method][0]
     checkpoint, source = default_checkpoint(method)
     if not checkpoint.is_file():
+        pipeline = f"dvc repro {LEARNED_PIPELINE}" if kind == GUIDED_KIND else "dvc repro"
         raise file_error(
             checkpoint,
             f"missing: --method {method} reads the checkpoint the pipeline "
-            f"writes here ({source}); run dvc repro in the project, or pass --model PATH",
+            f"writes here ({source}); run {pipeline} in the project, or pass --model PATH",
         )
     return (method, checkpoint, *network, kind, runtime), checkpoint
 
@@ -238,7 +241,7 @@ def fill_tree(
     input's level (``depthloop.fill.level``: measured on up to ``LEVEL_FRAMES`` of its frames
     with their left views, 1 without one) or at ``confidence_level`` where given (1: as
     calibrated). ``gated``: a guided filler keeps the default fill's value wherever that table
-    expects it to err less (``depthloop.fill.gated``). Measured pixels stay bit-exact.
+    expects it to err less (``depthloop.learned.gated``). Measured pixels stay bit-exact.
     """
     input, output = Path(input), Path(output)
     model, loop_model, rgb, right, confidence = (
@@ -339,7 +342,11 @@ def fill_tree(
     level_note = ""
     if table is not None and confidence is not None:  # the gate alone reads the fitted table
         # the table's fill: a classical fill's own, the default's for a guided filler
-        name = recipe[0] if checkpoint is None else GATE_DEFAULT[jobs[0].right is not None]
+        name = recipe[0]
+        if checkpoint is not None:
+            from depthloop.learned.gated import GATE_DEFAULT  # a guided filler: the default's
+
+            name = GATE_DEFAULT[jobs[0].right is not None]
         level = confidence_level
         if level is None:
             measured, why_not = _input_level(table, name, jobs, input, folder, splits)
@@ -473,68 +480,3 @@ def export_checkpoint(
         f"(onnxruntime vs torch max difference {difference:.2g})"
     )
     return Report(1, loaded.kind, output, summary)
-
-
-def adapt_tree(
-    tree: str | Path,
-    model: str | Path,
-    *,
-    from_checkpoint: str | Path | None = None,
-    epochs: int | None = None,
-    steps_per_epoch: int | None = None,
-    splits: list[str] | None = None,
-    overwrite: bool = False,
-    device: str = "auto",
-    seed: int = 0,
-) -> Report:
-    """Fit the guided filler to the frames of a Cityscapes tree (``leftImg8bit/``,
-    ``disparity/``, ``rightImg8bit/`` where there) into the checkpoint ``model``, as
-    ``depthloop adapt`` does: from ``from_checkpoint``'s weights (e.g. models/guided/gt.pt) or
-    from a fresh network, on the tree's own measured pixels and views, never a ground truth
-    (``depthloop.pipeline.adapt``). ``model`` is written after every epoch, complete or not at
-    all: an interrupted run leaves the last good checkpoint. Fill with it by
-    ``fill_tree(tree, out, model=model)``.
-    """
-    # imported here: torch training code that fill and predict never need
-    from depthloop.io.cityscapes import discover_frames
-    from depthloop.network.checkpoint import load_checkpoint
-    from depthloop.pipeline.adapt import AdaptConfig, adapt_filler
-    from depthloop.pipeline.frame_jobs import found_splits
-
-    tree, model = Path(tree), Path(model)
-    start = None if from_checkpoint is None else Path(from_checkpoint)
-    if not tree.is_dir():
-        raise file_error(tree, "is not a folder; give the root of a Cityscapes tree (leftImg8bit/)")
-    for flag, value in (("--epochs", epochs), ("--steps-per-epoch", steps_per_epoch)):
-        if value is not None and value < 1:
-            raise DepthloopError(f"{flag} {value}: give a positive number")
-    if start is not None:
-        load_checkpoint(start, GUIDED_KIND)  # a missing or wrong checkpoint fails before work
-    check_output(model, [tree, start], overwrite=overwrite, folder=False, suffix=".pt")
-    if model.is_file():
-        try:
-            load_checkpoint(model, GUIDED_KIND)
-        except DepthloopError:
-            raise file_error(
-                model,
-                "is not a guided filler depthloop wrote, so --overwrite does not replace it; "
-                "move or delete it yourself, or choose a new MODEL path",
-            ) from None
-    right = has_right_views(tree)
-    kinds = ("leftImg8bit", "disparity") + (RIGHT_VIEWS,) * right
-    frames = discover_frames(tree, splits or found_splits(tree), kinds)
-    defaults = AdaptConfig()
-    config = AdaptConfig(
-        epochs=epochs or defaults.epochs,
-        steps_per_epoch=steps_per_epoch or defaults.steps_per_epoch,
-        device=device,
-        seed=seed,
-    )
-    log = adapt_filler(tree, frames, model, from_checkpoint=start, config=config, right_views=right)
-    views = "with its right views" if right else f"without right views (no {RIGHT_VIEWS}/)"
-    best = min(log, key=lambda row: row["val_loss"])
-    summary = (
-        f"adapted the guided filler on {len(frames)} frame(s) of {tree} {views} into {model} "
-        f"(epoch {best['epoch']} of {len(log)}, hidden-pixel MAE {best['val_hole_mae_px']:.3g} px)"
-    )
-    return Report(len(frames), "guided", model, summary)

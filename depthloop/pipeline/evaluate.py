@@ -20,7 +20,7 @@ test split and the shifted camera. Two protocols, both scored by
   hidden pixels are scored against their measurement (``hidden_*``). On data with ground truth
   the ``protocol`` entry says how well this ranking agrees with the ground-truth one.
 - hidden like its holes (any data): frame i loses measured pixels in the kinds and shares of
-  its own holes (``depthloop.data.guided_dataset.hide_like_kinds``: a fresh left band, the
+  its own holes (``depthloop.data.hiding.hide_like_kinds``: a fresh left band, the
   far side of measured jumps, low-texture pixels, its other holes moved; seeded by the frame's
   index), scored the same way (``kind_hidden_*``), with its own agreement (``kinds_*``). It is
   the hiding the guided filler adapts with, so a filler adapted on these frames is favoured
@@ -42,7 +42,7 @@ from scipy.stats import spearmanr
 from tqdm import tqdm
 
 from depthloop.data.dataset import hide_donor_holes
-from depthloop.data.guided_dataset import hide_like_kinds
+from depthloop.data.hiding import hide_like_kinds
 from depthloop.errors import DepthloopError, file_error
 from depthloop.evaluation.metrics import (
     FrameInputs,
@@ -52,9 +52,8 @@ from depthloop.evaluation.metrics import (
     summarise,
 )
 from depthloop.evaluation.timing import median_ms
-from depthloop.fill.confidence import ConfidenceTable
+from depthloop.fill.confidence import ConfidenceTable, scale_from_confidence
 from depthloop.fill.filler import CLASSICAL_FILLS, Filler, classical_filler, network_filler
-from depthloop.fill.gated import GATE_DEFAULT
 from depthloop.fill.inference import predict_native
 from depthloop.fill.level import Level, sampled, tree_level
 from depthloop.fill.stereo import STEREO_FILLS
@@ -70,10 +69,9 @@ from depthloop.io.cityscapes import (
     resize_rgb,
     write_png,
 )
-from depthloop.io.outputs import atomic_dir
+from depthloop.io.outputs import atomic_dir, write_text
 from depthloop.io.panels import colour_range, panel
 from depthloop.network.checkpoint import LoadedModel
-from depthloop.network.guided_encoding import scale_from_confidence
 from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
 from depthloop.stereo.holes import BAND, HOLE_KINDS, RIGHT_VIEWS, has_right_views, hole_kinds
 
@@ -194,40 +192,20 @@ def network_methods(
     }
 
 
-def guided_methods(
-    models: dict[str, LoadedModel],
-    device: torch.device,
-    table: ConfidenceTable | None = None,
-    levels: dict[str, Level] | None = None,
-    right_views: bool = True,
-) -> dict[str, Method]:
-    """One ``guided_<name>`` row per guided filler, with its confidence (it reads the right
-    view where the tree has one, ``right_views``); with ``table`` (the classical fills' table)
-    that confidence is calibrated by it, at the default fill's level of ``levels``
-    (``tree_levels``) where given, and a ``gated_<name>`` row is added: that filler gated by the
-    default fill's expected error."""
-    default = GATE_DEFAULT[right_views]
-    if table is not None and levels is not None and default in levels:
-        table = table.at_level(levels[default].level)
+def confident_methods(fillers: dict[str, Filler], kind: str = LEARNED) -> dict[str, Method]:
+    """One row per filler that gives a confidence (the learned guided fillers of
+    experiments/guided/dvc.yaml), scored on its fill and on how its confidence ranks and
+    states its errors."""
 
     def method(filler: Filler) -> Method:
         confident = confident_fn(filler)
         return Method(
-            kind=LEARNED,
+            kind=kind,
             fill=lambda measured, rgb, right: confident(measured, rgb, right)[0],
             confident_fill=confident,
         )
 
-    methods = {
-        f"guided_{name}": method(network_filler(m, device, table=table))
-        for name, m in models.items()
-    }
-    if table is not None:
-        methods |= {
-            f"gated_{name}": method(network_filler(m, device, table=table, gated=True))
-            for name, m in models.items()
-        }
-    return methods
+    return {name: method(filler) for name, filler in fillers.items()}
 
 
 def check_measured_kept(name: str, frame: Frame, measured: np.ndarray, filled: np.ndarray) -> None:
@@ -556,3 +534,39 @@ def write_panels(panels_dir: Path, panels: dict[str, np.ndarray]) -> None:
     with atomic_dir(panels_dir) as tmp:
         for name, image in panels.items():
             write_png(tmp / f"{name}.png", image, PANEL_PNG_COMPRESSION)
+
+
+# the bar chart of each set: one row per method, its kind and hole MAE (the ground-truth
+# protocol's where the set has ground truth, else the hidden protocol's)
+PLOT_FIELDS = ("method", "kind", "hole_mae_px")
+
+
+def plot_rows(metrics: dict) -> list[tuple[str, str, float]]:
+    """(method, kind, hole MAE px) of every method row of ``evaluate``'s metrics, best first."""
+    rows = [
+        (name, row["kind"], float(row["hole_mae_px" if "hole_mae_px" in row else "hidden_mae_px"]))
+        for name, row in metrics.items()
+        if isinstance(row, dict) and "kind" in row
+    ]
+    return sorted(rows, key=lambda row: row[2])
+
+
+def write_plot(path: Path, metrics: dict) -> None:
+    """``plot_rows`` as a CSV that ``dvc plots show`` draws (``PLOT_FIELDS``)."""
+    lines = [",".join(PLOT_FIELDS)] + [f"{n},{k},{mae:.4f}" for n, k, mae in plot_rows(metrics)]
+    write_text(path, "\n".join(lines) + "\n")
+
+
+def print_scores(metrics: dict, names: list[str], levels: dict[str, Level] | None) -> None:
+    """The stage's log: each method's hole and hidden MAE and time, the levels, the protocol's
+    agreement and, per city of the frames, each method's hole MAE."""
+    for name in names:
+        row = metrics[name]
+        scores = [f"{key} {row[key]:.4g}" for key in ("hole_mae_px", "hidden_mae_px") if key in row]
+        print(f"evaluate {name}: " + ", ".join([*scores, f"ms {row['ms_per_frame']:.3g}"]))
+    for name, level in (levels or {}).items():
+        print(f"evaluate {level.describe(name)}")
+    print("evaluate protocol: " + ", ".join(f"{k} {v:.4g}" for k, v in metrics["protocol"].items()))
+    for city, group in metrics.get("groups", {}).items():
+        scores = [f"{name} {group[name].get('hole_mae_px', float('nan')):.4g}" for name in names]
+        print(f"evaluate {city} hole_mae_px: " + ", ".join(scores))

@@ -10,6 +10,21 @@ from depthloop.evaluation.metrics import FrameInputs
 from depthloop.io.cityscapes import Camera, Frame, decode_disparity, frame_path, read_disparity
 
 SCORED_SPLIT = "test"  # metrics are computed on held-out frames only
+# the paper's Table 2, a row per iteration plus the completion row, as plain `dvc metrics show`
+# prints it (one file per row, these fields only, so it fits 160 columns): Eq. 3 against the
+# model's own target, Eq. 4, Eq. 3 on measured pixels only, and the error on the hole pixels
+# against ground truth. Every other score of the stage goes to its scores file.
+TABLE_FIELDS = (
+    "accuracy",
+    "corrected_pixels",
+    "measured_accuracy",
+    "hole_mae_px",
+    "hole_bad1_pct",
+    "band_hole_mae_px",
+    "delta1",
+)
+# the completion row adds the paper's speed claim: its ms/frame against predict + fill
+COMPLETION_TIMING = ("ms_per_frame", "predict_fill_ms_per_frame")
 
 
 def score_inputs(
@@ -39,3 +54,8 @@ def score_inputs(
         ground_truth=gt_d,
         ground_truth_valid=gt_valid,
     )
+
+
+def table_row(scores: dict, fields: tuple[str, ...] = TABLE_FIELDS) -> dict:
+    """The Table 2 row of a stage's ``scores``: ``fields`` only, in that order."""
+    return {field: scores[field] for field in fields}

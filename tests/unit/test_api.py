@@ -11,7 +11,7 @@ import torch
 
 import depthloop
 from depthloop.network.checkpoint import GUIDED_KIND
-from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 from tests.helpers import (
     ROOT,

@@ -27,7 +27,7 @@ from depthloop.io.cityscapes import (
 )
 from depthloop.io.outputs import MARKER
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
-from depthloop.network.guided_encoding import scale_from_confidence
+from depthloop.fill.confidence import scale_from_confidence
 from depthloop.network.unet import UNet
 from tests.helpers import (
     ROOT,

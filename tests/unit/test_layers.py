@@ -84,13 +84,13 @@ def test_every_import_points_down_the_layers():
 
 
 def test_an_upward_or_sibling_import_is_caught():
-    upward = "def f():\n    from depthloop.fill.guided import guided_fill\n"
-    assert layer_violations("depthloop.data.guided_dataset", upward) == [
-        "depthloop.data.guided_dataset:2 imports depthloop.fill.guided "
+    upward = "def f():\n    from depthloop.learned.guided import guided_fill\n"
+    assert layer_violations("depthloop.learned.dataset", upward) == [
+        "depthloop.learned.dataset:2 imports depthloop.learned.guided "
         "(a higher layer: depthloop.fill)"
     ]
     sibling = "from depthloop.training.trainer import TrainConfig\n"
     assert "a sibling" in layer_violations("depthloop.fill.filler", sibling)[0]
     assert layer_violations("tools.speed", "import stages.prepare\n")
     downward = "from depthloop.io.cityscapes import Camera\nfrom depthloop.fill import holes\n"
-    assert layer_violations("depthloop.fill.guided", downward) == []
+    assert layer_violations("depthloop.learned.guided", downward) == []

@@ -6,13 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from depthloop.data.guided_dataset import (
-    MAX_HIDDEN_OF_MEASURED,
-    cropped,
-    hide_like_kinds,
-    new_band,
-    occlusion_like,
-)
+from depthloop.data.hiding import MAX_HIDDEN_OF_MEASURED, hide_like_kinds, new_band, occlusion_like
+from depthloop.learned.dataset import cropped
 from depthloop.stereo.holes import left_band
 
 

@@ -27,11 +27,12 @@ from depthloop.fill.filler import (
     CLASSICAL_FILLS,
     classical_filler,
     classical_parts,
-    make_filler,
 )
+from depthloop.pipeline.fillers import make_filler
 from depthloop.fill.stereo import STEREO_COMPLETIONS, STEREO_FILLS
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
-from depthloop.network.guided_encoding import candidate_fills, scale_from_confidence
+from depthloop.fill.candidates import candidate_fills
+from depthloop.fill.confidence import scale_from_confidence
 
 DISTANCE_EDGES = np.array([1.5, 3.5])  # bins: 1 px, 2-3 px, 4+ px from a measurement
 GAP_EDGES = np.array([1.0])  # bins: sides within 1 px, sides further apart

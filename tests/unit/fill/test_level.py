@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from depthloop.classical import fill_background
-from depthloop.data.guided_dataset import hide_like_kinds
+from depthloop.data.hiding import hide_like_kinds
 from depthloop.errors import DepthloopError
 from depthloop.fill.confidence import load_confidence_table
 from depthloop.fill.level import (

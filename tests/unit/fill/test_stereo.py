@@ -7,7 +7,8 @@ import pytest
 
 from depthloop.classical import fill_background
 from depthloop.errors import DepthloopError
-from depthloop.fill.filler import classical_filler, load_filler
+from depthloop.fill.filler import classical_filler
+from depthloop.pipeline.fillers import load_filler
 from depthloop.fill.stereo import (
     consistent_with_map,
     fill_stereo_background,

@@ -22,7 +22,7 @@ from depthloop.io.cityscapes import (
     write_frame_index,
     write_png,
 )
-from depthloop.network.guided_encoding import scale_from_confidence
+from depthloop.fill.confidence import scale_from_confidence
 from depthloop.pipeline.calibrate import calibrate_confidence
 from depthloop.pipeline.commands import fill_tree
 from stages import calibrate_confidence as calibrate_stage

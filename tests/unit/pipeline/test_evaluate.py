@@ -33,34 +33,31 @@ from depthloop.network.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 from depthloop.pipeline.evaluate import (
     KIND_PREFIX,
     Method,
     baseline_methods,
+    confident_methods,
     evaluate,
-    guided_methods,
     hide_donor_holes,
     network_methods,
     protocol_agreement,
 )
+from depthloop.learned.filler import guided_filler
 from stages import evaluate as evaluate_stage
-from tests.helpers import ROOT, output_bias
+from stages import evaluate_guided as evaluate_guided_stage
+from tests.helpers import ROOT, output_bias, tiny_confidence_table
 
 WIDTH, HEIGHT = 48, 32
 TEST_FRAMES = 3
 CAMERA = Camera(baseline=0.209, fx=53.0, fy=53.0, u0=24.0, v0=16.0)
 LOOP_OFFSET_PX = 0.3  # the stand-in generation K: ground truth + this on every hole
 GUIDED = ["gt", "self"]  # the guided fillers of params.yaml's guided.supervisions
-METHODS = [
-    *BASELINES,
-    *GUIDED_BASELINES,
-    *STEREO_FILLS,
-    "loop_final",
-    "completion",
-    *(f"guided_{n}" for n in GUIDED),
-]
+DEFAULT_METHODS = [*BASELINES, *GUIDED_BASELINES, *STEREO_FILLS, "loop_final", "completion"]
+GUIDED_METHODS = [f"{way}_{n}" for n in GUIDED for way in ("guided", "gated")]
+METHODS = [*DEFAULT_METHODS, *(f"guided_{n}" for n in GUIDED)]
 KINDS = {
     "loop_final": "paper",
     "completion": "paper",
@@ -177,7 +174,8 @@ def all_methods(root: Path) -> dict[str, Method]:
     device = torch.device("cpu")
     guided = {name: load_checkpoint(root / "guided" / f"{name}.pt", GUIDED_KIND) for name in GUIDED}
     networks = network_methods(loop, completion, root / "gen_K", device)
-    return baseline_methods() | networks | guided_methods(guided, device)
+    fillers = {f"guided_{name}": guided_filler(m, device) for name, m in guided.items()}
+    return baseline_methods() | networks | confident_methods(fillers)
 
 
 def run(root: Path, methods: dict[str, Method], **overrides):
@@ -335,31 +333,65 @@ def test_main_writes_one_entry_and_one_panel_per_method(tree, tmp_path, monkeypa
         "evaluate",
         *("--prepared", str(tree), "--gen0", str(tree), "--final", str(tree / "gen_K")),
         *("--loop-model", str(tree / "unet_K.pt")),
-        *("--completion-model", str(tree / "completion.pt"), "--guided", str(tree / "guided")),
+        *("--completion-model", str(tree / "completion.pt")),
         *("--metrics", "metrics/evaluate.json", "--panels", "metrics/panels/evaluate"),
+        *("--plot", "metrics/hole_mae/evaluate.csv"),
     ]
     monkeypatch.setattr(sys, "argv", argv)
     evaluate_stage.main()
     metrics = json.loads((tmp_path / "metrics/evaluate.json").read_text())
-    assert [key for key in metrics if isinstance(metrics[key], dict)] == [*METHODS, "protocol"]
-    for name in METHODS:
+    assert [key for key in metrics if isinstance(metrics[key], dict)] == [
+        *DEFAULT_METHODS,
+        "protocol",
+    ]
+    for name in DEFAULT_METHODS:
         row = metrics[name]
         for key in ("hole_mae_px", "hole_bad1_pct", "hole_absrel", "hole_unfilled_pct"):
             assert isinstance(row[key], float), (name, key)
         assert isinstance(row["hidden_mae_px"], float) and isinstance(row["hidden_bad1_pct"], float)
         assert row["ms_per_frame"] > 0
         assert row["kind"] == KINDS.get(name, "classical"), name
-    for name in GUIDED:  # a filler with a confidence is scored on how it ranks its errors
-        row = metrics[f"guided_{name}"]
-        assert 0 <= row["hole_mae_top50_px"] and row["ause_px"] >= -1e-9
     assert "ause_px" not in metrics["nearest"]
     assert metrics["frames"] == TEST_FRAMES
     assert -1.0 <= metrics["protocol"]["spearman_hidden_vs_hole_mae"] <= 1.0
     assert metrics["protocol"]["median_hidden_over_hole_mae"] > 0
     panels = sorted(p.name for p in (tmp_path / "metrics/panels/evaluate").iterdir())
-    assert panels == sorted(f"{name}.png" for name in METHODS)
+    assert panels == sorted(f"{name}.png" for name in DEFAULT_METHODS)
     image = read_rgb(tmp_path / "metrics/panels/evaluate/completion.png")
     assert image.shape[1] == 4 * WIDTH  # RGB | measured | fill | ground truth
+    # the bar chart's rows: every method once, best first, its kind and hole MAE as scored
+    lines = (tmp_path / "metrics/hole_mae/evaluate.csv").read_text().splitlines()
+    assert lines[0] == "method,kind,hole_mae_px"
+    rows = [line.split(",") for line in lines[1:]]
+    assert sorted(row[0] for row in rows) == sorted(DEFAULT_METHODS)
+    maes = [float(row[2]) for row in rows]
+    assert maes == sorted(maes)
+    for name, kind, mae in rows:
+        assert kind == metrics[name]["kind"]
+        assert float(mae) == pytest.approx(metrics[name]["hole_mae_px"], abs=1e-4)
+
+
+def test_the_learned_stage_scores_each_guided_filler_and_its_gate(tree, tmp_path, monkeypatch):
+    shutil.copy(ROOT / "params.yaml", tmp_path / "params.yaml")
+    monkeypatch.chdir(tmp_path)
+    table = tiny_confidence_table(tmp_path / "confidence.json")
+    argv = [
+        "evaluate_guided",
+        *("--prepared", str(tree), "--gen0", str(tree), "--final", str(tree / "gen_K")),
+        *("--guided", str(tree / "guided"), "--confidence-table", str(table)),
+        *("--metrics", "m/evaluate.json", "--panels", "m/panels", "--plot", "m/plot.csv"),
+    ]
+    monkeypatch.setattr(sys, "argv", argv)
+    evaluate_guided_stage.main()
+    metrics = json.loads((tmp_path / "m/evaluate.json").read_text())
+    assert [
+        key for key in metrics if isinstance(metrics[key], dict) and "kind" in metrics[key]
+    ] == [*GUIDED_METHODS]
+    for name in GUIDED_METHODS:  # a filler with a confidence is scored on how it ranks its errors
+        row = metrics[name]
+        assert row["kind"] == "learned"
+        assert 0 <= row["hole_mae_top50_px"] and row["ause_px"] >= -1e-9
+    assert len((tmp_path / "m/plot.csv").read_text().splitlines()) == 1 + len(GUIDED_METHODS)
 
 
 def test_frame_panel_draws_every_method_at_most_tile_width_wide():

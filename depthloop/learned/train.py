@@ -10,13 +10,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from depthloop.data.guided_dataset import GROUND_TRUTH, GuidedDataset
 from depthloop.errors import file_error
+from depthloop.learned.dataset import GROUND_TRUTH, GuidedDataset
+from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+from depthloop.learned.loss import GuidedObjective, guided_train_config
 from depthloop.network.checkpoint import GUIDED_KIND
-from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.params import Params
 from depthloop.training.fit import train_unet
-from depthloop.training.guided_loss import GuidedObjective, guided_train_config
 from depthloop.training.trainer import TrainConfig
 
 

@@ -17,7 +17,7 @@ nearer (``docs/results.md``).
   0.55x and 0.47x), and better than the table alone on the test split and the real frames
   (about as well on the shifted camera). Nothing is fitted for it. At the fixed holes
   (occlusion-like, and another surface nearby the right view shows), where the guided fill is the
-  default's own value (``depthloop.fill.guided.fixed_at_holes``), it is the table's alone.
+  default's own value (``depthloop.learned.guided.fixed_at_holes``), it is the table's alone.
 - **The gated fill** (``table_finish`` with ``gated``): at each hole the guided filler's
   value or the default fill's, whichever claims the lower expected error, the two compared as
   they are (the same choice as comparing the calibrated error with the table's); no threshold
@@ -49,11 +49,21 @@ from collections.abc import Callable
 import numpy as np
 
 from depthloop.classical import fill_background
-from depthloop.fill.confidence import ConfidenceTable, candidate_spread, hole_features_at
-from depthloop.fill.guided import guided_finish, guided_prepare, hole_pixels, nearby_surface_fixed
+from depthloop.fill.confidence import (
+    ConfidenceTable,
+    candidate_spread,
+    confidence_from_scale,
+    hole_features_at,
+    scale_from_confidence,
+)
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
+from depthloop.learned.guided import (
+    guided_finish,
+    guided_prepare,
+    hole_pixels,
+    nearby_surface_fixed,
+)
 from depthloop.network.checkpoint import LoadedModel
-from depthloop.network.guided_encoding import confidence_from_scale, scale_from_confidence
 
 # the default fill the gate keeps, by whether the right view was given: both are the background
 # fill of the map the guided filler completed (its band matched again, or as it is)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from depthloop.network.guided_encoding import guided_prediction
+from depthloop.learned.encoding import guided_prediction
 from depthloop.training.trainer import TrainConfig
 
 SSIM_WEIGHT = 0.85  # photometric error: 0.85 SSIM + 0.15 L1, as in monodepth2

@@ -17,7 +17,7 @@ disparity), so the network sees the same numbers on any dataset, resolution and 
 fill is at the frame's native resolution: the network (fully convolutional) sees frames up to
 ``NETWORK_MAX_WIDTH`` as they are and wider ones subsampled, and its output mixes the
 candidates at full resolution. Measured pixels are copied back bit-exact, as in every fill.
-Its input encoding and output head live in ``depthloop.network.guided_encoding``, shared with
+Its input encoding and output head live in ``depthloop.learned.encoding``, shared with
 its dataset.
 """
 
@@ -29,17 +29,12 @@ import cv2
 import numpy as np
 import torch
 
+from depthloop.fill.candidates import CANDIDATES, candidate_fills
+from depthloop.fill.confidence import confidence_from_scale
 from depthloop.fill.stereo import nearby_surface_at_holes, remeasure_band
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
+from depthloop.learned.encoding import frame_scale, guided_channels, mixture_prediction
 from depthloop.network.checkpoint import LoadedModel
-from depthloop.network.guided_encoding import (
-    CANDIDATES,
-    candidate_fills,
-    confidence_from_scale,
-    frame_scale,
-    guided_channels,
-    mixture_prediction,
-)
 from depthloop.stereo.holes import left_band, occlusion_at_holes
 
 # frames wider than this are seen by the network subsampled to at most this width: a 2048 px

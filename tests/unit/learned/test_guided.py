@@ -20,11 +20,12 @@ from depthloop.classical import (
     interpolation_from_sides,
     line_sides,
 )
-from depthloop.data.guided_dataset import GuidedDataset, grow_sideways, hide_like_holes
+from depthloop.learned.dataset import GuidedDataset
+from depthloop.data.hiding import grow_sideways, hide_like_holes
 from depthloop.errors import DepthloopError
 from depthloop.evaluation.metrics import sparsification
 from depthloop.fill.filler import decode_confidence
-from depthloop.fill.guided import (
+from depthloop.learned.guided import (
     guided_fill,
     guided_result,
     network_input,
@@ -41,22 +42,21 @@ from depthloop.io.cityscapes import (
     read_frame_index,
 )
 from depthloop.network.checkpoint import GUIDED_KIND, LoadedModel, load_checkpoint, save_checkpoint
-from depthloop.network.guided_encoding import (
+from depthloop.learned.encoding import (
     CANDIDATE_CHANNEL,
-    CANDIDATES,
     DISTANCE_CHANNEL,
     DISTANCE_NORM,
     GUIDED_CHANNELS,
     GUIDED_OUTPUTS,
-    candidate_fills,
-    confidence_from_scale,
     guided_input,
     guided_prediction,
 )
+from depthloop.fill.candidates import CANDIDATES, candidate_fills
+from depthloop.fill.confidence import confidence_from_scale
 from depthloop.network.unet import UNet
 from depthloop.pipeline.fill_guided import fill_guided_generation
-from depthloop.pipeline.guided import train_guided_filler
-from depthloop.training.guided_loss import (
+from depthloop.learned.train import train_guided_filler
+from depthloop.learned.loss import (
     GuidedObjective,
     laplace_nll,
     occluded_in_right_view,

@@ -1,0 +1,110 @@
+"""The filler of a name or a checkpoint, from plain values: what the command, the API, the
+evaluate stages and a cluster's workers build the same filler from.
+
+``load_filler`` rebuilds a network filler from its checkpoint (the paper's loop or completion
+network, or the learned guided filler, whose modules are imported only here and only when a
+guided checkpoint is loaded: the default path never imports the learned family);
+``make_filler`` adds the classical fills by name and the confidence table.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from depthloop.device import pick_device
+from depthloop.errors import DepthloopError, file_error
+from depthloop.fill.confidence import ConfidenceTable, load_confidence_table
+from depthloop.fill.filler import Filler, classical_filler, network_filler
+from depthloop.network.checkpoint import (
+    COMPLETION_KIND,
+    GUIDED_KIND,
+    LOOP_KIND,
+    load_any_checkpoint,
+)
+
+FILLER_KINDS = (GUIDED_KIND, COMPLETION_KIND, LOOP_KIND)  # checkpoints ``load_filler`` accepts
+
+
+def load_filler(
+    path: str | Path,
+    device: str = "auto",
+    resize: str = "nearest",
+    kind: str | None = None,
+    runtime: str = "auto",
+    table: ConfidenceTable | None = None,
+    gated: bool = False,
+) -> Filler:
+    """The filler a checkpoint holds (guided, completion or loop; ``kind`` to require one).
+
+    Args:
+        path: a checkpoint ``depthloop`` wrote (``torch.save`` of weights and their recipe).
+        device: ``auto`` (CUDA when present), ``cpu`` or ``cuda``.
+        resize: how the paper's networks resize the map to their input size (``nearest`` or
+            ``linear``, mask-aware); the guided filler runs at the frame's own size.
+        kind: the checkpoint kind required, or None for any of ``FILLER_KINDS``.
+        runtime: runs the guided filler's network (``depthloop.fill.runtime.RUNTIMES``).
+        table: the classical fills' confidence table: calibrates a guided filler's confidence.
+        gated: with ``table``, the guided filler keeps the default fill's value wherever the
+            table expects it to err less.
+
+    Returns:
+        A ``Filler``: ``fill(codes, rgb, right)`` on uint16 codes (H, W) gives a
+        ``FilledFrame`` of the same size, measured pixels bit-exact.
+
+    Raises:
+        DepthloopError: a missing, unreadable or wrong-kind checkpoint, or a bad option, named.
+    """
+    if resize not in ("nearest", "linear"):
+        raise file_error(path, f"resize must be 'nearest' or 'linear', found {resize!r}")
+    loaded = load_any_checkpoint(path, FILLER_KINDS if kind is None else (kind,))
+    if gated and loaded.kind != GUIDED_KIND:
+        raise file_error(path, f"holds a {loaded.kind} network; only a guided filler is gated")
+    if gated and table is None:
+        raise file_error(path, "gating reads the default fill's expected error: pass its table")
+    if loaded.kind != GUIDED_KIND:
+        return network_filler(loaded, pick_device(device), resize)  # no confidence, no table
+    from depthloop.learned.filler import guided_filler  # the learned family, only when asked
+
+    return guided_filler(loaded, pick_device(device), runtime, table, gated)
+
+
+def make_filler(
+    name: str,
+    checkpoint: str | Path | None,
+    device: str = "auto",
+    resize: str = "nearest",
+    kind: str | None = None,
+    runtime: str = "auto",
+    confidence_table: str | Path | None = None,
+    gated: bool = False,
+    confidence_level: float = 1.0,
+) -> Filler:
+    """The classical fill ``name`` (no ``checkpoint``; with the confidence table at
+    ``confidence_table``, if given, it gives its confidence), or ``load_filler`` of
+    ``checkpoint`` (a guided one's confidence calibrated by the table at ``confidence_table``,
+    if given, or with ``gated`` gated by it), the table stating its errors at
+    ``confidence_level`` (the tree's, ``depthloop.fill.level``): one recipe in plain values, so
+    a worker process can build the same filler."""
+    if confidence_table is None:
+        if gated:
+            raise DepthloopError("gating reads the default fill's expected error: pass its table")
+        if checkpoint is None:
+            return classical_filler(name)
+        return load_filler(checkpoint, device, resize, kind, runtime)
+    table = load_confidence_table(confidence_table).at_level(confidence_level)
+    if checkpoint is None:
+        needed = [name]  # a classical fill reads its own entry
+    else:
+        from depthloop.learned.gated import GATE_DEFAULT  # a guided filler: the default's
+
+        needed = list(GATE_DEFAULT.values())
+    missing = [fill for fill in needed if fill not in table.fills]
+    if missing:
+        raise file_error(
+            confidence_table,
+            f"holds no entry for the {' and '.join(missing)} fill; run dvc repro "
+            "calibrate_confidence",
+        )
+    if checkpoint is not None:
+        return load_filler(checkpoint, device, resize, kind, runtime, table, gated)
+    return classical_filler(name, table)
