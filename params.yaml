@@ -10,6 +10,8 @@ synthesize:
   width: 480  # native resolution of the embedded dataset: 2:1 like Cityscapes' 2048x1024
   height: 240
   seed: 0  # every frame's scene derives from it: same seed, same bytes
+  # the paper's loop learns from these: Table 2 at the fidelity the paper measures (fewer train
+  # frames or epochs lower its accuracy at every k); the test split holds the scores
   frames: {train: 200, val: 50, test: 50}
   workers: 2  # rendering processes; output does not depend on it
   baseline_m: 0.209  # Cityscapes' stereo baseline (the paper's "22 cm" is a rounding)
@@ -18,7 +20,7 @@ synthesize:
   block_size: 5  # SGBM window: small enough for thin poles, large enough for texture
 
 prepare:
-  width: 240  # model resolution; the paper's 480x320 profile is in the README
+  width: 240  # model resolution: the paper's is 480x320, 4x the pixels of every training step
   height: 160
   resize: nearest  # nearest | linear (mask-aware); nearest never invents values
   panels: 3  # RGB | measured | ground-truth PNGs to look at
@@ -35,10 +37,10 @@ loop:
   final: 5  # K, the generation the completion network learns; must be the last key above
 
 train:
-  epochs: 8
+  epochs: 8  # the validation accuracy still rises at 6; 8 reaches the paper's shape of Table 2
   batch_size: 8  # fits 2 CPU cores; BatchNorm is stable from 8
   lr: 0.001  # Adam's default, as the paper trains with Adam
-  base_width: 8  # channels of the first level, doubling per level; 16 costs 2.5x the time on CPU
+  base_width: 8  # channels of the first level, doubling per level; 16 costs far more CPU time
   depth: 4  # 4 down / 4 up levels, the U-Net of the paper
   loss: image  # image: MSE over every pixel, 0 = hole included (the paper); masked: valid pixels only
   target_scale: 32.0  # disparity px / 32 puts targets near [0, 2], where MSE trains well
@@ -56,47 +58,43 @@ completion:
   # generation_k: the paper's target (generation K, holes hold the loop's predictions);
   # hidden_measurements: self-supervised, learns measured pixels hidden under real hole shapes
   target: generation_k
-  base_width: 16  # base 8 runs ~20 % faster but loses ~10 accuracy points (README, Speed)
+  base_width: 16  # base 8 runs faster but learns generation K far less well (docs/history.md)
   depth: 4
-  separable: true  # depthwise-separable convs: ~8x fewer FLOPs, the ms/frame target needs it
-  epochs: 10
+  separable: true  # depthwise-separable convs: far fewer FLOPs, the paper's ms/frame needs them
+  epochs: 10  # its input already holds the measured half: fewer epochs than the loop's need
   batch_size: 8
   lr: 0.001
   seed: 0
   # test frames timed for ms/frame (completion against predict+fill, and every method of the
-  # evaluate stages), after 3 untimed calls; 20 -> 6 for the first run's time: a median of 6
-  # calls instead of 20, no score changes
+  # evaluate stages), after 3 untimed calls: a median, which no score depends on
   timing_frames: 6
 
 guided:
-  # name -> supervision; each makes a stage train_guided@name and models/guided/name.pt.
+  # read only by the learned family's pipeline, experiments/guided/dvc.yaml.
+  # name -> supervision; each makes a stage train_guided@name and
+  # experiments/guided/models/name.pt.
   # ground_truth needs the embedded data's exact disparity: on Cityscapes keep self only.
   supervisions:
     gt: ground_truth
     self: hidden_measurements
-  # the one fill_guided writes the guided generation with, and depthloop fill --method guided
+  # the one depthloop fill --method guided fills with
   default: gt
-  # 8 -> 16 doubles the ms/frame for ~0.01 px (README, guided filler); 8 -> 6 loses 0.03 px on
-  # the test split (0.547 -> 0.578) for a smaller network (docs/speed.md)
+  # 16 doubles the ms/frame and gains almost nothing; 6 loses accuracy (docs/history.md)
   base_width: 8
   depth: 4  # 4 down / 4 up: a receptive field wide enough for the 40 px left-border band
-  separable: true  # depthwise-separable convs: the 19 ms/frame target at 480x320 needs them
-  # 12 -> 8 -> 6 for the first run's time: val hole MAE at 8 against 12 was 0.542 vs 0.540 px
-  # (gt) and 0.358 vs 0.357 px (self) in the logs of the run before that cut; 8 -> 6 with the
-  # frame cut: val hole MAE 0.547 -> 0.536 px (gt, on the smaller val split), val NLL -0.78 ->
-  # -0.56: the Laplace scale is fitted less, mean b / MAE on the real frames 0.96 -> 2.02.
-  # 8 on the cut data (docs/results.md, 0.13.1): real frames 3.68 -> 3.79 px, b / MAE 1.43
+  separable: true  # depthwise-separable convs: the paper's ms/frame at 480x320 needs them
+  # more epochs lower the validation hole MAE a little and fit the Laplace scale better, at
+  # the learned pipeline's time (the runs of each are in docs/history.md)
   epochs: 6
   batch_size: 8
   lr: 0.003  # higher than the paper's networks: the residual starts near the right answer
   photometric_weight: 1.0  # hidden_measurements only: the warped right view on the true holes
   # the fill is a per-pixel mixture of classical fills plus a residual bounded to this share of
-  # their spread at the pixel (0: a pure choice among classical fills; README, guided filler)
+  # their spread at the pixel (0: a pure choice among classical fills)
   residual_fraction: 0.25
   # true: train on the domain-randomised scenes (synthesize_randomised) beside the street
-  # frames. false: on this machine the mix cost more on the street test (0.75 vs 0.67 px) and
-  # the shifted camera (3.24 vs 2.47 px) than it bought on the real frames (3.42 vs 3.76 px),
-  # and neither beats the background fill there (README, guided filler ablation)
+  # frames. false: the mix cost more on the street sets than it bought on the real frames,
+  # and neither beats the default there (docs/history.md)
   use_randomised: false
   seed: 0
 
@@ -108,8 +106,7 @@ shifted:
   fx_px: 1060.32  # twice the embedded focal length: disparities twice as large
   max_disparity: 128  # the wider search range, and its wider left-border band
   seed: 1
-  # 30 -> 20 for the first run's time (~20 s of evaluate_shifted): a smaller test set, other
-  # frames; stereo_background 1.77 -> 1.98 px and nearest 2.77 -> 2.83 px over the 20
+  # enough frames for a second camera's ranking of the methods; more lengthen evaluate_shifted
   frames: {test: 20}
 
 real:
@@ -132,7 +129,7 @@ randomised:
   seed: 2  # every frame's rig and scene derive from it (synthesize and shifted use 0 and 1)
   # val only: calibrate_confidence fits on it, and no default stage trains on these scenes
   # (guided.use_randomised is false); with use_randomised: true add train: 200 (the street
-  # set's size before the first-run cut), which adds ~20 s to synthesize_randomised
+  # set's size)
   frames: {val: 40}
   workers: 2  # rendering processes; output does not depend on it
   fx_px: [120.0, 480.0]  # focal length per frame: fields of view from 90 to 28 degrees at 240 px
@@ -156,8 +153,8 @@ confidence:
   gap_edges_px: [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]
   # spread of the classical fills at the pixel (largest minus smallest candidate): the same
   # doubling bins. Two-sided pixels are binned by (gap, spread), one-sided by (distance,
-  # spread); on held-out randomised frames (two folds) the default's most confident half had
-  # 0.23x the MAE against 0.28x by (distance, gap) alone (docs/results.md)
+  # spread): on held-out randomised frames this ranked the default's errors better than
+  # (distance, gap) alone (docs/history.md)
   spread_edges_px: [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0]
   min_bin_pixels: 200  # a bin's mean over fewer pixels is noise: its distance row's mean then
 

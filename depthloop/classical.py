@@ -49,8 +49,8 @@ BILATERAL_DIAMETER = 5
 BILATERAL_SIGMA_COLOR = 1.5
 BILATERAL_SIGMA_SPACE = 2.0
 # Weighted median over a nearest fill, guided by the left RGB image (Zhang et al. 2014, OpenCV
-# ximgproc): radius 7 gave the lowest hole error on the embedded test split (0.744 px against
-# 0.793 for the nearest fill alone, at 240x160). The colour sigma is OpenCV's default, 25.5, the
+# ximgproc): radius 7 gave the lowest hole error of the radii tried on the embedded test split
+# (docs/history.md). The colour sigma is OpenCV's default, 25.5, the
 # one every run has used: a 25.0 once written here went to the call in dst's place, ignored.
 WEIGHTED_MEDIAN_RADIUS_PX = 7
 WEIGHTED_MEDIAN_SIGMA = 25.5
@@ -375,8 +375,8 @@ def _row_fill(
     """The map with its holes set to ``fill`` (``runs_background`` or ``runs_interpolation``)
     of its row runs, one run of holes at a time (a row with none: NaN, left to
     ``_fill_empty_lines``). The same values as the side scans of ``line_sides``, from the
-    runs' two ends instead of a running scan over every pixel (on a 2048x1024 frame about 5x
-    faster)."""
+    runs' two ends instead of a running scan over every pixel, which is several times
+    faster."""
     length, before, after, _ = hole_runs(disparity, valid)
     filled = disparity.copy()
     if length.size:

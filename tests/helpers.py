@@ -77,8 +77,8 @@ def tiny_guided_checkpoint(path: Path, input_size: tuple = (32, 16)) -> Path:
     """A random tiny guided filler (seed 0), saved as train_guided saves one."""
     import torch
 
-    from depthloop.network.checkpoint import GUIDED_KIND
     from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+    from depthloop.network.checkpoint import GUIDED_KIND
     from depthloop.network.unet import UNet
 
     torch.manual_seed(0)
@@ -197,6 +197,7 @@ def write_tiny_tree(
 
 # -------------------------------------------------------------- the shrunk pipeline, stages
 
+LEARNED_PIPELINE = "experiments/guided/dvc.yaml"  # the learned family's own, opt in
 SHRUNK = {
     "synthesize": {
         "width": 160,
@@ -227,14 +228,14 @@ SHRUNK = {
     },
     "predict": {"batch_size": 4},
     "completion": {"epochs": 1, "batch_size": 2, "base_width": 4, "depth": 2, "timing_frames": 1},
-    "adapt": {"epochs": 1, "steps_per_epoch": 1, "batch_size": 4},
 }
 
 
 def shrunk_project(destination: Path, overrides: dict = SHRUNK) -> Path:
     """Copy the pipeline into ``destination`` as its own git + DVC repository, shrunk."""
     destination.mkdir(parents=True, exist_ok=True)
-    for name in ("dvc.yaml", "params.yaml", ".dvcignore", "pyproject.toml"):
+    for name in ("dvc.yaml", "params.yaml", ".dvcignore", "pyproject.toml", LEARNED_PIPELINE):
+        (destination / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(ROOT / name, destination / name)
     for package in ("stages", "depthloop"):
         shutil.copytree(

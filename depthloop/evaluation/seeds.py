@@ -57,6 +57,15 @@ def _read(commit: str, path: str) -> dict:
     return yaml.safe_load(text) if path.endswith(".yaml") else json.loads(text)
 
 
+def _iteration(commit: str, k: int) -> dict:
+    """Iteration k's scores at ``commit``: its scores file, or at a commit from before Table 2's
+    rows and the scores were two files, the one file it had."""
+    try:
+        return _read(commit, f"metrics/scores/iter_{k}.json")
+    except DepthloopError:
+        return _read(commit, f"metrics/iter_{k}.json")
+
+
 def seeds_of(params: dict) -> tuple[int, ...]:
     """The run's seeds, in SEED_KEYS order."""
     return tuple(params[key.split(".")[0]][key.split(".")[1]] for key in SEED_KEYS)
@@ -82,7 +91,7 @@ def summarise_runs(found: dict[str, str]) -> dict:
     params = {name: _read(commit, "params.yaml") for name, commit in found.items()}
     ks = [int(k) for k in params["HEAD"]["loop"]["iterations"]]
     loop = {
-        k: {name: _read(commit, f"metrics/iter_{k}.json") for name, commit in found.items()}
+        k: {name: _iteration(commit, k) for name, commit in found.items()}
         for k in ks
     }
     evaluate = {name: _read(commit, "metrics/evaluate.json") for name, commit in found.items()}

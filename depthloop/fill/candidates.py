@@ -26,10 +26,10 @@ CANDIDATES = ("nearest", "background", "background_columns", "row_interpolation"
 def nearest_measurement(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each pixel's nearest measured disparity and its distance (px) to it.
 
-    OpenCV's labelled distance transform (5x5 Euclidean metric) is about 10x faster than
-    SciPy's exact one at 2048x1024. It takes another measurement than ``fill_nearest`` at
-    about 3 % of the hole pixels (near-ties), 0.02 px apart on average; its distance is
-    within 1 px of the exact one.
+    OpenCV's labelled distance transform (5x5 Euclidean metric) is many times faster than
+    SciPy's exact one on a Cityscapes frame. It takes another measurement than
+    ``fill_nearest`` only at near-ties, a small share of the hole pixels whose candidates lie a
+    fraction of a pixel apart; its distance is within 1 px of the exact one.
     """
     holes = np.logical_not(valid).view(np.uint8)  # the transform measures the nonzero pixels
     distance, labels = cv2.distanceTransformWithLabels(
@@ -46,9 +46,8 @@ def measured_values(
     disparity: np.ndarray, valid: np.ndarray, first: float | None = None
 ) -> np.ndarray:
     """The measured disparities in raster order (``disparity[valid]``), after ``first`` if
-    given. ``np.compress``: on scattered measurements (480x320, 58 % holes at random) 0.3
-    against the boolean index's 1.1 ms; on a 2048x1024 street frame's long runs 3.6 against
-    2.2 ms."""
+    given. ``np.compress`` is faster than a boolean index on scattered measurements, and
+    slower on a street frame's long runs, where either is cheap beside the fills."""
     flat_valid = valid.ravel()
     if first is None:
         return np.compress(flat_valid, disparity.ravel())
@@ -124,7 +123,7 @@ def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarra
     (``nearest_measurement``) fills lines without one.
     """
     # the nearest measurement in a second thread (OpenCV's transform releases the GIL) while
-    # this one scans the runs: about 3 of the 12 ms at 480x320 (docs/speed.md)
+    # this one scans the runs: a quarter of the candidates' time, hidden behind the scan
     nearest_future = _side_thread().submit(nearest_measurement, disparity, valid)
     holes, background, interpolated, length, empty = _row_fills_at_holes(disparity, valid)
     column_holes, column_background, column_length, column_empty = _column_background_at_holes(

@@ -19,16 +19,16 @@ evidence, and its error follows a few facts about the hole pixel that any fill c
   holds a nearby measurement of that surface, with an error of its own.
 
 Two-sided pixels are binned by (gap, spread), one-sided ones by (distance, spread). The spread
-was added to the table in 0.13.0: on held-out randomised frames (two folds) the most confident
-half of the default's pixels had 0.23x the MAE by (gap, spread) against 0.28x by the earlier
-(distance, gap) bins (docs/results.md). The matcher's and the nearby surface's errors are one
-mean each; the nearby surface's needs ``min_pixels`` pixels too, else those pixels take their
-bins.
+was added to the table because on held-out randomised frames (two folds) it ranked the
+default's errors better than the earlier (distance, gap) bins (docs/history.md). The
+matcher's and the nearby surface's errors are one mean each; the nearby surface's needs
+``min_pixels`` pixels too, else those pixels take their bins.
 
 The features and the errors are in px, as measured. Dividing them by a disparity unit of the
 frame (its median measured disparity) would let one table serve every resolution and rig in
-principle; fitted on the domain-randomised frames it stated 3.6-5x the error made on the real
-frames of ``evaluate_real`` (in px: 1.2-1.7x), so the table stays in px, with bins that rise
+principle; fitted on the domain-randomised frames it stated several times the error made on
+the real frames of ``evaluate_real``, far more than the table in px, so it stays in px, with
+bins that rise
 by doubling: wider frames land in its last bins. ``fit_table`` makes the table from pooled
 errors on frames with ground truth that no model trains on (stage ``calibrate_confidence``):
 each bin holds the mean |error| of its pixels, so the mean expected error over the calibration

@@ -30,7 +30,7 @@ def run_network(loaded: LoadedModel, batch: torch.Tensor, device: torch.device) 
     model = loaded.model.to(device)
     x = batch.to(device)
     if device.type == "cpu":
-        # channels_last runs the convolutions about 2x faster on CPU
+        # channels_last runs the convolutions faster on CPU
         model = model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # torch's stub omits Module.to(memory_format=...), documented
         x = x.contiguous(memory_format=torch.channels_last)
     with (

@@ -2,19 +2,18 @@
 table's calibration frames, from the tree's own measured pixels.
 
 A tree has no ground truth at its holes, but it has measurements. Hidden in the tree's own kinds
-and shares of hole (``depthloop.data.hiding.hide_like_kinds``, the hiding ``depthloop
-adapt`` trains with and the evaluate stages score by), a fill's MAE at them says how hard the
+and shares of hole (``depthloop.data.hiding.hide_like_kinds``, the hiding the evaluate
+stages' kinds protocol scores by), a fill's MAE at them says how hard the
 tree is for that fill. ``calibrate_confidence`` measures the same on its calibration frames
 (each fill's ``hidden_mae`` in the table). The ratio of the two is the tree's ``level``, and the
 table states its expected errors at that level (``ConfidenceTable.at_level``).
 
-Hidden measurements err less than true holes (the matcher found them: 0.2-0.5x for the
-default), by a similar factor on every set, so their ratio carries over from the calibration
-frames to the tree: the default's mean b / MAE goes from 1.60 to 0.83 on the real frames of
-``evaluate_real``, from 2.09 to 1.43 on the shifted camera and from 3.47 to 0.66 on the test
-split. For the fills of the map alone it does not carry over to the real frames (their hidden
-band errs more than their true band there): 1.32-1.49 -> 1.45-2.16 (docs/results.md, 0.18.0).
-The level is one number per tree and fill; nothing in it is fitted.
+Hidden measurements err less than true holes (the matcher found them), by a similar factor on
+every set, so their ratio carries over from the calibration frames to the tree: at its level
+the default states its error nearer its true error on every scored set (docs/results.md has
+each fill's mean b / MAE). For the fills of the map alone it does not carry over to the real
+frames, whose hidden band errs more than their true band. The level is one number per tree and
+fill; nothing in it is fitted.
 """
 
 from __future__ import annotations

@@ -3,9 +3,10 @@ faster CPU runtime, ``docs/speed.md``), torch otherwise and on CUDA.
 
 ONNX graphs of the U-Net hold one input size (``depthloop.network.export``), so a session is
 traced for each size it meets and kept; a tree of same-size frames traces once, also where
-several threads share the runner (a Dask worker's). A session holds about 100 MB (the guided
-filler at 700-766x384), so a runner keeps the ``MAX_SESSIONS`` sizes it used last: a tree of
-many sizes traces again (0.4 s) where it would otherwise grow by 100 MB with each size.
+several threads share the runner (a Dask worker's). A session holds its network's activations
+at its size, so a runner keeps the ``MAX_SESSIONS`` sizes it used last: a tree of many sizes
+traces a dropped size again (a fraction of a second) where it would otherwise grow by a
+session with each size.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ class NetworkRunner:
         self.runtime = resolve_runtime(runtime, device)
         self.model = model.eval().to(device)
         if device.type == "cpu" and self.runtime == "torch":
-            # channels_last runs the convolutions about 2x faster on CPU
+            # channels_last runs the convolutions faster on CPU
             self.model = self.model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         # input shape -> onnxruntime session, the last used last
         self._sessions: OrderedDict[tuple[int, ...], Any] = OrderedDict()

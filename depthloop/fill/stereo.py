@@ -15,9 +15,8 @@ classical fill, as is a whole map smaller than the matcher's window. At the hole
 measurements the right view tells whether a surface behind both row neighbours (seen through a
 gap) or in front of both (a thin one the matcher lost) is there (``nearby_surface_at_holes``).
 
-On the real frames of ``evaluate_real`` the band's hole error falls from 2.60 to 0.59 px with
-the band matched again, and the whole fill's to 0.61x the background fill's with both steps
-(README, Headline).
+On the real frames of ``evaluate_real`` each step lowers the band's and the whole fill's hole
+error against the background fill's, under every matcher (docs/results.md).
 """
 
 from __future__ import annotations
@@ -47,22 +46,19 @@ MATCH_BLOCK_SIZE = 5  # the SGBM window of the project's own measurement
 CROP_MARGIN_PX = 32
 # band pixels are matched again up to this many search ranges from the left border: past the
 # first range the matcher had every candidate, yet the tighter range taken from the frame's own
-# measurements still finds some. On the shifted camera (per-frame hole MAE against the
-# background fill) 1 range gave 0.72x, 2 0.63x, 4 0.60x, the whole width 0.60x; on the street
-# frames 0.78x throughout; the real frames do not change; a 2048x1024 street frame whose band
-# spans whole rows takes 0.08 s instead of 0.55 s.
+# measurements still finds some. Past four ranges the shifted camera gained nothing more, the
+# street and real frames nothing at all, and a frame whose band spans whole rows took several
+# times longer (docs/history.md).
 BAND_SEARCH_RANGES = 4
 # OpenCV's SGBM (full 5-path mode) runs on one core: the crop is matched in strips of rows, in
 # threads, each strip with more rows above so that its paths start outside the rows it keeps.
 # Its one pass runs down the image (paths from the left, above-left, above and above-right,
 # and along the row from the right), so the rows below reach a strip only through the match
 # window and the texture test's blur: a few rows. The result depends on the strips, never on
-# the thread count; on a 2048x1382 frame it is 1.4-1.6x faster on 2 cores and agrees with one
-# whole match at 99.7 % of the pixels (0.004 px apart where both are valid). Each strip is
-# matched only as wide as its own rows' bands need (``measure_in_strips``' ``row_columns``).
-# Both together (16 rows below before, and every strip as wide as the widest band): on the
-# bench's 2048x1024 frames the match takes about a quarter less CPU, and over the real,
-# shifted and test frames no group's hole MAE moves by more than 0.0001 px.
+# the thread count, and agrees with one whole match at all but a few pixels, within SGBM's
+# sub-pixel noise. Each strip is matched only as wide as its own rows' bands need
+# (``measure_in_strips``' ``row_columns``), which saves CPU and moves no score
+# (docs/history.md).
 STRIP_ROWS = 128
 STRIP_OVERLAP_ABOVE = 16
 STRIP_OVERLAP_BELOW = 8
@@ -79,21 +75,17 @@ BAND_ORDER_TOLERANCE_PX = float(SGBM_LR_MAX_DIFF_PX)
 # A hole of the other kinds (``depthloop.stereo.holes.run_kinds``: not the band, not
 # occlusion-like, not textureless) may hold another surface than either of its row neighbours:
 # a farther one seen through a gap in a nearer object (between the spokes of a wheel, the tubes
-# of a frame), or a nearer thin one the matcher lost (a spoke, a cable). On the real frames
-# 18-34 % of these holes' pixels lie more than 1 px behind both neighbours (by 14-22 px on
-# average) and 6-10 % in front of both (by 7-17 px), most of the default's error there; the
-# background fill (the farther neighbour) reaches neither. ``nearby_surface_at_holes`` offers
+# of a frame), or a nearer thin one the matcher lost (a spoke, a cable). On the real frames a
+# share of these holes' pixels lie far behind both neighbours or in front of both, most of the
+# default's error there, and the background fill (the farther neighbour) reaches neither.
+# ``nearby_surface_at_holes`` offers
 # the deepest measurement within ``FARTHER_RADIUS_PX`` and the nearest within
 # ``NEARER_RADIUS_PX`` (square windows) and takes the one whose match in the right view costs
 # less, where that is below a ``SURFACE_BIAS``-th of the fill's own, over a
-# ``2 SURFACE_PATCH_PX + 1`` square patch. Hole MAE of the default (the real frames pooled;
-# under the project SGBM / block matching / 8-path SGBM; the test split, the shifted camera and
-# the randomised frames): the background value 3.255 px; with the farther surface 2.942
-# (0.95x / 0.87x / 0.92x; 1.00x on the renders); with both 2.599 (0.92x / 0.77x / 0.77x;
-# 1.00x). The same pair at half size: 1.978 -> 1.870 -> 1.667. Of the farther radius 10 / 20 /
-# 40 px, the nearer 3 / 5 / 8 px, bias 1.25 / 1.5 / 2 and patch 3 / 5 px, these change nothing
-# on the renders (a larger radius or a smaller bias lose up to 7 % in their other-kind holes)
-# and gain within 2 % of the best on the real frames.
+# ``2 SURFACE_PATCH_PX + 1`` square patch. Each surface lowered the default's error on the
+# real frames under every matcher and left the renders as they were; the values below change
+# nothing on the renders and are near the best of a small grid on the real frames, which was
+# not tuned further so as not to fit those frames (docs/history.md).
 FARTHER_RADIUS_PX = 20
 NEARER_RADIUS_PX = 5
 SURFACE_BIAS = 1.5

@@ -168,7 +168,7 @@ def encode_disparity(disparity: np.ndarray, valid: np.ndarray | None = None) -> 
 def decode_disparity(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Decode Cityscapes uint16 into (disparity px as float32 with 0 at holes, valid mask)."""
     valid = codes > 0
-    # in place in one float32 copy (5x faster than a temporary per step at 2048x1024); the
+    # in place in one float32 copy (a temporary per step costs several times as long); the
     # holes' (0 - 1) / 256 < 0 is raised to 0, every measured code gives d >= 0
     disparity = codes.astype(np.float32)
     disparity -= np.float32(1.0)

@@ -4,18 +4,17 @@ confidence calibrated by the table, and the gated guided fill.
 Both fills state an expected absolute error per hole pixel: the guided filler its Laplace scale,
 learned on our renders; the default fill the calibrated table, fitted on frames no model trains
 on. Where the frames look like the renders the network learned from, its scale is about its
-error; on frames unlike them it is not (mean b / MAE 0.36 on the randomised frames, too sure;
-2.02 on the real frames of ``evaluate_real``, too unsure), while the table's, in px, stays
-nearer (``docs/results.md``).
+error; on frames unlike them it is not (too sure on the randomised frames, too unsure on the
+real frames of ``evaluate_real``), while the table's, in px, stays nearer (``docs/results.md``
+has each filler's mean b / MAE on every set).
 
 - **The calibrated confidence** (``table_finish``, the guided filler given a table): the
   geometric mean of the two expected errors at each hole, ``sqrt(b_network * b_table)``, the
   mean of the two log scales. The guided value is a mixture of the classical fills the table
   bins by their spread, so the table's error at the pixel is a prior for the filler's own. On
-  the test split, the shifted camera and the real frames the mean ranks the errors better than
-  the network's scale (the most confident half 0.51x, 0.38x and 0.35x the MAE, against 0.65x,
-  0.55x and 0.47x), and better than the table alone on the test split and the real frames
-  (about as well on the shifted camera). Nothing is fitted for it. At the fixed holes
+  every scored set the mean ranked the errors better than the network's scale when it was
+  chosen, and better than the table alone on the test split and the real frames
+  (docs/history.md). Nothing is fitted for it. At the fixed holes
   (occlusion-like, and another surface nearby the right view shows), where the guided fill is the
   default's own value (``depthloop.learned.guided.fixed_at_holes``), it is the table's alone.
 - **The gated fill** (``table_finish`` with ``gated``): at each hole the guided filler's
@@ -36,10 +35,7 @@ the band again already, so it is the background fill of the map it completes, wi
 surface nearby where the right view shows one) and ``background`` without one; in both cases
 it is that fill's exact value. Pixels the guided
 filler matched again from the right view count as measured (confidence 1) in both.
-
-On the frames the pipeline scores (hole MAE against ``stereo_background``, gated with the
-filler trained on our renders): 0.85x on the test split, 0.90x on the shifted camera, and
-1.00-1.03x in every real group, where the filler alone is 1.10-1.23x (README, Headline).
+``docs/results.md`` has both fills against the default on every set.
 """
 
 from __future__ import annotations

@@ -39,15 +39,14 @@ from depthloop.stereo.holes import left_band, occlusion_at_holes
 
 # frames wider than this are seen by the network subsampled to at most this width: a 2048 px
 # Cityscapes frame at 1/3 (683 px, near the 480 px the filler is trained at). On the test
-# frames upscaled to 2048x1024 the hole error is the same or lower at 1/2 .. 1/4 as at full
-# size (docs/speed.md); every frame the pipeline scores (<= 741 px) runs at full size.
+# frames upscaled to 2048x1024 the hole error was no worse at 1/2 .. 1/4 than at full size
+# (docs/history.md); every frame the pipeline scores runs at full size.
 NETWORK_MAX_WIDTH = 768
 # an occlusion-like hole (``depthloop.stereo.holes.occlusion_like``: as wide as the disparity
 # jump across it, the far side on its left) is background the right camera cannot see: it takes
-# the background candidate, the far side. The street renders have few such holes (1 % of the
-# test split's holes, 12 % on the real frames) and the filler trained on them mixes others
-# there: 1.04 against the far side's 0.70 px on the test split, 6.11 against 3.86 on the real
-# frames (README, Headline)
+# the background candidate, the far side. The street renders have few such holes, and the
+# filler trained on them mixed others there, worse than the far side on every set
+# (docs/history.md)
 FAR_SIDE_CANDIDATE = CANDIDATES.index("background")
 
 
@@ -159,7 +158,7 @@ def upsampled(raw: np.ndarray, height: int, width: int) -> np.ndarray:
 
 def upsampled_at_holes(raw: np.ndarray, holes: np.ndarray, height: int, width: int) -> np.ndarray:
     """``at_holes(upsampled(raw, height, width), holes)``, one channel resized at a time: a
-    2048x1024 frame holds one full-size channel (8 MB) instead of all of them (50 MB)."""
+    frame holds one full-size channel at a time instead of all of them."""
     if raw.shape[1:] == (height, width):
         return at_holes(raw, holes)
     return np.stack(

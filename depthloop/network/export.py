@@ -110,13 +110,13 @@ def onnx_bytes(model: torch.nn.Module, shape: tuple[int, ...]) -> bytes:
     a U-Net as ``summed_skips`` rewrites it (the same function without the concatenations).
     Safe to call from several threads (they take turns)."""
     plain = torch.contiguous_format
-    # the decoder's concatenations as sums (9-13 % faster in onnxruntime), on a copy
+    # the decoder's concatenations as sums (faster in onnxruntime), on a copy
     # torch's stub omits Module.to(memory_format=...), which its docs and code accept
     model = summed_skips(model).cpu().to(memory_format=plain)  # type: ignore[call-overload]
     buffer = io.BytesIO()
     # no_grad: the trace runs the network once at the full size, and with autograd on every
-    # activation is kept for a backward that never comes (a 683x341 guided trace peaked about
-    # 170 MB higher); the graph is the same byte for byte
+    # activation is kept for a backward that never comes, raising the trace's peak memory;
+    # the graph is the same byte for byte
     with _EXPORT_TURN, warnings.catch_warnings(), torch.no_grad():
         # the fixed-size trace is intended (see the module docstring); say nothing about it
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
@@ -141,8 +141,8 @@ def _with_batch_axis_named(data: bytes) -> bytes:
     ONNX's shape inference loses the batch axis's name at each Resize (the decoder's
     upsampling), so ONNX Runtime cannot show that the two inputs of a decoder block's ``Sum``
     (``summed_skips``) have one shape, and runs each sum and its ReLU as passes of their own
-    instead of inside the convolution before them (480x320 guided filler: 11.9 -> 10.9 ms,
-    docs/speed.md). Every activation of a U-Net is (batch, C, H, W)."""
+    instead of inside the convolution before them, which is slower (``python -m
+    tools.network_speed`` times both). Every activation of a U-Net is (batch, C, H, W)."""
     graph = onnx.shape_inference.infer_shapes(onnx.load_from_string(data))
     for value in graph.graph.value_info:
         dims = value.type.tensor_type.shape.dim

@@ -501,7 +501,7 @@ def method_panel(
 PANEL_COLUMNS = 4  # tiles per row of a frame's panel of every method
 PANEL_TILE_WIDTH = 480  # wider frames are drawn smaller (nearest), so a panel stays ~1 MB
 # panels are written once and kept in git: zlib's default level, not the fast one the fills'
-# maps are written at (a real frame's panel of every method 2.3 -> 1.2 MB, 0.3 s to write)
+# maps are written at: about half the size, for a write that happens once
 PANEL_PNG_COMPRESSION = 6
 
 

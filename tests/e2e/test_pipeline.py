@@ -1,4 +1,6 @@
-"""End to end: the real ``dvc repro`` on a shrunk configuration, in a copy of the project."""
+"""End to end: the real ``dvc repro`` on a shrunk configuration, in a copy of the project:
+the default pipeline, what ``dvc metrics show`` and ``dvc plots show`` give of it, and the
+learned family's own pipeline after it."""
 
 from __future__ import annotations
 
@@ -7,10 +9,16 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import run
+from depthloop.pipeline.scoring import COMPLETION_TIMING, TABLE_FIELDS
+from tests.helpers import LEARNED_PIPELINE, run
 
 # one worker runs every test of the shared repro (conftest.py), test_remote.py's too
 pytestmark = pytest.mark.xdist_group("reproduced")
+
+SCREEN_COLUMNS = 160  # plain `dvc metrics show` must fit this wide
+DEFAULT_METHODS = {"nearest", "background", "stereo_background", "loop_final", "completion"}
+LEARNED_METHODS = {"guided_gt", "guided_self", "gated_gt", "gated_self"}
+SETS = ("evaluate", "evaluate_shifted", "evaluate_real")
 
 
 @pytest.fixture
@@ -19,53 +27,64 @@ def repro(reproduced) -> Path:
     return reproduced
 
 
-def test_repro_writes_every_generation_and_table(repro):
-    for k in (0, 1, 2):
-        assert any((repro / f"data/gen_{k}/disparity/test").rglob("*_disparity.png"))
+def test_plain_metrics_show_prints_table_2_readably(repro):
+    lines = run(["dvc", "metrics", "show"], repro).stdout.splitlines()
+    assert max(len(line) for line in lines) <= SCREEN_COLUMNS, "\n".join(lines)
+    paths = [line.split()[0] for line in lines[1:]]
+    assert paths == ["metrics/completion.json", "metrics/iter_1.json", "metrics/iter_2.json"]
+    assert lines[0].split() == ["Path", *TABLE_FIELDS, *COMPLETION_TIMING]
     shown = json.loads(run(["dvc", "metrics", "show", "--json"], repro).stdout)
-    files = next(iter(shown.values()))["data"]
-    rows = {path: entry["data"] for path, entry in files.items()}
-    assert set(rows) >= {
-        "metrics/iter_1.json",
-        "metrics/iter_2.json",
-        "metrics/prepare.json",
-        "metrics/completion.json",
-    }
+    rows = {path: entry["data"] for path, entry in next(iter(shown.values()))["data"].items()}
     for k in (1, 2):
         row = rows[f"metrics/iter_{k}.json"]
-        assert row["k"] == k and row["frames"] == 3
-        assert 0.0 <= row["corrected_pixels"] <= 100.0
-        assert row["hole_mae_px"] > 0.0
+        assert list(row) == list(TABLE_FIELDS)
+        assert 0.0 <= row["corrected_pixels"] <= 100.0 and row["hole_mae_px"] > 0.0
+        scores = json.loads((repro / f"metrics/scores/iter_{k}.json").read_text())
+        assert scores["k"] == k and scores["frames"] == 3
+        assert all(scores[field] == row[field] for field in TABLE_FIELDS)  # the same numbers
     assert rows["metrics/completion.json"]["ms_per_frame"] > 0.0
-    methods = {"nearest", "background", "weighted_median", "loop_final", "completion"}
-    methods |= {"guided_gt", "guided_self", "gated_gt", "gated_self"}  # gated: by the table
-    for name in ("metrics/evaluate.json", "metrics/evaluate_shifted.json"):
-        assert methods <= set(rows[name]), name
-        assert all(rows[name][m]["hole_mae_px"] >= 0.0 for m in methods), name
-        assert rows[name]["guided_gt"]["kind"] == "learned"
-    assert "accuracy" not in rows["metrics/evaluate_shifted.json"]["completion"]
-    real = rows["metrics/evaluate_real.json"]
-    assert methods <= set(real) and real["frames"] == 6  # 2 pairs, 3 matchers
-    assert all(0 < real[m]["band_pct_of_holes"] < 100 for m in methods)
-    assert real["guided_gt"]["expected_error_px"] > 0
+
+
+def test_every_set_is_one_command_away(repro):
+    for name in SETS:
+        lines = run(["dvc", "metrics", "show", f"metrics/{name}.json"], repro).stdout.splitlines()
+        assert lines[1].startswith(f"metrics/{name}.json"), name
+        scores = json.loads((repro / f"metrics/{name}.json").read_text())
+        assert DEFAULT_METHODS <= set(scores), name
+        assert not LEARNED_METHODS & set(scores), name  # the learned rows are their own
+        bars = (repro / f"metrics/hole_mae/{name}.csv").read_text().splitlines()
+        assert bars[0] == "method,kind,hole_mae_px" and len(bars) > len(DEFAULT_METHODS)
+    assert (
+        "accuracy"
+        not in json.loads((repro / "metrics/evaluate_shifted.json").read_text())["completion"]
+    )
+    real = json.loads((repro / "metrics/evaluate_real.json").read_text())
+    assert real["frames"] == 6  # 2 pairs, 3 matchers
     cities = ["middlebury", "middlebury_bm15", "middlebury_sgbm_hh9"]  # one per matcher
     assert list(real["groups"]) == cities
-    assert all(
-        real["groups"][c]["frames"] == 2 and methods <= set(real["groups"][c]) for c in cities
-    )
-    panels = sorted(p.name for p in (repro / "metrics/panels/evaluate_real").glob("*.png"))
-    assert panels == sorted(f"{c}_00000{i}_000019.png" for c in cities for i in (0, 1))
-    assert (repro / "models/guided/self.pt").is_file()
-    for name in ("metrics/evaluate_shifted.json", "metrics/evaluate_real.json"):
-        assert rows[name]["guided_adapted"]["kind"] == "learned", name  # adapt@shifted, @real
-        assert rows[name]["gated_adapted"]["expected_error_px"] > 0, name
-        assert -1.0 <= rows[name]["protocol"]["kinds_spearman_hidden_vs_hole_mae"] <= 1.0, name
-    assert (repro / "models/adapted/real.pt").is_file()
+    plots = json.loads(run(["dvc", "plots", "show", "--json"], repro).stdout)
+    for name in SETS:
+        assert f"metrics/hole_mae/{name}.csv" in plots, sorted(plots)
     assert (repro / "metrics/train/iter_2.tsv").read_text().startswith("epoch\t")
     assert (repro / "metrics/figure11.png").read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+    assert not (repro / "experiments/guided/models").exists()  # the learned family: opt in
 
 
 def test_second_repro_runs_nothing(repro):
     status = run(["dvc", "status"], repro).stdout
     assert "up to date" in status, status
     assert "Running stage" not in run(["dvc", "repro"], repro).stdout
+
+
+def test_the_learned_pipeline_scores_its_rows_and_fills_with_its_checkpoint(reproduced_copy):
+    project = reproduced_copy
+    out = run(["dvc", "repro", LEARNED_PIPELINE], project).stdout
+    assert "Running stage 'train_guided@gt'" in out and "Running stage 'prepare'" not in out
+    for name in SETS:
+        scores = json.loads((project / f"experiments/guided/metrics/{name}.json").read_text())
+        assert set(scores) >= LEARNED_METHODS, name
+        assert all(scores[m]["kind"] == "learned" for m in LEARNED_METHODS), name
+        assert scores["guided_gt"]["expected_error_px"] > 0, name
+    assert "up to date" in run(["dvc", "status", LEARNED_PIPELINE], project).stdout
+    filled = run(["depthloop", "fill", "data/real", "filled", "--method", "guided"], project)
+    assert "with guided into filled" in filled.stdout, filled.stdout

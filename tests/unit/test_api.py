@@ -10,8 +10,8 @@ import numpy as np
 import torch
 
 import depthloop
-from depthloop.network.checkpoint import GUIDED_KIND
 from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+from depthloop.network.checkpoint import GUIDED_KIND
 from depthloop.network.unet import UNet
 from tests.helpers import (
     ROOT,

@@ -13,7 +13,7 @@ import torch
 import yaml
 
 from depthloop.classical import fill_background
-from depthloop.fill.confidence import TABLE_VERSION
+from depthloop.fill.confidence import TABLE_VERSION, scale_from_confidence
 from depthloop.fill.filler import decode_confidence
 from depthloop.fill.stereo import fill_stereo_background
 from depthloop.io.cityscapes import (
@@ -27,7 +27,6 @@ from depthloop.io.cityscapes import (
 )
 from depthloop.io.outputs import MARKER
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
-from depthloop.fill.confidence import scale_from_confidence
 from depthloop.network.unet import UNet
 from tests.helpers import (
     ROOT,

@@ -1,4 +1,6 @@
-"""dvc.yaml lists, for every stage, each project module its entry module imports."""
+"""Each dvc.yaml (the default pipeline's and the learned family's, experiments/guided/) lists,
+for every stage, each project module its entry module imports; the default one imports no
+module of the learned family."""
 
 from __future__ import annotations
 
@@ -9,6 +11,8 @@ import yaml
 from tests.helpers import ROOT
 
 PROJECT_PACKAGES = ("stages", "depthloop")
+PIPELINES = ("dvc.yaml", "experiments/guided/dvc.yaml")
+LEARNED = "depthloop/learned/"  # the learned family's modules: the opt-in pipeline's only
 
 
 def module_path(module: str) -> str:
@@ -41,14 +45,14 @@ def project_imports(module: str, seen: set[str] | None = None) -> set[str]:
     return {p for p in seen if not p.endswith("__init__.py") or p == path}
 
 
-def stage_entries() -> dict[str, tuple[str, list[str]]]:
-    """Stage name -> (entry module, deps) for every stage of dvc.yaml."""
-    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+def stage_entries(pipelines: tuple[str, ...] = PIPELINES) -> dict[str, tuple[str, list[str]]]:
+    """``file:stage`` -> (entry module, deps) for every stage of the ``pipelines``."""
     entries = {}
-    for name, stage in stages.items():
-        stage = stage.get("do", stage)
-        entry = stage["cmd"].split("python -m ", 1)[1].split()[0]
-        entries[name] = (entry, stage["deps"])
+    for pipeline in pipelines:
+        for name, stage in yaml.safe_load((ROOT / pipeline).read_text())["stages"].items():
+            stage = stage.get("do", stage)
+            entry = stage["cmd"].split("python -m ", 1)[1].split()[0]
+            entries[f"{pipeline}:{name}"] = (entry, stage["deps"])
     return entries
 
 
@@ -63,6 +67,19 @@ def test_stage_deps_list_no_module_the_stage_does_not_import():
         modules = {dep for dep in deps if dep.endswith(".py")}
         extra = modules - project_imports(entry)
         assert not extra, f"stage {name} lists {sorted(extra)} in deps but never imports them"
+
+
+def test_the_default_pipeline_imports_no_learned_module():
+    for name, (entry, _) in stage_entries(("dvc.yaml",)).items():
+        learned = sorted(path for path in project_imports(entry) if path.startswith(LEARNED))
+        assert not learned, f"stage {name} imports the learned family: {learned}"
+
+
+def test_the_learned_pipeline_runs_from_the_repository_root():
+    # its commands, paths and params are the root's (wdir), so one params.yaml holds every knob
+    stages = yaml.safe_load((ROOT / PIPELINES[1]).read_text())["stages"]
+    for name, stage in stages.items():
+        assert stage.get("do", stage)["wdir"] == "../..", name
 
 
 def test_stages_run_one_depthloop_entry_each_and_import_no_other_stage():

@@ -85,9 +85,9 @@ def test_every_import_points_down_the_layers():
 
 def test_an_upward_or_sibling_import_is_caught():
     upward = "def f():\n    from depthloop.learned.guided import guided_fill\n"
-    assert layer_violations("depthloop.learned.dataset", upward) == [
-        "depthloop.learned.dataset:2 imports depthloop.learned.guided "
-        "(a higher layer: depthloop.fill)"
+    assert layer_violations("depthloop.fill.filler", upward) == [
+        "depthloop.fill.filler:2 imports depthloop.learned.guided "
+        "(a higher layer: depthloop.learned)"
     ]
     sibling = "from depthloop.training.trainer import TrainConfig\n"
     assert "a sibling" in layer_violations("depthloop.fill.filler", sibling)[0]

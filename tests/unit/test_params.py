@@ -22,7 +22,7 @@ def params():
 def test_shipped_params_are_valid():
     params = load_params(ROOT / "params.yaml")
     assert params.loop.final == 5 and params.loop.ks == [1, 2, 3, 4, 5]
-    assert params.train.epochs == 6 and params.completion.use_rgb is False
+    assert params.train.epochs == 8 and params.completion.use_rgb is False
 
 
 def _types(value):

@@ -9,7 +9,7 @@ def _row(mae, interior=None):
 
 def test_ablation_divides_each_piece_by_the_default_and_marks_what_a_set_lacks():
     evaluate = {"guided_gt": _row(0.5), "stereo_background": _row(1.0)}
-    shifted = {"guided_gt": _row(3.0), "guided_adapted": _row(1.0), "stereo_background": _row(2.0)}
+    shifted = {"guided_gt": _row(3.0), "gated_gt": _row(1.0), "stereo_background": _row(2.0)}
     real = {
         "guided_gt": _row(6.0, 9.0),
         "stereo_background": _row(4.0, 6.0),
@@ -20,8 +20,8 @@ def test_ablation_divides_each_piece_by_the_default_and_marks_what_a_set_lacks()
     gt = next(line for line in lines if line.startswith("| guided_gt "))
     assert "0.50 (0.50x)" in gt and "3.00 (1.50x)" in gt and "6.00 (1.50x)" in gt
     assert "2.00 (2.00x)" in gt and gt.endswith("9.00 (1.50x) |")
-    adapted = next(line for line in lines if line.startswith("| guided_adapted "))
-    assert adapted.split(" | ")[2] == "-" and "1.00 (0.50x)" in adapted
+    gated = next(line for line in lines if line.startswith("| gated_gt "))
+    assert gated.split(" | ")[2] == "-" and "1.00 (0.50x)" in gated
 
 
 def test_kinds_agreement_needs_every_set():

@@ -10,6 +10,7 @@ import pytest
 
 from depthloop.classical import line_sides
 from depthloop.errors import DepthloopError
+from depthloop.fill.candidates import candidate_fills
 from depthloop.fill.confidence import (
     TABLE_VERSION,
     Bins,
@@ -22,17 +23,16 @@ from depthloop.fill.confidence import (
     hole_features,
     hole_features_at,
     load_confidence_table,
+    scale_from_confidence,
 )
 from depthloop.fill.filler import (
     CLASSICAL_FILLS,
     classical_filler,
     classical_parts,
 )
-from depthloop.pipeline.fillers import make_filler
 from depthloop.fill.stereo import STEREO_COMPLETIONS, STEREO_FILLS
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
-from depthloop.fill.candidates import candidate_fills
-from depthloop.fill.confidence import scale_from_confidence
+from depthloop.pipeline.fillers import make_filler
 
 DISTANCE_EDGES = np.array([1.5, 3.5])  # bins: 1 px, 2-3 px, 4+ px from a measurement
 GAP_EDGES = np.array([1.0])  # bins: sides within 1 px, sides further apart

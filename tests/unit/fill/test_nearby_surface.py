@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 
 from depthloop.classical import fill_background
+from depthloop.fill.candidates import CANDIDATES, candidate_fills
 from depthloop.fill.filler import classical_filler
-from depthloop.pipeline.fillers import load_filler
-from depthloop.learned.guided import fixed_at_holes
 from depthloop.fill.stereo import (
     FARTHER_RADIUS_PX,
     complete_stereo_background,
@@ -20,7 +19,8 @@ from depthloop.fill.stereo import (
     photometric_cost,
 )
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
-from depthloop.fill.candidates import CANDIDATES, candidate_fills
+from depthloop.learned.guided import fixed_at_holes
+from depthloop.pipeline.fillers import load_filler
 from depthloop.stereo.holes import OTHER, kinds_at_holes
 from tests.helpers import tiny_guided_checkpoint
 

@@ -8,7 +8,6 @@ import pytest
 from depthloop.classical import fill_background
 from depthloop.errors import DepthloopError
 from depthloop.fill.filler import classical_filler
-from depthloop.pipeline.fillers import load_filler
 from depthloop.fill.stereo import (
     consistent_with_map,
     fill_stereo_background,
@@ -17,6 +16,7 @@ from depthloop.fill.stereo import (
     search_range,
 )
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
+from depthloop.pipeline.fillers import load_filler
 from depthloop.stereo.holes import left_band
 from depthloop.stereo.matcher import measure_disparity
 from tests.helpers import tiny_guided_checkpoint

@@ -20,28 +20,18 @@ from depthloop.classical import (
     interpolation_from_sides,
     line_sides,
 )
-from depthloop.learned.dataset import GuidedDataset
 from depthloop.data.hiding import grow_sideways, hide_like_holes
 from depthloop.errors import DepthloopError
 from depthloop.evaluation.metrics import sparsification
-from depthloop.fill.filler import decode_confidence
-from depthloop.learned.guided import (
-    guided_fill,
-    guided_result,
-    network_input,
-    network_stride,
-    residual_fraction_of,
-    upsampled,
-)
+from depthloop.fill.candidates import CANDIDATES, candidate_fills
+from depthloop.fill.confidence import confidence_from_scale
 from depthloop.fill.runtime import MAX_SESSIONS, NetworkRunner, resolve_runtime
 from depthloop.io.cityscapes import (
     decode_disparity,
     encode_disparity,
-    frame_path,
-    read_disparity,
     read_frame_index,
 )
-from depthloop.network.checkpoint import GUIDED_KIND, LoadedModel, load_checkpoint, save_checkpoint
+from depthloop.learned.dataset import GuidedDataset
 from depthloop.learned.encoding import (
     CANDIDATE_CHANNEL,
     DISTANCE_CHANNEL,
@@ -51,17 +41,23 @@ from depthloop.learned.encoding import (
     guided_input,
     guided_prediction,
 )
-from depthloop.fill.candidates import CANDIDATES, candidate_fills
-from depthloop.fill.confidence import confidence_from_scale
-from depthloop.network.unet import UNet
-from depthloop.pipeline.fill_guided import fill_guided_generation
-from depthloop.learned.train import train_guided_filler
+from depthloop.learned.guided import (
+    guided_fill,
+    guided_result,
+    network_input,
+    network_stride,
+    residual_fraction_of,
+    upsampled,
+)
 from depthloop.learned.loss import (
     GuidedObjective,
     laplace_nll,
     occluded_in_right_view,
     photometric_error,
 )
+from depthloop.learned.train import train_guided_filler
+from depthloop.network.checkpoint import GUIDED_KIND, LoadedModel, load_checkpoint
+from depthloop.network.unet import UNet
 from depthloop.training.trainer import TrainConfig
 
 
@@ -431,32 +427,3 @@ def test_objective_logs_the_hole_error_in_pixels():
     }
     scores = GuidedObjective(0.25).scores(torch.zeros(1, GUIDED_OUTPUTS, 2, 2), batch)
     assert scores == [pytest.approx(2.0)]  # |1 - 1.5| frame units x 4 px
-
-
-def test_guided_generation_writes_every_frame_and_its_confidence(prepared_tree, tmp_path):
-    prepared, gen0, _ = prepared_tree
-    model = tiny_guided()
-    save_checkpoint(
-        tmp_path / "g.pt",
-        model.model,
-        kind=GUIDED_KIND,
-        model_args=model.model_args,
-        target_scale=1.0,
-        input_size=(32, 16),
-        params={},
-        extra=model.extra,
-    )
-    count = fill_guided_generation(
-        tmp_path / "g.pt", gen0, prepared, tmp_path / "guided", tmp_path / "confidence"
-    )
-    frames = read_frame_index(prepared / "frames.csv")
-    assert count == len(frames) == 8
-    for frame in frames:
-        measured = read_disparity(frame_path(gen0, "disparity", frame))
-        filled = read_disparity(frame_path(tmp_path / "guided", "disparity", frame))
-        confidence = decode_confidence(
-            read_disparity(frame_path(tmp_path / "confidence", "disparity", frame))
-        )
-        assert np.array_equal(filled[measured > 0], measured[measured > 0])
-        assert (filled > 0).all() and np.all(confidence[measured > 0] == 1.0)
-        assert np.all((confidence[measured == 0] > 0) & (confidence[measured == 0] < 1))

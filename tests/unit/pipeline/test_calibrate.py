@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from depthloop.errors import DepthloopError
-from depthloop.fill.confidence import TABLE_VERSION
+from depthloop.fill.confidence import TABLE_VERSION, scale_from_confidence
 from depthloop.fill.filler import CLASSICAL_FILLS, classical_filler, classical_parts
 from depthloop.io.cityscapes import (
     Frame,
@@ -22,7 +22,6 @@ from depthloop.io.cityscapes import (
     write_frame_index,
     write_png,
 )
-from depthloop.fill.confidence import scale_from_confidence
 from depthloop.pipeline.calibrate import calibrate_confidence
 from depthloop.pipeline.commands import fill_tree
 from stages import calibrate_confidence as calibrate_stage

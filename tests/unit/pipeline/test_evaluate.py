@@ -26,6 +26,8 @@ from depthloop.io.cityscapes import (
     write_frame_index,
     write_png,
 )
+from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+from depthloop.learned.filler import guided_filler
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
     GUIDED_KIND,
@@ -33,7 +35,6 @@ from depthloop.network.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 from depthloop.pipeline.evaluate import (
     KIND_PREFIX,
@@ -45,7 +46,6 @@ from depthloop.pipeline.evaluate import (
     network_methods,
     protocol_agreement,
 )
-from depthloop.learned.filler import guided_filler
 from stages import evaluate as evaluate_stage
 from stages import evaluate_guided as evaluate_guided_stage
 from tests.helpers import ROOT, output_bias, tiny_confidence_table
