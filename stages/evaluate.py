@@ -3,13 +3,12 @@ paper's networks on the same test holes, scored honestly (``evaluate_shifted``: 
 camera, ``evaluate_real``: on the real frames, both without ``--final``). ``--plot`` also
 writes each method's hole MAE as a CSV that ``dvc plots show`` draws as a bar chart.
 
-The methods and both scoring protocols are described in ``depthloop.pipeline.evaluate``.
+The methods and the scoring protocols are described in ``depthloop.pipeline.evaluate``.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 import cv2
@@ -17,29 +16,22 @@ import torch
 
 from depthloop.errors import run_stage
 from depthloop.fill.confidence import load_confidence_table
-from depthloop.io.outputs import check_stage_outputs, write_json
-from depthloop.io.panels import PANEL_ENTRIES
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, load_checkpoint
 from depthloop.params import load_params
 from depthloop.pipeline.evaluate import (
+    add_stage_arguments,
     baseline_methods,
-    evaluate,
+    check_stage_arguments,
     network_methods,
-    print_scores,
+    run_stage_evaluation,
     tree_levels,
-    write_panels,
-    write_plot,
 )
 from depthloop.stereo.holes import has_right_views
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--prepared", type=Path, required=True)
-    parser.add_argument("--gen0", type=Path, required=True)
-    parser.add_argument(
-        "--final", type=Path, help="generation K (absent: frames the loop never saw)"
-    )
+    add_stage_arguments(parser)
     parser.add_argument("--loop-model", type=Path, required=True, help="loop model K")
     parser.add_argument("--completion-model", type=Path, required=True)
     parser.add_argument(
@@ -47,26 +39,8 @@ def main() -> None:
         type=Path,
         help="the classical fills' expected-error table (calibrate_confidence): their confidence",
     )
-    parser.add_argument("--metrics", type=Path, required=True)
-    parser.add_argument("--plot", type=Path, required=True, help="CSV: hole MAE per method")
-    parser.add_argument("--panels", type=Path, required=True)
-    parser.add_argument(
-        "--frame-panels",
-        action="store_true",
-        help="one panel per frame with every method (default: one per method of one frame)",
-    )
-    parser.add_argument(
-        "--group-by-city",
-        action="store_true",
-        help="also score every method per city of the frames (the real tree: one per matcher)",
-    )
     args = parser.parse_args()
-    inputs = [args.prepared, args.gen0, args.final, args.loop_model, args.completion_model]
-    check_stage_outputs(
-        inputs,
-        folders=[(args.panels, PANEL_ENTRIES)],
-        files=[(args.metrics, ".json"), (args.plot, ".csv")],
-    )
+    check_stage_arguments(args, [args.loop_model, args.completion_model])
     params = load_params()
     device = torch.device("cpu")  # every method on the same threads of the same device
     cv2.setNumThreads(torch.get_num_threads())
@@ -80,27 +54,7 @@ def main() -> None:
         args.final,
         device,
     )
-    metrics, panels = evaluate(
-        args.prepared,
-        args.gen0,
-        args.final,
-        methods,
-        donor_offset=params.evaluate.donor_offset,
-        panel_frame=params.evaluate.panel_frame,
-        timing_frames=params.completion.timing_frames,
-        frame_panels=args.frame_panels,
-        group_by_city=args.group_by_city,
-    )
-    if levels is not None:
-        metrics["confidence_levels"] = {
-            name: dataclasses.asdict(level) for name, level in levels.items()
-        }
-    metrics["threads"] = torch.get_num_threads()
-    metrics["opencv_threads"] = cv2.getNumThreads()
-    write_json(args.metrics, metrics)
-    write_plot(args.plot, metrics)
-    write_panels(args.panels, panels)
-    print_scores(metrics, list(methods), levels)
+    run_stage_evaluation(args, params, methods, levels)
 
 
 if __name__ == "__main__":

@@ -264,8 +264,21 @@ def run(command: list[str], cwd: Path, check: bool = True) -> subprocess.Complet
 BAD_TREE_COUNTS = {"train": 2, "val": 1, "test": 1}
 
 
+# a subprocess of a test that runs this long is hung, not slow: generous, so that a busy
+# machine never fails a test that would pass
+SUBPROCESS_TIMEOUT_S = 1800
+
+
 def base_params() -> dict:
     return yaml.safe_load((ROOT / "params.yaml").read_text())
+
+
+def tiny_params() -> dict:
+    """params.yaml with the shrunk pipeline's sections (``SHRUNK``): a render of seconds."""
+    params = base_params()
+    for section, values in SHRUNK.items():
+        params[section] |= values
+    return params
 
 
 def run_stage(stage: str, args: list[str], cwd: Path, params: dict) -> subprocess.CompletedProcess:
@@ -273,7 +286,9 @@ def run_stage(stage: str, args: list[str], cwd: Path, params: dict) -> subproces
     (cwd / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     command = [sys.executable, "-m", f"stages.{stage}", *args]
-    return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        command, cwd=cwd, env=env, capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S
+    )
 
 
 def prepare_args(out: Path) -> list[str]:

@@ -90,10 +90,7 @@ def summarise_runs(found: dict[str, str]) -> dict:
     """metrics/seeds.json: per-k and per-step statistics over the runs, and their seeds."""
     params = {name: _read(commit, "params.yaml") for name, commit in found.items()}
     ks = [int(k) for k in params["HEAD"]["loop"]["iterations"]]
-    loop = {
-        k: {name: _iteration(commit, k) for name, commit in found.items()}
-        for k in ks
-    }
+    loop = {k: {name: _iteration(commit, k) for name, commit in found.items()} for k in ks}
     evaluate = {name: _read(commit, "metrics/evaluate.json") for name, commit in found.items()}
     names = list(found)
     table = {

@@ -31,6 +31,7 @@ Every fill is checked to keep the measured pixels of its input exact.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -69,9 +70,10 @@ from depthloop.io.cityscapes import (
     resize_rgb,
     write_png,
 )
-from depthloop.io.outputs import atomic_dir, write_text
-from depthloop.io.panels import colour_range, panel
+from depthloop.io.outputs import atomic_dir, check_stage_outputs, write_json, write_text
+from depthloop.io.panels import PANEL_ENTRIES, colour_range, panel
 from depthloop.network.checkpoint import LoadedModel
+from depthloop.params import Params
 from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
 from depthloop.stereo.holes import BAND, HOLE_KINDS, RIGHT_VIEWS, has_right_views, hole_kinds
 
@@ -570,3 +572,69 @@ def print_scores(metrics: dict, names: list[str], levels: dict[str, Level] | Non
     for city, group in metrics.get("groups", {}).items():
         scores = [f"{name} {group[name].get('hole_mae_px', float('nan')):.4g}" for name in names]
         print(f"evaluate {city} hole_mae_px: " + ", ".join(scores))
+
+
+def add_stage_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments every evaluate stage takes: the scored tree and where its results go."""
+    parser.add_argument("--prepared", type=Path, required=True)
+    parser.add_argument("--gen0", type=Path, required=True)
+    parser.add_argument(
+        "--final", type=Path, help="generation K (absent: frames the loop never saw)"
+    )
+    parser.add_argument("--metrics", type=Path, required=True)
+    parser.add_argument("--plot", type=Path, required=True, help="CSV: hole MAE per method")
+    parser.add_argument("--panels", type=Path, required=True)
+    parser.add_argument(
+        "--frame-panels",
+        action="store_true",
+        help="one panel per frame with every method (default: one per method of one frame)",
+    )
+    parser.add_argument(
+        "--group-by-city",
+        action="store_true",
+        help="also score every method per city of the frames (the real tree: one per matcher)",
+    )
+
+
+def check_stage_arguments(args: argparse.Namespace, inputs: list[Path | None]) -> None:
+    """``check_stage_outputs`` of an evaluate stage: its outputs against ``inputs`` and the
+    tree's."""
+    check_stage_outputs(
+        [args.prepared, args.gen0, args.final, *inputs],
+        folders=[(args.panels, PANEL_ENTRIES)],
+        files=[(args.metrics, ".json"), (args.plot, ".csv")],
+    )
+
+
+def run_stage_evaluation(
+    args: argparse.Namespace,
+    params: Params,
+    methods: dict[str, Method],
+    levels: dict[str, Level] | None,
+) -> None:
+    """What an evaluate stage does once it has its methods: ``evaluate`` them on the tree of
+    ``args`` (``add_stage_arguments``), add the levels and thread counts, write the metrics,
+    the bar chart's CSV and the panels, and print the scores."""
+    import cv2  # the stage pins OpenCV's threads to torch's before any fill runs
+
+    metrics, panels = evaluate(
+        args.prepared,
+        args.gen0,
+        args.final,
+        methods,
+        donor_offset=params.evaluate.donor_offset,
+        panel_frame=params.evaluate.panel_frame,
+        timing_frames=params.completion.timing_frames,
+        frame_panels=args.frame_panels,
+        group_by_city=args.group_by_city,
+    )
+    if levels:
+        metrics["confidence_levels"] = {
+            name: dataclasses.asdict(level) for name, level in levels.items()
+        }
+    metrics["threads"] = torch.get_num_threads()
+    metrics["opencv_threads"] = cv2.getNumThreads()
+    write_json(args.metrics, metrics)
+    write_plot(args.plot, metrics)
+    write_panels(args.panels, panels)
+    print_scores(metrics, list(methods), levels)

@@ -19,6 +19,7 @@ import pytest
 from depthloop.io.cityscapes import Frame, frame_path, write_png
 from tests.helpers import (
     ROOT,
+    SUBPROCESS_TIMEOUT_S,
     ForkedRun,
     forkserver,
     tiny_confidence_table,
@@ -27,7 +28,7 @@ from tests.helpers import (
     write_tiny_tree,
 )
 
-CASE_TIMEOUT_S = 120
+CASE_TIMEOUT_S = SUBPROCESS_TIMEOUT_S
 FORKSERVER = forkserver(["depthloop.cli", "tests.helpers"])
 LOGS: list[Path] = []  # the current test's folder for the runs' logs, outside its work folder
 

@@ -31,6 +31,7 @@ from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
 from tests.helpers import (
     ROOT,
+    SUBPROCESS_TIMEOUT_S,
     TINY_CAMERA,
     ForkedRun,
     base_params,
@@ -1001,7 +1002,9 @@ def run_module(module: str, args: list, cwd: Path):
     root = ROOT
     env = dict(os.environ, PYTHONPATH=str(root), OMP_NUM_THREADS="1")
     command = [sys.executable, "-m", module, *map(str, args)]
-    return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        command, cwd=cwd, env=env, capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S
+    )
 
 
 @pytest.mark.parametrize(

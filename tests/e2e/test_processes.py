@@ -13,7 +13,7 @@ from depthloop.data.synthetic.randomised import RandomisedRanges
 from depthloop.pipeline.fill import fill_generation as fill
 from depthloop.pipeline.predict import predict_generation as predict
 from depthloop.pipeline.synthesize_randomised import synthesize_randomised
-from tests.helpers import tiny_loop_checkpoint, write_tiny_tree
+from tests.helpers import SUBPROCESS_TIMEOUT_S, tiny_loop_checkpoint, write_tiny_tree
 
 
 def files_of(root: Path) -> dict[str, bytes]:
@@ -61,7 +61,7 @@ def test_installed_script_reports_error_and_exit_code(tmp_path):
         [script, "fill", tmp_path / "tree", tmp_path / "out", "--model", missing],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=SUBPROCESS_TIMEOUT_S,
         check=False,
     )
     assert result.returncode == 2

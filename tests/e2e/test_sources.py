@@ -11,13 +11,14 @@ from tests.helpers import (
     base_params,
     prepare_args,
     run_stage,
+    tiny_params,
     write_tiny_tree,
 )
 
 
 def test_synthesize_shows_its_progress_bar_when_it_renders(tmp_path):
     """The control of the placeholder test's check that nothing was rendered."""
-    result = run_stage("synthesize", ["--out", str(tmp_path / "out")], tmp_path, base_params())
+    result = run_stage("synthesize", ["--out", str(tmp_path / "out")], tmp_path, tiny_params())
     assert result.returncode == 0, result.stderr[-2000:]
     assert "synthesize:" in result.stderr and "frame/s" in result.stderr
 

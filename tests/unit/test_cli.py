@@ -306,7 +306,7 @@ def test_stereo_background_names_a_frame_without_its_right_view(tree, tmp_path, 
 
 def test_guided_method_fills_with_its_confidence(tree, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)  # the guided checkpoint is where the pipeline writes it
-    tiny_guided_checkpoint(tmp_path / "models/guided/gt.pt")
+    tiny_guided_checkpoint(tmp_path / "experiments/guided/models/gt.pt")
     args = ["fill", tree, tmp_path / "filled", "--method", "guided"]
     # its confidence is calibrated by the table: without one it is refused before any output
     assert run([*args, "--confidence", tmp_path / "conf"]) == 2
@@ -335,7 +335,7 @@ def test_gated_keeps_the_default_where_the_table_expects_less_error(
     tree, tmp_path, monkeypatch, capsys
 ):
     monkeypatch.chdir(tmp_path)  # the checkpoint and the table are where the pipeline writes
-    tiny_guided_checkpoint(tmp_path / "models/guided/gt.pt")
+    tiny_guided_checkpoint(tmp_path / "experiments/guided/models/gt.pt")
     args = ["fill", tree, tmp_path / "gated", "--method", "guided", "--gated"]
     assert run(args) == 2 and "models/confidence.json: missing: --gated" in capsys.readouterr().err
     assert not (tmp_path / "gated").exists()
@@ -441,7 +441,8 @@ def test_a_missing_guided_checkpoint_says_how_to_get_one(tree, tmp_path, monkeyp
     monkeypatch.chdir(tmp_path)
     assert run(["fill", tree, tmp_path / "filled", "--method", "guided"]) == 2
     err = capsys.readouterr().err
-    assert "models/guided/gt.pt: missing" in err and "dvc repro" in err
+    assert "experiments/guided/models/gt.pt: missing" in err
+    assert "run dvc repro experiments/guided/dvc.yaml" in err  # the learned pipeline, opt in
 
 
 def test_default_checkpoints_follow_params(tree, tmp_path, monkeypatch, capsys):
@@ -455,7 +456,7 @@ def test_default_checkpoints_follow_params(tree, tmp_path, monkeypatch, capsys):
     assert default_checkpoint("loop")[0] == Path(f"models/unet_{final}.pt")
     assert run(["fill", tree, tmp_path / "filled", "--method", "guided"]) == 2
     err = capsys.readouterr().err
-    assert "models/guided/self.pt: missing" in err and "guided.default self" in err
+    assert "experiments/guided/models/self.pt: missing" in err and "guided.default self" in err
 
 
 def test_shards_split_a_tree_into_disjoint_parts_that_make_up_the_whole(tree, tmp_path):
