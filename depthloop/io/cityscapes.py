@@ -281,6 +281,12 @@ def _imread(path: Path) -> np.ndarray:
     return image
 
 
+def read_png(path: str | Path) -> np.ndarray:
+    """Decode a PNG file as stored (OpenCV's channel order and dtype), checked as every reader
+    of this package checks a PNG: signature, chunks' CRCs, a size that fits memory."""
+    return _imread(Path(path))
+
+
 def read_rgb(path: str | Path) -> np.ndarray:
     """Read an 8-bit colour PNG as RGB uint8 (H, W, 3)."""
     path = Path(path)

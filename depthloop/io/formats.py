@@ -1,0 +1,192 @@
+"""The disparity formats depthloop reads and writes, and how a file's format is told.
+
+Each format (``FORMATS``) reads a map as stored, decodes it to disparity in px and a validity
+mask, and encodes filled values back in its own encoding; docs/formats.md states each encoding
+and where it comes from:
+
+- ``cityscapes``: uint16 PNG ``p = 256 d + 1``, 0 a hole (``depthloop.io.cityscapes``);
+- ``kitti``: uint16 PNG ``p = 256 d``, 0 a hole (``depthloop.io.kitti``);
+- ``pfm``: float32 PFM, inf a hole (``depthloop.io.pfm``), Middlebury's maps;
+- ``npy``: a float ``.npy``, 0 / NaN / inf a hole (``depthloop.io.plain``).
+
+The fills work on Cityscapes codes (``MapFrame.codes``: the map at 1/256 px, the step of both
+PNG encodings); the written map keeps every measured pixel exactly as read, in its own encoding,
+and takes the filled values only at its holes (``MapFrame.filled``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from depthloop.errors import file_error
+from depthloop.io.calibration import npy_bytes
+from depthloop.io.cityscapes import (
+    MAX_CODE,
+    PNG_SIGNATURE,
+    decode_disparity,
+    encode_disparity,
+    encode_png,
+    read_disparity,
+)
+from depthloop.io.kitti import decode_kitti, encode_kitti, read_kitti_disparity
+from depthloop.io.pfm import COLOUR_MAGIC, GREY_MAGIC, decode_pfm, encode_pfm, read_pfm
+from depthloop.io.pfm import encode_pfm_values as encode_pfm_like
+from depthloop.io.plain import NPY_MAGIC, decode_npy, encode_npy_values, read_npy
+
+CITYSCAPES, KITTI, PFM, NPY = "cityscapes", "kitti", "pfm", "npy"
+# the largest disparity a fill works with: the top Cityscapes code, (65535 - 1) / 256 px
+MAX_FILL_DISPARITY_PX = (MAX_CODE - 1) / 256.0
+
+
+def _cityscapes_values(disparity: np.ndarray, like: np.ndarray) -> np.ndarray:
+    return encode_disparity(disparity)
+
+
+@dataclass(frozen=True)
+class MapFormat:
+    """One disparity encoding: ``read`` a file as stored, ``decode`` it (disparity float32 px,
+    valid bool), ``encode`` disparity px as stored values of the dtype of a read map ``like``,
+    ``to_bytes`` a stored map as the file's bytes; ``suffix`` of a single file."""
+
+    name: str
+    suffix: str
+    read: Callable[[Path], np.ndarray]
+    decode: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+    encode: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    to_bytes: Callable[[np.ndarray], bytes]
+
+
+FORMATS = {
+    CITYSCAPES: MapFormat(
+        CITYSCAPES, ".png", read_disparity, decode_disparity, _cityscapes_values, encode_png
+    ),
+    KITTI: MapFormat(KITTI, ".png", read_kitti_disparity, decode_kitti, encode_kitti, encode_png),
+    PFM: MapFormat(PFM, ".pfm", read_pfm, decode_pfm, encode_pfm_like, encode_pfm),
+    NPY: MapFormat(NPY, ".npy", read_npy, decode_npy, encode_npy_values, npy_bytes),
+}
+FORMAT_NAMES = tuple(FORMATS)
+BY_SUFFIX = {".pfm": PFM, ".npy": NPY, ".png": CITYSCAPES}  # a PNG is Cityscapes unless told
+
+
+@dataclass(frozen=True)
+class MapFrame:
+    """A map as read (``stored``, in ``format``'s encoding) from ``path``."""
+
+    format: str
+    stored: np.ndarray
+    path: Path
+
+    def decoded(self) -> tuple[np.ndarray, np.ndarray]:
+        """(disparity float32 px with 0 at holes, valid bool), both (H, W)."""
+        return FORMATS[self.format].decode(self.stored)
+
+    def codes(self) -> np.ndarray:
+        """The map as Cityscapes uint16 codes, what the fills read (measurements at 1/256 px).
+
+        Raises:
+            DepthloopError: a measured disparity above ``MAX_FILL_DISPARITY_PX``, naming the
+                file.
+        """
+        if self.format == CITYSCAPES:
+            return self.stored
+        disparity, valid = self.decoded()
+        largest = float(disparity[valid].max()) if valid.any() else 0.0
+        if largest > MAX_FILL_DISPARITY_PX:
+            raise file_error(
+                self.path,
+                f"holds disparities up to {largest:g} px; the fills work up to "
+                f"{MAX_FILL_DISPARITY_PX:g} px (uint16 at 1/256 px): give the map and its views "
+                "at half the resolution (Middlebury's half-size H set, for one)",
+            )
+        return encode_disparity(disparity, valid)
+
+    def filled(self, codes: np.ndarray) -> np.ndarray:
+        """The stored map with its holes taken from filled Cityscapes ``codes`` (H, W): every
+        measured pixel as read, bit for bit; a pixel the fill left a hole stays as read."""
+        _, valid = self.decoded()
+        keep = valid | (codes == 0)
+        if self.format == CITYSCAPES:
+            return np.where(keep, self.stored, codes)
+        values = FORMATS[self.format].encode(decode_disparity(codes)[0], self.stored)
+        # np.where gives the native byte order: the stored map's own is kept
+        return np.where(keep, self.stored, values).astype(self.stored.dtype, copy=False)
+
+    def disparity_of(self, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(disparity float32 px, has a value bool) of the filled map of ``codes``: measured
+        pixels at their stored values, filled ones at the fill's."""
+        return FORMATS[self.format].decode(self.filled(codes))
+
+
+def read_map(path: str | Path, format: str) -> MapFrame:
+    """Read a disparity map in ``format`` (``FORMATS``).
+
+    Args:
+        path: the file.
+        format: one of ``FORMAT_NAMES``.
+
+    Returns:
+        The ``MapFrame``: the map as stored and its format.
+
+    Raises:
+        DepthloopError: the file is missing or not a map of that format (the message names the
+            file and the fix).
+    """
+    path = Path(path)
+    return MapFrame(format, FORMATS[format].read(path), path)
+
+
+def sniffed(path: Path) -> str | None:
+    """The format a file's first bytes say it is (a PNG: ``cityscapes``), or None."""
+    try:
+        with open(path, "rb") as file:
+            head = file.read(8)
+    except OSError:
+        return None
+    if head.startswith(PNG_SIGNATURE):
+        return CITYSCAPES
+    if head[:2] in (GREY_MAGIC, COLOUR_MAGIC) and head[2:3].isspace():
+        return PFM
+    if head.startswith(NPY_MAGIC):
+        return NPY
+    return None
+
+
+def file_format(path: Path, format: str | None) -> str:
+    """The format of a single map file: ``format`` where given, else told by its suffix
+    (``.png`` Cityscapes, ``.pfm``, ``.npy``).
+
+    Raises:
+        DepthloopError: an unknown ``format``, or a suffix that tells none: the message says
+            what the file's first bytes look like and which ``--format`` reads it.
+    """
+    if format is not None:
+        if format not in FORMATS:
+            raise file_error(path, f"--format {format}: give one of {', '.join(FORMAT_NAMES)}")
+        return format
+    by_suffix = BY_SUFFIX.get(path.suffix.lower())
+    seen = sniffed(path) if path.is_file() else None
+    if by_suffix is not None:
+        if seen is not None and FORMATS[seen].suffix != FORMATS[by_suffix].suffix:
+            raise file_error(
+                path,
+                f"is named {path.suffix} but its first bytes are a {seen.upper()} file's; "
+                f"give --format {seen}, or rename it",
+            )
+        return by_suffix
+    if seen is None:
+        what = "and its first bytes are none of PNG, PFM or .npy"
+        fix = f"convert it to one of them, or give --format ({', '.join(FORMAT_NAMES)})"
+    elif seen == CITYSCAPES:
+        what = "but it starts like a PNG"
+        fix = "give --format cityscapes (256 d + 1) or kitti (256 d)"
+    else:
+        what, fix = f"but it starts like a {seen.upper()} file", f"give --format {seen}"
+    raise file_error(
+        path,
+        f"the format of a map named {path.suffix or 'without a suffix'} cannot be told, {what}; "
+        f"{fix}",
+    )
