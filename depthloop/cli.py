@@ -18,7 +18,7 @@ from pathlib import Path
 
 from depthloop.errors import run_stage
 from depthloop.fill.runtime import RUNTIMES
-from depthloop.io.cityscapes import SUFFIX
+from depthloop.io.formats import FORMAT_NAMES
 from depthloop.pipeline.commands import (
     DEFAULT_METHOD,
     METHODS,
@@ -62,6 +62,11 @@ def fill_command(args: argparse.Namespace) -> str:
         confidence_table=args.confidence_table,
         gated=args.gated,
         confidence_level=args.confidence_level,
+        format=args.format,
+        maps=args.maps,
+        depth=args.depth,
+        depth_format=args.depth_format,
+        calibration=args.calibration,
     ).summary
 
 
@@ -157,12 +162,50 @@ def build_parser() -> argparse.ArgumentParser:
         help="fill the holes of disparity maps",
         description="Fill disparity holes at the input's resolution; measured pixels stay exact.",
     )
-    fill.add_argument("input", type=_path, metavar="INPUT", help="disparity PNG or Cityscapes root")
+    fill.add_argument(
+        "input",
+        type=_path,
+        metavar="INPUT",
+        help="one disparity map (a Cityscapes PNG, a KITTI PNG with --format kitti, .pfm, .npy) "
+        "or a tree: Cityscapes (leftImg8bit/), KITTI (image_2/), a Middlebury scene (im0.png) "
+        "or a folder of scenes; docs/formats.md",
+    )
     fill.add_argument(
         "output",
         type=_path,
         metavar="OUTPUT",
-        help=f"PNG for one file; for a tree, a root receiving disparity/.../*{SUFFIX['disparity']}",
+        help="a file of the input's format for one map; for a tree, a root receiving the maps "
+        "in the input's layout and format",
+    )
+    fill.add_argument(
+        "--format",
+        choices=FORMAT_NAMES,
+        help="the encoding of a single INPUT map (default: told by its suffix; a .png is "
+        "cityscapes, 256 d + 1; kitti is 256 d)",
+    )
+    fill.add_argument(
+        "--maps",
+        metavar="NAME",
+        help="a KITTI tree's maps folder (default disp_occ_0, else disp_noc_0) or each "
+        "Middlebury scene's map file (default disp0.pfm)",
+    )
+    fill.add_argument(
+        "--depth",
+        type=_path,
+        metavar="DEPTH",
+        help="also write metric depth from each frame's calibration: a .npy (float32 metres) "
+        "or .png (uint16 millimetres, 0 none) for one map, a root for a tree",
+    )
+    fill.add_argument(
+        "--depth-format",
+        choices=("npy", "png"),
+        help="a tree's depth files: npy (float32 metres, default) or png (uint16 millimetres)",
+    )
+    fill.add_argument(
+        "--calibration",
+        type=_path,
+        help="the rig of one INPUT map for --depth: a Cityscapes camera JSON, a KITTI "
+        "calib_cam_to_cam.txt or a Middlebury calib.txt",
     )
     fill.add_argument(
         "--method",

@@ -23,16 +23,23 @@ from pathlib import Path
 import numpy as np
 
 from depthloop.errors import file_error
-from depthloop.io.calibration import npy_bytes
+from depthloop.io.calibration import StereoCalibration, npy_bytes
 from depthloop.io.cityscapes import (
     MAX_CODE,
     PNG_SIGNATURE,
+    Camera,
     decode_disparity,
     encode_disparity,
     encode_png,
     read_disparity,
 )
-from depthloop.io.kitti import decode_kitti, encode_kitti, read_kitti_disparity
+from depthloop.io.kitti import (
+    decode_kitti,
+    encode_kitti,
+    read_kitti_calibration,
+    read_kitti_disparity,
+)
+from depthloop.io.middlebury import read_middlebury_calibration
 from depthloop.io.pfm import COLOUR_MAGIC, GREY_MAGIC, decode_pfm, encode_pfm, read_pfm
 from depthloop.io.pfm import encode_pfm_values as encode_pfm_like
 from depthloop.io.plain import NPY_MAGIC, decode_npy, encode_npy_values, read_npy
@@ -190,3 +197,29 @@ def file_format(path: Path, format: str | None) -> str:
         f"the format of a map named {path.suffix or 'without a suffix'} cannot be told, {what}; "
         f"{fix}",
     )
+
+
+def read_calibration(path: str | Path) -> StereoCalibration:
+    """Read a frame's calibration, whichever layout's it is: a Cityscapes ``*_camera.json``,
+    a Middlebury ``calib.txt`` (``key=value`` rows with ``cam0``) or a KITTI calibration file
+    (``KEY: values`` rows with ``P_rect_02`` / ``P2``).
+
+    Args:
+        path: the file.
+
+    Returns:
+        The rig: focal length px, baseline m, doffs px.
+
+    Raises:
+        DepthloopError: the file is missing or lacks what depth needs (the message names it).
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".json":
+        return StereoCalibration.from_camera(Camera.from_json(path), path)
+    try:
+        head = path.read_text(errors="replace")
+    except OSError:
+        head = ""  # the layout's reader names the problem
+    if any(line.strip().startswith("cam0=") for line in head.splitlines()):
+        return read_middlebury_calibration(path)
+    return read_kitti_calibration(path)

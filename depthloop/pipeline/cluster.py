@@ -36,12 +36,19 @@ import torch
 
 from depthloop.device import pick_device
 from depthloop.errors import DepthloopError, file_error
-from depthloop.fill.filler import NoMeasuredPixel, encode_confidence, make_filler
+from depthloop.fill.filler import NoMeasuredPixel, make_filler
 from depthloop.fill.inference import predict_native
-from depthloop.io.cityscapes import encode_png
 from depthloop.io.outputs import TMP_MARKER
 from depthloop.network.checkpoint import LOOP_KIND, load_checkpoint
-from depthloop.pipeline.frame_jobs import FrameFunction, Job, read_inputs, write_tree
+from depthloop.pipeline.frame_jobs import (
+    FrameFunction,
+    Job,
+    confidence_bytes,
+    frame_bytes,
+    read_frame,
+    write_tree,
+    written_pattern,
+)
 
 CLUSTER_EXTRA = "pip install 'depthloop[cluster]' (Dask distributed)"
 CONNECT_TIMEOUT_S = 30  # how long to wait for the scheduler before giving up
@@ -124,7 +131,13 @@ def job_for_workers(job: Job) -> Job:
     def resolved(path: Path | None) -> Path | None:
         return None if path is None else path.resolve()
 
-    return Job(resolved(job.disparity), resolved(job.rgb), job.output, resolved(job.right))
+    return dataclasses.replace(
+        job,
+        disparity=resolved(job.disparity),
+        rgb=resolved(job.rgb),
+        right=resolved(job.right),
+        calibration=resolved(job.calibration),
+    )
 
 
 def _worker_name() -> str:
@@ -227,13 +240,13 @@ def process_frame(
                     path, f"not found on the Dask worker {_worker_name()}; {SHARED_FILES_FIX}"
                 )
         try:
-            result: Any = function(*read_inputs(job))  # codes or a FilledFrame
+            inputs, written = read_frame(job)
+            result: Any = function(*inputs)  # codes or a FilledFrame
         except NoMeasuredPixel:
             return job.disparity
-        write_inside(root, job.output, encode_png(getattr(result, "disparity", result)))
+        write_inside(root, job.output, frame_bytes(result, written))  # in the map's format
         if confidence_root is not None:
-            confidence = encode_png(encode_confidence(result.confidence))
-            write_inside(confidence_root, job.output, confidence)
+            write_inside(confidence_root, job.output, confidence_bytes(result, written))
     return None
 
 
@@ -362,4 +375,4 @@ def write_jobs_on_cluster(
                 raise
             return [path for path in results if path is not None]
 
-    write_tree(len(jobs), output, replace, confidence, process)
+    write_tree(len(jobs), output, replace, confidence, process, written_pattern(jobs))

@@ -26,6 +26,7 @@ from depthloop.fill.filler import CLASSICAL_FILLS, make_filler
 from depthloop.fill.gated import GATE_DEFAULT
 from depthloop.fill.level import Level, sampled, tree_level
 from depthloop.io.cityscapes import decode_disparity
+from depthloop.io.formats import FORMATS, file_format, read_calibration
 from depthloop.io.outputs import check_output, normalised
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.params import PARAMS_FILE, load_params
@@ -36,12 +37,16 @@ from depthloop.pipeline.cluster import (
     write_jobs_on_cluster,
 )
 from depthloop.pipeline.frame_jobs import (
+    DEPTH_SUFFIXES,
+    TREE_LAYOUTS,
     FrameFunction,
     Job,
     parse_shard,
     read_inputs,
     shard_jobs,
+    tree_has_right_views,
     tree_jobs,
+    tree_layout,
     write_jobs,
 )
 from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
@@ -62,6 +67,8 @@ METHODS = (*NETWORK_METHODS, *CLASSICAL_FILLS)
 DEFAULT_METHOD = "stereo_background"
 # the default where there is no right view: the best fill of the disparity map alone there
 DEFAULT_WITHOUT_RIGHT = "background"
+# how each layout names its right views (Cityscapes, KITTI, Middlebury), in its errors
+RIGHT_VIEW_NAMES = (RIGHT_VIEWS, "image_3", "im1.png")
 # the way out where the default's right views are missing, named in its errors
 WITHOUT_RIGHT_FIX = f"or fill from the maps alone with --method {DEFAULT_WITHOUT_RIGHT}"
 # the classical fills' expected-error table, where calibrate_confidence writes it (run from
@@ -97,8 +104,9 @@ def default_checkpoint(method: str, params_path: Path = Path(PARAMS_FILE)) -> tu
 
 
 def input_has_right_views(input: Path, right: Path | None) -> bool:
-    """Whether INPUT comes with right views: a tree's ``rightImg8bit/``, a file's ``right``."""
-    return has_right_views(input) if input.is_dir() else right is not None
+    """Whether INPUT comes with right views: a tree's (``rightImg8bit/``, ``image_3/``,
+    ``im1.png``), a file's ``right``."""
+    return tree_has_right_views(input) if input.is_dir() else right is not None
 
 
 def filler_recipe(
@@ -164,13 +172,16 @@ def _tree_jobs(
     rgb: bool,
     right: bool = False,
     right_fix: str = "",
+    maps: str | None = None,
+    depth_suffix: str | None = None,
 ) -> list[Job]:
-    """The jobs of a tree INPUT, or of its ``shard``; a frame without the right view it needs
-    is named with ``right_fix`` as the other way out."""
+    """The jobs of a tree INPUT (any layout: ``tree_jobs``, with ``maps`` and ``depth_suffix``),
+    or of its ``shard``; a frame without the right view it needs is named with ``right_fix`` as
+    the other way out."""
     try:
-        jobs = tree_jobs(input, splits, disparity=disparity, rgb=rgb, right=right)
+        jobs = tree_jobs(input, splits, disparity, rgb, right, maps, depth_suffix)
     except DepthloopError as error:
-        if right and right_fix and RIGHT_VIEWS in str(error):
+        if right and right_fix and any(name in str(error) for name in RIGHT_VIEW_NAMES):
             raise DepthloopError(f"{error}; {right_fix}") from None
         raise
     return jobs if shard is None else shard_jobs(jobs, *parse_shard(shard))
@@ -187,23 +198,58 @@ def _write(
     cluster: str | None,
     confidence: Path | None = None,
     start=None,
+    depth: Path | None = None,
 ) -> None:
     """``write_jobs`` here (``fn(start(...))`` when given ``start``), or on the Dask cluster at
     ``cluster`` (``task`` rebuilds the whole frame function on each worker)."""
     if cluster is None:
-        write_jobs(jobs, output, fn, description, folder, overwrite, confidence, start)
+        write_jobs(jobs, output, fn, description, folder, overwrite, confidence, start, depth)
     else:
         write_jobs_on_cluster(cluster, jobs, output, task, overwrite, confidence)
 
 
-def _check_confidence_output(confidence: Path, output: Path) -> None:
-    """The confidence output is neither OUTPUT nor inside it, nor holds it."""
+def _check_confidence_output(confidence: Path, output: Path, what: str = "confidence") -> None:
+    """The confidence (or depth: ``what``) output is neither OUTPUT nor inside it, nor holds
+    it."""
     first, second = normalised(confidence).resolve(), normalised(output).resolve()
     if first == second or first in second.parents or second in first.parents:
         raise file_error(
             confidence,
-            f"is, holds or lies inside OUTPUT {output}; give the confidence its own path",
+            f"is, holds or lies inside {output}; give the {what} its own path",
         )
+
+
+def _depth_suffix(depth: Path, folder: bool, depth_format: str | None) -> str:
+    """The suffix of the depth files: a tree's from ``depth_format`` (default ``.npy``), a
+    file's from its own name."""
+    if folder:
+        suffix = "." + (depth_format or "npy").lower().lstrip(".")
+    else:
+        if depth_format is not None:
+            raise file_error(depth, "--depth-format is for a tree; a file's suffix says it")
+        suffix = depth.suffix.lower()
+    if suffix not in DEPTH_SUFFIXES:
+        raise file_error(
+            depth,
+            f"depth is written as .npy (float32 metres) or .png (uint16 millimetres), not "
+            f"{suffix or 'a file without suffix'}; give one of those",
+        )
+    return suffix
+
+
+def _check_calibrations(jobs: list[Job]) -> None:
+    """Refuse, before any work, a frame without a calibration file or one that lacks what
+    depth needs (each file read once)."""
+    for job in jobs:
+        if job.calibration is None:
+            raise file_error(
+                str(job.disparity),
+                "--depth: this frame has no calibration (a Cityscapes camera/ JSON, a KITTI "
+                "calib_cam_to_cam.txt or calib/ file, a Middlebury calib.txt); add it, or drop "
+                "--depth",
+            )
+    for path in sorted({job.calibration for job in jobs if job.calibration is not None}):
+        read_calibration(path)
 
 
 def fill_tree(
@@ -226,9 +272,26 @@ def fill_tree(
     confidence_table: str | Path | None = None,
     gated: bool = False,
     confidence_level: float | None = None,
+    format: str | None = None,
+    maps: str | None = None,
+    depth: str | Path | None = None,
+    depth_format: str | None = None,
+    calibration: str | Path | None = None,
 ) -> Report:
-    """Fill the holes of one disparity PNG (``rgb``, ``right``: its views) or of every frame
-    of a Cityscapes tree into ``output``, as ``depthloop fill`` does.
+    """Fill the holes of one disparity map (``rgb``, ``right``: its views) or of every frame
+    of a tree into ``output``, as ``depthloop fill`` does; the output keeps the input's
+    format and layout (docs/formats.md).
+
+    Inputs: a Cityscapes tree (``leftImg8bit/``, ``disparity/``, ``rightImg8bit/``), a KITTI
+    tree (``image_2/``, ``image_3/``, ``disp_occ_0/`` or ``disp_noc_0/``, or ``maps``: the
+    folder of the user's maps), a Middlebury scene folder or a folder of them (``im0.png``,
+    ``im1.png``, ``disp0.pfm`` or ``maps``: the map file's name), told apart by their layout;
+    or one file: a Cityscapes PNG, a KITTI PNG (``format="kitti"``), a PFM or a ``.npy`` map,
+    told by its suffix or by ``format`` (``depthloop.io.formats.FORMAT_NAMES``).
+    ``depth``: also write each frame's metric depth there (a file for one map, a folder for a
+    tree, ``depth_format`` ``npy`` (float32 m) or ``png`` (uint16 mm)), from the frame's own
+    calibration (a tree's camera JSON, KITTI calib file or Middlebury calib.txt; one file's
+    ``calibration``).
 
     ``method`` is a classical fill or ``guided`` / ``completion`` / ``loop`` (the pipeline's
     checkpoint); ``model`` any guided, completion or loop checkpoint; default ``stereo_background``
@@ -241,11 +304,21 @@ def fill_tree(
     expects it to err less (``depthloop.fill.gated``). Measured pixels stay bit-exact.
     """
     input, output = Path(input), Path(output)
-    model, loop_model, rgb, right, confidence = (
+    model, loop_model, rgb, right, confidence, depth, calibration = (
         None if value is None else Path(value)
-        for value in (model, loop_model, rgb, right, confidence)
+        for value in (model, loop_model, rgb, right, confidence, depth, calibration)
     )
     folder = input.is_dir()
+    map_format = None if folder else file_format(input, format)
+    depth_suffix = None if depth is None else _depth_suffix(depth, folder, depth_format)
+    if depth is not None and cluster is not None:
+        raise file_error(depth, "--depth is written here, not on a cluster; drop --cluster")
+    if calibration is not None and (folder or depth is None):
+        raise file_error(
+            calibration,
+            "--calibration is the rig of one map's --depth; "
+            + ("a tree's frames have their own" if folder else "pass --depth OUT too"),
+        )
     if not folder and method is None and model is None and loop_model is None:
         if rgb is not None and right is None:
             raise file_error(
@@ -308,15 +381,21 @@ def fill_tree(
             "drop --right",
         )
     right_fix = WITHOUT_RIGHT_FIX if method is None and filler.name == DEFAULT_METHOD else ""
-    inputs = [input, checkpoint, rgb, right, table]
-    suffix = None if folder else ".png"
+    inputs = [input, checkpoint, rgb, right, table, calibration]
+    suffix = None if map_format is None else FORMATS[map_format].suffix
     if folder:
         for flag, value, kind in (("--rgb", rgb, "leftImg8bit"), ("--right", right, RIGHT_VIEWS)):
             if value is not None:
                 raise file_error(value, f"{flag} is for one disparity file; a tree has {kind}/")
         # a filler that reads the right view when there is one (guided) reads the tree's
-        reads = filler.needs_right or (filler.reads_right and has_right_views(input))
-        jobs = _tree_jobs(input, splits, shard, True, filler.needs_rgb, reads, right_fix)
+        reads = filler.needs_right or (filler.reads_right and tree_has_right_views(input))
+        jobs = _tree_jobs(
+            input, splits, shard, True, filler.needs_rgb, reads, right_fix, maps, depth_suffix
+        )
+        if format is not None and format != jobs[0].format:
+            raise file_error(
+                input, f"this tree's maps are {jobs[0].format} maps; drop --format {format}"
+            )
     else:
         if not input.is_file():
             raise file_error(
@@ -331,18 +410,33 @@ def fill_tree(
                 input, f"the {filler.name} filler reads the right view; pass --right PATH"
             )
         _refuse_tree_options(input, shard, cluster)
-        jobs = [Job(input, rgb, Path(), right)]
+        if maps is not None:
+            raise file_error(input, "--maps names the maps of a tree; INPUT is one file")
+        if depth is not None and calibration is None:
+            raise file_error(
+                input,
+                "--depth: one map's depth needs its rig; pass --calibration PATH (a Cityscapes "
+                "camera JSON, a KITTI calib_cam_to_cam.txt, a Middlebury calib.txt)",
+            )
+        assert map_format is not None  # a file's format, told or given
+        jobs = [Job(input, rgb, Path(), right, map_format, calibration, depth)]
+    if depth is not None:
+        _check_calibrations(jobs)
     check_output(output, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
     if confidence is not None:
         _check_confidence_output(confidence, output)
         check_output(confidence, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
+    if depth is not None:
+        for other in filter(None, (output, confidence)):
+            _check_confidence_output(depth, other, "depth")
+        check_output(depth, inputs, overwrite=overwrite, folder=folder, suffix=depth_suffix)
     level_note = ""
     if table is not None and confidence is not None:  # the gate alone reads the fitted table
         # the table's fill: a classical fill's own, the default's for a guided filler
         name = recipe[0] if checkpoint is None else GATE_DEFAULT[jobs[0].right is not None]
         level = confidence_level
         if level is None:
-            measured, why_not = _input_level(table, name, jobs, input, folder, splits)
+            measured, why_not = _input_level(table, name, jobs, input, folder, splits, maps)
             level = 1.0 if measured is None else measured.level
             level_note = f"; {measured.describe(name) if measured else why_not}"
         else:
@@ -362,11 +456,14 @@ def fill_tree(
         cluster,
         confidence,
         filler.start,
+        depth,
     )
     written = f" and its confidence into {confidence}" if confidence else ""
+    written += f", metric depth into {depth}" if depth else ""
     fallback = ""
     if method is None and filler.name == DEFAULT_WITHOUT_RIGHT:
-        missing = f"INPUT has no {RIGHT_VIEWS}/" if folder else "no --right"
+        views = dict(zip(TREE_LAYOUTS, ("rightImg8bit/", "image_3/", "im1.png"), strict=True))
+        missing = f"INPUT has no {views[tree_layout(input)]}" if folder else "no --right"
         fallback = f" ({missing}: the default, {DEFAULT_METHOD}, reads the right views)"
     summary = (
         f"filled {len(jobs)} frame(s) with {filler.name} into {output}{written}{fallback}"
@@ -382,6 +479,7 @@ def _input_level(
     input: Path,
     folder: bool,
     splits: list[str] | None,
+    maps: str | None = None,
 ) -> tuple[Level | None, str]:
     """The level (``depthloop.fill.level``) of fill ``name`` of ``table`` on up to
     ``LEVEL_FRAMES`` of the input's frames (``sampled``; a tree's whole, not its shard's),
@@ -400,7 +498,7 @@ def _input_level(
         # the whole tree's frames, whatever the shard (every shard states the same level),
         # with their left views (a fill of the map alone reads none, its level does)
         try:
-            jobs = _tree_jobs(input, splits, None, True, True, jobs[0].right is not None)
+            jobs = _tree_jobs(input, splits, None, True, True, jobs[0].right is not None, maps=maps)
         except DepthloopError as error:  # e.g. no leftImg8bit/: named, the fill goes on
             return None, f"{calibrated}: {error}"
     if jobs[0].rgb is None:
