@@ -10,6 +10,8 @@ importing ``depthloop`` stays cheap and a DVC stage depends only on the modules 
     filled = depthloop.load_filler("models/guided/gt.pt").fill(disparity, rgb)
     depthloop.write_png("filled_disparity.png", filled.disparity)
     depthloop.fill_tree("cityscapes", "filled")  # a whole tree, as ``depthloop fill`` does
+    depthloop.fill_tree("kitti/training", "filled")  # KITTI in, KITTI out (docs/formats.md)
+    depthloop.measure_tree("left.png", "right.png", "disp.pfm")  # match, then fill
 """
 
 from __future__ import annotations
@@ -36,6 +38,13 @@ _PUBLIC = {
     "tree_level": "depthloop.fill.level",
     # the commands as calls: a file or a whole tree, with the command's guards and atomic output
     "fill_tree": "depthloop.pipeline.commands",
+    "measure_tree": "depthloop.pipeline.commands",
+    # the other formats: a map in any of them, as the fills read it and as written back
+    "read_map": "depthloop.io.formats",
+    "read_calibration": "depthloop.io.formats",
+    "read_pfm": "depthloop.io.pfm",
+    "write_pfm": "depthloop.io.pfm",
+    "read_kitti_disparity": "depthloop.io.kitti",
     "predict_tree": "depthloop.pipeline.commands",
     "export_checkpoint": "depthloop.pipeline.commands",
     "adapt_tree": "depthloop.pipeline.commands",

@@ -16,7 +16,7 @@ import math
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from depthloop.errors import run_stage
+from depthloop.errors import DepthloopError, run_stage
 from depthloop.fill.runtime import RUNTIMES
 from depthloop.io.formats import FORMAT_NAMES
 from depthloop.pipeline.commands import (
@@ -26,8 +26,10 @@ from depthloop.pipeline.commands import (
     adapt_tree,
     export_checkpoint,
     fill_tree,
+    measure_tree,
     predict_tree,
 )
+from depthloop.pipeline.measure import DEFAULT_MAX_DISPARITY, MATCHER_NAMES
 
 PROG = "depthloop"
 DESCRIPTION = "Fill disparity holes, predict disparity and export ONNX, at native resolution."
@@ -67,6 +69,33 @@ def fill_command(args: argparse.Namespace) -> str:
         depth=args.depth,
         depth_format=args.depth_format,
         calibration=args.calibration,
+    ).summary
+
+
+def measure_command(args: argparse.Namespace) -> str:
+    if len(args.paths) not in (2, 3):
+        raise DepthloopError(
+            "measure takes LEFT RIGHT OUTPUT (one pair) or TREE OUTPUT (a tree of pairs), "
+            f"got {len(args.paths)} path(s)"
+        )
+    left, *right, output = args.paths
+    return measure_tree(
+        left,
+        right[0] if right else None,
+        output,
+        matcher=args.matcher,
+        max_disparity=args.max_disparity,
+        method=args.method,
+        format=args.format,
+        raw=args.raw,
+        confidence=args.confidence,
+        confidence_table=args.confidence_table,
+        depth=args.depth,
+        depth_format=args.depth_format,
+        calibration=args.calibration,
+        splits=args.splits,
+        shard=args.shard,
+        overwrite=args.overwrite,
     ).summary
 
 
@@ -264,6 +293,60 @@ def build_parser() -> argparse.ArgumentParser:
     )
     common(fill, "leftImg8bit")
     fill.set_defaults(run=fill_command)
+
+    measure = commands.add_parser(
+        "measure",
+        help="measure disparity from stereo pairs, then fill its holes",
+        description="Match rectified stereo pairs (the project's SGBM, block matching or 8-path "
+        "SGBM), fill the matcher's holes with the default fill on the pair's own views, and "
+        "write the map in the chosen format (docs/formats.md).",
+    )
+    measure.add_argument(
+        "paths",
+        nargs="+",
+        type=_path,
+        metavar="PATH",
+        help="LEFT RIGHT OUTPUT for one pair (PNG views; OUTPUT .png, .pfm or .npy), or TREE "
+        "OUTPUT for a tree of pairs (Cityscapes, KITTI or Middlebury layout, kept in OUTPUT)",
+    )
+    measure.add_argument(
+        "--matcher",
+        choices=tuple(MATCHER_NAMES),
+        default="sgbm",
+        help="sgbm: the project's 5-path StereoSGBM and texture test; bm: block matching; "
+        "sgbm8: StereoSGBM's 8-path mode",
+    )
+    measure.add_argument(
+        "--max-disparity",
+        type=_positive,
+        default=DEFAULT_MAX_DISPARITY,
+        help=f"search range in px, a multiple of 16 (default {DEFAULT_MAX_DISPARITY})",
+    )
+    measure.add_argument(
+        "--method",
+        choices=METHODS[len(NETWORK_METHODS) :],
+        default=DEFAULT_METHOD,
+        help=f"the fill of the matcher's holes (default {DEFAULT_METHOD})",
+    )
+    measure.add_argument(
+        "--format", choices=FORMAT_NAMES, help="one pair's output encoding (default: its suffix)"
+    )
+    measure.add_argument("--raw", type=_path, help="also keep the matcher's own map, holes and all")
+    measure.add_argument(
+        "--confidence", type=_path, help="also write the fill's confidence, as fill does"
+    )
+    measure.add_argument(
+        "--confidence-table", type=_path, help="the table --confidence reads, as fill's"
+    )
+    measure.add_argument("--depth", type=_path, help="also write metric depth, as fill does")
+    measure.add_argument("--depth-format", choices=("npy", "png"), help="a tree's depth files")
+    measure.add_argument("--calibration", type=_path, help="one pair's rig, for --depth")
+    measure.add_argument(
+        "--splits", nargs="+", help="splits of a Cityscapes tree (default: every one)"
+    )
+    measure.add_argument("--shard", metavar="I/N", help="process shard I of N of a tree")
+    measure.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")
+    measure.set_defaults(run=measure_command)
 
     predict = commands.add_parser(
         "predict",

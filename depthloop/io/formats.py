@@ -57,7 +57,8 @@ def _cityscapes_values(disparity: np.ndarray, like: np.ndarray) -> np.ndarray:
 class MapFormat:
     """One disparity encoding: ``read`` a file as stored, ``decode`` it (disparity float32 px,
     valid bool), ``encode`` disparity px as stored values of the dtype of a read map ``like``,
-    ``to_bytes`` a stored map as the file's bytes; ``suffix`` of a single file."""
+    ``to_bytes`` a stored map as the file's bytes; ``suffix`` of a single file; a map made
+    here (a matcher's) is of ``dtype`` with ``hole`` where it has no value."""
 
     name: str
     suffix: str
@@ -65,15 +66,32 @@ class MapFormat:
     decode: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
     encode: Callable[[np.ndarray, np.ndarray], np.ndarray]
     to_bytes: Callable[[np.ndarray], bytes]
+    dtype: str
+    hole: float
 
 
 FORMATS = {
     CITYSCAPES: MapFormat(
-        CITYSCAPES, ".png", read_disparity, decode_disparity, _cityscapes_values, encode_png
+        CITYSCAPES,
+        ".png",
+        read_disparity,
+        decode_disparity,
+        _cityscapes_values,
+        encode_png,
+        "uint16",
+        0,
     ),
-    KITTI: MapFormat(KITTI, ".png", read_kitti_disparity, decode_kitti, encode_kitti, encode_png),
-    PFM: MapFormat(PFM, ".pfm", read_pfm, decode_pfm, encode_pfm_like, encode_pfm),
-    NPY: MapFormat(NPY, ".npy", read_npy, decode_npy, encode_npy_values, npy_bytes),
+    KITTI: MapFormat(
+        KITTI, ".png", read_kitti_disparity, decode_kitti, encode_kitti, encode_png, "uint16", 0
+    ),
+    # Middlebury's own hole value; little-endian, as Middlebury's files are
+    PFM: MapFormat(
+        PFM, ".pfm", read_pfm, decode_pfm, encode_pfm_like, encode_pfm, "<f4", float("inf")
+    ),
+    # NaN: no value a measurement could hold
+    NPY: MapFormat(
+        NPY, ".npy", read_npy, decode_npy, encode_npy_values, npy_bytes, "float32", float("nan")
+    ),
 }
 FORMAT_NAMES = tuple(FORMATS)
 BY_SUFFIX = {".pfm": PFM, ".npy": NPY, ".png": CITYSCAPES}  # a PNG is Cityscapes unless told
@@ -86,6 +104,19 @@ class MapFrame:
     format: str
     stored: np.ndarray
     path: Path
+
+    @classmethod
+    def from_codes(cls, format: str, codes: np.ndarray, path: Path) -> MapFrame:
+        """A map made here (a matcher's, a fill's) from Cityscapes ``codes`` (H, W), in
+        ``format``'s encoding with its hole value where the codes have none."""
+        if format == CITYSCAPES:
+            return cls(format, codes, path)
+        map_format = FORMATS[format]
+        like = np.empty(0, map_format.dtype)
+        disparity, valid = decode_disparity(codes)
+        values = map_format.encode(disparity, like)
+        stored = np.where(valid, values, map_format.hole).astype(map_format.dtype)
+        return cls(format, stored, path)
 
     def decoded(self) -> tuple[np.ndarray, np.ndarray]:
         """(disparity float32 px with 0 at holes, valid bool), both (H, W)."""

@@ -49,6 +49,7 @@ from depthloop.pipeline.frame_jobs import (
     tree_layout,
     write_jobs,
 )
+from depthloop.pipeline.measure import DEFAULT_MAX_DISPARITY, check_matcher, measure_function
 from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
 
 # method -> the checkpoint kind it needs and where the pipeline writes it (run from the repo;
@@ -199,11 +200,12 @@ def _write(
     confidence: Path | None = None,
     start=None,
     depth: Path | None = None,
+    raw: Path | None = None,
 ) -> None:
     """``write_jobs`` here (``fn(start(...))`` when given ``start``), or on the Dask cluster at
     ``cluster`` (``task`` rebuilds the whole frame function on each worker)."""
     if cluster is None:
-        write_jobs(jobs, output, fn, description, folder, overwrite, confidence, start, depth)
+        write_jobs(jobs, output, fn, description, folder, overwrite, confidence, start, depth, raw)
     else:
         write_jobs_on_cluster(cluster, jobs, output, task, overwrite, confidence)
 
@@ -470,6 +472,130 @@ def fill_tree(
         f"{level_note}"
     )
     return Report(len(jobs), filler.name, output, summary)
+
+
+def measure_tree(
+    left: str | Path,
+    right: str | Path | None,
+    output: str | Path,
+    *,
+    matcher: str = "sgbm",
+    max_disparity: int = DEFAULT_MAX_DISPARITY,
+    method: str = DEFAULT_METHOD,
+    format: str | None = None,
+    raw: str | Path | None = None,
+    confidence: str | Path | None = None,
+    confidence_table: str | Path | None = None,
+    depth: str | Path | None = None,
+    depth_format: str | None = None,
+    calibration: str | Path | None = None,
+    splits: list[str] | None = None,
+    shard: str | None = None,
+    overwrite: bool = False,
+) -> Report:
+    """Measure disparity from stereo pairs, then fill its holes, as ``depthloop measure`` does.
+
+    Args:
+        left: the left view (8-bit RGB PNG) of one pair, or a tree of pairs (Cityscapes
+            ``leftImg8bit/`` + ``rightImg8bit/``, KITTI ``image_2/`` + ``image_3/``, Middlebury
+            scenes' ``im0.png`` + ``im1.png``).
+        right: the right view of the pair (None for a tree).
+        output: the map file for one pair (its format from ``format`` or its suffix: ``.png``
+            Cityscapes, ``.pfm``, ``.npy``), or a root receiving the tree's layout (Cityscapes
+            ``disparity/``, KITTI ``disp_0/``, Middlebury ``disp0.pfm`` per scene).
+        matcher: ``sgbm`` (the project's), ``bm`` (block matching) or ``sgbm8`` (8-path).
+        max_disparity: the search range, px, a multiple of 16.
+        method: the fill of the matcher's holes (default: the default fill, on the pair).
+        raw: also write the matcher's own map, holes and all, there (same layout and format).
+        confidence: also write the fill's confidence there (``fill_tree``'s; with
+            ``confidence_table``, default ``CONFIDENCE_TABLE``, at its calibrated level).
+        depth, depth_format, calibration: metric depth, as ``fill_tree`` writes it.
+        splits, shard, overwrite: as ``fill_tree``.
+
+    Returns:
+        The ``Report``: frames written, the fill, the output.
+
+    Raises:
+        DepthloopError: a bad option, a missing or unreadable view, views of different sizes,
+            an output that may not be written; nothing is written.
+    """
+    left, output = Path(left), Path(output)
+    right_view, raw_path, confidence_path, depth_path, calibration_path = (
+        None if value is None else Path(value)
+        for value in (right, raw, confidence, depth, calibration)
+    )
+    check_matcher(matcher, max_disparity)
+    if method not in CLASSICAL_FILLS:
+        raise DepthloopError(f"--method {method}: measure fills with a classical fill")
+    folder = left.is_dir()
+    depth_suffix = None if depth_path is None else _depth_suffix(depth_path, folder, depth_format)
+    recipe: tuple = (method, None)
+    if confidence_path is not None:
+        table = CONFIDENCE_TABLE if confidence_table is None else Path(confidence_table)
+        if not table.is_file():
+            raise file_error(
+                table,
+                "missing: --confidence reads the expected-error table calibrate_confidence "
+                "writes here; run dvc repro in the project, or pass --confidence-table PATH",
+            )
+        recipe = (method, None, "cpu", "nearest", None, "auto", table.resolve(), False)
+    elif confidence_table is not None:
+        raise file_error(Path(confidence_table), "given without --confidence; drop it")
+    inputs = [left, right_view, calibration_path]
+    if folder:
+        if right_view is not None:
+            raise file_error(right_view, "LEFT is a tree of pairs; give no RIGHT")
+        if calibration_path is not None:
+            raise file_error(calibration_path, "a tree's frames have their own calibration")
+        jobs = _tree_jobs(left, splits, shard, False, True, True, "", None, depth_suffix)
+        if format is not None and format != jobs[0].format:
+            raise file_error(
+                left, f"this tree's maps are written as {jobs[0].format}; drop --format"
+            )
+        suffix = None
+    else:
+        if right_view is None:
+            raise file_error(left, "is one view; give LEFT RIGHT OUTPUT, or a tree of pairs")
+        for view in (left, right_view):
+            if not view.is_file():
+                raise file_error(view, "missing; give the pair's left and right PNG views")
+        _refuse_tree_options(left, shard, None)
+        map_format = file_format(output, format) if format or output.suffix else None
+        if map_format is None:
+            raise file_error(output, "give the output map a suffix (.png, .pfm, .npy)")
+        suffix = FORMATS[map_format].suffix
+        if depth_path is not None and calibration_path is None:
+            raise file_error(left, "--depth: the pair's depth needs its rig; pass --calibration")
+        jobs = [Job(None, left, Path(), right_view, map_format, calibration_path, depth_path)]
+    if depth_path is not None:
+        _check_calibrations(jobs)
+    check_output(output, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
+    for flag, side in (("confidence", confidence_path), ("raw", raw_path), ("depth", depth_path)):
+        if side is None:
+            continue
+        for other in filter(None, (output, confidence_path, raw_path)):
+            if other is not side:
+                _check_confidence_output(side, other, flag)
+        side_suffix = depth_suffix if side is depth_path else suffix
+        check_output(side, inputs, overwrite=overwrite, folder=folder, suffix=side_suffix)
+    fn = measure_function(matcher, max_disparity, *recipe)
+    write_jobs(
+        jobs, output, fn, "measure", folder, overwrite, confidence_path, None, depth_path, raw_path
+    )
+    extras = [
+        f"{what} into {path}"
+        for what, path in (
+            ("the matcher's map", raw_path),
+            ("confidence", confidence_path),
+            ("depth", depth_path),
+        )
+        if path is not None
+    ]
+    summary = (
+        f"measured {len(jobs)} pair(s) with {matcher} over {max_disparity} px, filled with "
+        f"{method}, into {output}" + "".join(f", {extra}" for extra in extras)
+    )
+    return Report(len(jobs), method, output, summary)
 
 
 def _input_level(

@@ -73,8 +73,10 @@ class Job:
 
 
 # what the writer needs of a frame beside the fill's result: the map as read (written back in
-# its own format) and the rig its depth is computed with (None: no depth asked)
-Written = tuple[MapFrame | None, StereoCalibration | None]
+# its own format; None where the job reads none: a matcher's), the rig its depth is computed
+# with (None: no depth asked) and the format the map is written in
+Written = tuple[MapFrame | None, StereoCalibration | None, str]
+MEASURED_KITTI_MAPS = "disp_0"  # where KITTI's benchmark takes a method's maps
 
 
 def read_inputs(job: Job) -> tuple[np.ndarray | None, ...]:
@@ -111,8 +113,14 @@ def read_frame(job: Job) -> tuple[tuple[np.ndarray | None, ...], Written]:
                 f"({image.shape[1]}x{image.shape[0]}); give the views of the same frame, at "
                 "the map's size",
             )
+    if codes is None and rgb is not None and right is not None and rgb.shape != right.shape:
+        raise file_error(
+            str(job.rgb),
+            f"size {rgb.shape[1]}x{rgb.shape[0]} differs from its right view {job.right} "
+            f"({right.shape[1]}x{right.shape[0]}); give the two views of one rectified pair",
+        )
     inputs = (codes, rgb) if job.right is None else (codes, rgb, right)
-    return inputs, (original, rig)
+    return inputs, (original, rig, job.format)
 
 
 def found_splits(root: Path) -> list[str]:
@@ -211,7 +219,8 @@ def _kitti_jobs(root: Path, disparity: bool, rgb: bool, right: bool, maps: str |
         Job(
             frame.disparity,
             frame.left if rgb else None,
-            (Path(frame.disparity.parent.name) if frame.disparity else Path()) / frame.name,
+            Path(frame.disparity.parent.name if frame.disparity else MEASURED_KITTI_MAPS)
+            / frame.name,
             frame.right if right else None,
             KITTI,
             frame.calibration,
@@ -296,12 +305,14 @@ def write_jobs(
     confidence: Path | None = None,
     start: Callable[..., tuple] | None = None,
     depth: Path | None = None,
+    raw: Path | None = None,
 ) -> None:
     """Write ``fn(codes, rgb)`` of each job under the ``output`` folder, or of the one job to the
     ``output`` file, atomically: an error leaves no output. ``fn`` returns codes or a
     ``FilledFrame``; each map is written in its job's format (``write_frame``); with
     ``confidence``, its confidence goes to the same relative path there; with ``depth``, its
-    metric depth to the job's depth path there (the file itself for one job).
+    metric depth to the job's depth path there (the file itself for one job); with ``raw``, the
+    result's ``measured`` map (a matcher's, before the fill) to the same relative path there.
     With ``start``, the result is ``fn(start(codes, rgb))`` and, in a tree, ``start`` runs for
     the next frame in a thread of its own while the one after is read (a filler's ``start`` and
     ``finish``).
@@ -310,20 +321,23 @@ def write_jobs(
     the others are written, then ``Incomplete`` names the skipped ones."""
     if folder:
         process = functools.partial(write_pipelined, jobs, fn, description, start)
-        write_tree(len(jobs), output, replace, confidence, process, written_pattern(jobs), depth)
+        pattern = written_pattern(jobs)
+        write_tree(len(jobs), output, replace, confidence, process, pattern, depth, raw)
         return
-    extra = [path for path in (confidence, depth) if path is not None]
-    with atomic_files([output, *extra], replace=replace) as temporaries:
+    sides = [confidence, depth, raw]
+    with atomic_files([output, *filter(None, sides)], replace=replace) as temporaries:
+        given = iter(temporaries[1:])
+        confidence_tmp, depth_tmp, raw_tmp = (None if p is None else next(given) for p in sides)
         tmp = temporaries[0]
-        confidence_tmp = None if confidence is None else temporaries[1]
-        depth_tmp = None if depth is None else temporaries[-1]
         (job,) = jobs
         try:
             inputs, written = read_frame(job)
             result = fn(*inputs) if start is None else fn(start(*inputs))
         except NoMeasuredPixel as error:
+            if job.disparity is None:  # a matcher's map: the pair matched nowhere
+                raise file_error(str(job.rgb), f"{error}; the matcher found no match") from None
             raise file_error(str(job.disparity), f"{error}; give a map with measurements") from None
-        write_frame(result, tmp, confidence_tmp, written, depth_tmp)
+        write_frame(result, tmp, confidence_tmp, written, depth_tmp, raw_tmp)
 
 
 def written_pattern(jobs: list[Job]) -> str:
@@ -341,10 +355,11 @@ def write_pipelined(
     tmp: Path,
     confidence_tmp: Path | None,
     depth_tmp: Path | None = None,
+    raw_tmp: Path | None = None,
 ) -> list[Path]:
     """Write ``fn`` of each job under ``tmp`` (its confidence under ``confidence_tmp``, its
-    depth under ``depth_tmp``) while the next frames are read (and ``start``ed) and the last
-    ones written; return the skipped frames' maps."""
+    depth under ``depth_tmp``, its matcher's map under ``raw_tmp``) while the next frames are
+    read (and ``start``ed) and the last ones written; return the skipped frames' maps."""
 
     # a filler's ``start`` in a thread of its own, beside the reading of the next frames
     prepare = functools.partial(_started, start)
@@ -360,8 +375,8 @@ def write_pipelined(
                     inputs, written = loaded.result()
                     result = fn(*inputs)
                 except NoMeasuredPixel:
-                    if job.disparity is not None:  # always: only a disparity map can lack one
-                        skipped.append(job.disparity)
+                    # the map without a measurement, or the pair the matcher found none in
+                    skipped.append(job.disparity or job.rgb or job.output)
                     continue
                 finally:
                     progress.update()
@@ -369,8 +384,15 @@ def write_pipelined(
                 depth_path = (
                     None if depth_tmp is None or job.depth is None else depth_tmp / job.depth
                 )
+                raw_path = None if raw_tmp is None else raw_tmp / job.output
                 writer.submit(
-                    write_frame, result, tmp / job.output, confidence_path, written, depth_path
+                    write_frame,
+                    result,
+                    tmp / job.output,
+                    confidence_path,
+                    written,
+                    depth_path,
+                    raw_path,
                 )
             writer.close()
     except BaseException:
@@ -397,18 +419,22 @@ def write_tree(
     process: Callable[..., list[Path]],
     pattern: str = f"*{SUFFIX['disparity']}",
     depth: Path | None = None,
+    raw: Path | None = None,
 ) -> None:
-    """Run ``process(tmp, confidence_tmp[, depth_tmp])`` (which writes ``count`` frames'
-    results there and returns the maps it skipped) into temporary folders, then commit them as
-    ``output``, ``confidence`` and ``depth`` together (``atomic_dirs``): an error, at any of
-    the commits too, leaves all as they were. ``pattern``: the glob of the maps written."""
-    paths = [output, *filter(None, [confidence, depth])]
-    with atomic_dirs(paths, replace=replace, marker=True) as temporaries:
-        tmp, confidence_tmp = temporaries[0], None if confidence is None else temporaries[1]
-        if depth is None:
+    """Run ``process(tmp, confidence_tmp[, depth_tmp, raw_tmp])`` (which writes ``count``
+    frames' results there and returns the maps it skipped) into temporary folders, then commit
+    them as ``output``, ``confidence``, ``depth`` and ``raw`` together (``atomic_dirs``): an
+    error, at any of the commits too, leaves all as they were. ``pattern``: the glob of the
+    maps written."""
+    sides = [confidence, depth, raw]
+    with atomic_dirs([output, *filter(None, sides)], replace=replace, marker=True) as temporaries:
+        given = iter(temporaries[1:])
+        confidence_tmp, depth_tmp, raw_tmp = (None if p is None else next(given) for p in sides)
+        tmp = temporaries[0]
+        if depth is None and raw is None:
             skipped = process(tmp, confidence_tmp)
         else:
-            skipped = process(tmp, confidence_tmp, temporaries[-1])
+            skipped = process(tmp, confidence_tmp, depth_tmp, raw_tmp)
         expected = count - len(skipped)
         written = sum(1 for _ in tmp.rglob(pattern))
         if written != expected:  # never report a success that is not on disk
@@ -429,30 +455,38 @@ def write_tree(
 
 def frame_bytes(result, written: Written | None = None) -> bytes:
     """The map file of a frame's result (codes or a ``FilledFrame``): in the format of the
-    map as read (its measured pixels as read), a Cityscapes PNG where there was none read."""
+    map as read (its measured pixels as read), or where none was read in the job's format
+    (a Cityscapes PNG without a job)."""
     codes = getattr(result, "disparity", result)
-    original = None if written is None else written[0]
-    if original is None:
+    if written is None:
         return encode_png(codes)
+    original = _made_or_read(codes, written)
     return FORMATS[original.format].to_bytes(original.filled(codes))
+
+
+def _made_or_read(codes: np.ndarray, written: Written) -> MapFrame:
+    """The map as read, or where the job read none, the one ``codes`` make in its format."""
+    original, _, map_format = written
+    return MapFrame.from_codes(map_format, codes, Path()) if original is None else original
 
 
 def confidence_bytes(result, written: Written | None = None) -> bytes:
     """The confidence file of a ``FilledFrame``: a uint16 PNG (65535 = 1) beside a PNG map,
     float32 in [0, 1] beside a PFM or ``.npy`` map (in that format)."""
-    original = None if written is None else written[0]
-    if original is None or original.format in (CITYSCAPES, KITTI):
+    map_format = CITYSCAPES if written is None else written[2]
+    if map_format in (CITYSCAPES, KITTI):
         return encode_png(encode_confidence(result.confidence))
     values = result.confidence.astype(np.float32)
-    return encode_pfm(values) if original.format == PFM else npy_bytes(values)
+    return encode_pfm(values) if map_format == PFM else npy_bytes(values)
 
 
 def depth_bytes(result, written: Written, suffix: str) -> bytes:
     """The metric depth file (``suffix`` ``.npy`` or ``.png``) of a frame's filled map, from its
     measured pixels as read and its filled ones, by its rig (``written``)."""
-    original, rig = written
-    assert original is not None and rig is not None, "depth is of a map, with its calibration"
-    disparity, has_value = original.disparity_of(getattr(result, "disparity", result))
+    codes = getattr(result, "disparity", result)
+    rig = written[1]
+    assert rig is not None, "a depth is written with the frame's calibration"
+    disparity, has_value = _made_or_read(codes, written).disparity_of(codes)
     return encode_depth(rig.depth(disparity, has_value), suffix)
 
 
@@ -468,14 +502,18 @@ def write_frame(
     confidence_path: Path | None,
     written: Written | None = None,
     depth_path: Path | None = None,
+    raw_path: Path | None = None,
 ) -> None:
-    """Write a frame's map (``frame_bytes``) and, when asked, its confidence and its depth."""
+    """Write a frame's map (``frame_bytes``) and, when asked, its confidence, its depth and its
+    matcher's map (``result.measured``)."""
     _write_bytes(path, frame_bytes(result, written))
     if confidence_path is not None:
         _write_bytes(confidence_path, confidence_bytes(result, written))
     if depth_path is not None:
         assert written is not None, "a depth is written from the map as read"
         _write_bytes(depth_path, depth_bytes(result, written, depth_path.suffix.lower()))
+    if raw_path is not None:
+        _write_bytes(raw_path, frame_bytes(result.measured, written))
 
 
 def parse_shard(text: str) -> tuple[int, int]:

@@ -1,0 +1,103 @@
+"""``measure_tree`` / ``depthloop measure``: a pair (or a tree of pairs) matched, then filled
+with the default fill, written in the chosen format and layout; the matcher's map kept where
+asked; bad pairs refused with nothing written."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import depthloop
+from depthloop.errors import DepthloopError
+from depthloop.io.cityscapes import decode_disparity, read_disparity, read_png, write_png
+from depthloop.io.pfm import read_pfm
+from depthloop.pipeline.commands import fill_tree, measure_tree
+from tests.helpers import run_cli
+
+SHIFT_PX = 6  # the pair's disparity everywhere
+SEARCH = 16
+
+
+def textured_pair(seed: int = 0, width: int = 64, height: int = 40):
+    """A random texture seen 6 px apart: right[x] = left[x + 6]."""
+    rng = np.random.default_rng(seed)
+    left = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
+    return left, np.roll(left, -SHIFT_PX, axis=1)
+
+
+@pytest.fixture
+def pair(tmp_path):
+    left, right = textured_pair()
+    write_png(tmp_path / "left.png", left)
+    write_png(tmp_path / "right.png", right)
+    return tmp_path / "left.png", tmp_path / "right.png"
+
+
+def test_a_pair_is_matched_then_filled_by_the_default_fill(pair, tmp_path):
+    report = measure_tree(
+        *pair, tmp_path / "out.pfm", max_disparity=SEARCH, raw=tmp_path / "raw.pfm"
+    )
+    assert report.method == "stereo_background" and report.frames == 1
+    filled, raw = read_pfm(tmp_path / "out.pfm"), read_pfm(tmp_path / "raw.pfm")
+    measured = np.isfinite(raw)
+    assert measured.mean() > 0.5 and not measured[:, :SHIFT_PX].any()  # the left band: a hole
+    np.testing.assert_allclose(raw[measured], SHIFT_PX, atol=0.5)
+    assert np.isfinite(filled).all()
+    assert filled[measured].tobytes() == raw[measured].tobytes()  # measured pixels as matched
+    # the holes are the default fill's of the matcher's map on the same views
+    fill_tree(tmp_path / "raw.pfm", tmp_path / "refill.pfm", rgb=pair[0], right=pair[1])
+    assert read_pfm(tmp_path / "refill.pfm").tobytes() == filled.tobytes()
+
+
+@pytest.mark.parametrize("matcher", ["sgbm", "bm", "sgbm8"])
+def test_every_matcher_by_name_through_the_command(pair, tmp_path, matcher):
+    out = tmp_path / f"{matcher}.png"
+    assert run_cli(["measure", *pair, out, "--matcher", matcher, "--max-disparity", SEARCH]) == 0
+    disparity, valid = decode_disparity(read_disparity(out))
+    assert valid.all()
+    assert np.median(disparity) == pytest.approx(SHIFT_PX, abs=0.5)
+
+
+def test_formats_by_suffix_or_option(pair, tmp_path):
+    measure_tree(*pair, tmp_path / "out.npy", max_disparity=SEARCH)
+    assert np.load(tmp_path / "out.npy").dtype == np.float32
+    measure_tree(*pair, tmp_path / "kitti.png", max_disparity=SEARCH, format="kitti")
+    measure_tree(*pair, tmp_path / "cs.png", max_disparity=SEARCH)
+    np.testing.assert_array_equal(
+        read_png(tmp_path / "kitti.png"), read_disparity(tmp_path / "cs.png") - 1
+    )
+
+
+def test_pairs_of_different_sizes_are_refused_with_nothing_written(tmp_path, capsys):
+    left, right = textured_pair()
+    write_png(tmp_path / "left.png", left)
+    write_png(tmp_path / "right.png", right[:, :-4])
+    assert (
+        run_cli(["measure", tmp_path / "left.png", tmp_path / "right.png", tmp_path / "o.png"]) == 2
+    )
+    err = capsys.readouterr().err
+    assert "left.png: size 64x40 differs from its right view" in err and "Traceback" not in err
+    assert not (tmp_path / "o.png").exists()
+    with pytest.raises(DepthloopError, match=r"--matcher census: give one of sgbm, bm, sgbm8"):
+        measure_tree(
+            tmp_path / "left.png", tmp_path / "right.png", tmp_path / "o.png", matcher="census"
+        )
+    with pytest.raises(DepthloopError, match=r"--max-disparity 20: give a positive multiple of 16"):
+        measure_tree(
+            tmp_path / "left.png", tmp_path / "right.png", tmp_path / "o.png", max_disparity=20
+        )
+
+
+def test_trees_of_pairs_keep_their_layout(tmp_path):
+    for seed, name in enumerate(("000000_10.png", "000001_10.png")):
+        left, right = textured_pair(seed)
+        write_png(tmp_path / "kitti" / "image_2" / name, left)
+        write_png(tmp_path / "kitti" / "image_3" / name, right)
+        write_png(tmp_path / "mb" / f"Scene{seed}" / "im0.png", left)
+        write_png(tmp_path / "mb" / f"Scene{seed}" / "im1.png", right)
+    report = depthloop.measure_tree(tmp_path / "kitti", None, tmp_path / "k", max_disparity=SEARCH)
+    assert report.frames == 2
+    assert read_png(tmp_path / "k" / "disp_0" / "000001_10.png").dtype == np.uint16
+    measure_tree(tmp_path / "mb", None, tmp_path / "m", max_disparity=SEARCH, raw=tmp_path / "mr")
+    assert np.isfinite(read_pfm(tmp_path / "m" / "Scene1" / "disp0.pfm")).all()
+    assert not np.isfinite(read_pfm(tmp_path / "mr" / "Scene1" / "disp0.pfm")).all()
