@@ -216,10 +216,29 @@ def _is_onnx(path: Path) -> bool:
     return ONNX_METADATA_KEYS <= keys
 
 
+def _is_grey_pfm(path: Path) -> bool:
+    """Whether ``path`` starts like a one-channel PFM map (``Pf`` and whitespace)."""
+    head = _head(path, 3)
+    return head[:2] == b"Pf" and head[2:3].isspace()
+
+
+def _is_float_npy(path: Path) -> bool:
+    """Whether ``path`` is a ``.npy`` file of one 2-D float array (a map or a depth)."""
+    import numpy as np  # here: only --overwrite of a .npy output needs it
+
+    try:
+        values = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (ValueError, OSError, EOFError):
+        return False
+    return isinstance(values, np.ndarray) and values.ndim == 2 and values.dtype.kind == "f"
+
+
 # suffix -> (whether an existing file could be depthloop's, what that is in words)
 WRITTEN_FILES = {
     ".png": (_is_grey16_png, "a 16-bit single-channel PNG"),
     ".onnx": (_is_onnx, "an ONNX model depthloop exported"),
+    ".pfm": (_is_grey_pfm, "a one-channel PFM map"),
+    ".npy": (_is_float_npy, "a 2-D float .npy array"),
 }
 
 

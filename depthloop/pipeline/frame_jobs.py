@@ -150,7 +150,11 @@ def tree_layout(root: Path) -> str:
         return KITTI_LAYOUT
     if root.is_dir() and is_middlebury(root):
         return MIDDLEBURY_LAYOUT
-    raise file_error(root, f"is no tree depthloop reads: it holds none of {LAYOUT_SIGNS}")
+    inner = sorted(child.name for child in root.iterdir() if is_kitti_tree(child))
+    hint = (
+        f"; KITTI's trees are the folders holding image_2/: give {root / inner[0]}" if inner else ""
+    )
+    raise file_error(root, f"is no tree depthloop reads: it holds none of {LAYOUT_SIGNS}{hint}")
 
 
 def tree_has_right_views(root: Path) -> bool:

@@ -25,7 +25,7 @@ from depthloop.io.cityscapes import (
 from depthloop.io.outputs import MARKER
 from depthloop.io.pfm import read_pfm
 from depthloop.pipeline.commands import fill_tree
-from tests.helpers import TINY_CAMERA, run_cli, tiny_frame_arrays
+from tests.helpers import TINY_CAMERA, run_cli, tiny_confidence_table, tiny_frame_arrays
 
 SEEDS = (0, 1)
 KITTI_NAMES = ("000000_10.png", "000001_10.png")
@@ -277,6 +277,8 @@ def test_malformed_middlebury_is_refused_cleanly(middlebury, tmp_path, capsys, b
 
 
 def test_malformed_kitti_is_refused_cleanly(kitti, tmp_path, capsys):
+    assert run_cli(["fill", kitti.parent, tmp_path / "out"]) == 2
+    assert "the folders holding image_2/: give " in capsys.readouterr().err
     write_png(kitti / "disp_occ_0" / KITTI_NAMES[1], np.zeros((32, 48, 3), np.uint8))
     assert run_cli(["fill", kitti, tmp_path / "out"]) == 2
     err = capsys.readouterr().err
@@ -308,3 +310,28 @@ def test_a_file_whose_format_cannot_be_told_is_refused(tmp_path, capsys):
         )
         == 0
     )
+
+
+def test_confidence_goes_with_the_maps_format(kitti, middlebury, tmp_path):
+    table = tiny_confidence_table(tmp_path / "table.json", expected_px=1.0)
+    fill_tree(kitti, tmp_path / "k", confidence=tmp_path / "kc", confidence_table=table)
+    codes = read_png(tmp_path / "kc" / "disp_occ_0" / KITTI_NAMES[0])
+    measured = read_png(kitti / "disp_occ_0" / KITTI_NAMES[0]) > 0
+    assert codes.dtype == np.uint16 and (codes[measured] == 65535).all()
+    assert (codes[~measured] < 65535).all()
+    fill_tree(middlebury, tmp_path / "m", confidence=tmp_path / "mc", confidence_table=table)
+    confidence = read_pfm(tmp_path / "mc" / "Scene0-perfect" / "disp0.pfm")
+    measured = np.isfinite(read_pfm(middlebury / "Scene0-perfect" / "disp0.pfm"))
+    assert (confidence[measured] == 1).all() and (confidence[~measured] < 1).all()
+
+
+def test_overwrite_replaces_only_a_map_depthloop_could_have_written(tmp_path, capsys):
+    codes = tiny_frame_arrays(0)[1]
+    np.save(tmp_path / "in.npy", float_map(codes, np.nan))
+    np.save(tmp_path / "notes.npy", np.arange(5))
+    run = ["fill", tmp_path / "in.npy", tmp_path / "notes.npy", "--method", "nearest"]
+    assert run_cli([*run, "--overwrite"]) == 2
+    assert "is not a 2-D float .npy array" in capsys.readouterr().err
+    np.testing.assert_array_equal(np.load(tmp_path / "notes.npy"), np.arange(5))
+    assert run_cli(["fill", tmp_path / "in.npy", tmp_path / "out.npy", "--method", "nearest"]) == 0
+    assert run_cli([*run[:2], tmp_path / "out.npy", *run[3:], "--overwrite"]) == 0
