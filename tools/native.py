@@ -18,8 +18,16 @@ less, ``<method>_native_own_floor_ratio`` is over the floor that reads what it r
 ``io_floor_left_only`` (a tree without right views: the left view and the map) or
 ``io_floor_disparity_only`` (the map alone, as the classical fills read it).
 
+The other formats (docs/formats.md) get a floor each, through the same reader and writer, on
+the same frames written as a KITTI tree, Middlebury scenes with PFM maps and Middlebury scenes
+with ``.npy`` maps: ``io_floor_<format>`` reads the views and the map and writes the map back
+in its format, ``io_floor_<format>_disparity_only`` the map alone; each ``_format_ratio`` is
+over the Cityscapes floor of the same kind, timed in the same rounds. ``measure`` times
+``depthloop measure`` on the tree of pairs (the project's SGBM, then the default fill), and
+``measure_pieces_ms`` its matcher and its fill on one pair in this process.
+
     python -m tools.native [--frames 8] [--rounds 3] [--size 2048 1024] [--skip-cluster]
-        [--out FILE]
+        [--only-formats] [--out FILE]
 """
 
 from __future__ import annotations
@@ -50,6 +58,7 @@ from depthloop.io.cityscapes import (
     read_rgb,
     write_png,
 )
+from depthloop.io.formats import FORMATS, KITTI, NPY, PFM, MapFrame
 from depthloop.io.outputs import check_stage_outputs, write_json
 from depthloop.pipeline.frame_jobs import tree_jobs, write_jobs
 
@@ -59,6 +68,14 @@ NATIVE_ROUNDS = 3  # fills of the tree per method, in turn; the median is report
 SOURCE_SPLIT = "test"
 IO_FLOOR = "io_floor"  # the fill that does nothing, run by REPORTER as this argument
 DISPARITY_ONLY = "--disparity-only"  # the floor's option: read the maps alone, as nearest does
+MAPS_OPTION = "--maps"  # the floor's option: the maps folder or file of a KITTI / Middlebury tree
+MEASURE = "measure"  # run ``depthloop measure`` on the tree of pairs, not ``fill``
+# the other formats' trees: (layout, the map's format, its maps folder or file)
+FORMAT_TREES = {
+    "kitti": ("kitti", KITTI, "disp_occ_0"),
+    "pfm": ("middlebury", PFM, "disp0.pfm"),
+    "npy": ("middlebury", NPY, "disp0.npy"),
+}
 # the floor that reads what each method reads: all three PNGs, the left view and the map (a
 # tree without right views), or the map alone (the classical fills need no RGB)
 OWN_FLOORS = {
@@ -121,12 +138,42 @@ def write_tree(
             write_png(frame_path(root, "rightImg8bit", frame), big_right)
 
 
-def copy_through_command_io(tree: Path, output: Path, rgb: bool = True) -> None:
+def write_format_tree(root: Path, frames: list[tuple], size: tuple[int, int], name: str) -> None:
+    """The frames of ``write_tree`` upscaled to ``size`` as a tree of ``FORMAT_TREES[name]``:
+    a KITTI tree (``image_2/``, ``image_3/``, the maps in KITTI's encoding) or one Middlebury
+    scene folder per frame (``im0.png``, ``im1.png``, the map as PFM or ``.npy``)."""
+    layout, map_format, maps = FORMAT_TREES[name]
+    for number, (codes, rgb, right) in enumerate(frames):
+        big_codes, big_rgb = upscaled(codes, rgb, size)
+        big_right = cv2.resize(right, size, interpolation=cv2.INTER_LINEAR)
+        stored = MapFrame.from_codes(map_format, big_codes, root).stored
+        if layout == "kitti":
+            files = {
+                f"image_2/{number:06d}_10.png": big_rgb,
+                f"image_3/{number:06d}_10.png": big_right,
+            }
+            map_path = root / maps / f"{number:06d}_10.png"
+        else:
+            scene = f"Scene{number:02d}"
+            files = {f"{scene}/im0.png": big_rgb, f"{scene}/im1.png": big_right}
+            map_path = root / scene / maps
+        for relative, image in files.items():
+            write_png(root / relative, image)
+        map_path.parent.mkdir(parents=True, exist_ok=True)
+        map_path.write_bytes(FORMATS[map_format].to_bytes(stored))
+
+
+def copy_through_command_io(
+    tree: Path, output: Path, rgb: bool = True, maps: str | None = None
+) -> None:
     """Write each frame's disparity map of ``tree`` back under ``output`` through the command's
     pipelined reader and writer (``write_jobs``): the map read and, with ``rgb``, the left
-    view and the right one where the tree has ``rightImg8bit/``; the map written unchanged."""
-    right = rgb and (tree / "rightImg8bit").is_dir()
-    jobs = tree_jobs(tree, None, disparity=True, rgb=rgb, right=right)
+    view and the right one where the tree has them; the map written unchanged in its format
+    (``maps``: a KITTI tree's maps folder or a Middlebury scene's map file)."""
+    from depthloop.pipeline.frame_jobs import tree_has_right_views
+
+    right = rgb and tree_has_right_views(tree)
+    jobs = tree_jobs(tree, None, disparity=True, rgb=rgb, right=right, maps=maps)
     unchanged = lambda codes, *views: codes  # noqa: E731
     write_jobs(jobs, output, unchanged, IO_FLOOR, folder=True, replace=False)
 
@@ -148,7 +195,9 @@ try:
     if sys.argv[1] == "{IO_FLOOR}":
         from tools.native import copy_through_command_io
         rgb = "{DISPARITY_ONLY}" not in sys.argv
-        copy_through_command_io(Path(sys.argv[2]), Path(sys.argv[3]), rgb)
+        flag = "{MAPS_OPTION}"
+        maps = sys.argv[sys.argv.index(flag) + 1] if flag in sys.argv else None
+        copy_through_command_io(Path(sys.argv[2]), Path(sys.argv[3]), rgb, maps)
     else:
         from depthloop.cli import main
         main(sys.argv[1:])
@@ -164,9 +213,9 @@ def run_fill(tree: Path, output: Path, options: list[str]) -> tuple[list[float],
     """(seconds from the start of the command to each frame's result being written, peak RSS
     MB) of ``depthloop fill tree output *options`` in a fresh process; with ``options``
     ``[IO_FLOOR]`` (and ``DISPARITY_ONLY``), of ``copy_through_command_io(tree, output)``."""
-    floor = options[:1] == [IO_FLOOR]
-    action = [IO_FLOOR] if floor else ["fill"]
-    arguments = [str(tree), str(output), *(options[1:] if floor else options)]
+    named = options[:1] in ([IO_FLOOR], [MEASURE])  # the floor's, measure's: not fill's options
+    action = options[:1] if named else ["fill"]
+    arguments = [str(tree), str(output), *(options[1:] if named else options)]
     command = [sys.executable, "-c", REPORTER, *action, *arguments]
     result = subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     if result.returncode != 0:
@@ -315,6 +364,91 @@ def guided_pieces(
     return times
 
 
+def format_rows(
+    frames: int = NATIVE_FRAMES,
+    size: tuple[int, int] = NATIVE_SIZE,
+    rounds: int = 1,
+    prepared: Path = Path("data/prepared"),
+    gen0: Path = Path("data/gen_0"),
+) -> dict[str, object]:
+    """The I/O floor of each format against the Cityscapes one, and ``depthloop measure`` on
+    the tree of pairs: for each of the Cityscapes tree and the ``FORMAT_TREES`` (the same
+    frames at ``size``), ``io_floor_<format>`` (the views and the map read, the map written in
+    its format) and ``io_floor_<format>_disparity_only`` (the map alone), each
+    ``_native_s_per_frame`` as ``native_rows`` times it and ``_format_ratio`` over the
+    Cityscapes floor of the same kind; ``measure_native_*`` likewise. The rounds go over every
+    row in turn."""
+    if frames < 2:
+        raise ValueError(f"native timing needs at least 2 frames, got {frames}")
+    runs: dict[str, list[tuple[float, float, float]]] = {}
+    with tempfile.TemporaryDirectory(prefix="formats-") as work:
+        source = source_frames(frames, prepared, gen0)
+        trees: dict[str, tuple[Path, list[str]]] = {"cityscapes": (Path(work) / "cityscapes", [])}
+        write_tree(trees["cityscapes"][0], source, size)
+        for name, (_, _, maps_name) in FORMAT_TREES.items():
+            trees[name] = (Path(work) / name, [MAPS_OPTION, maps_name])
+            write_format_tree(trees[name][0], source, size, name)
+        rows = {}
+        for name, (tree, maps) in trees.items():
+            rows[f"{IO_FLOOR}_{name}"] = (tree, [IO_FLOOR, *maps])
+            rows[f"{IO_FLOOR}_{name}_disparity_only"] = (tree, [IO_FLOOR, DISPARITY_ONLY, *maps])
+        rows[MEASURE] = (trees["cityscapes"][0], [MEASURE])
+        for number in range(rounds):
+            for row, (tree, options) in rows.items():
+                output = Path(work) / f"out_{row}_{number}"
+                written, peak = run_fill(tree, output, options)
+                shutil.rmtree(output)
+                seconds = (written[-1] - written[0]) / (frames - 1)
+                runs.setdefault(row, []).append((seconds, written[0], peak))
+    report: dict[str, object] = {}
+    for name, samples in runs.items():
+        per_frame, startups, peaks = zip(*samples, strict=True)
+        report[f"{name}_native_s_per_frame"] = statistics.median(per_frame)
+        report[f"{name}_native_min_s_per_frame"] = min(per_frame)
+        report[f"{name}_native_startup_s"] = statistics.median(startups)
+        report[f"{name}_native_peak_rss_mb"] = max(peaks)
+    times = {key: cast(float, value) for key, value in report.items()}
+    for name in FORMAT_TREES:
+        for kind in ("", "_disparity_only"):
+            seconds = times[f"{IO_FLOOR}_{name}{kind}_native_s_per_frame"]
+            floor = times[f"{IO_FLOOR}_cityscapes{kind}_native_s_per_frame"]
+            report[f"{IO_FLOOR}_{name}{kind}_format_ratio"] = seconds / floor
+    report["measure_pieces_ms"] = measure_pieces(size, prepared=prepared, gen0=gen0)
+    return report
+
+
+def measure_pieces(
+    size: tuple[int, int] = NATIVE_SIZE,
+    runs: int = 3,
+    prepared: Path = Path("data/prepared"),
+    gen0: Path = Path("data/gen_0"),
+) -> dict[str, float]:
+    """Milliseconds (median of ``runs``) of the pieces of ``depthloop measure`` on one pair at
+    ``size``, in this process: the project's SGBM, and the default fill of its map."""
+    from depthloop.fill.filler import classical_filler
+    from depthloop.pipeline.measure import BLOCK_SIZE, DEFAULT_MAX_DISPARITY
+    from depthloop.stereo.matcher import measure_disparity
+
+    codes, rgb, right = source_frames(1, prepared, gen0)[0]
+    left = upscaled(codes, rgb, size)[1]
+    right = cv2.resize(right, size, interpolation=cv2.INTER_LINEAR)
+    measured = encode_disparity(*measure_disparity(left, right, DEFAULT_MAX_DISPARITY, BLOCK_SIZE))
+    filler = classical_filler("stereo_background")
+    pieces = {
+        "sgbm": lambda: measure_disparity(left, right, DEFAULT_MAX_DISPARITY, BLOCK_SIZE),
+        "default_fill": lambda: filler.fill(measured, left, right),
+    }
+    times = {}
+    for name, piece in pieces.items():
+        samples = []
+        for _ in range(runs):
+            start = time.perf_counter()
+            piece()
+            samples.append((time.perf_counter() - start) * 1000)
+        times[name] = statistics.median(samples)
+    return times
+
+
 def floor_ratios(report: Mapping[str, object]) -> dict[str, float]:
     """``<method>_native_floor_ratio``: each method's time per frame over the I/O floor's
     (which reads all three PNGs); ``<method>_native_own_floor_ratio``: over the floor that
@@ -338,13 +472,20 @@ def native_report(
     size: tuple[int, int] = NATIVE_SIZE,
     cluster: bool = True,
     rounds: int = NATIVE_ROUNDS,
+    only_formats: bool = False,
 ) -> dict:
     """The I/O floor, the default, the guided filler and the classical fills through
     ``depthloop fill`` on a tree of ``frames`` frames at ``size`` (medians of ``rounds``),
     each with its ratio to the floor; the guided filler's pieces; and the guided fill on a
-    local Dask cluster of 1 and 2 workers when Dask is installed. The guided filler is the
+    local Dask cluster of 1 and 2 workers when Dask is installed; the other formats' floors
+    and ``measure`` (``format_rows``), alone with ``only_formats``. The guided filler is the
     pipeline's checkpoint when it exists, else random weights (speed does not depend on
     them)."""
+    report = {"native_size": f"{size[0]}x{size[1]}", "native_frames": frames}
+    report |= {"native_rounds": rounds}
+    report |= format_rows(frames, size, rounds)
+    if only_formats:
+        return report
     # imported here: the floor's process imports this module and needs neither (nor torch)
     from depthloop.pipeline.commands import default_checkpoint
     from tools.bench_networks import save_random_guided
@@ -364,9 +505,7 @@ def native_report(
         left_only[f"{IO_FLOOR}_disparity_only"] = [IO_FLOOR, DISPARITY_ONLY]
         left_only["nearest"] = ["--method", "nearest"]
         left_only["background"] = ["--method", "background"]  # the default without right views
-        report = {"native_size": f"{size[0]}x{size[1]}", "native_frames": frames}
         report |= {"native_guided_checkpoint": str(checkpoint)}
-        report |= {"native_rounds": rounds}
         report |= native_rows(stereo, frames, size, rounds=rounds)
         report |= native_rows(left_only, frames, size, right_views=False, rounds=rounds)
         report |= floor_ratios(report)
@@ -385,7 +524,7 @@ def format_native(report: dict) -> str:
         f"{'peak MB':>8}"
     ]
     for name in names:
-        ratio = report.get(f"{name}_native_floor_ratio")
+        ratio = report.get(f"{name}_native_floor_ratio", report.get(f"{name}_format_ratio"))
         own = report.get(f"{name}_native_own_floor_ratio")
         per_frame = f"{report[name + suffix]:.3f} ({report[f'{name}_native_min_s_per_frame']:.3f})"
         lines.append(
@@ -402,6 +541,7 @@ def format_native(report: dict) -> str:
     shown |= {
         f"{name}_native_{end}" for name in names for end in ("floor_ratio", "own_floor_ratio")
     }
+    shown |= {f"{name}_format_ratio" for name in names}
     lines += [f"{key}: {value}" for key, value in report.items() if key not in shown]
     return "\n".join(lines)
 
@@ -418,13 +558,20 @@ def main() -> None:
     parser.add_argument(
         "--rounds", type=int, default=NATIVE_ROUNDS, help="fills of the tree per method"
     )
+    parser.add_argument(
+        "--only-formats",
+        action="store_true",
+        help="only the other formats' floors and depthloop measure (format_rows)",
+    )
     add_size_argument(parser, NATIVE_SIZE)
     args = parser.parse_args()
     if args.out is not None:  # refused now, not after the timing
         check_stage_outputs([], files=[(args.out, ".json")])
     start = load_average()
     print(f"{args.size[0]}x{args.size[1]}, {args.frames} frames, at start {start}")
-    report = native_report(args.frames, tuple(args.size), not args.skip_cluster, args.rounds)
+    report = native_report(
+        args.frames, tuple(args.size), not args.skip_cluster, args.rounds, args.only_formats
+    )
     print(format_native(report))
     print(f"at end: {load_average()}")
     if args.out is not None:

@@ -25,7 +25,6 @@ import numpy as np
 from depthloop.errors import file_error
 from depthloop.io.calibration import StereoCalibration, npy_bytes
 from depthloop.io.cityscapes import (
-    MAX_CODE,
     PNG_SIGNATURE,
     Camera,
     decode_disparity,
@@ -34,8 +33,10 @@ from depthloop.io.cityscapes import (
     read_disparity,
 )
 from depthloop.io.kitti import (
+    cityscapes_to_kitti,
     decode_kitti,
     encode_kitti,
+    kitti_to_cityscapes,
     read_kitti_calibration,
     read_kitti_disparity,
 )
@@ -45,12 +46,29 @@ from depthloop.io.pfm import encode_pfm_values as encode_pfm_like
 from depthloop.io.plain import NPY_MAGIC, decode_npy, encode_npy_values, read_npy
 
 CITYSCAPES, KITTI, PFM, NPY = "cityscapes", "kitti", "pfm", "npy"
-# the largest disparity a fill works with: the top Cityscapes code, (65535 - 1) / 256 px
-MAX_FILL_DISPARITY_PX = (MAX_CODE - 1) / 256.0
+# a fill works with disparities below this: the Cityscapes codes end at (65535 - 1) / 256 px
+# (a measurement above that is clipped to it, in what the fill reads only)
+MAX_FILL_DISPARITY_PX = 256.0
 
 
 def _cityscapes_values(disparity: np.ndarray, like: np.ndarray) -> np.ndarray:
     return encode_disparity(disparity)
+
+
+def _identity(codes: np.ndarray) -> np.ndarray:
+    return codes
+
+
+def _png_measured(codes: np.ndarray) -> np.ndarray:
+    return codes > 0
+
+
+def _pfm_measured(values: np.ndarray) -> np.ndarray:
+    return decode_pfm(values)[1]
+
+
+def _npy_measured(values: np.ndarray) -> np.ndarray:
+    return decode_npy(values)[1]
 
 
 @dataclass(frozen=True)
@@ -58,7 +76,9 @@ class MapFormat:
     """One disparity encoding: ``read`` a file as stored, ``decode`` it (disparity float32 px,
     valid bool), ``encode`` disparity px as stored values of the dtype of a read map ``like``,
     ``to_bytes`` a stored map as the file's bytes; ``suffix`` of a single file; a map made
-    here (a matcher's) is of ``dtype`` with ``hole`` where it has no value."""
+    here (a matcher's) is of ``dtype`` with ``hole`` where it has no value; ``measured``: the
+    valid mask alone. The integer encodings convert to and from Cityscapes codes directly
+    (``to_codes``, ``from_codes``: exact, without the float round trip)."""
 
     name: str
     suffix: str
@@ -68,6 +88,9 @@ class MapFormat:
     to_bytes: Callable[[np.ndarray], bytes]
     dtype: str
     hole: float
+    measured: Callable[[np.ndarray], np.ndarray]
+    to_codes: Callable[[np.ndarray], np.ndarray] | None = None
+    from_codes: Callable[[np.ndarray], np.ndarray] | None = None
 
 
 FORMATS = {
@@ -80,17 +103,46 @@ FORMATS = {
         encode_png,
         "uint16",
         0,
+        _png_measured,
+        _identity,
+        _identity,
     ),
     KITTI: MapFormat(
-        KITTI, ".png", read_kitti_disparity, decode_kitti, encode_kitti, encode_png, "uint16", 0
+        KITTI,
+        ".png",
+        read_kitti_disparity,
+        decode_kitti,
+        encode_kitti,
+        encode_png,
+        "uint16",
+        0,
+        _png_measured,
+        kitti_to_cityscapes,
+        cityscapes_to_kitti,
     ),
     # Middlebury's own hole value; little-endian, as Middlebury's files are
     PFM: MapFormat(
-        PFM, ".pfm", read_pfm, decode_pfm, encode_pfm_like, encode_pfm, "<f4", float("inf")
+        PFM,
+        ".pfm",
+        read_pfm,
+        decode_pfm,
+        encode_pfm_like,
+        encode_pfm,
+        "<f4",
+        float("inf"),
+        _pfm_measured,
     ),
     # NaN: no value a measurement could hold
     NPY: MapFormat(
-        NPY, ".npy", read_npy, decode_npy, encode_npy_values, npy_bytes, "float32", float("nan")
+        NPY,
+        ".npy",
+        read_npy,
+        decode_npy,
+        encode_npy_values,
+        npy_bytes,
+        "float32",
+        float("nan"),
+        _npy_measured,
     ),
 }
 FORMAT_NAMES = tuple(FORMATS)
@@ -109,9 +161,10 @@ class MapFrame:
     def from_codes(cls, format: str, codes: np.ndarray, path: Path) -> MapFrame:
         """A map made here (a matcher's, a fill's) from Cityscapes ``codes`` (H, W), in
         ``format``'s encoding with its hole value where the codes have none."""
-        if format == CITYSCAPES:
-            return cls(format, codes, path)
         map_format = FORMATS[format]
+        if map_format.from_codes is not None:
+            stored = np.where(codes > 0, map_format.from_codes(codes), map_format.hole)
+            return cls(format, stored.astype(map_format.dtype), path)
         like = np.empty(0, map_format.dtype)
         disparity, valid = decode_disparity(codes)
         values = map_format.encode(disparity, like)
@@ -129,11 +182,12 @@ class MapFrame:
             DepthloopError: a measured disparity above ``MAX_FILL_DISPARITY_PX``, naming the
                 file.
         """
-        if self.format == CITYSCAPES:
-            return self.stored
+        map_format = FORMATS[self.format]
+        if map_format.to_codes is not None:
+            return map_format.to_codes(self.stored)
         disparity, valid = self.decoded()
         largest = float(disparity[valid].max()) if valid.any() else 0.0
-        if largest > MAX_FILL_DISPARITY_PX:
+        if largest >= MAX_FILL_DISPARITY_PX:
             raise file_error(
                 self.path,
                 f"holds disparities up to {largest:g} px; the fills work up to "
@@ -145,11 +199,12 @@ class MapFrame:
     def filled(self, codes: np.ndarray) -> np.ndarray:
         """The stored map with its holes taken from filled Cityscapes ``codes`` (H, W): every
         measured pixel as read, bit for bit; a pixel the fill left a hole stays as read."""
-        _, valid = self.decoded()
-        keep = valid | (codes == 0)
-        if self.format == CITYSCAPES:
-            return np.where(keep, self.stored, codes)
-        values = FORMATS[self.format].encode(decode_disparity(codes)[0], self.stored)
+        map_format = FORMATS[self.format]
+        keep = map_format.measured(self.stored) | (codes == 0)
+        if map_format.from_codes is not None:
+            values = map_format.from_codes(codes)
+        else:
+            values = map_format.encode(decode_disparity(codes)[0], self.stored)
         # np.where gives the native byte order: the stored map's own is kept
         return np.where(keep, self.stored, values).astype(self.stored.dtype, copy=False)
 

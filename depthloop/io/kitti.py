@@ -54,6 +54,17 @@ def encode_kitti(disparity: np.ndarray, like: np.ndarray | None = None) -> np.nd
     return np.clip(codes, 1, MAX_CODE).astype(np.uint16)
 
 
+def kitti_to_cityscapes(codes: np.ndarray) -> np.ndarray:
+    """KITTI codes (H, W) -> Cityscapes codes: ``p + 1`` where measured (the same 1/256 px
+    step), 0 at holes; the top KITTI code, 65535, stays 65535 (1/256 px less, for the fills)."""
+    return np.where(codes > 0, np.minimum(codes, MAX_CODE - 1) + 1, 0).astype(np.uint16)
+
+
+def cityscapes_to_kitti(codes: np.ndarray) -> np.ndarray:
+    """Cityscapes codes (H, W) with a value -> KITTI codes ``p - 1``, at least 1 (a value)."""
+    return (np.maximum(codes, 2) - 1).astype(np.uint16)
+
+
 def read_kitti_disparity(path: str | Path) -> np.ndarray:
     """Read a KITTI disparity PNG.
 

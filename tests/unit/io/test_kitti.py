@@ -7,10 +7,13 @@ import numpy as np
 import pytest
 
 from depthloop.errors import DepthloopError
+from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.io.kitti import (
+    cityscapes_to_kitti,
     decode_kitti,
     discover_kitti,
     encode_kitti,
+    kitti_to_cityscapes,
     read_kitti_calibration,
     read_kitti_disparity,
 )
@@ -104,3 +107,13 @@ def test_tree_lists_frames_by_maps_with_their_calibration(tmp_path):
         discover_kitti(tmp_path, maps="mine")
     with pytest.raises(DepthloopError, match=r"not a KITTI tree"):
         discover_kitti(tmp_path / "image_2")
+
+
+def test_integer_conversions_agree_with_the_float_encodings_at_every_code():
+    codes = np.arange(65536, dtype=np.uint16)
+    disparity, valid = decode_kitti(codes)
+    expected = encode_disparity(disparity, valid)  # 256 d + 1, clipped at the top code
+    np.testing.assert_array_equal(kitti_to_cityscapes(codes), expected)
+    cityscapes = codes[1:]
+    back = encode_kitti(decode_disparity(cityscapes)[0])
+    np.testing.assert_array_equal(cityscapes_to_kitti(cityscapes), back)
