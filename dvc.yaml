@@ -139,8 +139,11 @@ stages:
       - depthloop/data/synthetic/shading.py
       - depthloop/data/synthetic/textures.py
       - depthloop/errors.py
+      - depthloop/io/calibration.py
       - depthloop/io/cityscapes.py
+      - depthloop/io/middlebury.py
       - depthloop/io/outputs.py
+      - depthloop/io/pfm.py
       - depthloop/params.py
       - depthloop/pipeline/real_frames.py
       - depthloop/pipeline/synthesize.py

@@ -9,7 +9,10 @@ failures: the left-border band, occlusions, textureless and uniqueness failures.
 Frames:
 
 - ``motorcycle``: Middlebury 2014 *Motorcycle*, the 741x500 version scikit-image ships
-  (``skimage.data.stereo_motorcycle``, downsampled 4x by scikit-image, with its calibration).
+  (``skimage.data.stereo_motorcycle``, downsampled 4x by scikit-image, with its calibration),
+  written as a Middlebury scene folder (``im0.png``, ``im1.png``, ``disp0.pfm``, ``calib.txt``)
+  and read back through the Middlebury reader (``depthloop.io.middlebury``), as a user's scene
+  is read.
 - ``motorcycle_mirrored``: the same rig seen from the other camera: the right view mirrored
   left-right becomes a left view (and the mirrored left view its right view), so the occlusions
   and the left-border band fall on other surfaces. Its ground truth is the left ground truth
@@ -19,18 +22,22 @@ Frames:
 
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from depthloop.io.cityscapes import Camera
+from depthloop.io.middlebury import calibration_text, read_scene, write_scene
 
 SGBM_STEP_PX = 16  # StereoSGBM's search range is a multiple of 16
 # scikit-image's calibration of its 4x-downsampled Motorcycle pair (stereo_motorcycle docstring)
 MOTORCYCLE_FX_PX = 994.978
 MOTORCYCLE_U0_PX, MOTORCYCLE_V0_PX = 311.193, 254.877
 MOTORCYCLE_BASELINE_M = 0.193001
+MOTORCYCLE_DOFFS_PX = 31.086  # "principal point dx"
 
 
 @dataclass(frozen=True)
@@ -57,7 +64,22 @@ def motorcycle() -> RealPair:
         MOTORCYCLE_BASELINE_M, MOTORCYCLE_FX_PX, MOTORCYCLE_FX_PX, MOTORCYCLE_U0_PX,
         MOTORCYCLE_V0_PX,
     )  # fmt: skip
-    return RealPair(left, right, np.where(known, disparity, 0).astype(np.float32), camera)
+    exact = np.where(known, disparity, 0).astype(np.float32)
+    return through_scene_folder(RealPair(left, right, exact, camera), MOTORCYCLE_DOFFS_PX)
+
+
+def through_scene_folder(pair: RealPair, doffs_px: float) -> RealPair:
+    """``pair`` written as a Middlebury scene folder and read back by the Middlebury reader
+    (the same arrays and camera: PNG, PFM and the calib.txt numbers round-trip exactly)."""
+    height, width = pair.disparity_gt.shape
+    calibration = calibration_text(
+        pair.camera, doffs_px, width, height, search_range(pair.disparity_gt)
+    )
+    with tempfile.TemporaryDirectory(prefix="middlebury-") as folder:
+        scene = Path(folder) / "scene"
+        write_scene(scene, pair.left, pair.right, pair.disparity_gt, pair.gt_valid, calibration)
+        read = read_scene(scene)
+    return RealPair(read.left, read.right, read.disparity, read.camera)
 
 
 def right_view_disparity(disparity: np.ndarray) -> np.ndarray:

@@ -23,9 +23,12 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from depthloop.errors import file_error
 from depthloop.io.calibration import StereoCalibration, check_positive
-from depthloop.io.cityscapes import is_hidden
+from depthloop.io.cityscapes import Camera, is_hidden, read_rgb, write_png
+from depthloop.io.pfm import decode_pfm, read_pfm, write_pfm
 
 LEFT_VIEW, RIGHT_VIEW = "im0.png", "im1.png"
 MAP_FILE = "disp0.pfm"  # the left view's disparity; the 2014 set's ground truth
@@ -33,6 +36,22 @@ CALIBRATION_FILE = "calib.txt"
 CALIBRATION_KEYS = ("cam0", "baseline", "doffs")  # what depth needs
 MILLIMETRES_PER_METRE = 1000.0
 NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+
+
+def _entries(path: Path) -> dict[str, str]:
+    """The ``key=value`` rows of a ``calib.txt``."""
+    try:
+        text = path.read_text(errors="replace")
+    except FileNotFoundError:
+        raise file_error(path, "missing; every Middlebury scene has its calib.txt") from None
+    except IsADirectoryError:
+        raise file_error(path, "is a folder; give the scene's calib.txt") from None
+    entries = {}
+    for line in text.splitlines():
+        key, equals, value = line.partition("=")
+        if equals:
+            entries[key.strip()] = value.strip()
+    return entries
 
 
 def read_middlebury_calibration(path: str | Path) -> StereoCalibration:
@@ -49,17 +68,7 @@ def read_middlebury_calibration(path: str | Path) -> StereoCalibration:
             are not numbers (``f`` and the baseline > 0); the message names the file.
     """
     path = Path(path)
-    try:
-        text = path.read_text(errors="replace")
-    except FileNotFoundError:
-        raise file_error(path, "missing; every Middlebury scene has its calib.txt") from None
-    except IsADirectoryError:
-        raise file_error(path, "is a folder; give the scene's calib.txt") from None
-    entries = {}
-    for line in text.splitlines():
-        key, equals, value = line.partition("=")
-        if equals:
-            entries[key.strip()] = value.strip()
+    entries = _entries(path)
     missing = [key for key in CALIBRATION_KEYS if key not in entries]
     if missing:
         raise file_error(
@@ -151,3 +160,80 @@ def discover_scenes(root: str | Path, map_file: str | None = None) -> list[Scene
             )
         )
     return scenes
+
+
+@dataclass(frozen=True)
+class SceneData:
+    """What a Middlebury scene folder holds, read: the views (uint8 RGB (H, W, 3)), the
+    disparity (float32 px (H, W), 0 where ``valid`` is False: inf in the file) and the rig as
+    a camera (``cam0``'s f and principal point, the baseline in metres; ``doffs`` beside)."""
+
+    left: np.ndarray
+    right: np.ndarray
+    disparity: np.ndarray
+    valid: np.ndarray
+    camera: Camera
+    doffs_px: float
+
+
+def calibration_text(camera: Camera, doffs_px: float, width: int, height: int, ndisp: int) -> str:
+    """A Middlebury ``calib.txt`` for a rig: ``cam0`` and ``cam1`` (its principal point
+    ``doffs`` to the right), ``doffs``, the baseline in mm, the size and the search range."""
+    cam0 = f"[{camera.fx!r} 0 {camera.u0!r}; 0 {camera.fy!r} {camera.v0!r}; 0 0 1]"
+    cam1 = f"[{camera.fx!r} 0 {camera.u0 + doffs_px!r}; 0 {camera.fy!r} {camera.v0!r}; 0 0 1]"
+    rows = [
+        f"cam0={cam0}",
+        f"cam1={cam1}",
+        f"doffs={doffs_px!r}",
+        f"baseline={camera.baseline * MILLIMETRES_PER_METRE!r}",
+        f"width={width}",
+        f"height={height}",
+        f"ndisp={ndisp}",
+    ]
+    return "\n".join(rows) + "\n"
+
+
+def write_scene(
+    folder: str | Path,
+    left: np.ndarray,
+    right: np.ndarray,
+    disparity: np.ndarray,
+    valid: np.ndarray,
+    calibration: str,
+) -> None:
+    """Write a Middlebury scene folder: ``im0.png``, ``im1.png`` (uint8 RGB (H, W, 3)),
+    ``disp0.pfm`` (``disparity`` float32 px (H, W), inf where not ``valid``) and ``calib.txt``
+    (``calibration``, as ``calibration_text`` writes it)."""
+    folder = Path(folder)
+    write_png(folder / LEFT_VIEW, left)
+    write_png(folder / RIGHT_VIEW, right)
+    values = np.where(valid, disparity, np.inf).astype("<f4")
+    write_pfm(folder / MAP_FILE, values)
+    (folder / CALIBRATION_FILE).write_text(calibration)
+
+
+def read_scene(folder: str | Path) -> SceneData:
+    """Read a Middlebury scene folder (``write_scene``'s files, or the dataset's own).
+
+    Raises:
+        DepthloopError: a file is missing or malformed, or the views and the map differ in
+            size; the message names the file.
+    """
+    folder = Path(folder)
+    (scene,) = discover_scenes(folder)
+    assert scene.disparity is not None, "a scene's map is listed by discover_scenes"
+    left, right = read_rgb(scene.left), read_rgb(scene.right)
+    disparity, valid = decode_pfm(read_pfm(scene.disparity))
+    for path, view in ((scene.left, left), (scene.right, right)):
+        if view.shape[:2] != disparity.shape:
+            raise file_error(
+                path,
+                f"size {view.shape[1]}x{view.shape[0]} differs from {scene.disparity} "
+                f"({disparity.shape[1]}x{disparity.shape[0]}); give the scene's own views",
+            )
+    rig = read_middlebury_calibration(scene.calibration)
+    cam0 = [float(value) for value in re.findall(NUMBER, _entries(scene.calibration)["cam0"])]
+    if len(cam0) != 9:
+        raise file_error(scene.calibration, "cam0 must be a 3x3 matrix [f 0 cx; 0 f cy; 0 0 1]")
+    camera = Camera(rig.baseline_m, cam0[0], cam0[4], cam0[2], cam0[5])
+    return SceneData(left, right, disparity, valid, camera, rig.doffs_px)

@@ -12,6 +12,7 @@ from depthloop.data.real_frames import (
     mirrored,
     right_view_disparity,
     search_range,
+    through_scene_folder,
 )
 from depthloop.errors import DepthloopError
 from depthloop.evaluation.metrics import calibration, left_border_band
@@ -57,6 +58,18 @@ def test_motorcycle_ships_with_its_ground_truth():
     assert pair.left.shape == pair.right.shape == (500, 741, 3)
     assert 0.9 < pair.gt_valid.mean() < 0.95 and pair.disparity_gt.max() < 64
     assert pair.camera.fx == pytest.approx(994.978)
+
+
+def test_a_pair_through_a_middlebury_scene_folder_comes_back_exactly():
+    rng = np.random.default_rng(0)
+    left, right = (rng.integers(0, 255, (6, 9, 3), dtype=np.uint8) for _ in range(2))
+    disparity = np.where(rng.random((6, 9)) < 0.3, 0, rng.uniform(1, 40, (6, 9)))
+    camera = Camera(0.193001, 994.978, 994.978, 311.193, 254.877)
+    pair = RealPair(left, right, disparity.astype(np.float32), camera)
+    back = through_scene_folder(pair, 31.086)
+    assert np.array_equal(back.left, left) and np.array_equal(back.right, right)
+    assert back.disparity_gt.tobytes() == pair.disparity_gt.tobytes()
+    assert back.camera == camera  # every number of calib.txt round-trips
 
 
 def test_real_tree_is_a_measured_cityscapes_test_tree(tmp_path):
