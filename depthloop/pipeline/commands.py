@@ -245,7 +245,7 @@ def _check_calibrations(jobs: list[Job]) -> None:
     for job in jobs:
         if job.calibration is None:
             raise file_error(
-                str(job.disparity),
+                str(job.disparity or job.rgb),
                 "--depth: this frame has no calibration (a Cityscapes camera/ JSON, a KITTI "
                 "calib_cam_to_cam.txt or calib/ file, a Middlebury calib.txt); add it, or drop "
                 "--depth",

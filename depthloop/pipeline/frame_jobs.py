@@ -96,7 +96,7 @@ def read_frame(job: Job) -> tuple[tuple[np.ndarray | None, ...], Written]:
     if job.depth is not None:
         if job.calibration is None:
             raise file_error(
-                str(job.disparity),
+                str(job.disparity or job.rgb),
                 "--depth: this frame has no calibration (a Cityscapes camera JSON, a KITTI "
                 "calib_cam_to_cam.txt or calib file, a Middlebury calib.txt); add it, or give "
                 "one with --calibration for a single file",
