@@ -4,12 +4,22 @@ asked; bad pairs refused with nothing written."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 import depthloop
 from depthloop.errors import DepthloopError
-from depthloop.io.cityscapes import decode_disparity, read_disparity, read_png, write_png
+from depthloop.io.cityscapes import (
+    Camera,
+    Frame,
+    decode_disparity,
+    frame_path,
+    read_disparity,
+    read_png,
+    write_png,
+)
 from depthloop.io.pfm import read_pfm
 from depthloop.pipeline.commands import fill_tree, measure_tree
 from tests.helpers import run_cli
@@ -101,3 +111,32 @@ def test_trees_of_pairs_keep_their_layout(tmp_path):
     measure_tree(tmp_path / "mb", None, tmp_path / "m", max_disparity=SEARCH, raw=tmp_path / "mr")
     assert np.isfinite(read_pfm(tmp_path / "m" / "Scene1" / "disp0.pfm")).all()
     assert not np.isfinite(read_pfm(tmp_path / "mr" / "Scene1" / "disp0.pfm")).all()
+
+
+def test_a_cityscapes_tree_of_pairs_and_depth_from_its_cameras(pair, tmp_path):
+    camera = Camera(0.2, 50.0, 50.0, 32.0, 20.0)
+    for number in range(2):
+        frame = Frame("test", "city", 0, number)
+        left, right = textured_pair(number)
+        write_png(frame_path(tmp_path / "cs", "leftImg8bit", frame), left)
+        write_png(frame_path(tmp_path / "cs", "rightImg8bit", frame), right)
+        path = frame_path(tmp_path / "cs", "camera", frame)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(camera.to_dict()))
+    measure_tree(
+        tmp_path / "cs", None, tmp_path / "out", max_disparity=SEARCH, depth=tmp_path / "d"
+    )
+    frame = Frame("test", "city", 0, 1)
+    disparity, valid = decode_disparity(
+        read_disparity(frame_path(tmp_path / "out", "disparity", frame))
+    )
+    assert valid.all()
+    depth = np.load(tmp_path / "d" / "depth" / "test" / "city" / "city_000000_000001_depth.npy")
+    np.testing.assert_allclose(depth, 0.2 * 50.0 / disparity, rtol=1e-5)
+    with pytest.raises(DepthloopError, match=r"left\.png: --depth: the pair's depth needs its rig"):
+        measure_tree(
+            tmp_path / "left.png",
+            tmp_path / "right.png",
+            tmp_path / "o.npy",
+            depth=tmp_path / "d.npy",
+        )
