@@ -227,3 +227,19 @@ def test_hole_probes_score_the_default_as_the_default_fill_does(tmp_path, monkey
     stricter = [row for row in rows if row[0] == "real" and row[1] == "its failures"]
     assert len(stricter) == 1 and float(stricter[0][2].rstrip(" %")) >= 0
     assert any(row[0] == "real" and row[1].startswith("band:") for row in rows)  # slope
+
+
+def test_each_formats_floor_writes_its_maps_back_in_its_format(tmp_path, monkeypatch):
+    from tools import native
+
+    monkeypatch.chdir(ROOT)
+    frames = native.source_frames(2, tmp_path, tmp_path)
+    for name, (_, _, maps) in native.FORMAT_TREES.items():
+        tree = tmp_path / name
+        native.write_format_tree(tree, frames, (64, 32), name)
+        native.copy_through_command_io(tree, tmp_path / f"out_{name}", maps=maps)
+        written = sorted(tree.glob(f"{maps}/*.png" if name == "kitti" else f"*/{maps}"))
+        assert len(written) == 2, name
+        for path in written:
+            copy = tmp_path / f"out_{name}" / path.relative_to(tree)
+            assert copy.read_bytes() == path.read_bytes(), path  # the same encoder: bit-exact
