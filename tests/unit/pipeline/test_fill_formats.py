@@ -335,3 +335,44 @@ def test_overwrite_replaces_only_a_map_depthloop_could_have_written(tmp_path, ca
     np.testing.assert_array_equal(np.load(tmp_path / "notes.npy"), np.arange(5))
     assert run_cli(["fill", tmp_path / "in.npy", tmp_path / "out.npy", "--method", "nearest"]) == 0
     assert run_cli([*run[:2], tmp_path / "out.npy", *run[3:], "--overwrite"]) == 0
+
+
+def test_the_default_fills_hole_error_on_a_real_frame_is_the_same_in_every_format(tmp_path):
+    """The real Middlebury pair, measured by the project's SGBM (as real_frames writes it),
+    filled as a Cityscapes tree, a KITTI tree and a Middlebury scene: the same hole MAE."""
+    from depthloop.pipeline.real_frames import write_real_tree
+
+    real = tmp_path / "real"
+    write_real_tree(real, ["motorcycle"], 5)
+    stem = Frame("test", "middlebury", 0, 19)
+    codes = read_disparity(frame_path(real, "disparity", stem))
+    truth, known = decode_disparity(read_disparity(frame_path(real, "disparity_gt", stem)))
+    left, right = (frame_path(real, kind, stem) for kind in ("leftImg8bit", "rightImg8bit"))
+    kitti, scene = tmp_path / "kitti", tmp_path / "scene"
+    (kitti / "disp_occ_0").mkdir(parents=True)
+    (kitti / "disp_occ_0" / "000000_10.png").write_bytes(encode_png(kitti_codes(codes)))
+    scene.mkdir()
+    (scene / "disp0.pfm").write_bytes(pfm_bytes(float_map(codes, np.inf)))
+    for folder, names in ((kitti, ("image_2/000000_10.png", "image_3/000000_10.png")),
+                          (scene, ("im0.png", "im1.png"))):  # fmt: skip
+        for view, name in zip((left, right), names, strict=True):
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)
+            (folder / name).write_bytes(view.read_bytes())
+    fill_tree(real, tmp_path / "out_cityscapes", splits=["test"])
+    fill_tree(kitti, tmp_path / "out_kitti")
+    fill_tree(scene, tmp_path / "out_scene")
+    filled = {
+        "cityscapes": decode_disparity(
+            read_disparity(frame_path(tmp_path / "out_cityscapes", "disparity", stem))
+        )[0].astype(np.float64),
+        "kitti": read_png(tmp_path / "out_kitti" / "disp_occ_0" / "000000_10.png") / 256.0,
+        "pfm": read_pfm(tmp_path / "out_scene" / "disp0.pfm").astype(np.float64),
+    }
+    holes = (codes == 0) & known
+    errors = {
+        name: float(np.abs(map_[holes] - truth[holes]).mean()) for name, map_ in filled.items()
+    }
+    assert holes.sum() > 1000
+    assert errors["kitti"] == errors["cityscapes"] == errors["pfm"], errors
+    np.testing.assert_array_equal(filled["kitti"], filled["cityscapes"])
+    np.testing.assert_array_equal(filled["pfm"], filled["cityscapes"])
