@@ -45,6 +45,9 @@ def test_a_job_travels_with_resolved_inputs_and_its_relative_output(tmp_path, mo
         tmp_path / "t" / name for name in ("d.png", "l.png", "r.png")
     )
     assert sent.output == Path("disparity/x.png")
+    kitti = Job(Path("k/d.png"), None, Path("disp_occ_0/x.png"), None, "kitti", Path("k/c.txt"))
+    sent = job_for_workers(kitti)
+    assert (sent.format, sent.calibration) == ("kitti", tmp_path / "k" / "c.txt")
 
 
 @pytest.mark.parametrize(
