@@ -116,3 +116,30 @@ def test_a_wrong_cluster_address_is_a_clear_error(tmp_path, capsys, monkeypatch)
     assert run(["fill", tree, tmp_path / "out", "--cluster", "tcp://127.0.0.1:9"]) == 2
     assert "no Dask scheduler there" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+@SHARED_CLUSTER
+def test_cluster_fill_of_middlebury_scenes_is_the_local_fill_byte_for_byte(cluster, tmp_path):
+    import numpy as np
+
+    from depthloop.io.cityscapes import decode_disparity
+    from depthloop.io.pfm import encode_pfm
+
+    for seed in range(3):
+        rgb, measured, _ = tiny_frame_arrays(seed, 64, 32)
+        disparity, valid = decode_disparity(measured)
+        scene = tmp_path / "scenes" / f"Scene{seed}"
+        write_png(scene / "im0.png", rgb)
+        (scene / "disp0.pfm").write_bytes(encode_pfm(np.where(valid, disparity, np.inf)))
+    for name, where in (("local", []), ("remote", ["--cluster", cluster])):
+        run_options = ["--method", "background", *where]
+        assert run(["fill", tmp_path / "scenes", tmp_path / name, *run_options]) == 0
+    local = {
+        p.relative_to(tmp_path / "local"): p.read_bytes()
+        for p in (tmp_path / "local").rglob("*.pfm")
+    }
+    remote = {
+        p.relative_to(tmp_path / "remote"): p.read_bytes()
+        for p in (tmp_path / "remote").rglob("*.pfm")
+    }
+    assert len(local) == 3 and remote == local
