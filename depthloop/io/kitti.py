@@ -7,7 +7,7 @@ The encoding (KITTI's devkit, ``disp_read.m`` / ``io_disp.h``): a single-channel
 The layout of a tree (one split of KITTI, e.g. ``training/``)::
 
     image_2/000000_10.png        left colour view (8-bit RGB)
-    image_3/000000_10.png        right colour view
+    image_3/000000_10.png        right colour view (KITTI 2012: colored_0/ and colored_1/)
     disp_occ_0/000000_10.png     disparity maps (or disp_noc_0/, or a folder of the user's)
     calib_cam_to_cam/000000.txt  per-frame calibration (KITTI 2015; or calib/000000.txt, KITTI
                                  2012's; or one calib_cam_to_cam.txt beside the folders)
@@ -30,6 +30,8 @@ from depthloop.io.cityscapes import MAX_CODE, is_hidden, read_png
 
 KITTI_SCALE = 256.0  # KITTI stores 256 * d in a uint16
 LEFT_VIEWS, RIGHT_VIEWS = "image_2", "image_3"
+# KITTI 2012's colour views (its image_0/ and image_1/ are grey): the same cameras 2 and 3
+VIEW_FOLDERS = ((LEFT_VIEWS, RIGHT_VIEWS), ("colored_0", "colored_1"))
 # the maps folders of KITTI's own trees, in the order one is taken when the tree holds several
 # (the all-pixel maps first: the denser ground truth of the two)
 MAPS_FOLDERS = ("disp_occ_0", "disp_noc_0", "disp_occ", "disp_noc")
@@ -169,9 +171,19 @@ def calibration_path(root: Path, name: str) -> Path | None:
     return next((path for path in candidates if path.is_file()), None)
 
 
+def view_folders(root: Path) -> tuple[Path, Path]:
+    """The left and right colour views' folders of a KITTI tree: ``image_2/`` and
+    ``image_3/`` (KITTI 2015), or ``colored_0/`` and ``colored_1/`` (KITTI 2012)."""
+    for left, right in VIEW_FOLDERS:
+        if (root / left).is_dir():
+            return root / left, root / right
+    return root / LEFT_VIEWS, root / RIGHT_VIEWS
+
+
 def is_kitti_tree(root: Path) -> bool:
-    """Whether ``root`` is a KITTI tree: it holds ``image_2/``."""
-    return (root / LEFT_VIEWS).is_dir()
+    """Whether ``root`` is a KITTI tree: it holds ``image_2/`` (or KITTI 2012's
+    ``colored_0/``)."""
+    return view_folders(root)[0].is_dir()
 
 
 def maps_folder(root: Path, maps: str | None) -> Path:
@@ -229,7 +241,8 @@ def discover_kitti(
     root = Path(root)
     if not is_kitti_tree(root):
         raise file_error(root, f"not a KITTI tree (no {LEFT_VIEWS}/ folder)")
-    folder = maps_folder(root, maps) if disparity else root / LEFT_VIEWS
+    left_views, right_views = view_folders(root)
+    folder = maps_folder(root, maps) if disparity else left_views
     names = sorted(
         path.name
         for path in folder.glob("*.png")
@@ -241,8 +254,8 @@ def discover_kitti(
         KittiFrame(
             name,
             folder / name if disparity else None,
-            root / LEFT_VIEWS / name,
-            root / RIGHT_VIEWS / name,
+            left_views / name,
+            right_views / name,
             calibration_path(root, name),
         )
         for name in names

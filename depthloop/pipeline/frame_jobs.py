@@ -38,8 +38,7 @@ from depthloop.io.formats import (
     read_calibration,
     read_map,
 )
-from depthloop.io.kitti import RIGHT_VIEWS as KITTI_RIGHT_VIEWS
-from depthloop.io.kitti import check_kitti_views, discover_kitti, is_kitti_tree
+from depthloop.io.kitti import check_kitti_views, discover_kitti, is_kitti_tree, view_folders
 from depthloop.io.middlebury import discover_scenes, is_middlebury
 from depthloop.io.outputs import atomic_dirs, atomic_files
 from depthloop.io.pfm import encode_pfm
@@ -158,13 +157,14 @@ def tree_layout(root: Path) -> str:
 
 
 def tree_has_right_views(root: Path) -> bool:
-    """Whether a tree has right views: ``rightImg8bit/`` (Cityscapes), ``image_3/`` (KITTI),
+    """Whether a tree has right views: ``rightImg8bit/`` (Cityscapes), ``image_3/`` or
+    ``colored_1/`` (KITTI),
     an ``im1.png`` in its first scene (Middlebury)."""
     layout = tree_layout(root)
     if layout == CITYSCAPES_LAYOUT:
         return (root / RIGHT_VIEWS).is_dir()
     if layout == KITTI_LAYOUT:
-        return (root / KITTI_RIGHT_VIEWS).is_dir()
+        return view_folders(root)[1].is_dir()
     return discover_scenes(root, "")[0].right.is_file()
 
 

@@ -117,3 +117,11 @@ def test_integer_conversions_agree_with_the_float_encodings_at_every_code():
     cityscapes = codes[1:]
     back = encode_kitti(decode_disparity(cityscapes)[0])
     np.testing.assert_array_equal(cityscapes_to_kitti(cityscapes), back)
+
+
+def test_kitti_2012_colour_views_are_read(tmp_path):
+    kitti_png(tmp_path / "disp_occ" / "000000_10.png", np.ones((2, 2), np.uint16))
+    (tmp_path / "colored_0").mkdir()
+    (frame,) = discover_kitti(tmp_path)
+    assert frame.left == tmp_path / "colored_0" / "000000_10.png"
+    assert frame.right == tmp_path / "colored_1" / "000000_10.png"
