@@ -49,7 +49,7 @@ from depthloop.pipeline.frame_jobs import (
     tree_layout,
     write_jobs,
 )
-from depthloop.pipeline.measure import DEFAULT_MAX_DISPARITY, check_matcher, measure_function
+from depthloop.pipeline.measure import DEFAULT_MAX_DISPARITY, check_matcher, measure_parts
 from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
 
 # method -> the checkpoint kind it needs and where the pipeline writes it (run from the repo;
@@ -578,9 +578,18 @@ def measure_tree(
                 _check_confidence_output(side, other, flag)
         side_suffix = depth_suffix if side is depth_path else suffix
         check_output(side, inputs, overwrite=overwrite, folder=folder, suffix=side_suffix)
-    fn = measure_function(matcher, max_disparity, *recipe)
+    start, finish = measure_parts(matcher, max_disparity, *recipe)
     write_jobs(
-        jobs, output, fn, "measure", folder, overwrite, confidence_path, None, depth_path, raw_path
+        jobs,
+        output,
+        finish,
+        "measure",
+        folder,
+        overwrite,
+        confidence_path,
+        start,
+        depth_path,
+        raw_path,
     )
     extras = [
         f"{what} into {path}"

@@ -10,6 +10,7 @@ named.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,17 +59,31 @@ def check_matcher(name: str, max_disparity: int) -> str:
     return MATCHER_NAMES[name]
 
 
-def measure_function(matcher: str, max_disparity: int, *recipe) -> FrameFunction:
-    """``(None, left, right) -> MeasuredFrame``: the pair matched by ``matcher`` (a
-    ``MATCHER_NAMES`` name) over ``max_disparity`` px, then filled by ``make_filler(*recipe)``
-    (its confidence too, where the recipe names a table)."""
+def measure_parts(
+    matcher: str, max_disparity: int, *recipe
+) -> tuple[Callable[..., tuple], Callable[[tuple], MeasuredFrame]]:
+    """``(start, finish)``: ``start(None, left, right)`` matches the pair with ``matcher`` (a
+    ``MATCHER_NAMES`` name) over ``max_disparity`` px and starts the fill of
+    ``make_filler(*recipe)`` (its confidence too, where the recipe names a table);
+    ``finish(started)`` fills and gives the ``MeasuredFrame``. In a tree, the next pair's
+    ``start`` runs in a thread of its own while this one finishes (``write_jobs``)."""
     match = MATCHERS[check_matcher(matcher, max_disparity)]
     filler = make_filler(*recipe)
 
-    def run(_codes: None, left: np.ndarray, right: np.ndarray) -> MeasuredFrame:
+    def start(_codes: None, left: np.ndarray, right: np.ndarray) -> tuple:
         disparity, valid = match(left, right, max_disparity, BLOCK_SIZE)
         codes = encode_disparity(disparity, valid)
-        filled = filler.fill(codes, left, right)
+        return codes, filler.start(codes, left, right)
+
+    def finish(started: tuple) -> MeasuredFrame:
+        codes, prepared = started
+        filled = filler.finish(prepared)
         return MeasuredFrame(filled.disparity, filled.confidence, codes)
 
-    return run
+    return start, finish
+
+
+def measure_function(matcher: str, max_disparity: int, *recipe) -> FrameFunction:
+    """``(None, left, right) -> MeasuredFrame``: ``measure_parts``' two halves in one call."""
+    start, finish = measure_parts(matcher, max_disparity, *recipe)
+    return lambda codes, left, right: finish(start(codes, left, right))

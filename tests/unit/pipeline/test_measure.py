@@ -140,3 +140,16 @@ def test_a_cityscapes_tree_of_pairs_and_depth_from_its_cameras(pair, tmp_path):
             tmp_path / "o.npy",
             depth=tmp_path / "d.npy",
         )
+
+
+def test_a_pair_the_matcher_finds_nothing_in_is_named_and_the_others_written(tmp_path, capsys):
+    left, right = textured_pair()
+    flat = np.full_like(left, 128)  # no texture: the matcher measures nothing
+    for scene, views in (("Good", (left, right)), ("Flat", (flat, flat))):
+        write_png(tmp_path / "mb" / scene / "im0.png", views[0])
+        write_png(tmp_path / "mb" / scene / "im1.png", views[1])
+    code = run_cli(["measure", tmp_path / "mb", tmp_path / "out", "--max-disparity", SEARCH])
+    assert code == 1
+    assert "Flat/im0.png: has no measured pixel" in capsys.readouterr().err
+    assert (tmp_path / "out" / "Good" / "disp0.pfm").is_file()
+    assert not (tmp_path / "out" / "Flat").exists()
