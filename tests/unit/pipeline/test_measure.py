@@ -22,7 +22,7 @@ from depthloop.io.cityscapes import (
 )
 from depthloop.io.pfm import read_pfm
 from depthloop.pipeline.commands import fill_tree, measure_tree
-from tests.helpers import run_cli
+from tests.helpers import run_cli, tiny_confidence_table
 
 SHIFT_PX = 6  # the pair's disparity everywhere
 SEARCH = 16
@@ -153,3 +153,18 @@ def test_a_pair_the_matcher_finds_nothing_in_is_named_and_the_others_written(tmp
     assert "Flat/im0.png: has no measured pixel" in capsys.readouterr().err
     assert (tmp_path / "out" / "Good" / "disp0.pfm").is_file()
     assert not (tmp_path / "out" / "Flat").exists()
+
+
+def test_confidence_as_fill_gives_it(pair, tmp_path):
+    table = tiny_confidence_table(tmp_path / "table.json")
+    out, confidence = tmp_path / "out.pfm", tmp_path / "confidence.pfm"
+    measure_tree(
+        *pair, out, max_disparity=SEARCH, confidence=confidence, confidence_table=table,
+        raw=tmp_path / "raw.pfm",
+    )  # fmt: skip
+    measured = np.isfinite(read_pfm(tmp_path / "raw.pfm"))
+    values = read_pfm(confidence)
+    assert (values[measured] == 1).all() and (values[~measured] < 1).all()
+    same = r"o\.pfm: is, holds or lies inside .*give the raw its own path"
+    with pytest.raises(DepthloopError, match=same):
+        measure_tree(*pair, tmp_path / "o.pfm", raw=tmp_path / "o.pfm", max_disparity=SEARCH)
