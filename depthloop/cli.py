@@ -15,17 +15,19 @@ import math
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from depthloop.errors import run_stage
+from depthloop.errors import DepthloopError, run_stage
 from depthloop.fill.runtime import RUNTIMES
-from depthloop.io.cityscapes import SUFFIX
+from depthloop.io.formats import FORMAT_NAMES
 from depthloop.pipeline.commands import (
     DEFAULT_METHOD,
     METHODS,
     NETWORK_METHODS,
     export_checkpoint,
     fill_tree,
+    measure_tree,
     predict_tree,
 )
+from depthloop.pipeline.measure import DEFAULT_MAX_DISPARITY, MATCHER_NAMES
 
 PROG = "depthloop"
 DESCRIPTION = "Fill disparity holes, predict disparity and export ONNX, at native resolution."
@@ -60,6 +62,38 @@ def fill_command(args: argparse.Namespace) -> str:
         confidence_table=args.confidence_table,
         gated=args.gated,
         confidence_level=args.confidence_level,
+        format=args.format,
+        maps=args.maps,
+        depth=args.depth,
+        depth_format=args.depth_format,
+        calibration=args.calibration,
+    ).summary
+
+
+def measure_command(args: argparse.Namespace) -> str:
+    if len(args.paths) not in (2, 3):
+        raise DepthloopError(
+            "measure takes LEFT RIGHT OUTPUT (one pair) or TREE OUTPUT (a tree of pairs), "
+            f"got {len(args.paths)} path(s)"
+        )
+    left, *right, output = args.paths
+    return measure_tree(
+        left,
+        right[0] if right else None,
+        output,
+        matcher=args.matcher,
+        max_disparity=args.max_disparity,
+        method=args.method,
+        format=args.format,
+        raw=args.raw,
+        confidence=args.confidence,
+        confidence_table=args.confidence_table,
+        depth=args.depth,
+        depth_format=args.depth_format,
+        calibration=args.calibration,
+        splits=args.splits,
+        shard=args.shard,
+        overwrite=args.overwrite,
     ).summary
 
 
@@ -141,12 +175,50 @@ def build_parser() -> argparse.ArgumentParser:
         help="fill the holes of disparity maps",
         description="Fill disparity holes at the input's resolution; measured pixels stay exact.",
     )
-    fill.add_argument("input", type=_path, metavar="INPUT", help="disparity PNG or Cityscapes root")
+    fill.add_argument(
+        "input",
+        type=_path,
+        metavar="INPUT",
+        help="one disparity map (a Cityscapes PNG, a KITTI PNG with --format kitti, .pfm, .npy) "
+        "or a tree: Cityscapes (leftImg8bit/), KITTI (image_2/), a Middlebury scene (im0.png) "
+        "or a folder of scenes; docs/formats.md",
+    )
     fill.add_argument(
         "output",
         type=_path,
         metavar="OUTPUT",
-        help=f"PNG for one file; for a tree, a root receiving disparity/.../*{SUFFIX['disparity']}",
+        help="a file of the input's format for one map; for a tree, a root receiving the maps "
+        "in the input's layout and format",
+    )
+    fill.add_argument(
+        "--format",
+        choices=FORMAT_NAMES,
+        help="the encoding of a single INPUT map (default: told by its suffix; a .png is "
+        "cityscapes, 256 d + 1; kitti is 256 d)",
+    )
+    fill.add_argument(
+        "--maps",
+        metavar="NAME",
+        help="a KITTI tree's maps folder (default disp_occ_0, else disp_noc_0) or each "
+        "Middlebury scene's map file (default disp0.pfm)",
+    )
+    fill.add_argument(
+        "--depth",
+        type=_path,
+        metavar="DEPTH",
+        help="also write metric depth from each frame's calibration: a .npy (float32 metres) "
+        "or .png (uint16 millimetres, 0 none) for one map, a root for a tree",
+    )
+    fill.add_argument(
+        "--depth-format",
+        choices=("npy", "png"),
+        help="a tree's depth files: npy (float32 metres, default) or png (uint16 millimetres)",
+    )
+    fill.add_argument(
+        "--calibration",
+        type=_path,
+        help="the rig of one INPUT map for --depth: a Cityscapes camera JSON, a KITTI "
+        "calib_cam_to_cam.txt or a Middlebury calib.txt",
     )
     fill.add_argument(
         "--method",
@@ -205,6 +277,60 @@ def build_parser() -> argparse.ArgumentParser:
     )
     common(fill, "leftImg8bit")
     fill.set_defaults(run=fill_command)
+
+    measure = commands.add_parser(
+        "measure",
+        help="measure disparity from stereo pairs, then fill its holes",
+        description="Match rectified stereo pairs (the project's SGBM, block matching or 8-path "
+        "SGBM), fill the matcher's holes with the default fill on the pair's own views, and "
+        "write the map in the chosen format (docs/formats.md).",
+    )
+    measure.add_argument(
+        "paths",
+        nargs="+",
+        type=_path,
+        metavar="PATH",
+        help="LEFT RIGHT OUTPUT for one pair (PNG views; OUTPUT .png, .pfm or .npy), or TREE "
+        "OUTPUT for a tree of pairs (Cityscapes, KITTI or Middlebury layout, kept in OUTPUT)",
+    )
+    measure.add_argument(
+        "--matcher",
+        choices=tuple(MATCHER_NAMES),
+        default="sgbm",
+        help="sgbm: the project's 5-path StereoSGBM and texture test; bm: block matching; "
+        "sgbm8: StereoSGBM's 8-path mode",
+    )
+    measure.add_argument(
+        "--max-disparity",
+        type=_positive,
+        default=DEFAULT_MAX_DISPARITY,
+        help=f"search range in px, a multiple of 16 (default {DEFAULT_MAX_DISPARITY})",
+    )
+    measure.add_argument(
+        "--method",
+        choices=METHODS[len(NETWORK_METHODS) :],
+        default=DEFAULT_METHOD,
+        help=f"the fill of the matcher's holes (default {DEFAULT_METHOD})",
+    )
+    measure.add_argument(
+        "--format", choices=FORMAT_NAMES, help="one pair's output encoding (default: its suffix)"
+    )
+    measure.add_argument("--raw", type=_path, help="also keep the matcher's own map, holes and all")
+    measure.add_argument(
+        "--confidence", type=_path, help="also write the fill's confidence, as fill does"
+    )
+    measure.add_argument(
+        "--confidence-table", type=_path, help="the table --confidence reads, as fill's"
+    )
+    measure.add_argument("--depth", type=_path, help="also write metric depth, as fill does")
+    measure.add_argument("--depth-format", choices=("npy", "png"), help="a tree's depth files")
+    measure.add_argument("--calibration", type=_path, help="one pair's rig, for --depth")
+    measure.add_argument(
+        "--splits", nargs="+", help="splits of a Cityscapes tree (default: every one)"
+    )
+    measure.add_argument("--shard", metavar="I/N", help="process shard I of N of a tree")
+    measure.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")
+    measure.set_defaults(run=measure_command)
 
     predict = commands.add_parser(
         "predict",

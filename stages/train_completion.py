@@ -16,7 +16,7 @@ from depthloop.pipeline.completion import (
     score_completion,
     train_completion_unet,
 )
-from depthloop.pipeline.scoring import COMPLETION_TIMING, TABLE_FIELDS, table_row
+from depthloop.pipeline.scoring import COMPLETION_TIMING, table_row
 from depthloop.training.distributed import (
     init_process_group,
     is_main_process,
@@ -70,7 +70,7 @@ def main() -> None:
             section.timing_frames,
         )
         write_json(args.scores, metrics)
-        write_json(args.metrics, table_row(metrics, TABLE_FIELDS + COMPLETION_TIMING))
+        write_json(args.metrics, table_row(metrics, COMPLETION_TIMING))
         print("train_completion: " + ", ".join(f"{k} {v:.4g}" for k, v in metrics.items()))
 
 

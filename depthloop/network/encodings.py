@@ -2,7 +2,7 @@
 mask, optionally RGB) read: their input encodings and channel counts.
 
 Both the datasets (training) and the fillers (inference) build their inputs here, so a network
-sees the same numbers in either. The guided filler's encoding is ``guided_encoding``.
+sees the same numbers in either. The guided filler's encoding is ``depthloop.learned.encoding``.
 """
 
 from __future__ import annotations

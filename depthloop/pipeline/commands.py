@@ -25,6 +25,7 @@ from depthloop.fill.confidence import load_confidence_table
 from depthloop.fill.filler import CLASSICAL_FILLS
 from depthloop.fill.level import Level, sampled, tree_level
 from depthloop.io.cityscapes import decode_disparity
+from depthloop.io.formats import FORMATS, file_format, read_calibration
 from depthloop.io.outputs import check_output, normalised
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.params import PARAMS_FILE, load_params
@@ -36,15 +37,20 @@ from depthloop.pipeline.cluster import (
 )
 from depthloop.pipeline.fillers import make_filler
 from depthloop.pipeline.frame_jobs import (
+    DEPTH_SUFFIXES,
+    TREE_LAYOUTS,
     FrameFunction,
     Job,
     parse_shard,
     read_inputs,
     shard_jobs,
+    tree_has_right_views,
     tree_jobs,
+    tree_layout,
     write_jobs,
 )
-from depthloop.stereo.holes import RIGHT_VIEWS, has_right_views
+from depthloop.pipeline.measure import DEFAULT_MAX_DISPARITY, check_matcher, measure_parts
+from depthloop.stereo.holes import RIGHT_VIEWS
 
 # method -> the checkpoint kind it needs and where a pipeline writes it (run from the repo;
 # <default> and <final> are params.yaml's guided.default and loop.final, as in the dvc.yaml
@@ -64,6 +70,8 @@ METHODS = (*NETWORK_METHODS, *CLASSICAL_FILLS)
 DEFAULT_METHOD = "stereo_background"
 # the default where there is no right view: the best fill of the disparity map alone there
 DEFAULT_WITHOUT_RIGHT = "background"
+# how each layout names its right views (Cityscapes, KITTI, Middlebury), in its errors
+RIGHT_VIEW_NAMES = (RIGHT_VIEWS, "image_3", "im1.png")
 # the way out where the default's right views are missing, named in its errors
 WITHOUT_RIGHT_FIX = f"or fill from the maps alone with --method {DEFAULT_WITHOUT_RIGHT}"
 # the classical fills' expected-error table, where calibrate_confidence writes it (run from
@@ -99,8 +107,9 @@ def default_checkpoint(method: str, params_path: Path = Path(PARAMS_FILE)) -> tu
 
 
 def input_has_right_views(input: Path, right: Path | None) -> bool:
-    """Whether INPUT comes with right views: a tree's ``rightImg8bit/``, a file's ``right``."""
-    return has_right_views(input) if input.is_dir() else right is not None
+    """Whether INPUT comes with right views: a tree's (``rightImg8bit/``, ``image_3/``,
+    ``im1.png``), a file's ``right``."""
+    return tree_has_right_views(input) if input.is_dir() else right is not None
 
 
 def filler_recipe(
@@ -167,13 +176,16 @@ def _tree_jobs(
     rgb: bool,
     right: bool = False,
     right_fix: str = "",
+    maps: str | None = None,
+    depth_suffix: str | None = None,
 ) -> list[Job]:
-    """The jobs of a tree INPUT, or of its ``shard``; a frame without the right view it needs
-    is named with ``right_fix`` as the other way out."""
+    """The jobs of a tree INPUT (any layout: ``tree_jobs``, with ``maps`` and ``depth_suffix``),
+    or of its ``shard``; a frame without the right view it needs is named with ``right_fix`` as
+    the other way out."""
     try:
-        jobs = tree_jobs(input, splits, disparity=disparity, rgb=rgb, right=right)
+        jobs = tree_jobs(input, splits, disparity, rgb, right, maps, depth_suffix)
     except DepthloopError as error:
-        if right and right_fix and RIGHT_VIEWS in str(error):
+        if right and right_fix and any(name in str(error) for name in RIGHT_VIEW_NAMES):
             raise DepthloopError(f"{error}; {right_fix}") from None
         raise
     return jobs if shard is None else shard_jobs(jobs, *parse_shard(shard))
@@ -190,23 +202,59 @@ def _write(
     cluster: str | None,
     confidence: Path | None = None,
     start=None,
+    depth: Path | None = None,
+    raw: Path | None = None,
 ) -> None:
     """``write_jobs`` here (``fn(start(...))`` when given ``start``), or on the Dask cluster at
     ``cluster`` (``task`` rebuilds the whole frame function on each worker)."""
     if cluster is None:
-        write_jobs(jobs, output, fn, description, folder, overwrite, confidence, start)
+        write_jobs(jobs, output, fn, description, folder, overwrite, confidence, start, depth, raw)
     else:
         write_jobs_on_cluster(cluster, jobs, output, task, overwrite, confidence)
 
 
-def _check_confidence_output(confidence: Path, output: Path) -> None:
-    """The confidence output is neither OUTPUT nor inside it, nor holds it."""
+def _check_confidence_output(confidence: Path, output: Path, what: str = "confidence") -> None:
+    """The confidence (or depth: ``what``) output is neither OUTPUT nor inside it, nor holds
+    it."""
     first, second = normalised(confidence).resolve(), normalised(output).resolve()
     if first == second or first in second.parents or second in first.parents:
         raise file_error(
             confidence,
-            f"is, holds or lies inside OUTPUT {output}; give the confidence its own path",
+            f"is, holds or lies inside {output}; give the {what} its own path",
         )
+
+
+def _depth_suffix(depth: Path, folder: bool, depth_format: str | None) -> str:
+    """The suffix of the depth files: a tree's from ``depth_format`` (default ``.npy``), a
+    file's from its own name."""
+    if folder:
+        suffix = "." + (depth_format or "npy").lower().lstrip(".")
+    else:
+        if depth_format is not None:
+            raise file_error(depth, "--depth-format is for a tree; a file's suffix says it")
+        suffix = depth.suffix.lower()
+    if suffix not in DEPTH_SUFFIXES:
+        raise file_error(
+            depth,
+            f"depth is written as .npy (float32 metres) or .png (uint16 millimetres), not "
+            f"{suffix or 'a file without suffix'}; give one of those",
+        )
+    return suffix
+
+
+def _check_calibrations(jobs: list[Job]) -> None:
+    """Refuse, before any work, a frame without a calibration file or one that lacks what
+    depth needs (each file read once)."""
+    for job in jobs:
+        if job.calibration is None:
+            raise file_error(
+                str(job.disparity or job.rgb),
+                "--depth: this frame has no calibration (a Cityscapes camera/ JSON, a KITTI "
+                "calib_cam_to_cam.txt or calib/ file, a Middlebury calib.txt); add it, or drop "
+                "--depth",
+            )
+    for path in sorted({job.calibration for job in jobs if job.calibration is not None}):
+        read_calibration(path)
 
 
 def fill_tree(
@@ -229,9 +277,26 @@ def fill_tree(
     confidence_table: str | Path | None = None,
     gated: bool = False,
     confidence_level: float | None = None,
+    format: str | None = None,
+    maps: str | None = None,
+    depth: str | Path | None = None,
+    depth_format: str | None = None,
+    calibration: str | Path | None = None,
 ) -> Report:
-    """Fill the holes of one disparity PNG (``rgb``, ``right``: its views) or of every frame
-    of a Cityscapes tree into ``output``, as ``depthloop fill`` does.
+    """Fill the holes of one disparity map (``rgb``, ``right``: its views) or of every frame
+    of a tree into ``output``, as ``depthloop fill`` does; the output keeps the input's
+    format and layout (docs/formats.md).
+
+    Inputs: a Cityscapes tree (``leftImg8bit/``, ``disparity/``, ``rightImg8bit/``), a KITTI
+    tree (``image_2/``, ``image_3/``, ``disp_occ_0/`` or ``disp_noc_0/``, or ``maps``: the
+    folder of the user's maps), a Middlebury scene folder or a folder of them (``im0.png``,
+    ``im1.png``, ``disp0.pfm`` or ``maps``: the map file's name), told apart by their layout;
+    or one file: a Cityscapes PNG, a KITTI PNG (``format="kitti"``), a PFM or a ``.npy`` map,
+    told by its suffix or by ``format`` (``depthloop.io.formats.FORMAT_NAMES``).
+    ``depth``: also write each frame's metric depth there (a file for one map, a folder for a
+    tree, ``depth_format`` ``npy`` (float32 m) or ``png`` (uint16 mm)), from the frame's own
+    calibration (a tree's camera JSON, KITTI calib file or Middlebury calib.txt; one file's
+    ``calibration``).
 
     ``method`` is a classical fill or ``guided`` / ``completion`` / ``loop`` (the pipeline's
     checkpoint); ``model`` any guided, completion or loop checkpoint; default ``stereo_background``
@@ -244,11 +309,21 @@ def fill_tree(
     expects it to err less (``depthloop.learned.gated``). Measured pixels stay bit-exact.
     """
     input, output = Path(input), Path(output)
-    model, loop_model, rgb, right, confidence = (
+    model, loop_model, rgb, right, confidence, depth, calibration = (
         None if value is None else Path(value)
-        for value in (model, loop_model, rgb, right, confidence)
+        for value in (model, loop_model, rgb, right, confidence, depth, calibration)
     )
     folder = input.is_dir()
+    map_format = None if folder else file_format(input, format)
+    depth_suffix = None if depth is None else _depth_suffix(depth, folder, depth_format)
+    if depth is not None and cluster is not None:
+        raise file_error(depth, "--depth is written here, not on a cluster; drop --cluster")
+    if calibration is not None and (folder or depth is None):
+        raise file_error(
+            calibration,
+            "--calibration is the rig of one map's --depth; "
+            + ("a tree's frames have their own" if folder else "pass --depth OUT too"),
+        )
     if not folder and method is None and model is None and loop_model is None:
         if rgb is not None and right is None:
             raise file_error(
@@ -311,15 +386,21 @@ def fill_tree(
             "drop --right",
         )
     right_fix = WITHOUT_RIGHT_FIX if method is None and filler.name == DEFAULT_METHOD else ""
-    inputs = [input, checkpoint, rgb, right, table]
-    suffix = None if folder else ".png"
+    inputs = [input, checkpoint, rgb, right, table, calibration]
+    suffix = None if map_format is None else FORMATS[map_format].suffix
     if folder:
         for flag, value, kind in (("--rgb", rgb, "leftImg8bit"), ("--right", right, RIGHT_VIEWS)):
             if value is not None:
                 raise file_error(value, f"{flag} is for one disparity file; a tree has {kind}/")
         # a filler that reads the right view when there is one (guided) reads the tree's
-        reads = filler.needs_right or (filler.reads_right and has_right_views(input))
-        jobs = _tree_jobs(input, splits, shard, True, filler.needs_rgb, reads, right_fix)
+        reads = filler.needs_right or (filler.reads_right and tree_has_right_views(input))
+        jobs = _tree_jobs(
+            input, splits, shard, True, filler.needs_rgb, reads, right_fix, maps, depth_suffix
+        )
+        if format is not None and format != jobs[0].format:
+            raise file_error(
+                input, f"this tree's maps are {jobs[0].format} maps; drop --format {format}"
+            )
     else:
         if not input.is_file():
             raise file_error(
@@ -334,11 +415,26 @@ def fill_tree(
                 input, f"the {filler.name} filler reads the right view; pass --right PATH"
             )
         _refuse_tree_options(input, shard, cluster)
-        jobs = [Job(input, rgb, Path(), right)]
+        if maps is not None:
+            raise file_error(input, "--maps names the maps of a tree; INPUT is one file")
+        if depth is not None and calibration is None:
+            raise file_error(
+                input,
+                "--depth: one map's depth needs its rig; pass --calibration PATH (a Cityscapes "
+                "camera JSON, a KITTI calib_cam_to_cam.txt, a Middlebury calib.txt)",
+            )
+        assert map_format is not None  # a file's format, told or given
+        jobs = [Job(input, rgb, Path(), right, map_format, calibration, depth)]
+    if depth is not None:
+        _check_calibrations(jobs)
     check_output(output, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
     if confidence is not None:
         _check_confidence_output(confidence, output)
         check_output(confidence, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
+    if depth is not None:
+        for other in filter(None, (output, confidence)):
+            _check_confidence_output(depth, other, "depth")
+        check_output(depth, inputs, overwrite=overwrite, folder=folder, suffix=depth_suffix)
     level_note = ""
     if table is not None and confidence is not None:  # the gate alone reads the fitted table
         # the table's fill: a classical fill's own, the default's for a guided filler
@@ -349,7 +445,7 @@ def fill_tree(
             name = GATE_DEFAULT[jobs[0].right is not None]
         level = confidence_level
         if level is None:
-            measured, why_not = _input_level(table, name, jobs, input, folder, splits)
+            measured, why_not = _input_level(table, name, jobs, input, folder, splits, maps)
             level = 1.0 if measured is None else measured.level
             level_note = f"; {measured.describe(name) if measured else why_not}"
         else:
@@ -369,17 +465,153 @@ def fill_tree(
         cluster,
         confidence,
         filler.start,
+        depth,
     )
     written = f" and its confidence into {confidence}" if confidence else ""
+    written += f", metric depth into {depth}" if depth else ""
     fallback = ""
     if method is None and filler.name == DEFAULT_WITHOUT_RIGHT:
-        missing = f"INPUT has no {RIGHT_VIEWS}/" if folder else "no --right"
+        views = dict(zip(TREE_LAYOUTS, ("rightImg8bit/", "image_3/", "im1.png"), strict=True))
+        missing = f"INPUT has no {views[tree_layout(input)]}" if folder else "no --right"
         fallback = f" ({missing}: the default, {DEFAULT_METHOD}, reads the right views)"
     summary = (
         f"filled {len(jobs)} frame(s) with {filler.name} into {output}{written}{fallback}"
         f"{level_note}"
     )
     return Report(len(jobs), filler.name, output, summary)
+
+
+def measure_tree(
+    left: str | Path,
+    right: str | Path | None,
+    output: str | Path,
+    *,
+    matcher: str = "sgbm",
+    max_disparity: int = DEFAULT_MAX_DISPARITY,
+    method: str = DEFAULT_METHOD,
+    format: str | None = None,
+    raw: str | Path | None = None,
+    confidence: str | Path | None = None,
+    confidence_table: str | Path | None = None,
+    depth: str | Path | None = None,
+    depth_format: str | None = None,
+    calibration: str | Path | None = None,
+    splits: list[str] | None = None,
+    shard: str | None = None,
+    overwrite: bool = False,
+) -> Report:
+    """Measure disparity from stereo pairs, then fill its holes, as ``depthloop measure`` does.
+
+    Args:
+        left: the left view (8-bit RGB PNG) of one pair, or a tree of pairs (Cityscapes
+            ``leftImg8bit/`` + ``rightImg8bit/``, KITTI ``image_2/`` + ``image_3/``, Middlebury
+            scenes' ``im0.png`` + ``im1.png``).
+        right: the right view of the pair (None for a tree).
+        output: the map file for one pair (its format from ``format`` or its suffix: ``.png``
+            Cityscapes, ``.pfm``, ``.npy``), or a root receiving the tree's layout (Cityscapes
+            ``disparity/``, KITTI ``disp_0/``, Middlebury ``disp0.pfm`` per scene).
+        matcher: ``sgbm`` (the project's), ``bm`` (block matching) or ``sgbm8`` (8-path).
+        max_disparity: the search range, px, a multiple of 16.
+        method: the fill of the matcher's holes (default: the default fill, on the pair).
+        raw: also write the matcher's own map, holes and all, there (same layout and format).
+        confidence: also write the fill's confidence there (``fill_tree``'s; with
+            ``confidence_table``, default ``CONFIDENCE_TABLE``, at its calibrated level).
+        depth, depth_format, calibration: metric depth, as ``fill_tree`` writes it.
+        splits, shard, overwrite: as ``fill_tree``.
+
+    Returns:
+        The ``Report``: frames written, the fill, the output.
+
+    Raises:
+        DepthloopError: a bad option, a missing or unreadable view, views of different sizes,
+            an output that may not be written; nothing is written.
+    """
+    left, output = Path(left), Path(output)
+    right_view, raw_path, confidence_path, depth_path, calibration_path = (
+        None if value is None else Path(value)
+        for value in (right, raw, confidence, depth, calibration)
+    )
+    check_matcher(matcher, max_disparity)
+    if method not in CLASSICAL_FILLS:
+        raise DepthloopError(f"--method {method}: measure fills with a classical fill")
+    folder = left.is_dir()
+    depth_suffix = None if depth_path is None else _depth_suffix(depth_path, folder, depth_format)
+    recipe: tuple = (method, None)
+    if confidence_path is not None:
+        table = CONFIDENCE_TABLE if confidence_table is None else Path(confidence_table)
+        if not table.is_file():
+            raise file_error(
+                table,
+                "missing: --confidence reads the expected-error table calibrate_confidence "
+                "writes here; run dvc repro in the project, or pass --confidence-table PATH",
+            )
+        recipe = (method, None, "cpu", "nearest", None, "auto", table.resolve(), False)
+    elif confidence_table is not None:
+        raise file_error(Path(confidence_table), "given without --confidence; drop it")
+    inputs = [left, right_view, calibration_path]
+    if folder:
+        if right_view is not None:
+            raise file_error(right_view, "LEFT is a tree of pairs; give no RIGHT")
+        if calibration_path is not None:
+            raise file_error(calibration_path, "a tree's frames have their own calibration")
+        jobs = _tree_jobs(left, splits, shard, False, True, True, "", None, depth_suffix)
+        if format is not None and format != jobs[0].format:
+            raise file_error(
+                left, f"this tree's maps are written as {jobs[0].format}; drop --format"
+            )
+        suffix = None
+    else:
+        if right_view is None:
+            raise file_error(left, "is one view; give LEFT RIGHT OUTPUT, or a tree of pairs")
+        for view in (left, right_view):
+            if not view.is_file():
+                raise file_error(view, "missing; give the pair's left and right PNG views")
+        _refuse_tree_options(left, shard, None)
+        map_format = file_format(output, format) if format or output.suffix else None
+        if map_format is None:
+            raise file_error(output, "give the output map a suffix (.png, .pfm, .npy)")
+        suffix = FORMATS[map_format].suffix
+        if depth_path is not None and calibration_path is None:
+            raise file_error(left, "--depth: the pair's depth needs its rig; pass --calibration")
+        jobs = [Job(None, left, Path(), right_view, map_format, calibration_path, depth_path)]
+    if depth_path is not None:
+        _check_calibrations(jobs)
+    check_output(output, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
+    for flag, side in (("confidence", confidence_path), ("raw", raw_path), ("depth", depth_path)):
+        if side is None:
+            continue
+        for other in filter(None, (output, confidence_path, raw_path)):
+            if other is not side:
+                _check_confidence_output(side, other, flag)
+        side_suffix = depth_suffix if side is depth_path else suffix
+        check_output(side, inputs, overwrite=overwrite, folder=folder, suffix=side_suffix)
+    start, finish = measure_parts(matcher, max_disparity, *recipe)
+    write_jobs(
+        jobs,
+        output,
+        finish,
+        "measure",
+        folder,
+        overwrite,
+        confidence_path,
+        start,
+        depth_path,
+        raw_path,
+    )
+    extras = [
+        f"{what} into {path}"
+        for what, path in (
+            ("the matcher's map", raw_path),
+            ("confidence", confidence_path),
+            ("depth", depth_path),
+        )
+        if path is not None
+    ]
+    summary = (
+        f"measured {len(jobs)} pair(s) with {matcher} over {max_disparity} px, filled with "
+        f"{method}, into {output}" + "".join(f", {extra}" for extra in extras)
+    )
+    return Report(len(jobs), method, output, summary)
 
 
 def _input_level(
@@ -389,6 +621,7 @@ def _input_level(
     input: Path,
     folder: bool,
     splits: list[str] | None,
+    maps: str | None = None,
 ) -> tuple[Level | None, str]:
     """The level (``depthloop.fill.level``) of fill ``name`` of ``table`` on up to
     ``LEVEL_FRAMES`` of the input's frames (``sampled``; a tree's whole, not its shard's),
@@ -407,7 +640,7 @@ def _input_level(
         # the whole tree's frames, whatever the shard (every shard states the same level),
         # with their left views (a fill of the map alone reads none, its level does)
         try:
-            jobs = _tree_jobs(input, splits, None, True, True, jobs[0].right is not None)
+            jobs = _tree_jobs(input, splits, None, True, True, jobs[0].right is not None, maps=maps)
         except DepthloopError as error:  # e.g. no leftImg8bit/: named, the fill goes on
             return None, f"{calibrated}: {error}"
     if jobs[0].rgb is None:

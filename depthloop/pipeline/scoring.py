@@ -12,19 +12,20 @@ from depthloop.io.cityscapes import Camera, Frame, decode_disparity, frame_path,
 SCORED_SPLIT = "test"  # metrics are computed on held-out frames only
 # the paper's Table 2, a row per iteration plus the completion row, as plain `dvc metrics show`
 # prints it (one file per row, these fields only, so it fits 160 columns): Eq. 3 against the
-# model's own target, Eq. 4, Eq. 3 on measured pixels only, and the error on the hole pixels
-# against ground truth. Every other score of the stage goes to its scores file.
+# model's own target, Eq. 4, Eq. 3 on measured pixels only, the error on the hole pixels
+# against ground truth, and the field's delta < 1.25 in metres. Every other score of the stage
+# goes to its scores file.
 TABLE_FIELDS = (
     "accuracy",
     "corrected_pixels",
     "measured_accuracy",
     "hole_mae_px",
     "hole_bad1_pct",
-    "band_hole_mae_px",
     "delta1",
 )
-# the completion row adds the paper's speed claim: its ms/frame against predict + fill
-COMPLETION_TIMING = ("ms_per_frame", "predict_fill_ms_per_frame")
+# the completion row adds the paper's speed claim, its ms/frame against predict + fill: row
+# field -> the scores' field (a shorter name, so the table stays within 160 columns)
+COMPLETION_TIMING = {"ms_per_frame": "ms_per_frame", "predict_fill_ms": "predict_fill_ms_per_frame"}
 
 
 def score_inputs(
@@ -56,6 +57,8 @@ def score_inputs(
     )
 
 
-def table_row(scores: dict, fields: tuple[str, ...] = TABLE_FIELDS) -> dict:
-    """The Table 2 row of a stage's ``scores``: ``fields`` only, in that order."""
-    return {field: scores[field] for field in fields}
+def table_row(scores: dict, timing: dict[str, str] | None = None) -> dict:
+    """The Table 2 row of a stage's ``scores``: ``TABLE_FIELDS``, then ``timing``'s fields
+    (row field -> scores field) where given."""
+    row = {field: scores[field] for field in TABLE_FIELDS}
+    return row | {field: scores[source] for field, source in (timing or {}).items()}

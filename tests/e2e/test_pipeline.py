@@ -31,8 +31,8 @@ def test_plain_metrics_show_prints_table_2_readably(repro):
     lines = run(["dvc", "metrics", "show"], repro).stdout.splitlines()
     assert max(len(line) for line in lines) <= SCREEN_COLUMNS, "\n".join(lines)
     paths = [line.split()[0] for line in lines[1:]]
-    assert paths == ["metrics/completion.json", "metrics/iter_1.json", "metrics/iter_2.json"]
-    assert lines[0].split() == ["Path", *TABLE_FIELDS, *COMPLETION_TIMING]
+    assert paths == ["metrics/iter_1.json", "metrics/iter_2.json", "metrics/completion.json"]
+    assert sorted(lines[0].split()) == sorted(["Path", *TABLE_FIELDS, *COMPLETION_TIMING])
     shown = json.loads(run(["dvc", "metrics", "show", "--json"], repro).stdout)
     rows = {path: entry["data"] for path, entry in next(iter(shown.values()))["data"].items()}
     for k in (1, 2):
@@ -42,7 +42,8 @@ def test_plain_metrics_show_prints_table_2_readably(repro):
         scores = json.loads((repro / f"metrics/scores/iter_{k}.json").read_text())
         assert scores["k"] == k and scores["frames"] == 3
         assert all(scores[field] == row[field] for field in TABLE_FIELDS)  # the same numbers
-    assert rows["metrics/completion.json"]["ms_per_frame"] > 0.0
+    completion = rows["metrics/completion.json"]
+    assert completion["ms_per_frame"] > 0.0 and completion["predict_fill_ms"] > 0.0
 
 
 def test_every_set_is_one_command_away(repro):

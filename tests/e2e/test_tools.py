@@ -134,3 +134,19 @@ def test_scale_small_files_runs_dvc_on_a_tiny_folder(tmp_path, monkeypatch, caps
     result = json.loads(capsys.readouterr().out)
     assert result["files"] == 2 and result["status_clean"] and result["status_saw_change"]
     assert result["status_clean_after_commit"]
+
+
+def test_each_formats_floor_writes_its_maps_back_in_its_format(tmp_path, monkeypatch):
+    from tools import native
+
+    monkeypatch.chdir(ROOT)
+    frames = native.source_frames(2, tmp_path, tmp_path)
+    for name, (_, _, maps) in native.FORMAT_TREES.items():
+        tree = tmp_path / name
+        native.write_format_tree(tree, frames, (64, 32), name)
+        native.copy_through_command_io(tree, tmp_path / f"out_{name}", maps=maps)
+        written = sorted(tree.glob(f"{maps}/*.png" if name == "kitti" else f"*/{maps}"))
+        assert len(written) == 2, name
+        for path in written:
+            copy = tmp_path / f"out_{name}" / path.relative_to(tree)
+            assert copy.read_bytes() == path.read_bytes(), path  # the same encoder: bit-exact

@@ -453,3 +453,15 @@ def test_groups_score_each_city_on_its_own_frames(tree, tmp_path):
             assert group[key] == pytest.approx(alone[name][key]), (name, key)
     assert "hole_mae_top50_px" in metrics["groups"]["othertown"]["guided_gt"]
     assert "groups" not in alone
+
+
+def test_table_row_holds_the_table_fields_and_the_completion_timing_under_short_names():
+    from depthloop.pipeline.scoring import COMPLETION_TIMING, TABLE_FIELDS, table_row
+
+    scores = {field: float(i) for i, field in enumerate(TABLE_FIELDS)} | {"absrel": 9.0}
+    assert table_row(scores) == {field: float(i) for i, field in enumerate(TABLE_FIELDS)}
+    timed = table_row(
+        scores | {"ms_per_frame": 7.0, "predict_fill_ms_per_frame": 30.0}, COMPLETION_TIMING
+    )
+    assert timed["ms_per_frame"] == 7.0 and timed["predict_fill_ms"] == 30.0
+    assert "absrel" not in timed  # every other score stays in the scores file
