@@ -124,7 +124,18 @@ USES = {
     "completion": "the paper's completion network: one pass, fast",
     "loop_final": "the paper's loop, K predict + fill rounds",
 }
-LEARNED_USE = "learned, opt in (experiments/guided/dvc.yaml); `--method guided`"
+LEARNED_CHECKPOINT = "experiments/guided/models/{}.pt"  # the learned pipeline's, by name
+
+
+def learned_use(name: str) -> str:
+    """How to fill with the learned row ``name`` (``guided_<model>`` or ``gated_<model>``)."""
+    way, _, model = name.partition("_")
+    option = f"`--model {LEARNED_CHECKPOINT.format(model)}`" + (
+        " `--gated`" if way == "gated" else ""
+    )
+    return f"learned, opt in (experiments/guided/dvc.yaml): {option}"
+
+
 CHOICE_ROWS = 8
 
 
@@ -160,7 +171,7 @@ def choice_table(metrics: Path, learned: Path | None = None) -> str:
     table = [
         [
             f"`{name}`",
-            USES.get(name, LEARNED_USE),
+            USES.get(name) or learned_use(name),
             *[rows.get(name, {}).get("hole_mae_px") for rows in sets.values()],
             real.get(name, {}).get("ms_per_frame"),
         ]

@@ -63,7 +63,7 @@ def test_every_set_is_one_command_away(repro):
     assert real["frames"] == 6  # 2 pairs, 3 matchers
     cities = ["middlebury", "middlebury_bm15", "middlebury_sgbm_hh9"]  # one per matcher
     assert list(real["groups"]) == cities
-    plots = json.loads(run(["dvc", "plots", "show", "--json"], repro).stdout)
+    plots = json.loads(run(["dvc", "plots", "show", "--json"], repro).stdout)["data"]
     for name in SETS:
         assert f"metrics/hole_mae/{name}.csv" in plots, sorted(plots)
     assert (repro / "metrics/train/iter_2.tsv").read_text().startswith("epoch\t")
@@ -72,7 +72,8 @@ def test_every_set_is_one_command_away(repro):
 
 
 def test_second_repro_runs_nothing(repro):
-    status = run(["dvc", "status"], repro).stdout
+    # the default pipeline's status: plain `dvc status` lists the learned one's stages too
+    status = run(["dvc", "status", "dvc.yaml"], repro).stdout
     assert "up to date" in status, status
     assert "Running stage" not in run(["dvc", "repro"], repro).stdout
 
@@ -80,7 +81,8 @@ def test_second_repro_runs_nothing(repro):
 def test_the_learned_pipeline_scores_its_rows_and_fills_with_its_checkpoint(reproduced_copy):
     project = reproduced_copy
     out = run(["dvc", "repro", LEARNED_PIPELINE], project).stdout
-    assert "Running stage 'train_guided@gt'" in out and "Running stage 'prepare'" not in out
+    stage = f"Running stage '{LEARNED_PIPELINE}:train_guided@gt'"  # DVC names it by its file
+    assert stage in out and "Running stage 'prepare'" not in out
     for name in SETS:
         scores = json.loads((project / f"experiments/guided/metrics/{name}.json").read_text())
         assert set(scores) >= LEARNED_METHODS, name

@@ -25,7 +25,8 @@ def file_hashes(project: Path) -> dict[str, str]:
 
 def test_push_then_pull_into_a_fresh_clone(reproduced_copy, tmp_path):
     project = reproduced_copy  # the shrunk pipeline after dvc repro, copied
-    assert "up to date" in run(["dvc", "status"], project).stdout  # the copy needs no rerun
+    # the copy needs no rerun (the default pipeline: the learned one has not run)
+    assert "up to date" in run(["dvc", "status", "dvc.yaml"], project).stdout
     run(["dvc", "remote", "add", "-d", "local", str(tmp_path / "remote")], project)
     run(["dvc", "push"], project)
     run(["git", "config", "user.email", "ci@depthloop.invalid"], project)
@@ -44,7 +45,7 @@ def test_push_then_pull_into_a_fresh_clone(reproduced_copy, tmp_path):
     assert {"models/unet_1.pt", "models/completion.pt"} <= set(origin_files)
     assert any(name.startswith("data/gen_1/") for name in origin_files)
     assert file_hashes(clone) == origin_files
-    status = run(["dvc", "status"], clone).stdout
+    status = run(["dvc", "status", "dvc.yaml"], clone).stdout
     assert "Data and pipelines are up to date." in status, status
     assert "Running stage" not in run(["dvc", "repro"], clone).stdout
-    assert "in sync" in run(["dvc", "status", "--cloud"], clone).stdout
+    assert "in sync" in run(["dvc", "status", "--cloud", "dvc.yaml"], clone).stdout
