@@ -5,7 +5,8 @@ run step by step in one shell, in a clone of the repository at HEAD with a new v
 ``dvc repro`` step runs under ``tools.pipeline_times`` (``--force`` with ``--every-stage``:
 every stage runs, as on a machine whose models differ from ``dvc.lock``'s). The clone's
 ``dvc.lock`` and metrics are the run's results; ``--out`` writes the times as JSON
-(``metrics/fresh_clone.json``: the README's times come from it).
+(``metrics/fresh_clone.json``: the README's times come from it). ``--commands first`` runs the
+first command only, ``second`` the second only, its times added to those ``--out`` holds.
 
     python -m tools.fresh_clone --work /tmp/fresh [--every-stage] [--out metrics/fresh_clone.json]
 """
@@ -67,7 +68,7 @@ def main() -> None:
     parser.add_argument("--work", type=Path, required=True, help="an empty folder for the clone")
     parser.add_argument("--out", type=Path, help="write the times as JSON here")
     parser.add_argument("--every-stage", action="store_true", help="dvc repro --force")
-    parser.add_argument("--skip-tests", action="store_true", help="the first command only")
+    parser.add_argument("--commands", choices=("both", "first", "second"), default="both")
     args = parser.parse_args()
     clone, log = args.work / "clone", args.work / "fresh_clone.log"
     args.work.mkdir(parents=True, exist_ok=True)
@@ -77,12 +78,17 @@ def main() -> None:
     ).stdout.strip()
     load = os.getloadavg()[0]
     first, second = readme_commands()
-    started = time.monotonic()
-    report: dict = {"commit": commit, "cores": os.cpu_count(), "load_average_at_start": load}
-    report["first_command"] = run_steps(clone, first, args.every_stage, log)
-    report["first_command_s"] = round(time.monotonic() - started, 1)
-    report["every_stage"] = args.every_stage
-    if not args.skip_tests:
+    report: dict = {}
+    if args.commands == "second" and args.out is not None and args.out.is_file():
+        report = json.loads(args.out.read_text())  # the first command's run, kept
+    if args.commands != "second":
+        started = time.monotonic()
+        report |= {"commit": commit, "cores": os.cpu_count(), "load_average_at_start": load}
+        report["first_command"] = run_steps(clone, first, args.every_stage, log)
+        report["first_command_s"] = round(time.monotonic() - started, 1)
+        report["every_stage"] = args.every_stage
+    if args.commands != "first":
+        report["second_command_commit"] = commit
         started = time.monotonic()
         report["second_command"] = run_steps(clone, second, False, log)
         report["second_command_s"] = round(time.monotonic() - started, 1)

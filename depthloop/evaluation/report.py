@@ -496,7 +496,8 @@ def times_text(metrics: Path) -> str:
     )
     if "pytest_s" in times:
         text += (
-            f" The second took {times['second_command_s'] / 60:.1f} minutes, pytest "
+            f" The second, from a fresh clone of {times['second_command_commit']}, took "
+            f"{times['second_command_s'] / 60:.1f} minutes, pytest "
             f"{times['pytest_s'] / 60:.1f} of them for {times['tests_passed']} tests."
         )
     return text

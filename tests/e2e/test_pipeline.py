@@ -91,3 +91,18 @@ def test_the_learned_pipeline_scores_its_rows_and_fills_with_its_checkpoint(repr
     assert "up to date" in run(["dvc", "status", LEARNED_PIPELINE], project).stdout
     filled = run(["depthloop", "fill", "data/real", "filled", "--method", "guided"], project)
     assert "with guided into filled" in filled.stdout, filled.stdout
+
+
+def test_metrics_diff_shows_what_moved_between_two_commits(reproduced_copy):
+    project = reproduced_copy
+    run(["git", "config", "user.email", "ci@depthloop.invalid"], project)
+    run(["git", "config", "user.name", "depthloop CI"], project)
+    run(["git", "add", "-A"], project)  # this test's own repository: everything is meant
+    run(["git", "commit", "-q", "-m", "shrunk pipeline"], project)
+    row = json.loads((project / "metrics/iter_2.json").read_text())
+    row["accuracy"] += 1.5
+    (project / "metrics/iter_2.json").write_text(json.dumps(row))
+    lines = run(["dvc", "metrics", "diff"], project).stdout.splitlines()
+    moved = [line.split() for line in lines if line.startswith("metrics/iter_2.json")]
+    assert [cells[1] for cells in moved] == ["accuracy"]  # only what moved
+    assert float(moved[0][-1]) == pytest.approx(1.5, abs=1e-3)

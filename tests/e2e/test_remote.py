@@ -28,7 +28,9 @@ def test_push_then_pull_into_a_fresh_clone(reproduced_copy, tmp_path):
     # the copy needs no rerun (the default pipeline: the learned one has not run)
     assert "up to date" in run(["dvc", "status", "dvc.yaml"], project).stdout
     run(["dvc", "remote", "add", "-d", "local", str(tmp_path / "remote")], project)
-    run(["dvc", "push"], project)
+    # the default pipeline's outputs: the learned pipeline's have not been made, so a plain
+    # `dvc pull` would find nothing to check out for them
+    run(["dvc", "push", "dvc.yaml"], project)
     run(["git", "config", "user.email", "ci@depthloop.invalid"], project)
     run(["git", "config", "user.name", "depthloop CI"], project)
     run(["git", "add", "-A"], project)  # this test's own repository: everything is meant
@@ -40,7 +42,7 @@ def test_push_then_pull_into_a_fresh_clone(reproduced_copy, tmp_path):
     clone = tmp_path / "clone"
     run(["git", "clone", "-q", str(project), str(clone)], tmp_path)
     assert not (clone / "data" / "gen_1").exists()  # the data is not in git
-    run(["dvc", "pull"], clone)
+    run(["dvc", "pull", "dvc.yaml"], clone)
     origin_files = file_hashes(project)
     assert {"models/unet_1.pt", "models/completion.pt"} <= set(origin_files)
     assert any(name.startswith("data/gen_1/") for name in origin_files)
