@@ -26,7 +26,7 @@ import yaml
 
 from depthloop.cli import main as cli_main
 from depthloop.io.cityscapes import Frame, frame_path, read_disparity, write_png
-from depthloop.io.outputs import MARKER, TMP_PREFIX, atomic_dir
+from depthloop.io.outputs import MARKER, TMP_MARKER, TMP_PREFIX, atomic_dir, temporary_proof
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
 from tests.helpers import (
@@ -268,6 +268,7 @@ def test_sweep_keeps_a_live_temporary_and_removes_a_dead_ones(tmp_path):
     """In one process: flock locks conflict between open files, as between processes."""
     dead = tmp_path / f"{TMP_PREFIX}gen_1.deadbeef"
     (dead / "disparity").mkdir(parents=True)
+    (dead / TMP_MARKER).write_bytes(temporary_proof(dead.name))  # a killed writer's, proven
     with atomic_dir(tmp_path / "gen_1") as live:
         (live / "a.png").write_bytes(b"a")
         with atomic_dir(tmp_path / "gen_1") as other:
@@ -784,7 +785,8 @@ def test_output_left_aside_by_a_killed_run_is_put_back(work, tmp_path):
     written = snapshot(out)
     aside = work / f"{TMP_PREFIX}filled.deadbeef"
     out.rename(aside.with_name(aside.name + ".old"))
-    aside.with_name(aside.name + ".lock").write_bytes(b"")
+    lock = aside.with_name(aside.name + ".lock")
+    lock.write_bytes(temporary_proof(lock.name))
     result = Run(["fill", tree(work), out, "--method", "nearest"], work, tmp_path)
     assert result.wait() == 2, result.output
     assert "exists; pass --overwrite to replace it" in result.last_line

@@ -20,7 +20,7 @@ import torch
 
 from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import Frame, frame_path, read_disparity, write_png
-from depthloop.io.outputs import LOCK_SUFFIX, TMP_MARKER, TMP_PREFIX
+from depthloop.io.outputs import LOCK_SUFFIX, TMP_MARKER, TMP_PREFIX, temporary_proof
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
 from depthloop.pipeline.frame_jobs import Job
@@ -213,17 +213,18 @@ def test_a_users_file_named_like_a_temporary_survives_a_single_file_fill(work, t
 
 
 def test_what_a_killed_run_left_is_still_swept(work, tmp_path):
-    """The sweep's proofs: a temporary folder with its marker (a lock or none), a temporary
-    file beside its free lock."""
+    """The sweep's proofs: a temporary folder with its marker holding its proof (a lock or
+    none), a temporary file beside its free lock holding its proof."""
     folder = work / "d"
     folder.mkdir()
     marked = folder / f"{TMP_PREFIX}results.deadbeef"
     (marked / "disparity").mkdir(parents=True)
-    (marked / TMP_MARKER).write_text("")
+    (marked / TMP_MARKER).write_bytes(temporary_proof(marked.name))
     (marked / "disparity" / "half.png").write_bytes(b"half a frame")
     locked = folder / f"{TMP_PREFIX}one.deadbeef.png"
     locked.write_bytes(b"half a frame")
-    locked.with_name(locked.name + LOCK_SUFFIX).write_bytes(b"")
+    lock = locked.with_name(locked.name + LOCK_SUFFIX)
+    lock.write_bytes(temporary_proof(lock.name))
     for out in (folder / "results", folder / "one.png"):
         source = tree(work) if out.suffix == "" else one_frame(work)[0]
         assert Run(["fill", source, out, "--method", "nearest"], work, tmp_path).wait() == 0

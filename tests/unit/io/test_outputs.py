@@ -12,22 +12,22 @@ from depthloop.io.outputs import TMP_MARKER, atomic_dirs, atomic_files, may_swee
 
 
 @pytest.mark.parametrize(
-    ("is_dir", "beside_lock", "marker", "files", "swept", "why"),
+    ("is_dir", "beside_lock", "proven", "empty", "swept", "why"),
     [
-        (False, True, False, True, True, "a file beside its free lock: a killed writer's"),
-        (False, False, False, True, False, "a bare .tmp-NAME.XXXXXXXX.png: may be anyone's"),
-        (True, True, True, True, True, "a folder holding the marker"),
-        (True, False, True, True, True, "the marker proves it without a lock"),
-        (True, True, False, False, True, "no file in it: nothing to lose"),
-        (True, False, False, False, True, "no file in it, no lock: nothing to lose"),
-        (True, False, False, True, False, "a user's .tmp-results.mydata01/notes.txt"),
-        (True, True, False, True, False, "files but no marker, even beside a free lock"),
+        (False, True, False, False, True, "a file beside its proven free lock: a killed writer's"),
+        (False, False, False, False, False, "a bare .tmp-NAME.XXXXXXXX.png: may be anyone's"),
+        (True, True, True, False, True, "a folder holding its proof"),
+        (True, False, True, False, True, "its proof proves it without a lock"),
+        (True, True, False, True, True, "empty beside its proven lock: killed before its marker"),
+        (True, False, False, True, False, "a user's empty .tmp-results.emptyd01/"),
+        (True, False, False, False, False, "a user's .tmp-results.mydata01/notes.txt"),
+        (True, True, False, False, False, "entries but no proof, even beside a proven free lock"),
     ],
 )
 def test_the_sweep_removes_only_provable_temporaries(
-    is_dir, beside_lock, marker, files, swept, why
+    is_dir, beside_lock, proven, empty, swept, why
 ):
-    assert may_sweep(is_dir, beside_lock, marker, files) == swept, why
+    assert may_sweep(is_dir, beside_lock, proven, empty) == swept, why
 
 
 def _fail_commit_of(monkeypatch, name: str) -> None:
