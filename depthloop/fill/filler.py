@@ -20,7 +20,7 @@ from typing import NamedTuple, cast
 import numpy as np
 import torch
 
-from depthloop.classical import BASELINES, GUIDED_BASELINES
+from depthloop.classical import BASELINES, GUIDED_BASELINES, fill_background
 from depthloop.device import pick_device
 from depthloop.errors import DepthloopError, file_error
 from depthloop.fill.confidence import (
@@ -33,7 +33,12 @@ from depthloop.fill.gated import GATE_DEFAULT, table_finish, table_prepare
 from depthloop.fill.guided import guided_finish, guided_prepare
 from depthloop.fill.inference import fill_native, needs_rgb
 from depthloop.fill.runtime import NetworkRunner
-from depthloop.fill.stereo import STEREO_COMPLETIONS, STEREO_FILLS, remeasure_band
+from depthloop.fill.stereo import (
+    STEREO_COMPLETIONS,
+    STEREO_FILLS,
+    remeasure_band,
+    views_disagree,
+)
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
@@ -47,6 +52,8 @@ from depthloop.network.guided_encoding import confidence_from_scale
 FILLER_KINDS = (GUIDED_KIND, COMPLETION_KIND, LOOP_KIND)  # checkpoints ``load_filler`` accepts
 CLASSICAL_FILLS = (*BASELINES, *GUIDED_BASELINES, *STEREO_FILLS)  # ``classical_filler``'s names
 CONFIDENCE_MAX_CODE = 65535  # confidence PNG: uint16 code = round(confidence * 65535)
+# what a stereo fill falls back to where its views disagree: the best fill of the map alone
+MAP_ALONE_FILL = "background"
 
 
 @dataclass(frozen=True)
@@ -56,6 +63,9 @@ class FilledFrame:
     disparity: np.ndarray  # uint16 codes (H, W); measured pixels exactly as in the input
     # float32 (H, W) in (0, 1]: 1 / (1 + b), b the expected |error| in px; 1 at measured pixels
     confidence: np.ndarray | None = None
+    # what the command says about this frame, one warning line each (e.g. that its right view
+    # was not trusted and the frame was filled from the map alone)
+    notes: tuple[str, ...] = ()
 
 
 def encode_confidence(confidence: np.ndarray) -> np.ndarray:
@@ -128,11 +138,18 @@ class Filler:
         """``run`` on unchecked inputs (a pipeline that checked them): codes, or (codes,
         confidence) when ``gives_confidence``."""
         inputs = self.inputs(disparity, rgb, right)
-        return self.run(*(inputs if self.prepare is None else self.prepare(*inputs)))
+        result = self.run(*(inputs if self.prepare is None else self.prepare(*inputs)))
+        if isinstance(result, FilledFrame):  # a run with notes on the frame: without them
+            return (
+                (result.disparity, result.confidence) if self.gives_confidence else result.disparity
+            )
+        return result
 
     def finish(self, prepared: tuple) -> FilledFrame:
         """The filled frame from what ``start`` returned."""
         result = self.run(*prepared)
+        if isinstance(result, FilledFrame):  # a run with notes on the frame
+            return result
         if self.gives_confidence:
             codes, confidence = cast(tuple[np.ndarray, np.ndarray], result)
             return FilledFrame(codes, confidence)
@@ -261,6 +278,8 @@ class ClassicalParts(NamedTuple):
     features: HoleFeatures  # ``hole_features`` of the map the fill completes
     remeasured: np.ndarray | None  # bool: matched again from the right view; None: map alone
     nearby_surface: np.ndarray | None  # bool: took another surface nearby; None: map alone
+    # why a stereo fill filled from the map alone (``views_disagree``); None: as named
+    distrusted: str | None = None
 
 
 def classical_parts(
@@ -271,9 +290,14 @@ def classical_parts(
     right: np.ndarray | None,
 ) -> ClassicalParts:
     """The classical fill ``name`` of ``disparity`` / ``valid`` (float32 px, bool) with what its
-    confidence reads."""
+    confidence reads; a stereo fill whose views disagree (``views_disagree``) is the background
+    fill of the map alone, and says why."""
     if name in STEREO_FILLS:
         assert rgb is not None and right is not None, f"{name} reads both views"
+        distrusted = views_disagree(disparity, valid, rgb, right)
+        if distrusted is not None:
+            filled = fill_background(disparity, valid)
+            return ClassicalParts(filled, hole_features(disparity, valid), None, None, distrusted)
         # the band matched again, then the fill of the rest: its confidence bins the holes of
         # the re-measured map
         remeasured, remeasured_valid = remeasure_band(disparity, valid, rgb, right)
@@ -301,19 +325,25 @@ def classical_fill(
     return BASELINES[name](disparity, valid)
 
 
-def _confident_classical(name: str, table: ConfidenceTable) -> Callable[..., tuple]:
+def _confident_classical(name: str, table: ConfidenceTable) -> Callable[..., FilledFrame]:
     """``run`` of the classical fill ``name`` with its confidence from ``table``."""
 
     def run(
         codes: np.ndarray, rgb: np.ndarray | None = None, right: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
+    ) -> FilledFrame:
         disparity, valid = decode_disparity(codes)
         parts = classical_parts(name, disparity, valid, rgb, right)
+        # a stereo fill of the map alone states the background fill's errors, where the table
+        # holds them
+        fitted = name
+        if parts.distrusted is not None and MAP_ALONE_FILL in table.fills:
+            fitted = MAP_ALONE_FILL
         expected = table.expected_error(
-            name, parts.features, parts.remeasured, parts.nearby_surface
+            fitted, parts.features, parts.remeasured, parts.nearby_surface
         )
         confidence = np.where(valid, np.float32(1.0), confidence_from_scale(expected))
-        return encode_disparity(parts.filled), confidence.astype(np.float32)
+        notes = () if parts.distrusted is None else (parts.distrusted,)
+        return FilledFrame(encode_disparity(parts.filled), confidence.astype(np.float32), notes)
 
     return run
 
@@ -332,16 +362,28 @@ def classical_filler(name: str, confidence_table: ConfidenceTable | None = None)
             needs_right=name in STEREO_FILLS,
         )
     if name in STEREO_FILLS:
-        # ``STEREO_FILLS[name]`` in two halves: the band matched again (in a tree, in a thread
-        # of its own beside the reading of the next frame), then the fill of the rest
+        # ``STEREO_FILLS[name]`` in two halves: the views checked and the band matched again
+        # (in a tree, in a thread of its own beside the reading of the next frame), then the
+        # fill of the rest; a pair whose views disagree is filled from the map alone
         complete = STEREO_COMPLETIONS[name]
 
         def remeasure(codes: np.ndarray, rgb: np.ndarray, right: np.ndarray) -> tuple:
-            return (*remeasure_band(*decode_disparity(codes), rgb, right), rgb, right)
+            disparity, valid = decode_disparity(codes)
+            distrusted = views_disagree(disparity, valid, rgb, right)
+            if distrusted is not None:
+                return disparity, valid, rgb, right, distrusted
+            return (*remeasure_band(disparity, valid, rgb, right), rgb, right, None)
 
         def run_stereo(
-            disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray, right: np.ndarray
-        ) -> np.ndarray:
+            disparity: np.ndarray,
+            valid: np.ndarray,
+            rgb: np.ndarray,
+            right: np.ndarray,
+            distrusted: str | None,
+        ) -> np.ndarray | FilledFrame:
+            if distrusted is not None:
+                filled = encode_disparity(fill_background(disparity, valid))
+                return FilledFrame(filled, notes=(distrusted,))
             return encode_disparity(complete(disparity, valid, rgb, right)[0])
 
         return Filler(

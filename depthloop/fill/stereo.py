@@ -15,6 +15,11 @@ classical fill, as is a whole map smaller than the matcher's window. At the hole
 measurements the right view tells whether a surface behind both row neighbours (seen through a
 gap) or in front of both (a thin one the matcher lost) is there (``nearby_surface_at_holes``).
 
+Both steps trust the right view only where it is the left one's pair: ``views_disagree`` looks
+at the map's own measurements in the two views, and a pair they contradict (the views swapped,
+another frame's right view) is filled from the map alone (``fill_background``), with the
+reason, instead of from matches a wrong view would make.
+
 On the real frames of ``evaluate_real`` the band's hole error falls from 2.60 to 0.59 px with
 the band matched again, and the whole fill's to 0.61x the background fill's with both steps
 (README, Headline).
@@ -101,6 +106,33 @@ SURFACE_PATCH_PX = 1
 SURFACE_MIN_STEP_PX = 1.0  # a candidate less than this from the fill is the same surface
 # a patch pixel whose match falls outside the right image: the largest RGB difference
 OUTSIDE_COST = 3 * 255.0
+
+# The view check (``views_disagree``): at a measured pixel of a true pair, the right view at the
+# measured disparity matches the left patch better than a few pixels either side of it; with a
+# right view that is not the left one's pair that holds only by chance, and with the views
+# swapped the map's disparities fit the pair mirrored (negative). The shares below sit halfway
+# between what correct pairs (real and rendered, every matcher) and wrong ones give, far from
+# both.
+VIEW_CHECK_PIXELS = 4096  # measured pixels looked at, evenly spread over the map (raster order)
+# fewer measured pixels than this are too few to judge the views by: they are trusted
+VIEW_CHECK_MIN_PIXELS = 64
+# the other disparities tried: this far either side of the measured one, more than the cost
+# patch's own width, so a neighbouring match is not the measured one again
+VIEW_DECOY_SHIFT_PX = 4.0
+# the pair matches when the measured disparity beats both decoys at more than this share of
+# the looked-at pixels ...
+VIEW_MIN_AGREEMENT = 0.5
+# ... and it is swapped when, where disparities are at least the decoy shift, the mirrored
+# disparity matches better than the measured one at more than this share
+VIEW_MAX_MIRRORED = 0.5
+VIEWS_SWAPPED = (
+    "its map's disparities come out negative between its views (left and right swapped?): "
+    "filled from the map alone (the background fill); give the left view as the left one"
+)
+VIEWS_MISMATCHED = (
+    "its right view does not match its left one at the map's measurements (another frame's "
+    "view?): filled from the map alone (the background fill); give the frame's own right view"
+)
 
 
 def consistent_with_map(
@@ -299,6 +331,41 @@ def photometric_cost(
     return cost
 
 
+def views_disagree(
+    disparity: np.ndarray, valid: np.ndarray, left: np.ndarray, right: np.ndarray
+) -> str | None:
+    """Why the right view is not the left one's pair for the map ``disparity`` (float32 px) /
+    ``valid`` (bool), or None where it is, or where fewer than ``VIEW_CHECK_MIN_PIXELS``
+    pixels are measured (too few to tell).
+
+    At up to ``VIEW_CHECK_PIXELS`` measured pixels (evenly spread), the ``photometric_cost`` of
+    the measured disparity is compared with ``VIEW_DECOY_SHIFT_PX`` either side of it and, where
+    the disparity is at least that, with its mirror (the disparity negated): ``VIEWS_SWAPPED``
+    when the mirror wins at more than ``VIEW_MAX_MIRRORED`` of them and the measured disparity
+    beats its decoys at no more than ``VIEW_MIN_AGREEMENT``; ``VIEWS_MISMATCHED`` when only the
+    latter holds.
+    """
+    measured = np.flatnonzero(valid)
+    if measured.size < VIEW_CHECK_MIN_PIXELS:
+        return None
+    count = min(VIEW_CHECK_PIXELS, measured.size)
+    pixels = measured[np.linspace(0, measured.size - 1, count).astype(np.intp)]
+    values = disparity.ravel()[pixels].astype(np.float32)
+    cost = photometric_cost(left, right, pixels, values)
+    shift = np.float32(VIEW_DECOY_SHIFT_PX)
+    decoys = np.minimum(
+        photometric_cost(left, right, pixels, values - shift),
+        photometric_cost(left, right, pixels, values + shift),
+    )
+    if (cost < decoys).mean() > VIEW_MIN_AGREEMENT:
+        return None
+    far = values >= shift
+    mirrored = photometric_cost(left, right, pixels[far], -values[far])
+    if far.any() and (mirrored < cost[far]).mean() > VIEW_MAX_MIRRORED:
+        return VIEWS_SWAPPED
+    return VIEWS_MISMATCHED
+
+
 def nearby_surface_at_holes(
     disparity: np.ndarray,
     valid: np.ndarray,
@@ -365,7 +432,10 @@ def fill_stereo_background(
     """The default fill: the left-border band matched again (``remeasure_band``), then
     ``complete_stereo_background``. Measured pixels bit-exact, re-measured band pixels SGBM's
     disparity, every other hole the farther of its row neighbours, or another surface nearby
-    the right view shows (seen through a gap, or thin)."""
+    the right view shows (seen through a gap, or thin). Where ``views_disagree``, the
+    background fill of the map alone."""
+    if views_disagree(disparity, valid, left, right) is not None:
+        return fill_background(disparity, valid)
     remeasured = remeasure_band(disparity, valid, left, right)
     return complete_stereo_background(*remeasured, left, right)[0]
 

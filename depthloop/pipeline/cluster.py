@@ -41,7 +41,14 @@ from depthloop.fill.inference import predict_native
 from depthloop.io.cityscapes import encode_png
 from depthloop.io.outputs import TMP_MARKER
 from depthloop.network.checkpoint import LOOP_KIND, load_checkpoint
-from depthloop.pipeline.frame_jobs import FrameFunction, Job, read_inputs, write_tree
+from depthloop.pipeline.frame_jobs import (
+    FrameFunction,
+    Job,
+    frame_warnings,
+    read_inputs,
+    warn,
+    write_tree,
+)
 
 CLUSTER_EXTRA = "pip install 'depthloop[cluster]' (Dask distributed)"
 CONNECT_TIMEOUT_S = 30  # how long to wait for the scheduler before giving up
@@ -214,10 +221,10 @@ def write_inside(root: Path, relative: Path, data: bytes) -> None:
 
 def process_frame(
     task: WorkerTask, job: Job, root: Path, confidence_root: Path | None
-) -> Path | None:
+) -> Path | list[str]:
     """On a worker: write ``task``'s result for ``job`` to ``root / job.output`` (and its
     confidence under ``confidence_root``); return the job's map if it has no measured pixel
-    (nothing is written for it)."""
+    (nothing is written for it), else the frame's warnings (``frame_warnings``)."""
     with _running(root):
         _use_threads(task)
         function = _worker_function(task)
@@ -229,12 +236,13 @@ def process_frame(
         try:
             result: Any = function(*read_inputs(job))  # codes or a FilledFrame
         except NoMeasuredPixel:
+            assert job.disparity is not None, "only a disparity map lacks a measured pixel"
             return job.disparity
         write_inside(root, job.output, encode_png(getattr(result, "disparity", result)))
         if confidence_root is not None:
             confidence = encode_png(encode_confidence(result.confidence))
             write_inside(confidence_root, job.output, confidence)
-    return None
+    return frame_warnings(job, result)
 
 
 def checked_address(address: str) -> str:
@@ -336,13 +344,13 @@ def write_jobs_on_cluster(
     task: WorkerTask,
     replace: bool,
     confidence: Path | None = None,
-) -> None:
+) -> list[str]:
     """``write_jobs`` of a tree with each frame processed by a worker of the Dask scheduler at
-    ``address``; the output is byte for byte the local one."""
+    ``address``; the output is byte for byte the local one, the warnings the local ones."""
     sent_task = task_for_workers(task)
     sent_jobs = [job_for_workers(job) for job in jobs]
 
-    def process(tmp: Path, confidence_tmp: Path | None) -> list[Path]:
+    def process(tmp: Path, confidence_tmp: Path | None) -> tuple[list[Path], list[str]]:
         roots = [tmp.resolve(), *([] if confidence_tmp is None else [confidence_tmp.resolve()])]
         confidence_root = roots[1] if confidence_tmp is not None else None
         with connect(address) as client:
@@ -360,6 +368,8 @@ def write_jobs_on_cluster(
             except BaseException:
                 _drain(client, futures, roots)
                 raise
-            return [path for path in results if path is not None]
+            warnings = [line for result in results if isinstance(result, list) for line in result]
+            warn(warnings)
+            return [result for result in results if isinstance(result, Path)], warnings
 
-    write_tree(len(jobs), output, replace, confidence, process)
+    return write_tree(len(jobs), output, replace, confidence, process)

@@ -187,13 +187,13 @@ def _write(
     cluster: str | None,
     confidence: Path | None = None,
     start=None,
-) -> None:
+) -> list[str]:
     """``write_jobs`` here (``fn(start(...))`` when given ``start``), or on the Dask cluster at
-    ``cluster`` (``task`` rebuilds the whole frame function on each worker)."""
+    ``cluster`` (``task`` rebuilds the whole frame function on each worker): the frames'
+    warnings."""
     if cluster is None:
-        write_jobs(jobs, output, fn, description, folder, overwrite, confidence, start)
-    else:
-        write_jobs_on_cluster(cluster, jobs, output, task, overwrite, confidence)
+        return write_jobs(jobs, output, fn, description, folder, overwrite, confidence, start)
+    return write_jobs_on_cluster(cluster, jobs, output, task, overwrite, confidence)
 
 
 def _check_confidence_output(confidence: Path, output: Path) -> None:
@@ -351,7 +351,7 @@ def fill_tree(
             recipe = (*recipe, level)
             filler = make_filler(*recipe)
     task = WorkerTask(fill_function, recipe)
-    _write(
+    warnings = _write(
         jobs,
         output,
         task,
@@ -368,9 +368,10 @@ def fill_tree(
     if method is None and filler.name == DEFAULT_WITHOUT_RIGHT:
         missing = f"INPUT has no {RIGHT_VIEWS}/" if folder else "no --right"
         fallback = f" ({missing}: the default, {DEFAULT_METHOD}, reads the right views)"
+    warned = f"; {len(warnings)} warning(s) above, each naming its frame" if warnings else ""
     summary = (
         f"filled {len(jobs)} frame(s) with {filler.name} into {output}{written}{fallback}"
-        f"{level_note}"
+        f"{level_note}{warned}"
     )
     return Report(len(jobs), filler.name, output, summary)
 

@@ -105,6 +105,18 @@ def tree_jobs(
     ]
 
 
+def frame_warnings(job: Job, result: object) -> list[str]:
+    """The warning lines of one frame's result (a ``FilledFrame``'s ``notes``), each naming
+    the frame's map."""
+    return [f"{job.disparity}: {note}" for note in getattr(result, "notes", ())]
+
+
+def warn(lines: list[str]) -> None:
+    """Print each warning line on stderr, above a progress bar."""
+    for line in lines:
+        tqdm.write(f"depthloop: warning: {line}", file=sys.stderr)
+
+
 def write_jobs(
     jobs: list[Job],
     output: Path,
@@ -114,7 +126,7 @@ def write_jobs(
     replace: bool,
     confidence: Path | None = None,
     start: Callable[..., tuple] | None = None,
-) -> None:
+) -> list[str]:
     """Write ``fn(codes, rgb)`` of each job under the ``output`` folder, or of the one job to the
     ``output`` file, atomically: an error leaves no output. ``fn`` returns codes or a
     ``FilledFrame``; with ``confidence``, its confidence goes to the same relative path there.
@@ -123,11 +135,11 @@ def write_jobs(
     ``finish``).
     ``replace``: an existing output (for a folder, one depthloop wrote) may be replaced;
     otherwise the run fails and keeps it. A frame of a tree with no measured pixel is skipped:
-    the others are written, then ``Incomplete`` names the skipped ones."""
+    the others are written, then ``Incomplete`` names the skipped ones. Returns the frames'
+    warnings (``frame_warnings``), each printed as it comes."""
     if folder:
         process = functools.partial(write_pipelined, jobs, fn, description, start)
-        write_tree(len(jobs), output, replace, confidence, process)
-        return
+        return write_tree(len(jobs), output, replace, confidence, process)
     with atomic_files([output, *filter(None, [confidence])], replace=replace) as temporaries:
         tmp, confidence_tmp = temporaries[0], None if confidence is None else temporaries[1]
         (job,) = jobs
@@ -137,6 +149,9 @@ def write_jobs(
         except NoMeasuredPixel as error:
             raise file_error(str(job.disparity), f"{error}; give a map with measurements") from None
         write_frame(result, tmp, confidence_tmp)
+    warnings = frame_warnings(job, result)
+    warn(warnings)
+    return warnings
 
 
 def write_pipelined(
@@ -146,14 +161,15 @@ def write_pipelined(
     start: Callable[..., tuple] | None,
     tmp: Path,
     confidence_tmp: Path | None,
-) -> list[Path]:
+) -> tuple[list[Path], list[str]]:
     """Write ``fn`` of each job under ``tmp`` (its confidence under ``confidence_tmp``) while
     the next frames are read (and ``start``ed) and the last ones written; return the skipped
-    frames' maps."""
+    frames' maps and the frames' warnings (each printed as it comes)."""
 
     # a filler's ``start`` in a thread of its own, beside the reading of the next frames
     prepare = None if start is None else functools.partial(_started, start)
     skipped: list[Path] = []
+    warnings: list[str] = []
     try:
         with (
             BackgroundWriter() as writer,
@@ -169,6 +185,8 @@ def write_pipelined(
                     continue
                 finally:
                     progress.update()
+                warnings += frame_warnings(job, result)
+                warn(frame_warnings(job, result))
                 confidence_path = None if confidence_tmp is None else confidence_tmp / job.output
                 writer.submit(write_frame, result, tmp / job.output, confidence_path)
             writer.close()
@@ -176,7 +194,7 @@ def write_pipelined(
         # the error's line after the bar's, also when a stop signal cut the bar short
         sys.stderr.write("\n")
         raise
-    return skipped
+    return skipped, warnings
 
 
 def _started(start: Callable[..., tuple], inputs: tuple) -> tuple:
@@ -189,16 +207,16 @@ def write_tree(
     output: Path,
     replace: bool,
     confidence: Path | None,
-    process: Callable[[Path, Path | None], list[Path]],
-) -> None:
+    process: Callable[[Path, Path | None], tuple[list[Path], list[str]]],
+) -> list[str]:
     """Run ``process(tmp, confidence_tmp)`` (which writes ``count`` frames' results there and
-    returns the maps it skipped) into temporary folders, then commit them as ``output`` and
-    ``confidence`` together (``atomic_dirs``): an error, at any of the two commits too, leaves
-    both as they were."""
+    returns the maps it skipped and the frames' warnings) into temporary folders, then commit
+    them as ``output`` and ``confidence`` together (``atomic_dirs``): an error, at any of the
+    two commits too, leaves both as they were. Returns the warnings."""
     paths = [output, *filter(None, [confidence])]
     with atomic_dirs(paths, replace=replace, marker=True) as temporaries:
         tmp, confidence_tmp = temporaries[0], None if confidence is None else temporaries[1]
-        skipped = process(tmp, confidence_tmp)
+        skipped, warnings = process(tmp, confidence_tmp)
         expected = count - len(skipped)
         written = sum(1 for _ in tmp.rglob(f"*{SUFFIX['disparity']}"))
         if written != expected:  # never report a success that is not on disk
@@ -215,6 +233,7 @@ def write_tree(
             f"the other {expected} frame(s) were written to {output}; re-measure or remove "
             "those maps"
         )
+    return warnings
 
 
 def write_frame(result, path: Path, confidence_path: Path | None) -> None:

@@ -224,7 +224,7 @@ def stereo_pair():
 @pytest.mark.parametrize("name", list(STEREO_FILLS))
 def test_a_stereo_fills_parts_are_its_fill_and_its_matched_pixels(stereo_pair, name):
     disparity, valid, left, right = stereo_pair
-    filled, features, remeasured, seen = classical_parts(name, disparity, valid, left, right)
+    filled, features, remeasured, seen, _ = classical_parts(name, disparity, valid, left, right)
     np.testing.assert_array_equal(filled, STEREO_FILLS[name](disparity, valid, left, right))
     assert name in STEREO_COMPLETIONS and remeasured is not None
     assert seen is not None and not (seen & valid).any()
