@@ -11,6 +11,8 @@ import torch
 
 from depthloop.errors import DepthloopError, file_error
 from depthloop.io.outputs import atomic_file
+from depthloop.network.encodings import input_channels
+from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 
 # What a checkpoint holds; load_checkpoint refuses a file of another kind.
@@ -33,8 +35,24 @@ MODEL_ARG_BOUNDS = {
 }
 MAX_WIDEST = 2048  # channels of the deepest level, base_width * 2**depth
 MAX_INPUT_SIDE = 16384  # px, either side of input_size
-NOT_TRUSTED = "it is not a depthloop checkpoint and must not be trusted; re-run its train stage"
-DIVERGED = "training diverged; re-run its train stage with a smaller learning rate"
+# a checkpoint may be a user's own file (``fill --model``), not a stage's: the fix names both
+REWRITE = (
+    "give a checkpoint depthloop wrote (one of the pipeline's: re-run the stage that writes it)"
+)
+NOT_TRUSTED = f"it is not a whole depthloop checkpoint and must not be trusted; {REWRITE}"
+DIVERGED = "training diverged; re-run its training with a smaller learning rate"
+
+
+def kind_channels(kind: str, extra: dict[str, Any]) -> tuple[int, int] | None:
+    """(input, output) channels of a network of ``kind`` (a completion one's input with its
+    ``use_rgb``), or None for a kind this module does not know."""
+    if kind == LOOP_KIND:
+        return input_channels("rgb"), 1
+    if kind == COMPLETION_KIND:
+        return input_channels("completion", bool(extra.get("use_rgb", False))), 1
+    if kind == GUIDED_KIND:
+        return GUIDED_CHANNELS, GUIDED_OUTPUTS
+    return None
 
 
 @dataclass(frozen=True)
@@ -178,6 +196,22 @@ def _check_stored(checkpoint: dict) -> str | None:
     return None
 
 
+def _check_label(checkpoint: dict) -> str | None:
+    """What is wrong when a checkpoint's kind label does not match its network's channels
+    (e.g. guided weights labelled a completion network), or None."""
+    kind, model_args = checkpoint["kind"], checkpoint["model_args"]
+    extra = checkpoint.get("extra")
+    expected = kind_channels(kind, extra if isinstance(extra, dict) else {})
+    found = (model_args.get("in_channels", 1), model_args.get("out_channels", 1))
+    if expected is None or found == expected:
+        return None
+    return (
+        f"is labelled {kind!r}, but its network takes {found[0]} input channel(s) and gives "
+        f"{found[1]}, where a {kind!r} network takes {expected[0]} and gives {expected[1]}: its "
+        f"label does not match its weights; {REWRITE}"
+    )
+
+
 def load_checkpoint(
     path: str | Path, expected_kind: str, map_location: str | torch.device = "cpu"
 ) -> LoadedModel:
@@ -207,14 +241,14 @@ def load_checkpoint(
         )
     missing = [key for key in REQUIRED_KEYS if key not in checkpoint]
     if missing:
-        raise file_error(path, f"checkpoint lacks keys {missing}; re-run its train stage")
+        raise file_error(path, f"checkpoint lacks keys {missing}; {REWRITE}")
     if checkpoint["kind"] != expected_kind:
         raise file_error(
             path,
             f"is a {checkpoint['kind']!r}{KIND_MISMATCH}{expected_kind!r}; give a "
             f"{expected_kind!r} checkpoint (the train stage of that kind writes one)",
         )
-    problem = _check_stored(checkpoint)
+    problem = _check_stored(checkpoint) or _check_label(checkpoint)
     if problem is not None:
         raise file_error(path, problem)
     model_args = checkpoint["model_args"]
@@ -228,7 +262,7 @@ def load_checkpoint(
         model.load_state_dict(checkpoint["state_dict"])
     except (TypeError, ValueError, RuntimeError) as error:
         raise file_error(
-            path, f"weights do not match model_args {model_args}: {error}; re-run its train stage"
+            path, f"weights do not match model_args {model_args}: {error}; {REWRITE}"
         ) from error
     model.to(map_location).eval()
     width, height = checkpoint["input_size"]
