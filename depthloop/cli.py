@@ -12,13 +12,21 @@ appear complete or not at all.
 from __future__ import annotations
 
 import argparse
-import math
+import sys
+from collections.abc import Callable
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+from typing import TypeVar
 
 from depthloop.errors import run_stage
 from depthloop.fill.runtime import RUNTIMES
 from depthloop.io.cityscapes import SUFFIX
+from depthloop.pipeline.arguments import (
+    DEVICES,
+    RESIZE_MODES,
+    parse_positive_integer,
+    parse_positive_number,
+)
 from depthloop.pipeline.commands import (
     DEFAULT_METHOD,
     METHODS,
@@ -29,9 +37,13 @@ from depthloop.pipeline.commands import (
     predict_tree,
 )
 
+T = TypeVar("T")
+
 PROG = "depthloop"
 DESCRIPTION = "Fill disparity holes, predict disparity and export ONNX, at native resolution."
-RESIZE_MODES = ("nearest", "linear")
+# options whose value may start with "-" (a negative shard index): argparse would read it as
+# an option of its own; given as --FLAG=VALUE, the value reaches the library's own message
+VALUE_OPTIONS = ("--shard",)
 
 
 def package_version() -> str:
@@ -108,21 +120,35 @@ def _path(text: str) -> Path:
     return Path(text)
 
 
-def _positive(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
+def _argument_type(parse: Callable[[str], T]) -> Callable[[str], T]:
+    """An argparse type of the library's ``parse`` (``depthloop.pipeline.arguments``): its
+    message is the one the API raises for the same value."""
+
+    def parsed(text: str) -> T:
+        try:
+            return parse(text)
+        except ValueError as error:
+            raise argparse.ArgumentTypeError(str(error)) from None
+
+    return parsed
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
+_positive = _argument_type(parse_positive_integer)
+_positive_float = _argument_type(parse_positive_number)
+
+
+def _joined_values(argv: list[str]) -> list[str]:
+    """``argv`` with each ``VALUE_OPTIONS`` flag joined to its value (``--shard=-1/2``)."""
+    joined: list[str] = []
+    index = 0
+    while index < len(argv):
+        if argv[index] in VALUE_OPTIONS and index + 1 < len(argv):
+            joined.append(f"{argv[index]}={argv[index + 1]}")
+            index += 2
+            continue
+        joined.append(argv[index])
+        index += 1
+    return joined
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -137,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
             help=f"splits of a tree to process (default: every folder in {tree_kind}/)",
         )
         sub.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")
-        sub.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+        sub.add_argument("--device", choices=DEVICES, default="auto")
         sub.add_argument(
             "--shard",
             metavar="I/N",
@@ -282,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> None:
     """Run one ``depthloop`` command; a bad input exits 2 with ``depthloop: error: ...``."""
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_joined_values(sys.argv[1:] if argv is None else argv))
     run_stage(PROG, lambda: print(f"{PROG}: {args.run(args)}"))
 
 

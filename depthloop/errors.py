@@ -20,6 +20,10 @@ class DepthloopError(Exception):
     exit_code = EXIT_USER_ERROR
 
 
+class FrameProblem(DepthloopError):
+    """What is wrong with one frame's content; whoever reads the frame names its file."""
+
+
 class Incomplete(DepthloopError):
     """The run wrote what it could; the message lists the inputs it skipped and why."""
 

@@ -46,8 +46,10 @@ from depthloop.network.checkpoint import (
     LOOP_KIND,
     LoadedModel,
     load_any_checkpoint,
+    mislabelled,
+    network_channels,
 )
-from depthloop.network.guided_encoding import confidence_from_scale
+from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS, confidence_from_scale
 
 FILLER_KINDS = (GUIDED_KIND, COMPLETION_KIND, LOOP_KIND)  # checkpoints ``load_filler`` accepts
 CLASSICAL_FILLS = (*BASELINES, *GUIDED_BASELINES, *STEREO_FILLS)  # ``classical_filler``'s names
@@ -224,6 +226,11 @@ def load_filler(
     if resize not in ("nearest", "linear"):
         raise file_error(path, f"resize must be 'nearest' or 'linear', found {resize!r}")
     loaded = load_any_checkpoint(path, FILLER_KINDS if kind is None else (kind,))
+    guided = (GUIDED_CHANNELS, GUIDED_OUTPUTS)
+    if loaded.kind == GUIDED_KIND and network_channels(loaded.model_args) != guided:
+        raise file_error(
+            path, mislabelled(GUIDED_KIND, network_channels(loaded.model_args), guided)
+        )
     if gated and loaded.kind != GUIDED_KIND:
         raise file_error(path, f"holds a {loaded.kind} network; only a guided filler is gated")
     if gated and table is None:

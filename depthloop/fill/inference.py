@@ -15,6 +15,7 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from depthloop.data.dataset import FrameDataset
+from depthloop.errors import FrameProblem
 from depthloop.fill.holes import fill_holes
 from depthloop.io.cityscapes import Frame, encode_disparity, resize_disparity, resize_rgb
 from depthloop.network.checkpoint import LOOP_KIND, LoadedModel
@@ -96,6 +97,24 @@ def network_input(
     return completion_input(codes, loaded.target_scale, small_rgb if needs_rgb(loaded) else None)
 
 
+def check_native_size(loaded: LoadedModel, width: int, height: int) -> None:
+    """Refuse a frame the network would see stretched past recognition: a side shorter than
+    the network's input side divided by its downsampling factor (``2 ** depth``), where every
+    cell of its deepest level would see less than one pixel of the frame and disparity, which
+    scales with the width, would be stretched as far; its fill would be nothing like the
+    frame's measurements."""
+    factor = 2 ** int(loaded.model_args.get("depth", 4))
+    net_width, net_height = loaded.input_size
+    least = (-(-net_width // factor), -(-net_height // factor))  # ceiling divisions
+    if width < least[0] or height < least[1]:
+        raise FrameProblem(
+            f"the frame is {width}x{height} px: the {loaded.kind} network runs at "
+            f"{net_width}x{net_height} and cannot fill a map under {least[0]}x{least[1]} px "
+            "(it would be stretched past what the network saw); fill it with a classical "
+            "fill, e.g. --method background"
+        )
+
+
 def predict_native(
     loaded: LoadedModel,
     codes: np.ndarray | None,
@@ -110,6 +129,7 @@ def predict_native(
         native_h, native_w = rgb.shape[:2]
     else:
         raise ValueError("predict_native needs codes or rgb: the native size is theirs")
+    check_native_size(loaded, native_w, native_h)
     x = torch.from_numpy(network_input(loaded, codes, rgb, resize)[None])
     predicted = encode_disparity(run_network(loaded, x, device)[0])
     if predicted.shape == (native_h, native_w):

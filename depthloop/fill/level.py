@@ -31,6 +31,15 @@ from depthloop.fill.filler import classical_fill
 
 LEVEL_SEED = 11  # the i-th frame a level is measured on hides with default_rng([LEVEL_SEED, i])
 LEVEL_FRAMES = 16  # a tree's level is measured on at most this many of its frames, spread evenly
+# a level is measured on at least this many hidden measurements: the mean of fewer |errors| is
+# decided by the few pixels drawn, and the table's errors stated at it could be many times too
+# small (too sure) or too large
+MIN_LEVEL_PIXELS = 100
+
+
+class LevelNotMeasured(DepthloopError):
+    """Too few measured pixels in the sampled frames to measure a tree's level on."""
+
 
 # (disparity float32 px, valid bool, left RGB, right RGB or None) of one frame
 LevelFrame = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
@@ -101,14 +110,19 @@ def hidden_mae(name: str, frames: Iterable[LevelFrame]) -> tuple[float, int, int
 def tree_level(table: ConfidenceTable, name: str, frames: Iterable[LevelFrame]) -> Level | None:
     """The level of the tree ``frames`` come from (``sampled`` ones: the caller picks them) for
     the classical fill ``name`` of ``table``: its hidden MAE there over the table's; None where
-    the table holds no hidden MAE for the fill (nothing to measure the level against)."""
+    the table holds no hidden MAE for the fill (nothing to measure the level against).
+
+    Raises:
+        LevelNotMeasured: fewer than ``MIN_LEVEL_PIXELS`` measured pixels were hidden.
+    """
     reference = table.fills[name].hidden_mae
     if reference is None or not reference > 0:
         return None
     mae, pixels, count = hidden_mae(name, frames)
-    if pixels == 0:
-        raise DepthloopError(
-            f"no measured pixel to hide in {count} frame(s): the tree's confidence level "
-            "cannot be measured; give it with --confidence-level (1: as calibrated)"
+    if pixels < MIN_LEVEL_PIXELS:
+        raise LevelNotMeasured(
+            f"{pixels} measured pixel(s) to hide in {count} frame(s), fewer than the "
+            f"{MIN_LEVEL_PIXELS} a level is measured on: the tree's confidence level cannot be "
+            "measured; give it with --confidence-level (1: as calibrated)"
         )
     return Level(mae / reference, mae, pixels, count)

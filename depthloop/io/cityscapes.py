@@ -326,8 +326,13 @@ def write_png(path: str | Path, image: np.ndarray, compression: int | None = Non
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = encode_png(image, compression)
-    with open(path, "wb") as file:  # Python writes: no path ever reaches OpenCV
-        file.write(data)
+    try:
+        with open(path, "wb") as file:  # Python writes: no path ever reaches OpenCV
+            file.write(data)
+    except OSError as error:  # a failed write names no file: this one, for its message
+        if error.filename is not None or error.errno is None:
+            raise
+        raise OSError(error.errno, error.strerror, str(path)) from None
 
 
 def resize_rgb(image: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -12,7 +12,6 @@ import torch
 from depthloop.errors import DepthloopError, file_error
 from depthloop.io.outputs import atomic_file
 from depthloop.network.encodings import input_channels
-from depthloop.network.guided_encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
 from depthloop.network.unet import UNet
 
 # What a checkpoint holds; load_checkpoint refuses a file of another kind.
@@ -44,15 +43,29 @@ DIVERGED = "training diverged; re-run its training with a smaller learning rate"
 
 
 def kind_channels(kind: str, extra: dict[str, Any]) -> tuple[int, int] | None:
-    """(input, output) channels of a network of ``kind`` (a completion one's input with its
-    ``use_rgb``), or None for a kind this module does not know."""
+    """(input, output) channels of a paper network of ``kind`` (a completion one's input with
+    its ``use_rgb``); None for another kind (the guided filler's encoding is checked where it
+    is known: ``depthloop.fill.filler.load_filler``)."""
     if kind == LOOP_KIND:
         return input_channels("rgb"), 1
     if kind == COMPLETION_KIND:
         return input_channels("completion", bool(extra.get("use_rgb", False))), 1
-    if kind == GUIDED_KIND:
-        return GUIDED_CHANNELS, GUIDED_OUTPUTS
     return None
+
+
+def mislabelled(kind: str, found: tuple[int, int], expected: tuple[int, int]) -> str:
+    """The problem of a checkpoint labelled ``kind`` whose network has ``found`` (input,
+    output) channels where that kind has ``expected``."""
+    return (
+        f"is labelled {kind!r}, but its network takes {found[0]} input channel(s) and gives "
+        f"{found[1]}, where a {kind!r} network takes {expected[0]} and gives {expected[1]}: its "
+        f"label does not match its weights; {REWRITE}"
+    )
+
+
+def network_channels(model_args: dict[str, Any]) -> tuple[int, int]:
+    """(input, output) channels of the UNet ``model_args`` describe."""
+    return model_args.get("in_channels", 1), model_args.get("out_channels", 1)
 
 
 @dataclass(frozen=True)
@@ -202,14 +215,10 @@ def _check_label(checkpoint: dict) -> str | None:
     kind, model_args = checkpoint["kind"], checkpoint["model_args"]
     extra = checkpoint.get("extra")
     expected = kind_channels(kind, extra if isinstance(extra, dict) else {})
-    found = (model_args.get("in_channels", 1), model_args.get("out_channels", 1))
+    found = network_channels(model_args)
     if expected is None or found == expected:
         return None
-    return (
-        f"is labelled {kind!r}, but its network takes {found[0]} input channel(s) and gives "
-        f"{found[1]}, where a {kind!r} network takes {expected[0]} and gives {expected[1]}: its "
-        f"label does not match its weights; {REWRITE}"
-    )
+    return mislabelled(kind, found, expected)
 
 
 def load_checkpoint(

@@ -35,7 +35,7 @@ from typing import Any
 import torch
 
 from depthloop.device import pick_device
-from depthloop.errors import DepthloopError, file_error
+from depthloop.errors import DepthloopError, FrameProblem, file_error
 from depthloop.fill.filler import NoMeasuredPixel, encode_confidence, make_filler
 from depthloop.fill.inference import predict_native
 from depthloop.io.cityscapes import encode_png
@@ -45,6 +45,7 @@ from depthloop.pipeline.frame_jobs import (
     FrameFunction,
     Job,
     frame_warnings,
+    job_path,
     read_inputs,
     warn,
     write_tree,
@@ -238,6 +239,8 @@ def process_frame(
         except NoMeasuredPixel:
             assert job.disparity is not None, "only a disparity map lacks a measured pixel"
             return job.disparity
+        except FrameProblem as error:
+            raise file_error(job_path(job), str(error)) from None
         write_inside(root, job.output, encode_png(getattr(result, "disparity", result)))
         if confidence_root is not None:
             confidence = encode_png(encode_confidence(result.confidence))

@@ -24,11 +24,21 @@ from depthloop.errors import DepthloopError, file_error
 from depthloop.fill.confidence import load_confidence_table
 from depthloop.fill.filler import CLASSICAL_FILLS, make_filler
 from depthloop.fill.gated import GATE_DEFAULT
-from depthloop.fill.level import Level, sampled, tree_level
+from depthloop.fill.level import Level, LevelNotMeasured, sampled, tree_level
+from depthloop.fill.runtime import RUNTIMES
 from depthloop.io.cityscapes import decode_disparity
 from depthloop.io.outputs import check_output, normalised
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.params import PARAMS_FILE, load_params
+from depthloop.pipeline.arguments import (
+    DEVICES,
+    RESIZE_MODES,
+    check_choice,
+    check_splits,
+    checked,
+    positive_integer,
+    positive_number,
+)
 from depthloop.pipeline.cluster import (
     WorkerTask,
     fill_function,
@@ -149,6 +159,43 @@ def filler_recipe(
     return (method, checkpoint, *network, kind, runtime), checkpoint
 
 
+def check_input(input: Path, kind: str) -> None:
+    """Refuse an INPUT that is neither a regular file nor a Cityscapes root (a pipe, a folder
+    without ``leftImg8bit/``, a folder named like a PNG, a missing path); ``kind`` names the
+    file a user gives (e.g. "a disparity PNG")."""
+    root = "a Cityscapes root (the folder holding leftImg8bit/)"
+    if input.is_dir():
+        if not (input / "leftImg8bit").is_dir():
+            found = "a folder, not a PNG file," if input.suffix.lower() == ".png" else "a folder"
+            raise file_error(
+                input,
+                f"is {found} but not a Cityscapes layout (no leftImg8bit/ in it); give {kind} "
+                f"or {root}",
+            )
+        return
+    if input.exists() and not input.is_file():
+        raise file_error(
+            input,
+            "is not a regular file (a pipe, a FIFO or a device?): depthloop reads its inputs "
+            f"by path, more than once; save it to a file first and give {kind} or {root}",
+        )
+    if not input.is_file():
+        raise file_error(input, f"missing; check the path ({kind} or a Cityscapes root)")
+
+
+def check_shared_arguments(
+    splits: object, shard: object, device: object, overwrite: object = False
+) -> None:
+    """The arguments ``fill_tree`` and ``predict_tree`` share with the command, checked as it
+    checks them (``depthloop.pipeline.arguments``)."""
+    check_splits(splits)
+    if shard is not None:
+        parse_shard(shard)  # type: ignore[arg-type]  # a non-string is refused there, named
+    check_choice("--device", device, DEVICES)
+    if not isinstance(overwrite, bool):
+        raise DepthloopError(f"argument --overwrite: give True or False, got {overwrite!r}")
+
+
 def _refuse_tree_options(input: Path, shard: str | None, cluster: str | None) -> None:
     """``shard`` and ``cluster`` split a tree: refused for a single INPUT file."""
     for flag, value in (("--shard", shard), ("--cluster", cluster)):
@@ -245,6 +292,17 @@ def fill_tree(
         None if value is None else Path(value)
         for value in (model, loop_model, rgb, right, confidence)
     )
+    check_shared_arguments(splits, shard, device, overwrite)
+    check_choice("--resize", resize, RESIZE_MODES)
+    check_choice("--runtime", runtime, RUNTIMES)
+    if confidence_level is not None:
+        confidence_level = checked("--confidence-level", positive_number, confidence_level)
+        if confidence is None:
+            raise DepthloopError(
+                "--confidence-level states the level of the confidence --confidence writes; "
+                "pass --confidence PATH too, or drop --confidence-level"
+            )
+    check_input(input, "a disparity PNG")
     folder = input.is_dir()
     if not folder and method is None and model is None and loop_model is None:
         if rgb is not None and right is None:
@@ -318,10 +376,6 @@ def fill_tree(
         reads = filler.needs_right or (filler.reads_right and has_right_views(input))
         jobs = _tree_jobs(input, splits, shard, True, filler.needs_rgb, reads, right_fix)
     else:
-        if not input.is_file():
-            raise file_error(
-                input, "missing; check the path (a disparity PNG or a Cityscapes root)"
-            )
         if filler.needs_rgb and rgb is None:
             raise file_error(
                 input, f"the {filler.name} filler reads the RGB image; pass --rgb PATH"
@@ -412,7 +466,10 @@ def _input_level(
         codes, rgb, *right = read_inputs(job)
         assert codes is not None and rgb is not None, "a fill's job reads its map and left view"
         frames.append((*decode_disparity(codes), rgb, right[0] if right else None))
-    return tree_level(loaded, name, frames), calibrated
+    try:
+        return tree_level(loaded, name, frames), calibrated
+    except LevelNotMeasured as error:  # too few pixels: the table's own level, and why
+        return None, f"{calibrated}: {str(error).partition('; give it with')[0]}"
 
 
 def predict_tree(
@@ -429,14 +486,14 @@ def predict_tree(
     """Predict disparity from the left RGB image of one PNG or of every frame of a Cityscapes
     tree with a loop checkpoint, written at each image's resolution, as ``depthloop predict``."""
     input, output, loop_model = Path(input), Path(output), Path(loop_model)
+    check_shared_arguments(splits, shard, device, overwrite)
+    check_input(input, "an RGB PNG")
     inputs = [input, loop_model]
     folder = input.is_dir()
     if folder:
         check_output(output, inputs, overwrite=overwrite, folder=True)
         jobs = _tree_jobs(input, splits, shard, disparity=False, rgb=True)
     else:
-        if not input.is_file():
-            raise file_error(input, "missing; check the path (an RGB PNG or a Cityscapes root)")
         _refuse_tree_options(input, shard, cluster)
         check_output(output, inputs, overwrite=overwrite, folder=False, suffix=".png")
         jobs = [Job(None, input, Path())]
@@ -460,14 +517,17 @@ def export_checkpoint(
     from depthloop.network.export import export_onnx, load_exportable
 
     checkpoint, output = Path(checkpoint), Path(output)
+    for flag, value in (("--width", width), ("--height", height)):
+        if value is not None:
+            checked(flag, positive_integer, value)
     if output.resolve() == checkpoint.resolve():
         raise file_error(output, "is the checkpoint itself; write somewhere else")
     if output.is_dir():
         raise file_error(output, "is a folder; give the path of the .onnx file to write")
     check_output(output, [checkpoint], overwrite=overwrite, folder=False, suffix=".onnx")
     loaded = load_exportable(checkpoint)
-    width = width or loaded.input_size[0]
-    height = height or loaded.input_size[1]
+    width = loaded.input_size[0] if width is None else width
+    height = loaded.input_size[1] if height is None else height
     difference = export_onnx(loaded, output, width, height, replace=overwrite)
     summary = (
         f"exported {loaded.kind} at {width}x{height} to {output} "

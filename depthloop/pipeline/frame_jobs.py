@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from depthloop.errors import DepthloopError, Incomplete, file_error
+from depthloop.errors import DepthloopError, FrameProblem, Incomplete, file_error
 from depthloop.fill.filler import NoMeasuredPixel, encode_confidence
 from depthloop.io.cityscapes import (
     SUFFIX,
@@ -105,6 +105,13 @@ def tree_jobs(
     ]
 
 
+def job_path(job: Job) -> Path:
+    """The file that names a job's frame: its disparity map, or its RGB image."""
+    path = job.disparity or job.rgb
+    assert path is not None, "a job reads a map or an image"
+    return path
+
+
 def frame_warnings(job: Job, result: object) -> list[str]:
     """The warning lines of one frame's result (a ``FilledFrame``'s ``notes``), each naming
     the frame's map."""
@@ -148,6 +155,8 @@ def write_jobs(
             result = fn(*inputs) if start is None else fn(start(*inputs))
         except NoMeasuredPixel as error:
             raise file_error(str(job.disparity), f"{error}; give a map with measurements") from None
+        except FrameProblem as error:
+            raise file_error(job_path(job), str(error)) from None
         write_frame(result, tmp, confidence_tmp)
     warnings = frame_warnings(job, result)
     warn(warnings)
@@ -183,6 +192,8 @@ def write_pipelined(
                     if job.disparity is not None:  # always: only a disparity map can lack one
                         skipped.append(job.disparity)
                     continue
+                except FrameProblem as error:
+                    raise file_error(job_path(job), str(error)) from None
                 finally:
                     progress.update()
                 warnings += frame_warnings(job, result)
@@ -245,11 +256,13 @@ def write_frame(result, path: Path, confidence_path: Path | None) -> None:
 
 def parse_shard(text: str) -> tuple[int, int]:
     """``"I/N"`` -> (I, N), 0 <= I < N: shard I of N (0-based, as SLURM array and Kubernetes
-    indexed-job indices are)."""
-    index, slash, count = text.partition("/")
+    indexed-job indices are); anything else (a tuple, an int) is refused as the command's
+    text is."""
+    shown = text if isinstance(text, str) else repr(text)
+    index, slash, count = text.partition("/") if isinstance(text, str) else ("", "", "")
     if not (slash and index.isdigit() and count.isdigit()) or not int(index) < int(count):
         raise DepthloopError(
-            f"--shard {text}: give I/N with 0 <= I < N, e.g. --shard 0/4 for the first of 4"
+            f"--shard {shown}: give I/N with 0 <= I < N, e.g. --shard 0/4 for the first of 4"
         )
     return int(index), int(count)
 

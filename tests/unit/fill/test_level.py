@@ -62,7 +62,7 @@ def test_the_level_is_the_trees_hidden_mae_over_the_tables(tmp_path):
     plain = load_confidence_table(tiny_confidence_table(tmp_path / "p"))
     assert tree_level(plain, "background", frames) is None
     empty = [(np.zeros((48, 96), np.float32), np.zeros((48, 96), bool), frames[0][2], None)]
-    with pytest.raises(DepthloopError, match="no measured pixel to hide in 1 frame"):
+    with pytest.raises(DepthloopError, match="0 measured pixel.s. to hide in 1 frame"):
         tree_level(table, "background", empty)
 
 

@@ -10,7 +10,7 @@ import torch
 
 from depthloop.errors import DepthloopError
 from depthloop.fill.filler import load_filler
-from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, load_checkpoint
+from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND, load_checkpoint
 from depthloop.pipeline.commands import export_checkpoint, fill_tree, predict_tree
 from tests.helpers import run_cli, tiny_guided_checkpoint, tiny_loop_checkpoint, write_tiny_tree
 
@@ -36,10 +36,13 @@ def files(tmp_path_factory) -> dict[str, Path]:
         "as_completion": relabelled(guided, COMPLETION_KIND, folder / "as_completion.pt"),
         "as_loop": relabelled(guided, LOOP_KIND, folder / "as_loop.pt"),
         "loop_as_completion": relabelled(loop, COMPLETION_KIND, folder / "loop_as_compl.pt"),
+        "loop_as_guided": relabelled(loop, GUIDED_KIND, folder / "loop_as_guided.pt"),
     }
 
 
-@pytest.mark.parametrize("name", ["as_completion", "as_loop", "loop_as_completion"])
+@pytest.mark.parametrize(
+    "name", ["as_completion", "as_loop", "loop_as_completion", "loop_as_guided"]
+)
 def test_load_filler_refuses_a_mislabelled_checkpoint(files, name):
     with pytest.raises(DepthloopError, match=f"{files[name].name}: is labelled .*{MISLABELLED}"):
         load_filler(files[name])
