@@ -174,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
             "--cluster",
             metavar="ADDRESS",
             help="process a tree on the Dask scheduler at ADDRESS (e.g. tcp://host:8786; "
-            "pip install 'depthloop[cluster]'); INPUT and OUTPUT on a file system every "
+            "pip install -e .[cluster]); INPUT and OUTPUT on a file system every "
             "worker sees",
         )
 

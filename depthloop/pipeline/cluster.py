@@ -1,4 +1,4 @@
-"""Fill or predict a Cityscapes tree on a Dask cluster (``pip install depthloop[cluster]``).
+"""Fill or predict a Cityscapes tree on a Dask cluster (``pip install -e .[cluster]``).
 
 The same code runs on a laptop (``distributed.LocalCluster``) and on many machines (a
 scheduler address): each worker process builds the frame function once (``WorkerTask``: it
@@ -51,7 +51,8 @@ from depthloop.pipeline.frame_jobs import (
     write_tree,
 )
 
-CLUSTER_EXTRA = "pip install 'depthloop[cluster]' (Dask distributed)"
+# the one command that adds Dask distributed to the README's install (the package's extra)
+CLUSTER_EXTRA = "install it with pip install -e .[cluster] (from the depthloop checkout)"
 CONNECT_TIMEOUT_S = 30  # how long to wait for the scheduler before giving up
 # how long a fill waits with no worker connected to the scheduler before it stops: a nanny
 # restarts a killed worker within seconds and a batch scheduler may take a minute to start one;

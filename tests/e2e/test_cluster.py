@@ -4,6 +4,8 @@ fill's guarantees."""
 
 from __future__ import annotations
 
+# the cluster extra is in requirements-dev.lock, which the test install uses: never skipped
+import distributed
 import pytest
 
 from depthloop.io.cityscapes import Frame, frame_path, write_png
@@ -14,8 +16,6 @@ from tests.helpers import (
     tiny_guided_checkpoint,
     tree_files,
 )
-
-distributed = pytest.importorskip("distributed")
 
 FRAMES = [Frame("test", "lindau", 0, n) for n in range(4)] + [Frame("val", "ulm", 1, 2)]
 

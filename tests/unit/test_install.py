@@ -31,6 +31,14 @@ def test_locks_pin_every_declared_dependency():
     assert {name: dev[name] for name in runtime} == runtime  # dev = runtime + test tools
 
 
+def test_the_dev_lock_installs_the_cluster_extra():
+    """CI's install (requirements-dev.lock) holds Dask distributed, so the cluster tests run."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    dev = pins("requirements-dev.lock")
+    assert declared(project["optional-dependencies"]["cluster"]) <= set(dev)
+    assert "distributed" in dev
+
+
 def test_locks_take_the_cpu_build_of_torch():
     for lock in ("requirements.lock", "requirements-dev.lock"):
         assert pins(lock)["torch"] == "2.13.0+cpu", lock
