@@ -8,11 +8,15 @@ import torch
 
 from depthloop.errors import DepthloopError
 
+DEVICES = ("auto", "cpu", "cuda")  # what a device setting may name
+
 
 def pick_device(name: str, setting: str = "device") -> torch.device:
     """The torch device called ``name``: ``cpu``, ``cuda`` or ``auto`` (CUDA when present, else
     CPU); under torchrun each rank takes its local GPU. ``setting`` names where ``name`` came
     from (``params.yaml: train.device``, ``--device``), for the error."""
+    if name not in DEVICES:
+        raise DepthloopError(f"{setting} is {name!r}: give one of {', '.join(DEVICES)}")
     if name == "cuda" and not torch.cuda.is_available():
         raise DepthloopError(f"{setting} is cuda but no CUDA device is available; use cpu or auto")
     if name == "cpu" or not torch.cuda.is_available():

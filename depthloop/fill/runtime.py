@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from depthloop.errors import DepthloopError
+
 RUNTIMES = ("auto", "torch", "onnxruntime")
 # held to look up, trace and drop sessions, for every runner of the process: threads that meet
 # a new size at once trace it once (exports take turns in any case, network/export.py)
@@ -28,12 +30,15 @@ MAX_SESSIONS = 4  # sessions a runner keeps, the sizes it used last
 def resolve_runtime(runtime: str, device: torch.device) -> str:
     """The runtime ``auto`` stands for on ``device``, or ``runtime`` itself, checked."""
     if runtime not in RUNTIMES:
-        raise ValueError(f"runtime must be one of {RUNTIMES}, found {runtime!r}")
+        raise DepthloopError(f"runtime {runtime!r}: give one of {', '.join(RUNTIMES)}")
     if runtime == "auto":
         available = importlib.util.find_spec("onnxruntime") is not None
         return "onnxruntime" if device.type == "cpu" and available else "torch"
     if runtime == "onnxruntime" and device.type != "cpu":
-        raise ValueError(f"the onnxruntime runtime runs on the CPU; found device {device}")
+        raise DepthloopError(
+            f"the onnxruntime runtime runs on the CPU, not on {device}; give --device cpu, or "
+            "--runtime torch"
+        )
     return runtime
 
 

@@ -19,9 +19,9 @@ import math
 from collections.abc import Callable, Sequence
 from typing import TypeVar
 
+from depthloop.device import DEVICES as DEVICES  # the command's --device choices
 from depthloop.errors import DepthloopError
 
-DEVICES = ("auto", "cpu", "cuda")
 RESIZE_MODES = ("nearest", "linear")
 
 T = TypeVar("T")

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from depthloop.errors import DepthloopError
+from depthloop.fill.filler import load_filler
 from depthloop.pipeline.commands import export_checkpoint, fill_tree, predict_tree
 from tests.helpers import run_cli, tiny_loop_checkpoint, write_tiny_tree
 
@@ -119,3 +120,13 @@ def _literal(message: str) -> str:
     import re
 
     return re.escape(message)
+
+
+def test_load_filler_refuses_an_unknown_device_or_runtime(tmp_path):
+    from tests.helpers import tiny_guided_checkpoint
+
+    guided = tiny_guided_checkpoint(tmp_path / "guided.pt")
+    with pytest.raises(DepthloopError, match="device is 'gpu': give one of auto, cpu, cuda"):
+        load_filler(guided, device="gpu")
+    with pytest.raises(DepthloopError, match="runtime 'tensorrt': give one of"):
+        load_filler(guided, runtime="tensorrt")

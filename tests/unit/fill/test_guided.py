@@ -208,8 +208,10 @@ def test_onnxruntime_fills_as_torch_does_within_one_code():
     np.testing.assert_allclose(torch_fill[1], ort_fill[1], atol=1e-4)
     assert resolve_runtime("auto", torch.device("cpu")) == "onnxruntime"
     assert resolve_runtime("auto", torch.device("cuda")) == "torch"
-    with pytest.raises(ValueError, match="CPU"):
+    with pytest.raises(DepthloopError, match="CPU"):
         resolve_runtime("onnxruntime", torch.device("cuda"))
+    with pytest.raises(DepthloopError, match="runtime 'tensorrt': give one of auto, torch"):
+        resolve_runtime("tensorrt", torch.device("cpu"))
 
 
 def test_onnxruntime_runner_traces_for_threads_that_meet_a_size_at_once():
