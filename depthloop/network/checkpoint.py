@@ -38,6 +38,7 @@ MAX_INPUT_SIDE = 16384  # px, either side of input_size
 REWRITE = (
     "give a checkpoint depthloop wrote (one of the pipeline's: re-run the stage that writes it)"
 )
+MISSING_FIX = "check the path (one of the pipeline's: run the stage that writes it first)"
 NOT_TRUSTED = f"it is not a whole depthloop checkpoint and must not be trusted; {REWRITE}"
 DIVERGED = "training diverged; re-run its training with a smaller learning rate"
 
@@ -233,7 +234,7 @@ def load_checkpoint(
     if path.is_dir():
         raise file_error(path, "is a folder, not a checkpoint; give the path of the .pt file")
     if not path.is_file():
-        raise file_error(path, "checkpoint missing; run its train stage first")
+        raise file_error(path, f"checkpoint missing; {MISSING_FIX}")
     try:
         checkpoint = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as error:

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from depthloop.data.synthetic.randomised import RandomisedRanges
+from depthloop.network.checkpoint import MISSING_FIX
 from depthloop.pipeline.fill import fill_generation as fill
 from depthloop.pipeline.predict import predict_generation as predict
 from depthloop.pipeline.synthesize_randomised import synthesize_randomised
@@ -65,8 +66,5 @@ def test_installed_script_reports_error_and_exit_code(tmp_path):
         check=False,
     )
     assert result.returncode == 2
-    assert (
-        result.stderr
-        == f"depthloop: error: {missing}: checkpoint missing; run its train stage first\n"
-    )
+    assert result.stderr == f"depthloop: error: {missing}: checkpoint missing; {MISSING_FIX}\n"
     assert not (tmp_path / "out").exists()

@@ -80,7 +80,7 @@ def test_file_is_loadable_weights_only(tmp_path: Path, trained_model: UNet) -> N
 
 def test_missing_file_names_it_and_the_fix(tmp_path: Path) -> None:
     path = tmp_path / "absent.pt"
-    with pytest.raises(DepthloopError, match=r"absent\.pt: checkpoint missing; run its train"):
+    with pytest.raises(DepthloopError, match=r"absent\.pt: checkpoint missing; check the path"):
         load_checkpoint(path, "disparity_unet")
 
 
