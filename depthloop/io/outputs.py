@@ -618,9 +618,20 @@ def _replace_in_two_renames(tmp: Path, path: Path) -> None:
         os.rename(old, tmp)
 
 
-def _commit_file(tmp: Path, path: Path, replace: bool) -> Undo:
-    """Rename ``tmp`` to ``path`` (an existing one replaced only if ``replace``); return what
-    undoes it."""
+def _commit_file(tmp: Path, path: Path, replace: bool, marker: bool = False) -> Undo:
+    """Rename ``tmp`` to ``path`` (an existing one replaced only if ``replace`` and, with
+    ``marker``, only if it still looks like a file depthloop writes: ``WRITTEN_FILES``, as
+    ``check_output`` saw it); return what undoes it."""
+    if replace and marker and (path.exists() or path.is_symlink()):
+        looks_written, kind = WRITTEN_FILES.get(path.suffix.lower(), (None, ""))
+        if path.is_symlink() or not path.is_file():
+            raise file_error(
+                path, "is no longer a file depthloop wrote (it changed meanwhile); kept"
+            )
+        if looks_written is not None and not looks_written(path):
+            raise file_error(
+                path, f"is no longer {kind} (it changed while this run was writing it); kept"
+            )
     if replace and (path.exists() or path.is_symlink()):
         if _exchange(tmp, path):  # ``tmp`` holds the old file now: its cleanup removes it
 
@@ -682,7 +693,7 @@ def _atomic_outputs(
         temporaries = [stack.enter_context(_temporary(path, is_dir)) for path in outputs]
         try:
             yield temporaries
-            if marker:
+            if marker and is_dir:
                 for tmp in temporaries:
                     (tmp / MARKER).write_text(MARKER_TEXT)
         except OSError as error:
@@ -695,7 +706,7 @@ def _atomic_outputs(
                 path,
                 functools.partial(_commit_dir, tmp, path, replace, marker)
                 if is_dir
-                else functools.partial(_commit_file, tmp, path, replace),
+                else functools.partial(_commit_file, tmp, path, replace, marker),
             )
             for tmp, path in zip(temporaries, outputs, strict=True)
         ]
@@ -713,9 +724,13 @@ def atomic_dirs(
 
 
 @contextlib.contextmanager
-def atomic_files(paths: Sequence[str | Path], *, replace: bool = True) -> Iterator[list[Path]]:
-    """``atomic_file`` of several files, committed together, as ``atomic_dirs``."""
-    with _atomic_outputs(paths, is_dir=False, replace=replace, marker=False) as temporaries:
+def atomic_files(
+    paths: Sequence[str | Path], *, replace: bool = True, marker: bool = False
+) -> Iterator[list[Path]]:
+    """``atomic_file`` of several files, committed together, as ``atomic_dirs``; ``marker``
+    (the depthloop command's outputs): replace only a file that still looks like one depthloop
+    writes (``WRITTEN_FILES``), as a folder is replaced only while it holds ``MARKER``."""
+    with _atomic_outputs(paths, is_dir=False, replace=replace, marker=marker) as temporaries:
         yield temporaries
 
 
@@ -732,9 +747,10 @@ def atomic_dir(path: str | Path, *, replace: bool = True, marker: bool = False) 
 
 
 @contextlib.contextmanager
-def atomic_file(path: str | Path, *, replace: bool = True) -> Iterator[Path]:
-    """Yield a temporary path beside ``path`` (an empty file); on success it becomes ``path``."""
-    with atomic_files([path], replace=replace) as (tmp,):
+def atomic_file(path: str | Path, *, replace: bool = True, marker: bool = False) -> Iterator[Path]:
+    """Yield a temporary path beside ``path`` (an empty file); on success it becomes ``path``
+    (``marker``: as ``atomic_files``)."""
+    with atomic_files([path], replace=replace, marker=marker) as (tmp,):
         yield tmp
 
 

@@ -185,7 +185,7 @@ def export_onnx(
     channels = loaded.model_args["in_channels"]
     generator = np.random.default_rng(CHECK_SEED)
     sample = generator.random((CHECK_BATCH, channels, height, width), dtype=np.float32)
-    with atomic_file(path, replace=replace) as tmp:
+    with atomic_file(path, replace=replace, marker=True) as tmp:
         tmp.write_bytes(onnx_bytes(model, sample.shape[1:]))
         graph = onnx.load(str(tmp))
         onnx.helper.set_model_props(graph, metadata(loaded, width, height))

@@ -147,7 +147,8 @@ def write_jobs(
     if folder:
         process = functools.partial(write_pipelined, jobs, fn, description, start)
         return write_tree(len(jobs), output, replace, confidence, process)
-    with atomic_files([output, *filter(None, [confidence])], replace=replace) as temporaries:
+    files = [output, *filter(None, [confidence])]
+    with atomic_files(files, replace=replace, marker=True) as temporaries:
         tmp, confidence_tmp = temporaries[0], None if confidence is None else temporaries[1]
         (job,) = jobs
         try:

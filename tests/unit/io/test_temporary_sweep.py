@@ -143,3 +143,38 @@ def test_a_live_writers_temporary_holds_its_proof(tmp_path):
         assert lock_of(tmp).read_bytes() == temporary_proof(lock_of(tmp).name)
         write_folder(tmp_path / "OUT")  # another write meanwhile leaves it
         assert tmp.is_dir()
+
+
+# ------------------------------- a file that changed while a replacing run was writing it
+
+
+def test_a_replacing_write_keeps_a_users_file_that_appeared_meanwhile(tmp_path):
+    """--overwrite of a depthloop PNG: a user's file put there during the run is kept, the
+    run fails and leaves no temporary (as a folder without its marker is kept)."""
+    import numpy as np
+
+    from depthloop.errors import DepthloopError
+    from depthloop.io.cityscapes import write_png
+    from depthloop.io.outputs import atomic_files
+
+    out = tmp_path / "filled.png"
+    write_png(out, np.ones((4, 4), np.uint16))  # what an earlier fill wrote
+    with pytest.raises(DepthloopError, match="filled.png: is no longer a 16-bit single-channel"):
+        with atomic_files([out], replace=True, marker=True) as (tmp,):
+            write_png(tmp, np.full((4, 4), 7, np.uint16))
+            out.write_text("my notes, saved under the output's name meanwhile\n")
+    assert out.read_text().startswith("my notes")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["filled.png"]
+
+
+def test_a_replacing_write_replaces_what_depthloop_wrote(tmp_path):
+    import numpy as np
+
+    from depthloop.io.cityscapes import read_disparity, write_png
+    from depthloop.io.outputs import atomic_files
+
+    out = tmp_path / "filled.png"
+    write_png(out, np.ones((4, 4), np.uint16))
+    with atomic_files([out], replace=True, marker=True) as (tmp,):
+        write_png(tmp, np.full((4, 4), 7, np.uint16))
+    assert (read_disparity(out) == 7).all()
