@@ -198,8 +198,17 @@ def _check_png_chunks(path: Path, data: bytes) -> None:
     raise file_error(path, "truncated PNG (no IEND chunk); re-copy or re-download it")
 
 
+# a pipe, a FIFO, ``<(...)`` or a device: read once at best, or blocking without a writer
+NOT_REGULAR = (
+    "is not a regular file (a pipe, a FIFO or a device?): depthloop reads its inputs by path, "
+    "more than once; save it to a file first"
+)
+
+
 def _png_bytes(path: Path) -> bytes:
     """The bytes of a PNG file, checked for signature, chunks and a size that fits memory."""
+    if path.exists() and not (path.is_file() or path.is_dir()):
+        raise file_error(path, NOT_REGULAR)
     try:
         data = path.read_bytes()
     except FileNotFoundError:

@@ -217,8 +217,14 @@ def folder_inside(root: Path, relative: Path) -> Path:
 
 def write_inside(root: Path, relative: Path, data: bytes) -> None:
     """Write ``data`` to ``root / relative`` (``folder_inside``)."""
-    with open(folder_inside(root, relative) / relative.name, "wb") as file:
-        file.write(data)
+    path = folder_inside(root, relative) / relative.name
+    try:
+        with open(path, "wb") as file:
+            file.write(data)
+    except OSError as error:  # a failed write names no file: this one, for the driver's message
+        if error.filename is not None or error.errno is None:
+            raise
+        raise OSError(error.errno, error.strerror, str(path)) from None
 
 
 def process_frame(

@@ -26,7 +26,7 @@ from depthloop.fill.filler import CLASSICAL_FILLS, make_filler
 from depthloop.fill.gated import GATE_DEFAULT
 from depthloop.fill.level import Level, LevelNotMeasured, sampled, tree_level
 from depthloop.fill.runtime import RUNTIMES
-from depthloop.io.cityscapes import decode_disparity
+from depthloop.io.cityscapes import NOT_REGULAR, decode_disparity
 from depthloop.io.outputs import check_output, normalised
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.params import PARAMS_FILE, load_params
@@ -174,11 +174,7 @@ def check_input(input: Path, kind: str) -> None:
             )
         return
     if input.exists() and not input.is_file():
-        raise file_error(
-            input,
-            "is not a regular file (a pipe, a FIFO or a device?): depthloop reads its inputs "
-            f"by path, more than once; save it to a file first and give {kind} or {root}",
-        )
+        raise file_error(input, f"{NOT_REGULAR}, and give {kind} or {root}")
     if not input.is_file():
         raise file_error(input, f"missing; check the path ({kind} or a Cityscapes root)")
 

@@ -121,3 +121,19 @@ def test_a_truncated_user_checkpoint_is_not_sent_to_a_train_stage(tree, tmp_path
     assert f"{cut}: not a loadable weights-only checkpoint" in err
     assert "must not be trusted" in err and "give a checkpoint depthloop wrote" in err
     assert "re-run its train stage" not in err
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes here")
+def test_a_pipe_as_a_view_is_named_as_one_and_never_blocks(tmp_path, capsys):
+    """A FIFO with no writer would block a read forever: it is refused before any read."""
+    from tests.helpers import tiny_frame_arrays
+
+    rgb, measured, _ = tiny_frame_arrays(0)
+    cityscapes.write_png(tmp_path / "map.png", measured)
+    cityscapes.write_png(tmp_path / "left.png", rgb)
+    pipe = tmp_path / "right.png"
+    os.mkfifo(pipe)
+    argv = ["fill", tmp_path / "map.png", tmp_path / "out.png", "--rgb", tmp_path / "left.png"]
+    assert run_cli([*argv, "--right", pipe]) == 2
+    assert f"{pipe}: is not a regular file" in capsys.readouterr().err
+    assert not (tmp_path / "out.png").exists()
