@@ -171,6 +171,20 @@ def tiny_frame_arrays(seed: int, width: int = TINY_WIDTH, height: int = TINY_HEI
     return rgb, measured, encode_disparity(truth)
 
 
+def tiny_right_view(rgb: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """The right view of a tiny frame: the left one seen through its ground-truth disparity
+    (codes), so that the pair agrees with the map (right column x - d shows left column x)."""
+    import cv2
+
+    from depthloop.io.cityscapes import decode_disparity
+
+    disparity = decode_disparity(truth)[0]
+    height, width = disparity.shape
+    columns = np.arange(width, dtype=np.float32)[None].repeat(height, 0) + disparity
+    rows = np.arange(height, dtype=np.float32)[:, None].repeat(width, 1)
+    return cv2.remap(rgb, columns, rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
 def write_tiny_tree(
     root: Path, counts: dict[str, int], with_right: bool = True, with_ground_truth: bool = True
 ) -> list[Frame]:
@@ -182,7 +196,7 @@ def write_tiny_tree(
             rgb, measured, truth = tiny_frame_arrays(10 * split_index + i)
             write_png(frame_path(root, "leftImg8bit", frame), rgb)
             if with_right:
-                write_png(frame_path(root, "rightImg8bit", frame), rgb)
+                write_png(frame_path(root, "rightImg8bit", frame), tiny_right_view(rgb, truth))
             write_png(frame_path(root, "disparity", frame), measured)
             if with_ground_truth:
                 write_png(frame_path(root, "disparity_gt", frame), truth)

@@ -134,3 +134,14 @@ def test_the_command_warns_per_frame_naming_it(pair, tmp_path, capsys):
     )
     np.testing.assert_array_equal(written[0], encode_disparity(stereo))
     np.testing.assert_array_equal(written[1], encode_disparity(fill_background(disparity, valid)))
+
+
+def test_the_test_trees_pairs_are_true_pairs(tmp_path, capsys):
+    """The tiny trees the tests share hold right views that agree with their maps, so a test
+    of the default fill runs its stereo path, not its fallback."""
+    from tests.helpers import write_tiny_tree
+
+    write_tiny_tree(tmp_path / "tree", {"test": 3})
+    report = fill_tree(tmp_path / "tree", tmp_path / "out")
+    assert "warning" not in capsys.readouterr().err
+    assert "warning" not in report.summary and "stereo_background" in report.summary
