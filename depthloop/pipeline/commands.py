@@ -129,8 +129,8 @@ def filler_recipe(
     ``DEFAULT_METHOD``, or ``DEFAULT_WITHOUT_RIGHT`` where INPUT has no right views), a network
     with the checkpoint the pipeline writes for it.
     """
-    if method is not None and method not in METHODS:
-        raise DepthloopError(f"method {method!r}: give one of {', '.join(METHODS)}")
+    if method is not None:
+        check_choice("--method", method, METHODS)
     if method is None and model is None and loop_model is None:
         method = DEFAULT_METHOD if input_has_right_views(input, right) else DEFAULT_WITHOUT_RIGHT
     network = (device, resize)
