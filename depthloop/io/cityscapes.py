@@ -240,10 +240,11 @@ class _QuietStderr:
     ``libpng error`` lines there, and the message that reaches the user is ours, naming the
     file. The redirect is process-wide, so threads decoding at once share one: the first in
     redirects, the last out restores (each saving and restoring on its own would leave fd 2 at
-    /dev/null when two decodes overlap)."""
+    /dev/null when two decodes overlap). ``visible`` holds fd 2 at the terminal for a line that
+    must be seen (a decode in another thread meanwhile would send it to /dev/null)."""
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()
         self._inside = 0  # threads between enter and exit
         self._saved = -1  # the duplicate of the real fd 2 while redirected
 
@@ -272,9 +273,20 @@ class _QuietStderr:
                     os.dup2(self._saved, 2)
                     os.close(self._saved)
                     self._saved = -1
+                    self._lock.notify_all()
+
+    @contextlib.contextmanager
+    def visible(self) -> Iterator[None]:
+        """Wait until no decode has fd 2 at /dev/null, and keep it so for the block."""
+        with self._lock:
+            self._lock.wait_for(lambda: self._inside == 0)
+            yield
+            sys.stderr.flush()
 
 
 _quiet_stderr = _QuietStderr()
+# ``with stderr_visible(): print(..., file=sys.stderr)``: a line no PNG decode can swallow
+stderr_visible = _quiet_stderr.visible
 
 
 def _imread(path: Path) -> np.ndarray:

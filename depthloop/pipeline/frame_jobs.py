@@ -23,6 +23,7 @@ from depthloop.io.cityscapes import (
     is_hidden,
     read_disparity,
     read_rgb,
+    stderr_visible,
     write_png,
 )
 from depthloop.io.outputs import atomic_dirs, atomic_files
@@ -119,9 +120,11 @@ def frame_warnings(job: Job, result: object) -> list[str]:
 
 
 def warn(lines: list[str]) -> None:
-    """Print each warning line on stderr, above a progress bar."""
+    """Print each warning line on stderr, above a progress bar (never while a PNG decode in
+    another thread has stderr at /dev/null: ``stderr_visible``)."""
     for line in lines:
-        tqdm.write(f"depthloop: warning: {line}", file=sys.stderr)
+        with stderr_visible():
+            tqdm.write(f"depthloop: warning: {line}", file=sys.stderr)
 
 
 def write_jobs(
