@@ -39,7 +39,7 @@ REWRITE = (
     "give a checkpoint depthloop wrote (one of the pipeline's: re-run the stage that writes it)"
 )
 MISSING_FIX = "check the path (one of the pipeline's: run the stage that writes it first)"
-NOT_TRUSTED = f"it is not a whole depthloop checkpoint and must not be trusted; {REWRITE}"
+NOT_TRUSTED = f"it is not a depthloop checkpoint and must not be trusted; {REWRITE}"
 DIVERGED = "training diverged; re-run its training with a smaller learning rate"
 
 

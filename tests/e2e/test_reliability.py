@@ -23,7 +23,7 @@ import pytest
 import yaml
 
 from depthloop.io.cityscapes import Frame, frame_path, write_png
-from depthloop.io.outputs import TMP_PREFIX, atomic_dir, atomic_file
+from depthloop.io.outputs import TMP_MARKER, TMP_PREFIX, atomic_dir, atomic_file, temporary_proof
 from tests.helpers import (
     BAD_TREE_COUNTS,
     SHRUNK,
@@ -205,15 +205,18 @@ def test_stage_rejects_invalid_params(tmp_path, stage, key, value, problem):
 
 
 def test_atomic_outputs_sweep_what_a_killed_run_left(tmp_path):
-    """SIGKILL skips ``finally``: the next write of the same output removes its temporaries,
-    and only its own (other outputs' temporaries in the same folder are kept)."""
+    """SIGKILL skips ``finally``: the next write of the same output removes its temporaries
+    (each holding its proof), and only its own (other outputs' temporaries in the same folder
+    are kept)."""
     stale_dir = tmp_path / ".tmp-pred_1.abcd1234"
     stale_file = tmp_path / ".tmp-iter_1.abcd1234.json"
     others = [tmp_path / ".tmp-pred_10.abcd1234", tmp_path / ".tmp-iter_1.abcd1234.tsv"]
     for folder in (stale_dir, others[0]):
         (folder / "disparity").mkdir(parents=True)
+        (folder / TMP_MARKER).write_bytes(temporary_proof(folder.name))
     stale_file.write_text("{")
-    stale_file.with_name(stale_file.name + ".lock").write_text("")  # the killed writer's, free
+    lock = stale_file.with_name(stale_file.name + ".lock")
+    lock.write_bytes(temporary_proof(lock.name))  # the killed writer's, free
     others[1].write_text("epoch")
     with atomic_dir(tmp_path / "pred_1") as tmp:
         (tmp / "a.png").write_bytes(b"x")

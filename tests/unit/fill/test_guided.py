@@ -461,4 +461,6 @@ def test_guided_generation_writes_every_frame_and_its_confidence(prepared_tree, 
         )
         assert np.array_equal(filled[measured > 0], measured[measured > 0])
         assert (filled > 0).all() and np.all(confidence[measured > 0] == 1.0)
-        assert np.all((confidence[measured == 0] > 0) & (confidence[measured == 0] < 1))
+        # holes in (0, 1]: 1 where the band was matched again from the right view (as measured)
+        assert np.all((confidence[measured == 0] > 0) & (confidence[measured == 0] <= 1))
+        assert (confidence[measured == 0] < 1).any()
