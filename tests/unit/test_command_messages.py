@@ -100,6 +100,11 @@ def test_a_fractional_count_is_named(tmp_path, capsys):
 
 
 def test_a_fractional_epoch_count_is_named(tree, tmp_path, capsys):
+    from depthloop.cli import build_parser
+
+    commands = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    if "adapt" not in commands:
+        pytest.skip("no depthloop adapt (its --epochs went with it)")
     assert run_cli(["adapt", tree, tmp_path / "m.pt", "--epochs", "1.5"]) == 2
     err = capsys.readouterr().err
     assert "argument --epochs: must be a positive integer, got '1.5'" in err
