@@ -198,8 +198,17 @@ def _check_png_chunks(path: Path, data: bytes) -> None:
     raise file_error(path, "truncated PNG (no IEND chunk); re-copy or re-download it")
 
 
+# a pipe, a FIFO, ``<(...)`` or a device: read once at best, or blocking without a writer
+NOT_REGULAR = (
+    "is not a regular file (a pipe, a FIFO or a device?): depthloop reads its inputs by path, "
+    "more than once; save it to a file first"
+)
+
+
 def _png_bytes(path: Path) -> bytes:
     """The bytes of a PNG file, checked for signature, chunks and a size that fits memory."""
+    if path.exists() and not (path.is_file() or path.is_dir()):
+        raise file_error(path, NOT_REGULAR)
     try:
         data = path.read_bytes()
     except FileNotFoundError:
@@ -231,10 +240,11 @@ class _QuietStderr:
     ``libpng error`` lines there, and the message that reaches the user is ours, naming the
     file. The redirect is process-wide, so threads decoding at once share one: the first in
     redirects, the last out restores (each saving and restoring on its own would leave fd 2 at
-    /dev/null when two decodes overlap)."""
+    /dev/null when two decodes overlap). ``visible`` holds fd 2 at the terminal for a line that
+    must be seen (a decode in another thread meanwhile would send it to /dev/null)."""
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()
         self._inside = 0  # threads between enter and exit
         self._saved = -1  # the duplicate of the real fd 2 while redirected
 
@@ -263,9 +273,20 @@ class _QuietStderr:
                     os.dup2(self._saved, 2)
                     os.close(self._saved)
                     self._saved = -1
+                    self._lock.notify_all()
+
+    @contextlib.contextmanager
+    def visible(self) -> Iterator[None]:
+        """Wait until no decode has fd 2 at /dev/null, and keep it so for the block."""
+        with self._lock:
+            self._lock.wait_for(lambda: self._inside == 0)
+            yield
+            sys.stderr.flush()
 
 
 _quiet_stderr = _QuietStderr()
+# ``with stderr_visible(): print(..., file=sys.stderr)``: a line no PNG decode can swallow
+stderr_visible = _quiet_stderr.visible
 
 
 def _imread(path: Path) -> np.ndarray:
@@ -332,8 +353,13 @@ def write_png(path: str | Path, image: np.ndarray, compression: int | None = Non
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = encode_png(image, compression)
-    with open(path, "wb") as file:  # Python writes: no path ever reaches OpenCV
-        file.write(data)
+    try:
+        with open(path, "wb") as file:  # Python writes: no path ever reaches OpenCV
+            file.write(data)
+    except OSError as error:  # a failed write names no file: this one, for its message
+        if error.filename is not None or error.errno is None:
+            raise
+        raise OSError(error.errno, error.strerror, str(path)) from None
 
 
 def resize_rgb(image: np.ndarray, width: int, height: int) -> np.ndarray:

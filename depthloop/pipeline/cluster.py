@@ -1,4 +1,4 @@
-"""Fill or predict a Cityscapes tree on a Dask cluster (``pip install depthloop[cluster]``).
+"""Fill or predict a Cityscapes tree on a Dask cluster (``pip install -e .[cluster]``).
 
 The same code runs on a laptop (``distributed.LocalCluster``) and on many machines (a
 scheduler address): each worker process builds the frame function once (``WorkerTask``: it
@@ -35,7 +35,7 @@ from typing import Any
 import torch
 
 from depthloop.device import pick_device
-from depthloop.errors import DepthloopError, file_error
+from depthloop.errors import DepthloopError, FrameProblem, file_error
 from depthloop.fill.filler import NoMeasuredPixel
 from depthloop.fill.inference import predict_native
 from depthloop.io.outputs import TMP_MARKER
@@ -46,12 +46,16 @@ from depthloop.pipeline.frame_jobs import (
     Job,
     confidence_bytes,
     frame_bytes,
+    frame_warnings,
+    job_path,
     read_frame,
+    warn,
     write_tree,
     written_pattern,
 )
 
-CLUSTER_EXTRA = "pip install 'depthloop[cluster]' (Dask distributed)"
+# the one command that adds Dask distributed to the README's install (the package's extra)
+CLUSTER_EXTRA = "install it with pip install -e .[cluster] (from the depthloop checkout)"
 CONNECT_TIMEOUT_S = 30  # how long to wait for the scheduler before giving up
 # how long a fill waits with no worker connected to the scheduler before it stops: a nanny
 # restarts a killed worker within seconds and a batch scheduler may take a minute to start one;
@@ -222,16 +226,22 @@ def folder_inside(root: Path, relative: Path) -> Path:
 
 def write_inside(root: Path, relative: Path, data: bytes) -> None:
     """Write ``data`` to ``root / relative`` (``folder_inside``)."""
-    with open(folder_inside(root, relative) / relative.name, "wb") as file:
-        file.write(data)
+    path = folder_inside(root, relative) / relative.name
+    try:
+        with open(path, "wb") as file:
+            file.write(data)
+    except OSError as error:  # a failed write names no file: this one, for the driver's message
+        if error.filename is not None or error.errno is None:
+            raise
+        raise OSError(error.errno, error.strerror, str(path)) from None
 
 
 def process_frame(
     task: WorkerTask, job: Job, root: Path, confidence_root: Path | None
-) -> Path | None:
+) -> Path | list[str]:
     """On a worker: write ``task``'s result for ``job`` to ``root / job.output`` (and its
     confidence under ``confidence_root``); return the job's map if it has no measured pixel
-    (nothing is written for it)."""
+    (nothing is written for it), else the frame's warnings (``frame_warnings``)."""
     with _running(root):
         _use_threads(task)
         function = _worker_function(task)
@@ -244,11 +254,14 @@ def process_frame(
             inputs, written = read_frame(job)
             result: Any = function(*inputs)  # codes or a FilledFrame
         except NoMeasuredPixel:
+            assert job.disparity is not None, "only a disparity map lacks a measured pixel"
             return job.disparity
+        except FrameProblem as error:
+            raise file_error(job_path(job), str(error)) from None
         write_inside(root, job.output, frame_bytes(result, written))  # in the map's format
         if confidence_root is not None:
             write_inside(confidence_root, job.output, confidence_bytes(result, written))
-    return None
+    return frame_warnings(job, result)
 
 
 def checked_address(address: str) -> str:
@@ -350,13 +363,13 @@ def write_jobs_on_cluster(
     task: WorkerTask,
     replace: bool,
     confidence: Path | None = None,
-) -> None:
+) -> list[str]:
     """``write_jobs`` of a tree with each frame processed by a worker of the Dask scheduler at
-    ``address``; the output is byte for byte the local one."""
+    ``address``; the output is byte for byte the local one, the warnings the local ones."""
     sent_task = task_for_workers(task)
     sent_jobs = [job_for_workers(job) for job in jobs]
 
-    def process(tmp: Path, confidence_tmp: Path | None) -> list[Path]:
+    def process(tmp: Path, confidence_tmp: Path | None) -> tuple[list[Path], list[str]]:
         roots = [tmp.resolve(), *([] if confidence_tmp is None else [confidence_tmp.resolve()])]
         confidence_root = roots[1] if confidence_tmp is not None else None
         with connect(address) as client:
@@ -374,6 +387,8 @@ def write_jobs_on_cluster(
             except BaseException:
                 _drain(client, futures, roots)
                 raise
-            return [path for path in results if path is not None]
+            warnings = [line for result in results if isinstance(result, list) for line in result]
+            warn(warnings)
+            return [result for result in results if isinstance(result, Path)], warnings
 
-    write_tree(len(jobs), output, replace, confidence, process, written_pattern(jobs))
+    return write_tree(len(jobs), output, replace, confidence, process, written_pattern(jobs))

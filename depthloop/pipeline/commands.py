@@ -23,12 +23,22 @@ from pathlib import Path
 from depthloop.errors import DepthloopError, file_error
 from depthloop.fill.confidence import load_confidence_table
 from depthloop.fill.filler import CLASSICAL_FILLS
-from depthloop.fill.level import Level, sampled, tree_level
-from depthloop.io.cityscapes import decode_disparity
+from depthloop.fill.level import Level, LevelNotMeasured, sampled, tree_level
+from depthloop.fill.runtime import RUNTIMES
+from depthloop.io.cityscapes import NOT_REGULAR, decode_disparity
 from depthloop.io.formats import FORMATS, file_format, read_calibration
 from depthloop.io.outputs import check_output, normalised
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.params import PARAMS_FILE, load_params
+from depthloop.pipeline.arguments import (
+    DEVICES,
+    RESIZE_MODES,
+    check_choice,
+    check_splits,
+    checked,
+    positive_integer,
+    positive_number,
+)
 from depthloop.pipeline.cluster import (
     WorkerTask,
     fill_function,
@@ -130,8 +140,8 @@ def filler_recipe(
     ``DEFAULT_METHOD``, or ``DEFAULT_WITHOUT_RIGHT`` where INPUT has no right views), a network
     with the checkpoint the pipeline writes for it.
     """
-    if method is not None and method not in METHODS:
-        raise DepthloopError(f"method {method!r}: give one of {', '.join(METHODS)}")
+    if method is not None:
+        check_choice("--method", method, METHODS)
     if method is None and model is None and loop_model is None:
         method = DEFAULT_METHOD if input_has_right_views(input, right) else DEFAULT_WITHOUT_RIGHT
     network = (device, resize)
@@ -159,6 +169,39 @@ def filler_recipe(
             f"writes here ({source}); run {pipeline} in the project, or pass --model PATH",
         )
     return (method, checkpoint, *network, kind, runtime), checkpoint
+
+
+def check_input(input: Path, kind: str) -> None:
+    """Refuse an INPUT that is neither a regular file nor a Cityscapes root (a pipe, a folder
+    without ``leftImg8bit/``, a folder named like a PNG, a missing path); ``kind`` names the
+    file a user gives (e.g. "a disparity PNG")."""
+    root = "a Cityscapes root (the folder holding leftImg8bit/)"
+    if input.is_dir():
+        if not (input / "leftImg8bit").is_dir():
+            found = "a folder, not a PNG file," if input.suffix.lower() == ".png" else "a folder"
+            raise file_error(
+                input,
+                f"is {found} but not a Cityscapes layout (no leftImg8bit/ in it); give {kind} "
+                f"or {root}",
+            )
+        return
+    if input.exists() and not input.is_file():
+        raise file_error(input, f"{NOT_REGULAR}, and give {kind} or {root}")
+    if not input.is_file():
+        raise file_error(input, f"missing; check the path ({kind} or a Cityscapes root)")
+
+
+def check_shared_arguments(
+    splits: object, shard: object, device: object, overwrite: object = False
+) -> None:
+    """The arguments ``fill_tree`` and ``predict_tree`` share with the command, checked as it
+    checks them (``depthloop.pipeline.arguments``)."""
+    check_splits(splits)
+    if shard is not None:
+        parse_shard(shard)  # type: ignore[arg-type]  # a non-string is refused there, named
+    check_choice("--device", device, DEVICES)
+    if not isinstance(overwrite, bool):
+        raise DepthloopError(f"argument --overwrite: give True or False, got {overwrite!r}")
 
 
 def _refuse_tree_options(input: Path, shard: str | None, cluster: str | None) -> None:
@@ -204,13 +247,15 @@ def _write(
     start=None,
     depth: Path | None = None,
     raw: Path | None = None,
-) -> None:
+) -> list[str]:
     """``write_jobs`` here (``fn(start(...))`` when given ``start``), or on the Dask cluster at
-    ``cluster`` (``task`` rebuilds the whole frame function on each worker)."""
+    ``cluster`` (``task`` rebuilds the whole frame function on each worker): the frames'
+    warnings."""
     if cluster is None:
-        write_jobs(jobs, output, fn, description, folder, overwrite, confidence, start, depth, raw)
-    else:
-        write_jobs_on_cluster(cluster, jobs, output, task, overwrite, confidence)
+        return write_jobs(
+            jobs, output, fn, description, folder, overwrite, confidence, start, depth, raw
+        )
+    return write_jobs_on_cluster(cluster, jobs, output, task, overwrite, confidence)
 
 
 def _check_confidence_output(confidence: Path, output: Path, what: str = "confidence") -> None:
@@ -313,6 +358,17 @@ def fill_tree(
         None if value is None else Path(value)
         for value in (model, loop_model, rgb, right, confidence, depth, calibration)
     )
+    check_shared_arguments(splits, shard, device, overwrite)
+    check_choice("--resize", resize, RESIZE_MODES)
+    check_choice("--runtime", runtime, RUNTIMES)
+    if confidence_level is not None:
+        confidence_level = checked("--confidence-level", positive_number, confidence_level)
+        if confidence is None:
+            raise DepthloopError(
+                "--confidence-level states the level of the confidence --confidence writes; "
+                "pass --confidence PATH too, or drop --confidence-level"
+            )
+    check_input(input, "a disparity PNG")
     folder = input.is_dir()
     map_format = None if folder else file_format(input, format)
     depth_suffix = None if depth is None else _depth_suffix(depth, folder, depth_format)
@@ -402,10 +458,6 @@ def fill_tree(
                 input, f"this tree's maps are {jobs[0].format} maps; drop --format {format}"
             )
     else:
-        if not input.is_file():
-            raise file_error(
-                input, "missing; check the path (a disparity PNG or a Cityscapes root)"
-            )
         if filler.needs_rgb and rgb is None:
             raise file_error(
                 input, f"the {filler.name} filler reads the RGB image; pass --rgb PATH"
@@ -454,7 +506,7 @@ def fill_tree(
             recipe = (*recipe, level)
             filler = make_filler(*recipe)
     task = WorkerTask(fill_function, recipe)
-    _write(
+    warnings = _write(
         jobs,
         output,
         task,
@@ -474,9 +526,10 @@ def fill_tree(
         views = dict(zip(TREE_LAYOUTS, ("rightImg8bit/", "image_3/", "im1.png"), strict=True))
         missing = f"INPUT has no {views[tree_layout(input)]}" if folder else "no --right"
         fallback = f" ({missing}: the default, {DEFAULT_METHOD}, reads the right views)"
+    warned = f"; {len(warnings)} warning(s) above, each naming its frame" if warnings else ""
     summary = (
         f"filled {len(jobs)} frame(s) with {filler.name} into {output}{written}{fallback}"
-        f"{level_note}"
+        f"{level_note}{warned}"
     )
     return Report(len(jobs), filler.name, output, summary)
 
@@ -651,7 +704,10 @@ def _input_level(
         codes, rgb, *right = read_inputs(job)
         assert codes is not None and rgb is not None, "a fill's job reads its map and left view"
         frames.append((*decode_disparity(codes), rgb, right[0] if right else None))
-    return tree_level(loaded, name, frames), calibrated
+    try:
+        return tree_level(loaded, name, frames), calibrated
+    except LevelNotMeasured as error:  # too few pixels: the table's own level, and why
+        return None, f"{calibrated}: {str(error).partition('; give it with')[0]}"
 
 
 def predict_tree(
@@ -668,14 +724,14 @@ def predict_tree(
     """Predict disparity from the left RGB image of one PNG or of every frame of a Cityscapes
     tree with a loop checkpoint, written at each image's resolution, as ``depthloop predict``."""
     input, output, loop_model = Path(input), Path(output), Path(loop_model)
+    check_shared_arguments(splits, shard, device, overwrite)
+    check_input(input, "an RGB PNG")
     inputs = [input, loop_model]
     folder = input.is_dir()
     if folder:
         check_output(output, inputs, overwrite=overwrite, folder=True)
         jobs = _tree_jobs(input, splits, shard, disparity=False, rgb=True)
     else:
-        if not input.is_file():
-            raise file_error(input, "missing; check the path (an RGB PNG or a Cityscapes root)")
         _refuse_tree_options(input, shard, cluster)
         check_output(output, inputs, overwrite=overwrite, folder=False, suffix=".png")
         jobs = [Job(None, input, Path())]
@@ -699,14 +755,17 @@ def export_checkpoint(
     from depthloop.network.export import export_onnx, load_exportable
 
     checkpoint, output = Path(checkpoint), Path(output)
+    for flag, value in (("--width", width), ("--height", height)):
+        if value is not None:
+            checked(flag, positive_integer, value)
     if output.resolve() == checkpoint.resolve():
         raise file_error(output, "is the checkpoint itself; write somewhere else")
     if output.is_dir():
         raise file_error(output, "is a folder; give the path of the .onnx file to write")
     check_output(output, [checkpoint], overwrite=overwrite, folder=False, suffix=".onnx")
     loaded = load_exportable(checkpoint)
-    width = width or loaded.input_size[0]
-    height = height or loaded.input_size[1]
+    width = loaded.input_size[0] if width is None else width
+    height = loaded.input_size[1] if height is None else height
     difference = export_onnx(loaded, output, width, height, replace=overwrite)
     summary = (
         f"exported {loaded.kind} at {width}x{height} to {output} "

@@ -20,6 +20,8 @@ from depthloop.network.checkpoint import (
     GUIDED_KIND,
     LOOP_KIND,
     load_any_checkpoint,
+    mislabelled,
+    network_channels,
 )
 
 FILLER_KINDS = (GUIDED_KIND, COMPLETION_KIND, LOOP_KIND)  # checkpoints ``load_filler`` accepts
@@ -63,8 +65,15 @@ def load_filler(
         raise file_error(path, "gating reads the default fill's expected error: pass its table")
     if loaded.kind != GUIDED_KIND:
         return network_filler(loaded, pick_device(device), resize)  # no confidence, no table
-    from depthloop.learned.filler import guided_filler  # the learned family, only when asked
+    # the learned family, imported only for a guided checkpoint
+    from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
+    from depthloop.learned.filler import guided_filler
 
+    guided = (GUIDED_CHANNELS, GUIDED_OUTPUTS)
+    if network_channels(loaded.model_args) != guided:
+        raise file_error(
+            path, mislabelled(GUIDED_KIND, network_channels(loaded.model_args), guided)
+        )
     return guided_filler(loaded, pick_device(device), runtime, table, gated)
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from depthloop.errors import DepthloopError, Incomplete, file_error
+from depthloop.errors import DepthloopError, FrameProblem, Incomplete, file_error
 from depthloop.fill.filler import NoMeasuredPixel, encode_confidence
 from depthloop.io.calibration import StereoCalibration, encode_depth, npy_bytes
 from depthloop.io.cityscapes import (
@@ -27,6 +27,7 @@ from depthloop.io.cityscapes import (
     frame_path,
     is_hidden,
     read_rgb,
+    stderr_visible,
 )
 from depthloop.io.formats import (
     CITYSCAPES,
@@ -299,6 +300,27 @@ def _cityscapes_jobs(
     ]
 
 
+def job_path(job: Job) -> Path:
+    """The file that names a job's frame: its disparity map, or its RGB image."""
+    path = job.disparity or job.rgb
+    assert path is not None, "a job reads a map or an image"
+    return path
+
+
+def frame_warnings(job: Job, result: object) -> list[str]:
+    """The warning lines of one frame's result (a ``FilledFrame``'s ``notes``), each naming
+    the frame's map."""
+    return [f"{job.disparity}: {note}" for note in getattr(result, "notes", ())]
+
+
+def warn(lines: list[str]) -> None:
+    """Print each warning line on stderr, above a progress bar (never while a PNG decode in
+    another thread has stderr at /dev/null: ``stderr_visible``)."""
+    for line in lines:
+        with stderr_visible():
+            tqdm.write(f"depthloop: warning: {line}", file=sys.stderr)
+
+
 def write_jobs(
     jobs: list[Job],
     output: Path,
@@ -310,7 +332,7 @@ def write_jobs(
     start: Callable[..., tuple] | None = None,
     depth: Path | None = None,
     raw: Path | None = None,
-) -> None:
+) -> list[str]:
     """Write ``fn(codes, rgb)`` of each job under the ``output`` folder, or of the one job to the
     ``output`` file, atomically: an error leaves no output. ``fn`` returns codes or a
     ``FilledFrame``; each map is written in its job's format (``write_frame``); with
@@ -322,14 +344,14 @@ def write_jobs(
     ``finish``).
     ``replace``: an existing output (for a folder, one depthloop wrote) may be replaced;
     otherwise the run fails and keeps it. A frame of a tree with no measured pixel is skipped:
-    the others are written, then ``Incomplete`` names the skipped ones."""
+    the others are written, then ``Incomplete`` names the skipped ones. Returns the frames'
+    warnings (``frame_warnings``), each printed as it comes."""
     if folder:
         process = functools.partial(write_pipelined, jobs, fn, description, start)
         pattern = written_pattern(jobs)
-        write_tree(len(jobs), output, replace, confidence, process, pattern, depth, raw)
-        return
+        return write_tree(len(jobs), output, replace, confidence, process, pattern, depth, raw)
     sides = [confidence, depth, raw]
-    with atomic_files([output, *filter(None, sides)], replace=replace) as temporaries:
+    with atomic_files([output, *filter(None, sides)], replace=replace, marker=True) as temporaries:
         given = iter(temporaries[1:])
         confidence_tmp, depth_tmp, raw_tmp = (None if p is None else next(given) for p in sides)
         tmp = temporaries[0]
@@ -341,7 +363,12 @@ def write_jobs(
             if job.disparity is None:  # a matcher's map: the pair matched nowhere
                 raise file_error(str(job.rgb), f"{error}; the matcher found no match") from None
             raise file_error(str(job.disparity), f"{error}; give a map with measurements") from None
+        except FrameProblem as error:
+            raise file_error(job_path(job), str(error)) from None
         write_frame(result, tmp, confidence_tmp, written, depth_tmp, raw_tmp)
+    warnings = frame_warnings(job, result)
+    warn(warnings)
+    return warnings
 
 
 def written_pattern(jobs: list[Job]) -> str:
@@ -360,14 +387,16 @@ def write_pipelined(
     confidence_tmp: Path | None,
     depth_tmp: Path | None = None,
     raw_tmp: Path | None = None,
-) -> list[Path]:
+) -> tuple[list[Path], list[str]]:
     """Write ``fn`` of each job under ``tmp`` (its confidence under ``confidence_tmp``, its
     depth under ``depth_tmp``, its matcher's map under ``raw_tmp``) while the next frames are
-    read (and ``start``ed) and the last ones written; return the skipped frames' maps."""
+    read (and ``start``ed) and the last ones written; return the skipped frames' maps and the
+    frames' warnings (each printed as it comes)."""
 
     # a filler's ``start`` in a thread of its own, beside the reading of the next frames
     prepare = functools.partial(_started, start)
     skipped: list[Path] = []
+    warnings: list[str] = []
     try:
         with (
             BackgroundWriter() as writer,
@@ -382,8 +411,12 @@ def write_pipelined(
                     # the map without a measurement, or the pair the matcher found none in
                     skipped.append(job.disparity or job.rgb or job.output)
                     continue
+                except FrameProblem as error:
+                    raise file_error(job_path(job), str(error)) from None
                 finally:
                     progress.update()
+                warnings += frame_warnings(job, result)
+                warn(frame_warnings(job, result))
                 confidence_path = None if confidence_tmp is None else confidence_tmp / job.output
                 depth_path = (
                     None if depth_tmp is None or job.depth is None else depth_tmp / job.depth
@@ -403,7 +436,7 @@ def write_pipelined(
         # the error's line after the bar's, also when a stop signal cut the bar short
         sys.stderr.write("\n")
         raise
-    return skipped
+    return skipped, warnings
 
 
 def _started(
@@ -420,25 +453,25 @@ def write_tree(
     output: Path,
     replace: bool,
     confidence: Path | None,
-    process: Callable[..., list[Path]],
+    process: Callable[..., tuple[list[Path], list[str]]],
     pattern: str = f"*{SUFFIX['disparity']}",
     depth: Path | None = None,
     raw: Path | None = None,
-) -> None:
+) -> list[str]:
     """Run ``process(tmp, confidence_tmp[, depth_tmp, raw_tmp])`` (which writes ``count``
-    frames' results there and returns the maps it skipped) into temporary folders, then commit
-    them as ``output``, ``confidence``, ``depth`` and ``raw`` together (``atomic_dirs``): an
-    error, at any of the commits too, leaves all as they were. ``pattern``: the glob of the
-    maps written."""
+    frames' results there and returns the maps it skipped and the frames' warnings) into
+    temporary folders, then commit them as ``output``, ``confidence``, ``depth`` and ``raw``
+    together (``atomic_dirs``): an error, at any of the commits too, leaves all as they were.
+    ``pattern``: the glob of the maps written. Returns the warnings."""
     sides = [confidence, depth, raw]
     with atomic_dirs([output, *filter(None, sides)], replace=replace, marker=True) as temporaries:
         given = iter(temporaries[1:])
         confidence_tmp, depth_tmp, raw_tmp = (None if p is None else next(given) for p in sides)
         tmp = temporaries[0]
         if depth is None and raw is None:
-            skipped = process(tmp, confidence_tmp)
+            skipped, warnings = process(tmp, confidence_tmp)
         else:
-            skipped = process(tmp, confidence_tmp, depth_tmp, raw_tmp)
+            skipped, warnings = process(tmp, confidence_tmp, depth_tmp, raw_tmp)
         expected = count - len(skipped)
         written = sum(1 for _ in tmp.rglob(pattern))
         if written != expected:  # never report a success that is not on disk
@@ -455,6 +488,7 @@ def write_tree(
             f"the other {expected} frame(s) were written to {output}; re-measure or remove "
             "those maps"
         )
+    return warnings
 
 
 def frame_bytes(result, written: Written | None = None) -> bytes:
@@ -522,11 +556,13 @@ def write_frame(
 
 def parse_shard(text: str) -> tuple[int, int]:
     """``"I/N"`` -> (I, N), 0 <= I < N: shard I of N (0-based, as SLURM array and Kubernetes
-    indexed-job indices are)."""
-    index, slash, count = text.partition("/")
+    indexed-job indices are); anything else (a tuple, an int) is refused as the command's
+    text is."""
+    shown = text if isinstance(text, str) else repr(text)
+    index, slash, count = text.partition("/") if isinstance(text, str) else ("", "", "")
     if not (slash and index.isdigit() and count.isdigit()) or not int(index) < int(count):
         raise DepthloopError(
-            f"--shard {text}: give I/N with 0 <= I < N, e.g. --shard 0/4 for the first of 4"
+            f"--shard {shown}: give I/N with 0 <= I < N, e.g. --shard 0/4 for the first of 4"
         )
     return int(index), int(count)
 
