@@ -350,9 +350,14 @@ def encode_png(image: np.ndarray, compression: int | None = None) -> bytes:
 def write_png(path: str | Path, image: np.ndarray, compression: int | None = None) -> None:
     """Write RGB uint8 (H, W, 3) or uint16 codes (H, W) as PNG, creating folders
     (``compression``: as ``encode_png``)."""
+    write_file(path, encode_png(image, compression))
+
+
+def write_file(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path``, creating folders; a failed write names ``path`` (a full
+    disk's ``OSError`` names no file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    data = encode_png(image, compression)
     try:
         with open(path, "wb") as file:  # Python writes: no path ever reaches OpenCV
             file.write(data)

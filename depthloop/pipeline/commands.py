@@ -171,14 +171,28 @@ def filler_recipe(
     return (method, checkpoint, *network, kind, runtime), checkpoint
 
 
-def check_input(input: Path, kind: str) -> None:
-    """Refuse an INPUT that is neither a regular file nor a Cityscapes root (a pipe, a folder
-    without ``leftImg8bit/``, a folder named like a PNG, a missing path); ``kind`` names the
-    file a user gives (e.g. "a disparity PNG")."""
-    root = "a Cityscapes root (the folder holding leftImg8bit/)"
+def check_input(input: Path, kind: str, layouts: bool = True) -> None:
+    """Refuse an INPUT that is neither a regular file nor a tree depthloop reads (a pipe, a
+    folder of no layout, a folder named like a PNG, a missing path); ``kind`` names the file a
+    user gives (e.g. "a disparity PNG"). ``layouts``: any tree layout (``tree_layout``:
+    Cityscapes, KITTI, Middlebury), else a Cityscapes root only (an RGB tree)."""
+    root = (
+        "a tree (a Cityscapes root, a KITTI or Middlebury folder)"
+        if layouts
+        else "a Cityscapes root (the folder holding leftImg8bit/)"
+    )
     if input.is_dir():
-        if not (input / "leftImg8bit").is_dir():
-            found = "a folder, not a PNG file," if input.suffix.lower() == ".png" else "a folder"
+        found = "a folder, not a PNG file," if input.suffix.lower() == ".png" else "a folder"
+        if layouts:
+            try:
+                tree_layout(input)
+            except DepthloopError:
+                if input.suffix.lower() != ".png":
+                    raise  # its own message: what each layout would hold
+                raise file_error(
+                    input, f"is {found} and holds no tree depthloop reads; give {kind} or {root}"
+                ) from None
+        elif not (input / "leftImg8bit").is_dir():
             raise file_error(
                 input,
                 f"is {found} but not a Cityscapes layout (no leftImg8bit/ in it); give {kind} "
@@ -188,7 +202,7 @@ def check_input(input: Path, kind: str) -> None:
     if input.exists() and not input.is_file():
         raise file_error(input, f"{NOT_REGULAR}, and give {kind} or {root}")
     if not input.is_file():
-        raise file_error(input, f"missing; check the path ({kind} or a Cityscapes root)")
+        raise file_error(input, f"missing; check the path ({kind} or {root})")
 
 
 def check_shared_arguments(
@@ -725,7 +739,7 @@ def predict_tree(
     tree with a loop checkpoint, written at each image's resolution, as ``depthloop predict``."""
     input, output, loop_model = Path(input), Path(output), Path(loop_model)
     check_shared_arguments(splits, shard, device, overwrite)
-    check_input(input, "an RGB PNG")
+    check_input(input, "an RGB PNG", layouts=False)
     inputs = [input, loop_model]
     folder = input.is_dir()
     if folder:

@@ -28,6 +28,7 @@ from depthloop.io.cityscapes import (
     is_hidden,
     read_rgb,
     stderr_visible,
+    write_file,
 )
 from depthloop.io.formats import (
     CITYSCAPES,
@@ -528,12 +529,6 @@ def depth_bytes(result, written: Written, suffix: str) -> bytes:
     return encode_depth(rig.depth(disparity, has_value), suffix)
 
 
-def _write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as file:
-        file.write(data)
-
-
 def write_frame(
     result,
     path: Path,
@@ -544,14 +539,14 @@ def write_frame(
 ) -> None:
     """Write a frame's map (``frame_bytes``) and, when asked, its confidence, its depth and its
     matcher's map (``result.measured``)."""
-    _write_bytes(path, frame_bytes(result, written))
+    write_file(path, frame_bytes(result, written))
     if confidence_path is not None:
-        _write_bytes(confidence_path, confidence_bytes(result, written))
+        write_file(confidence_path, confidence_bytes(result, written))
     if depth_path is not None:
         assert written is not None, "a depth is written from the map as read"
-        _write_bytes(depth_path, depth_bytes(result, written, depth_path.suffix.lower()))
+        write_file(depth_path, depth_bytes(result, written, depth_path.suffix.lower()))
     if raw_path is not None:
-        _write_bytes(raw_path, frame_bytes(result.measured, written))
+        write_file(raw_path, frame_bytes(result.measured, written))
 
 
 def parse_shard(text: str) -> tuple[int, int]:

@@ -79,7 +79,7 @@ def measure_parts(
     def finish(started: tuple) -> MeasuredFrame:
         codes, prepared = started
         filled = filler.finish(prepared)
-        return MeasuredFrame(filled.disparity, filled.confidence, codes)
+        return MeasuredFrame(filled.disparity, filled.confidence, filled.notes, measured=codes)
 
     return start, finish
 

@@ -43,7 +43,7 @@ def test_a_folder_named_like_a_png_is_named_as_a_folder(tmp_path, capsys, views)
         argv += ["--rgb", tmp_path / "l.png", "--right", tmp_path / "l.png"]
     assert run_cli(argv) == 2
     err = capsys.readouterr().err
-    assert f"{folder}: is a folder, not a PNG file, but not a Cityscapes layout" in err
+    assert f"{folder}: is a folder, not a PNG file, and holds no tree depthloop reads" in err
     assert "data.root" not in err and "does not read RGB" not in err
 
 
