@@ -392,7 +392,8 @@ def format_rows(
         for name, (tree, maps) in trees.items():
             rows[f"{IO_FLOOR}_{name}"] = (tree, [IO_FLOOR, *maps])
             rows[f"{IO_FLOOR}_{name}_disparity_only"] = (tree, [IO_FLOOR, DISPARITY_ONLY, *maps])
-        rows[MEASURE] = (trees["cityscapes"][0], [MEASURE])
+        search = ["--max-disparity", str(measure_range(size[0]))]
+        rows[MEASURE] = (trees["cityscapes"][0], [MEASURE, *search])
         for number in range(rounds):
             for row, (tree, options) in rows.items():
                 output = Path(work) / f"out_{row}_{number}"
@@ -417,6 +418,15 @@ def format_rows(
     return report
 
 
+def measure_range(width: int) -> int:
+    """``depthloop measure``'s search range at ``width``: its default (a driving scene's at
+    Cityscapes' size), or on a tiny frame the multiple of 16 that SGBM still fits in."""
+    from depthloop.pipeline.measure import DEFAULT_MAX_DISPARITY, SEARCH_STEP
+
+    fits = max(SEARCH_STEP, width // 4 // SEARCH_STEP * SEARCH_STEP)
+    return min(DEFAULT_MAX_DISPARITY, fits)
+
+
 def measure_pieces(
     size: tuple[int, int] = NATIVE_SIZE,
     runs: int = 3,
@@ -426,16 +436,17 @@ def measure_pieces(
     """Milliseconds (median of ``runs``) of the pieces of ``depthloop measure`` on one pair at
     ``size``, in this process: the project's SGBM, and the default fill of its map."""
     from depthloop.fill.filler import classical_filler
-    from depthloop.pipeline.measure import BLOCK_SIZE, DEFAULT_MAX_DISPARITY
+    from depthloop.pipeline.measure import BLOCK_SIZE
     from depthloop.stereo.matcher import measure_disparity
 
     codes, rgb, right = source_frames(1, prepared, gen0)[0]
     left = upscaled(codes, rgb, size)[1]
     right = cv2.resize(right, size, interpolation=cv2.INTER_LINEAR)
-    measured = encode_disparity(*measure_disparity(left, right, DEFAULT_MAX_DISPARITY, BLOCK_SIZE))
+    search = measure_range(size[0])
+    measured = encode_disparity(*measure_disparity(left, right, search, BLOCK_SIZE))
     filler = classical_filler("stereo_background")
     pieces = {
-        "sgbm": lambda: measure_disparity(left, right, DEFAULT_MAX_DISPARITY, BLOCK_SIZE),
+        "sgbm": lambda: measure_disparity(left, right, search, BLOCK_SIZE),
         "default_fill": lambda: filler.fill(measured, left, right),
     }
     times = {}

@@ -272,14 +272,16 @@ def _write(
     return write_jobs_on_cluster(cluster, jobs, output, task, overwrite, confidence)
 
 
-def _check_confidence_output(confidence: Path, output: Path, what: str = "confidence") -> None:
-    """The confidence (or depth: ``what``) output is neither OUTPUT nor inside it, nor holds
-    it."""
+def _check_confidence_output(
+    confidence: Path, output: Path, what: str = "confidence", other: str = "OUTPUT"
+) -> None:
+    """The confidence (or depth, or raw map: ``what``) output is neither ``output`` (the
+    command's ``other`` output) nor inside it, nor holds it."""
     first, second = normalised(confidence).resolve(), normalised(output).resolve()
     if first == second or first in second.parents or second in first.parents:
         raise file_error(
             confidence,
-            f"is, holds or lies inside {output}; give the {what} its own path",
+            f"is, holds or lies inside {other} {output}; give the {what} its own path",
         )
 
 
@@ -498,8 +500,9 @@ def fill_tree(
         _check_confidence_output(confidence, output)
         check_output(confidence, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
     if depth is not None:
-        for other in filter(None, (output, confidence)):
-            _check_confidence_output(depth, other, "depth")
+        for other, name in ((output, "OUTPUT"), (confidence, "--confidence")):
+            if other is not None:
+                _check_confidence_output(depth, other, "depth", name)
         check_output(depth, inputs, overwrite=overwrite, folder=folder, suffix=depth_suffix)
     level_note = ""
     if table is not None and confidence is not None:  # the gate alone reads the fitted table
@@ -647,9 +650,10 @@ def measure_tree(
     for flag, side in (("confidence", confidence_path), ("raw", raw_path), ("depth", depth_path)):
         if side is None:
             continue
-        for other in filter(None, (output, confidence_path, raw_path)):
-            if other is not side:
-                _check_confidence_output(side, other, flag)
+        others = ((output, "OUTPUT"), (confidence_path, "--confidence"), (raw_path, "--raw"))
+        for other, name in others:
+            if other is not None and other is not side:
+                _check_confidence_output(side, other, flag, name)
         side_suffix = depth_suffix if side is depth_path else suffix
         check_output(side, inputs, overwrite=overwrite, folder=folder, suffix=side_suffix)
     start, finish = measure_parts(matcher, max_disparity, *recipe)

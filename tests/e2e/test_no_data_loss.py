@@ -512,10 +512,10 @@ def test_write_failure_names_the_output_and_the_cause(work, monkeypatch, capsys,
     """A full disk or a read-only file system (simulated: neither can be made here)."""
     import depthloop.pipeline.frame_jobs
 
-    def failing_write(path, image):
+    def failing_write(path, data):
         raise OSError(code, os.strerror(code), str(path))
 
-    monkeypatch.setattr(depthloop.pipeline.frame_jobs, "write_png", failing_write)
+    monkeypatch.setattr(depthloop.pipeline.frame_jobs, "write_file", failing_write)
     out = work / "filled"
     before = snapshot(work)
     assert run_in_process(["fill", tree(work), out, "--model", model(work)]) == 2
