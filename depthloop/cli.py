@@ -169,33 +169,32 @@ def _joined_values(argv: list[str]) -> list[str]:
     return joined
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION)
-    parser.add_argument("--version", action="version", version=f"{PROG} {package_version()}")
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+def _tree_options(sub: argparse.ArgumentParser, tree_kind: str) -> None:
+    """The options of a command over a tree: its splits, shards, cluster, device, overwrite."""
+    sub.add_argument(
+        "--splits",
+        nargs="+",
+        help=f"splits of a tree to process (default: every folder in {tree_kind}/)",
+    )
+    sub.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")
+    sub.add_argument("--device", choices=DEVICES, default="auto")
+    sub.add_argument(
+        "--shard",
+        metavar="I/N",
+        help="process shard I of N of a tree (0 <= I < N; frames I, I+N, ... in sorted "
+        "order): one per array job of a scheduler, each with its own OUTPUT",
+    )
+    sub.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="process a tree on the Dask scheduler at ADDRESS (e.g. tcp://host:8786; "
+        "pip install -e .[cluster]); INPUT and OUTPUT on a file system every "
+        "worker sees",
+    )
 
-    def common(sub: argparse.ArgumentParser, tree_kind: str) -> None:
-        sub.add_argument(
-            "--splits",
-            nargs="+",
-            help=f"splits of a tree to process (default: every folder in {tree_kind}/)",
-        )
-        sub.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")
-        sub.add_argument("--device", choices=DEVICES, default="auto")
-        sub.add_argument(
-            "--shard",
-            metavar="I/N",
-            help="process shard I of N of a tree (0 <= I < N; frames I, I+N, ... in sorted "
-            "order): one per array job of a scheduler, each with its own OUTPUT",
-        )
-        sub.add_argument(
-            "--cluster",
-            metavar="ADDRESS",
-            help="process a tree on the Dask scheduler at ADDRESS (e.g. tcp://host:8786; "
-            "pip install -e .[cluster]); INPUT and OUTPUT on a file system every "
-            "worker sees",
-        )
 
+def _add_fill(commands: argparse._SubParsersAction) -> None:
+    """The ``fill`` subcommand's arguments."""
     fill = commands.add_parser(
         "fill",
         help="fill the holes of disparity maps",
@@ -301,9 +300,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="auto",
         help="runs the guided filler's network (auto: onnxruntime on CPU, torch on CUDA)",
     )
-    common(fill, "leftImg8bit")
+    _tree_options(fill, "leftImg8bit")
     fill.set_defaults(run=fill_command)
 
+
+def _add_measure(commands: argparse._SubParsersAction) -> None:
+    """The ``measure`` subcommand's arguments."""
     measure = commands.add_parser(
         "measure",
         help="measure disparity from stereo pairs, then fill its holes",
@@ -358,6 +360,9 @@ def build_parser() -> argparse.ArgumentParser:
     measure.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")
     measure.set_defaults(run=measure_command)
 
+
+def _add_predict(commands: argparse._SubParsersAction) -> None:
+    """The ``predict`` subcommand's arguments."""
     predict = commands.add_parser(
         "predict",
         help="predict disparity from RGB",
@@ -368,9 +373,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     predict.add_argument("output", type=_path, metavar="OUTPUT", help="PNG, or a root for a tree")
     predict.add_argument("--loop-model", type=_path, required=True, help="loop checkpoint")
-    common(predict, "leftImg8bit")
+    _tree_options(predict, "leftImg8bit")
     predict.set_defaults(run=predict_command)
 
+
+def _add_export(commands: argparse._SubParsersAction) -> None:
+    """The ``export-onnx`` subcommand's arguments."""
     export = commands.add_parser(
         "export-onnx",
         help="export a checkpoint to ONNX",
@@ -384,6 +392,14 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--overwrite", action="store_true", help="replace an existing OUTPUT")
     export.set_defaults(run=export_command)
 
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``depthloop`` command's parser: one subcommand per library call."""
+    parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"{PROG} {package_version()}")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in (_add_fill, _add_measure, _add_predict, _add_export):
+        add(commands)
     return parser
 
 
