@@ -462,7 +462,9 @@ def report(metrics: Path, learned: Path | None = None) -> str:
         parts += ["## The learned family (opt in)", "", LEARNED_TEXT, ""]
         parts += [ablation_table(evaluate, shifted, real), ""]
         for name in learned_rows:
-            parts.append(f"- `{name}`: {_ratio_sentence(rows, name)} the default.")
+            parts.append(
+                f"- `{name}`, its hole MAE over the default's: {_ratio_sentence(rows, name)}."
+            )
         parts.append("")
     else:
         parts += ["## The learned family (opt in)", "", LEARNED_TEXT, ""]

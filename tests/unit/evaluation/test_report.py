@@ -82,8 +82,8 @@ def test_report_puts_the_learned_rows_beside_the_default(tmp_path):
     metrics = write_metrics(tmp_path, learned=True)
     text = report(metrics, tmp_path / "experiments" / "metrics")
     assert "| guided_gt | learned | 1.00 |" in text  # the test split's table
-    assert "- `guided_gt`: 0.50x on the real frames" not in text
-    assert "- `guided_gt`: 2.00x on the real frames, 0.50x on the embedded test split" in text
+    ratios = "2.00x on the real frames, 0.50x on the embedded test split"
+    assert f"- `guided_gt`, its hole MAE over the default's: {ratios}" in text
 
 
 def test_choice_table_holds_the_defaults_and_the_best_of_each_kind(tmp_path):
