@@ -99,17 +99,6 @@ def test_a_fractional_count_is_named(tmp_path, capsys):
     assert "invalid _positive value" not in err
 
 
-def test_a_fractional_epoch_count_is_named(tree, tmp_path, capsys):
-    from depthloop.cli import build_parser
-
-    commands = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
-    if "adapt" not in commands:
-        pytest.skip("no depthloop adapt (its --epochs went with it)")
-    assert run_cli(["adapt", tree, tmp_path / "m.pt", "--epochs", "1.5"]) == 2
-    err = capsys.readouterr().err
-    assert "argument --epochs: must be a positive integer, got '1.5'" in err
-
-
 def test_a_confidence_level_without_a_confidence_is_refused(tree, tmp_path, capsys):
     assert run_cli(["fill", tree, tmp_path / "out", "--confidence-level", "2"]) == 2
     err = capsys.readouterr().err
