@@ -251,14 +251,7 @@ def native_rows(
                 written, peak = run_fill(tree, output, options)
                 shutil.rmtree(output)
                 runs[name].append(((written[-1] - written[0]) / (frames - 1), written[0], peak))
-    report: dict[str, float] = {}
-    for name, samples in runs.items():
-        per_frame, startups, peaks = zip(*samples, strict=True)
-        report[f"{name}_native_s_per_frame"] = statistics.median(per_frame)
-        report[f"{name}_native_min_s_per_frame"] = min(per_frame)
-        report[f"{name}_native_startup_s"] = statistics.median(startups)
-        report[f"{name}_native_peak_rss_mb"] = max(peaks)
-    return report
+    return native_summary(runs)
 
 
 def cluster_rows(
@@ -401,13 +394,7 @@ def format_rows(
                 shutil.rmtree(output)
                 seconds = (written[-1] - written[0]) / (frames - 1)
                 runs.setdefault(row, []).append((seconds, written[0], peak))
-    report: dict[str, object] = {}
-    for name, samples in runs.items():
-        per_frame, startups, peaks = zip(*samples, strict=True)
-        report[f"{name}_native_s_per_frame"] = statistics.median(per_frame)
-        report[f"{name}_native_min_s_per_frame"] = min(per_frame)
-        report[f"{name}_native_startup_s"] = statistics.median(startups)
-        report[f"{name}_native_peak_rss_mb"] = max(peaks)
+    report: dict[str, object] = dict(native_summary(runs))
     times = {key: cast(float, value) for key, value in report.items()}
     for name in FORMAT_TREES:
         for kind in ("", "_disparity_only"):
@@ -415,6 +402,19 @@ def format_rows(
             floor = times[f"{IO_FLOOR}_cityscapes{kind}_native_s_per_frame"]
             report[f"{IO_FLOOR}_{name}{kind}_format_ratio"] = seconds / floor
     report["measure_pieces_ms"] = measure_pieces(size, prepared=prepared, gen0=gen0)
+    return report
+
+
+def native_summary(runs: dict[str, list[tuple[float, float, float]]]) -> dict[str, float]:
+    """Per row: the median and fastest seconds per frame, the median start-up and the peak
+    memory of its rounds ((s per frame, start-up s, peak MB) each)."""
+    report: dict[str, float] = {}
+    for name, samples in runs.items():
+        per_frame, startups, peaks = zip(*samples, strict=True)
+        report[f"{name}_native_s_per_frame"] = statistics.median(per_frame)
+        report[f"{name}_native_min_s_per_frame"] = min(per_frame)
+        report[f"{name}_native_startup_s"] = statistics.median(startups)
+        report[f"{name}_native_peak_rss_mb"] = max(peaks)
     return report
 
 
