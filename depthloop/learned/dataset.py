@@ -5,7 +5,7 @@ Two supervisions (``supervision``):
 - ``ground_truth``: the input is generation 0; the target is the exact disparity of the
   embedded data on the hole pixels (``disparity_gt/`` of the prepared tree).
 - ``hidden_measurements``: self-supervised, for data without ground truth (Cityscapes, or any
-  tree ``depthloop adapt`` fits to). Measured pixels are hidden and become the target. The
+  stereo tree of one's own). Measured pixels are hidden and become the target. The
   ``kinds`` hiding (the default, ``hide_like_kinds``) hides them in the kinds and shares of the
   frame's own holes (``depthloop.stereo.holes.hole_kinds``); the ``donor`` hiding
   (``hide_like_holes``, the first protocol) under another frame's holes, shifted, the frame's

@@ -7,16 +7,11 @@ import subprocess
 import sys
 
 import numpy as np
-import torch
 
 import depthloop
-from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS
-from depthloop.network.checkpoint import GUIDED_KIND
-from depthloop.network.unet import UNet
 from tests.helpers import (
     ROOT,
     run_cli,
-    save_tiny_checkpoint,
     tiny_frame_arrays,
     tree_files,
     write_tiny_tree,
@@ -36,11 +31,6 @@ def test_readme_example_fills_a_frame_as_written(tmp_path, monkeypatch):
     depthloop.write_png(tmp_path / "frame_disparity.png", measured)
     depthloop.write_png(tmp_path / "frame_leftImg8bit.png", rgb)
     depthloop.write_png(tmp_path / "frame_rightImg8bit.png", np.roll(rgb, -2, axis=1))
-    torch.manual_seed(0)
-    args = {"in_channels": GUIDED_CHANNELS, "out_channels": GUIDED_OUTPUTS, "base_width": 4}
-    args |= {"depth": 2, "separable": True}
-    model = UNet(**args).eval()
-    save_tiny_checkpoint(tmp_path / "models/guided/gt.pt", model, GUIDED_KIND, args, (32, 16), 1.0)
     monkeypatch.chdir(tmp_path)
     exec(compile(readme_example(), "README.md", "exec"), {})
     filled = depthloop.read_disparity(tmp_path / "frame_filled_disparity.png")
