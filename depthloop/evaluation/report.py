@@ -121,7 +121,7 @@ USES = {
     "stereo_background": "the default: reads the left and the right view",
     "background": "the default without a right view: the map alone",
     "weighted_median": "the map and the left view, no right view",
-    "completion": "the paper's completion network: one pass, fast",
+    "completion": "the paper's completion network: the map in one pass",
     "loop_final": "the paper's loop, K predict + fill rounds",
 }
 LEARNED_CHECKPOINT = "experiments/guided/models/{}.pt"  # the learned pipeline's, by name
