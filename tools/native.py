@@ -40,7 +40,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import cast
 
@@ -345,16 +345,7 @@ def guided_pieces(
             ),
             "write_png_pair": lambda: write_pair(Path(work)),
         }
-        times = {}
-        for name, piece in pieces.items():
-            piece()
-            samples = []
-            for _ in range(runs):
-                start = time.perf_counter()
-                piece()
-                samples.append((time.perf_counter() - start) * 1000)
-            times[name] = statistics.median(samples)
-    return times
+        return piece_times(pieces, runs, warm_up=True)
 
 
 def format_rows(
@@ -405,6 +396,24 @@ def format_rows(
     return report
 
 
+def piece_times(
+    pieces: dict[str, Callable[[], object]], runs: int, warm_up: bool = False
+) -> dict[str, float]:
+    """Milliseconds, the median of ``runs`` calls, of each piece (after one untimed call
+    with ``warm_up``)."""
+    times = {}
+    for name, piece in pieces.items():
+        if warm_up:
+            piece()
+        samples = []
+        for _ in range(runs):
+            start = time.perf_counter()
+            piece()
+            samples.append((time.perf_counter() - start) * 1000)
+        times[name] = statistics.median(samples)
+    return times
+
+
 def native_summary(runs: dict[str, list[tuple[float, float, float]]]) -> dict[str, float]:
     """Per row: the median and fastest seconds per frame, the median start-up and the peak
     memory of its rounds ((s per frame, start-up s, peak MB) each)."""
@@ -449,15 +458,7 @@ def measure_pieces(
         "sgbm": lambda: measure_disparity(left, right, search, BLOCK_SIZE),
         "default_fill": lambda: filler.fill(measured, left, right),
     }
-    times = {}
-    for name, piece in pieces.items():
-        samples = []
-        for _ in range(runs):
-            start = time.perf_counter()
-            piece()
-            samples.append((time.perf_counter() - start) * 1000)
-        times[name] = statistics.median(samples)
-    return times
+    return piece_times(pieces, runs)
 
 
 def floor_ratios(report: Mapping[str, object]) -> dict[str, float]:
