@@ -21,9 +21,11 @@ stages:
       - depthloop/data/synthetic/textures.py
       - depthloop/errors.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/params.py
       - depthloop/pipeline/synthesize.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - data.source  # cityscapes: writes a placeholder instead of rendering
       - synthesize
@@ -42,9 +44,11 @@ stages:
       - depthloop/data/synthetic/textures.py
       - depthloop/errors.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/params.py
       - depthloop/pipeline/synthesize.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - synthesize.baseline_m
       - synthesize.block_size
@@ -66,10 +70,12 @@ stages:
       - depthloop/data/synthetic/textures.py
       - depthloop/errors.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/params.py
       - depthloop/pipeline/synthesize.py
       - depthloop/pipeline/synthesize_randomised.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - randomised.width
       - randomised.height
@@ -94,16 +100,15 @@ stages:
     deps:
       - data/randomised
       - stages/calibrate_confidence.py
-      - depthloop/classical.py
+      - depthloop/fill/classical.py
       - depthloop/data/dataset.py
       - depthloop/errors.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
-      - depthloop/fill/holes.py
+      - depthloop/fill/algorithm1.py
       - depthloop/fill/inference.py
       - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
       - depthloop/network/unet.py
@@ -114,6 +119,9 @@ stages:
       - depthloop/fill/level.py
       - depthloop/data/hiding.py
       - depthloop/fill/candidates.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - confidence
     outs:
@@ -136,11 +144,13 @@ stages:
       - depthloop/io/calibration.py
       - depthloop/io/cityscapes.py
       - depthloop/io/middlebury.py
-      - depthloop/io/outputs.py
       - depthloop/io/pfm.py
       - depthloop/params.py
       - depthloop/pipeline/real_frames.py
       - depthloop/pipeline/synthesize.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - real.frames
       - real.matchers
@@ -158,10 +168,12 @@ stages:
       - depthloop/accuracy.py
       - depthloop/errors.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/params.py
       - depthloop/pipeline/prepare.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - data
       - prepare
@@ -189,7 +201,6 @@ stages:
         - depthloop/device.py
         - depthloop/errors.py
         - depthloop/io/cityscapes.py
-        - depthloop/io/outputs.py
         - depthloop/network/checkpoint.py
         - depthloop/network/encodings.py
         - depthloop/network/unet.py
@@ -198,6 +209,9 @@ stages:
         - depthloop/training/distributed.py
         - depthloop/training/fit.py
         - depthloop/training/trainer.py
+        - depthloop/io/atomic.py
+        - depthloop/io/guards.py
+        - depthloop/io/temporaries.py
       params:  # key by key: train.num_workers changes no result, so it reruns nothing
         - train.epochs
         - train.batch_size
@@ -229,16 +243,18 @@ stages:
         - depthloop/data/dataset.py
         - depthloop/device.py
         - depthloop/errors.py
-        - depthloop/fill/holes.py
+        - depthloop/fill/algorithm1.py
         - depthloop/fill/inference.py
         - depthloop/io/cityscapes.py
-        - depthloop/io/outputs.py
         - depthloop/network/checkpoint.py
         - depthloop/network/encodings.py
         - depthloop/network/unet.py
         - depthloop/params.py
         - depthloop/pipeline/predict.py
         - depthloop/pipeline/sharding.py
+        - depthloop/io/atomic.py
+        - depthloop/io/guards.py
+        - depthloop/io/temporaries.py
       params:
         - predict
         - train.device
@@ -262,14 +278,17 @@ stages:
         - depthloop/accuracy.py
         - depthloop/errors.py
         - depthloop/evaluation/metrics.py
-        - depthloop/fill/holes.py
+        - depthloop/fill/algorithm1.py
         - depthloop/io/cityscapes.py
-        - depthloop/io/outputs.py
         - depthloop/io/panels.py
         - depthloop/params.py
         - depthloop/pipeline/fill.py
         - depthloop/pipeline/scoring.py
         - depthloop/pipeline/sharding.py
+        - depthloop/stereo/holes.py
+        - depthloop/io/atomic.py
+        - depthloop/io/guards.py
+        - depthloop/io/temporaries.py
       params:
         - predict.workers
         - prepare.panels
@@ -302,10 +321,9 @@ stages:
       - depthloop/errors.py
       - depthloop/evaluation/metrics.py
       - depthloop/evaluation/timing.py
-      - depthloop/fill/holes.py
+      - depthloop/fill/algorithm1.py
       - depthloop/fill/inference.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
       - depthloop/network/unet.py
@@ -315,6 +333,10 @@ stages:
       - depthloop/training/distributed.py
       - depthloop/training/fit.py
       - depthloop/training/trainer.py
+      - depthloop/stereo/holes.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - completion
       - loop.final
@@ -350,7 +372,7 @@ stages:
       - models/confidence.json
       - stages/evaluate.py
       - depthloop/accuracy.py
-      - depthloop/classical.py
+      - depthloop/fill/classical.py
       - depthloop/data/dataset.py
       - depthloop/stereo/matcher.py
       - depthloop/errors.py
@@ -358,11 +380,10 @@ stages:
       - depthloop/evaluation/timing.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
-      - depthloop/fill/holes.py
+      - depthloop/fill/algorithm1.py
       - depthloop/fill/inference.py
       - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
@@ -374,6 +395,9 @@ stages:
       - depthloop/fill/level.py
       - depthloop/data/hiding.py
       - depthloop/fill/candidates.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - evaluate
       - completion.timing_frames
@@ -403,7 +427,7 @@ stages:
       - models/confidence.json
       - stages/evaluate.py
       - depthloop/accuracy.py
-      - depthloop/classical.py
+      - depthloop/fill/classical.py
       - depthloop/data/dataset.py
       - depthloop/stereo/matcher.py
       - depthloop/errors.py
@@ -411,11 +435,10 @@ stages:
       - depthloop/evaluation/timing.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
-      - depthloop/fill/holes.py
+      - depthloop/fill/algorithm1.py
       - depthloop/fill/inference.py
       - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
@@ -427,6 +450,9 @@ stages:
       - depthloop/fill/level.py
       - depthloop/data/hiding.py
       - depthloop/fill/candidates.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - evaluate
       - completion.timing_frames
@@ -457,7 +483,7 @@ stages:
       - models/confidence.json
       - stages/evaluate.py
       - depthloop/accuracy.py
-      - depthloop/classical.py
+      - depthloop/fill/classical.py
       - depthloop/data/dataset.py
       - depthloop/stereo/matcher.py
       - depthloop/errors.py
@@ -465,11 +491,10 @@ stages:
       - depthloop/evaluation/timing.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
-      - depthloop/fill/holes.py
+      - depthloop/fill/algorithm1.py
       - depthloop/fill/inference.py
       - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/network/checkpoint.py
       - depthloop/network/encodings.py
@@ -481,6 +506,9 @@ stages:
       - depthloop/fill/level.py
       - depthloop/data/hiding.py
       - depthloop/fill/candidates.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - evaluate
       - completion.timing_frames
@@ -507,8 +535,10 @@ stages:
       - stages/figures.py
       - depthloop/errors.py
       - depthloop/evaluation/figures.py
-      - depthloop/io/outputs.py
       - depthloop/params.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - loop.iterations
     plots:

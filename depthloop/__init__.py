@@ -28,26 +28,26 @@ _PUBLIC = {
     "decode_disparity": "depthloop.io.cityscapes",
     "Camera": "depthloop.io.cityscapes",
     # filling holes: a classical fill by name, or a network's checkpoint, at the frame's own size
-    "load_filler": "depthloop.pipeline.fillers",
+    "load_filler": "depthloop.command.fillers",
     "classical_filler": "depthloop.fill.filler",
     "Filler": "depthloop.fill.filler",
     "FilledFrame": "depthloop.fill.filler",
-    "fill_holes": "depthloop.fill.holes",
+    "fill_holes": "depthloop.fill.algorithm1",
     # the classical fills' expected-error table: their confidence, and load_filler's table
     "load_confidence_table": "depthloop.fill.confidence",
     # a tree's level against that table: table.at_level(tree_level(...).level)
     "tree_level": "depthloop.fill.level",
     # the commands as calls: a file or a whole tree, with the command's guards and atomic output
-    "fill_tree": "depthloop.pipeline.commands",
-    "measure_tree": "depthloop.pipeline.commands",
+    "fill_tree": "depthloop.command.fill",
+    "measure_tree": "depthloop.command.measure",
     # the other formats: a map in any of them, as the fills read it and as written back
     "read_map": "depthloop.io.formats",
     "read_calibration": "depthloop.io.formats",
     "read_pfm": "depthloop.io.pfm",
     "write_pfm": "depthloop.io.pfm",
     "read_kitti_disparity": "depthloop.io.kitti",
-    "predict_tree": "depthloop.pipeline.commands",
-    "export_checkpoint": "depthloop.pipeline.commands",
+    "predict_tree": "depthloop.command.predict",
+    "export_checkpoint": "depthloop.command.export",
     "DepthloopError": "depthloop.errors",
 }
 __all__ = sorted(_PUBLIC)

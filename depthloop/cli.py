@@ -1,8 +1,8 @@
 """The ``depthloop`` command: fill holes, predict disparity, export ONNX.
 
-Each command parses its arguments and makes one library call of
-``depthloop.pipeline.commands`` (``fill_tree``, ``predict_tree``, ``export_checkpoint``), which
-a Python user makes the same way; the guards, ``--shard``, ``--cluster``, the pipelined reading
+Each command parses its arguments and makes one library call of ``depthloop.command``
+(``fill_tree``, ``measure_tree``, ``predict_tree``, ``export_checkpoint``), which a Python user
+makes the same way; the guards, ``--shard``, ``--cluster``, the pipelined reading
 and writing and the atomic commit all live there. Inputs are one PNG or a Cityscapes tree
 (``leftImg8bit/``, ``disparity/``); outputs use the Cityscapes uint16 encoding and layout, and
 appear complete or not at all.
@@ -17,25 +17,19 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import TypeVar
 
-from depthloop.errors import DepthloopError, run_stage
-from depthloop.fill.runtime import RUNTIMES
-from depthloop.io.formats import FORMAT_NAMES
-from depthloop.pipeline.arguments import (
+from depthloop.command.arguments import (
     DEVICES,
     RESIZE_MODES,
     parse_positive_integer,
     parse_positive_number,
 )
-from depthloop.pipeline.commands import (
-    DEFAULT_METHOD,
-    METHODS,
-    NETWORK_METHODS,
-    export_checkpoint,
-    fill_tree,
-    measure_tree,
-    predict_tree,
-)
-from depthloop.pipeline.measure import DEFAULT_MAX_DISPARITY, MATCHER_NAMES
+from depthloop.command.export import export_checkpoint
+from depthloop.command.fill import DEFAULT_METHOD, METHODS, NETWORK_METHODS, fill_tree
+from depthloop.command.measure import DEFAULT_MAX_DISPARITY, MATCHER_NAMES, measure_tree
+from depthloop.command.predict import predict_tree
+from depthloop.errors import DepthloopError, run_stage
+from depthloop.fill.runtime import RUNTIMES
+from depthloop.io.formats import FORMAT_NAMES
 
 T = TypeVar("T")
 
@@ -139,7 +133,7 @@ def _path(text: str) -> Path:
 
 
 def _argument_type(parse: Callable[[str], T]) -> Callable[[str], T]:
-    """An argparse type of the library's ``parse`` (``depthloop.pipeline.arguments``): its
+    """An argparse type of the library's ``parse`` (``depthloop.command.arguments``): its
     message is the one the API raises for the same value."""
 
     def parsed(text: str) -> T:

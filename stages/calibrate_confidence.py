@@ -11,7 +11,8 @@ import argparse
 from pathlib import Path
 
 from depthloop.errors import run_stage
-from depthloop.io.outputs import check_stage_outputs, write_json
+from depthloop.io.atomic import write_json
+from depthloop.io.guards import check_stage_outputs
 from depthloop.params import load_params
 from depthloop.pipeline.calibrate import calibrate_confidence
 

@@ -7,8 +7,9 @@ import json
 from pathlib import Path
 
 from depthloop.errors import run_stage
+from depthloop.io.atomic import write_json
 from depthloop.io.cityscapes import TREE_ENTRIES
-from depthloop.io.outputs import check_stage_outputs, write_json
+from depthloop.io.guards import check_stage_outputs
 from depthloop.io.panels import PANEL_ENTRIES
 from depthloop.params import load_params
 from depthloop.pipeline.prepare import prepare

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from depthloop.errors import run_stage
 from depthloop.io.cityscapes import TREE_ENTRIES
-from depthloop.io.outputs import check_stage_outputs
+from depthloop.io.guards import check_stage_outputs
 from depthloop.params import load_params
 from depthloop.pipeline.synthesize import PLACEHOLDER_FILE, synthesize, write_placeholder
 

@@ -9,7 +9,7 @@ from typing import TypeVar
 from depthloop.data.synthetic.randomised import RandomisedRanges
 from depthloop.errors import run_stage
 from depthloop.io.cityscapes import TREE_ENTRIES
-from depthloop.io.outputs import check_stage_outputs
+from depthloop.io.guards import check_stage_outputs
 from depthloop.params import load_params
 from depthloop.pipeline.synthesize_randomised import synthesize_randomised
 

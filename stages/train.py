@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from depthloop.errors import run_stage
-from depthloop.io.outputs import check_stage_outputs
+from depthloop.io.guards import check_stage_outputs
 from depthloop.params import load_params
 from depthloop.pipeline.train import train_disparity_unet
 from depthloop.training.distributed import init_process_group, relaunch_under_torchrun, shutdown

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from depthloop.errors import DepthloopError, run_stage
-from depthloop.io.outputs import check_stage_outputs
+from depthloop.io.guards import check_stage_outputs
 from depthloop.learned.train import guided_config, train_guided_filler
 from depthloop.params import load_params
 from depthloop.training.distributed import init_process_group, relaunch_under_torchrun, shutdown

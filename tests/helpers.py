@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]  # the repository
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("depthloop.errors",),
     # leaves: each imports at most depthloop.errors
-    ("depthloop.params", "depthloop.accuracy", "depthloop.device", "depthloop.classical"),
+    ("depthloop.params", "depthloop.accuracy", "depthloop.device"),
     ("depthloop.io",),
     # the stereo matcher and hole geometry: below the renderer, the encodings and the fills
     ("depthloop.stereo",),
@@ -38,6 +38,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("depthloop.learned",),
     ("depthloop.evaluation",),
     ("depthloop.pipeline",),
+    # the command's runtime: its arguments, fillers, frames, cluster, one module per command
+    ("depthloop.command",),
     # the command line, and the package's lazy public API (depthloop/__init__.py only)
     ("depthloop.cli", "depthloop"),
     # python -m depthloop: the command

@@ -18,7 +18,7 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from depthloop.fill.holes import fill_holes
+from depthloop.fill.algorithm1 import fill_holes
 from depthloop.fill.inference import run_network
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.learned.encoding import GUIDED_CHANNELS, GUIDED_OUTPUTS

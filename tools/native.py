@@ -11,7 +11,7 @@ start-up (imports, loading the filler, tracing its ONNX graph) and the first fra
 memory is the process's maximum RSS.
 
 The floor (``io_floor``) runs the same way through the command's pipelined reader and writer
-(``depthloop.pipeline.frame_jobs.write_jobs``) with a "fill" that does nothing: it reads the
+(``depthloop.command.frame_jobs.write_jobs``) with a "fill" that does nothing: it reads the
 left, right and disparity PNGs of each frame and writes the map back. Each method's
 ``<method>_native_floor_ratio`` is its time per frame over the floor's. Where a method reads
 less, ``<method>_native_own_floor_ratio`` is over the floor that reads what it reads:
@@ -47,7 +47,9 @@ from typing import cast
 import cv2
 import numpy as np
 
+from depthloop.command.frame_jobs import tree_jobs, write_jobs
 from depthloop.errors import run_stage
+from depthloop.io.atomic import write_json
 from depthloop.io.cityscapes import (
     Frame,
     decode_disparity,
@@ -59,8 +61,7 @@ from depthloop.io.cityscapes import (
     write_png,
 )
 from depthloop.io.formats import FORMATS, KITTI, NPY, PFM, MapFrame
-from depthloop.io.outputs import check_stage_outputs, write_json
-from depthloop.pipeline.frame_jobs import tree_jobs, write_jobs
+from depthloop.io.guards import check_stage_outputs
 
 NATIVE_SIZE = (2048, 1024)  # Cityscapes
 NATIVE_FRAMES = 8
@@ -170,7 +171,7 @@ def copy_through_command_io(
     pipelined reader and writer (``write_jobs``): the map read and, with ``rgb``, the left
     view and the right one where the tree has them; the map written unchanged in its format
     (``maps``: a KITTI tree's maps folder or a Middlebury scene's map file)."""
-    from depthloop.pipeline.frame_jobs import tree_has_right_views
+    from depthloop.command.frame_jobs import tree_has_right_views
 
     right = rgb and tree_has_right_views(tree)
     jobs = tree_jobs(tree, None, disparity=True, rgb=rgb, right=right, maps=maps)
@@ -184,7 +185,7 @@ def copy_through_command_io(
 REPORTER = f"""
 import sys, time
 from pathlib import Path
-import depthloop.pipeline.frame_jobs as jobs
+import depthloop.command.frame_jobs as jobs
 written, write = [], jobs.write_frame
 def timed_write(*args):
     write(*args)
@@ -430,7 +431,7 @@ def native_summary(runs: dict[str, list[tuple[float, float, float]]]) -> dict[st
 def measure_range(width: int) -> int:
     """``depthloop measure``'s search range at ``width``: its default (a driving scene's at
     Cityscapes' size), or on a tiny frame the multiple of 16 that SGBM still fits in."""
-    from depthloop.pipeline.measure import DEFAULT_MAX_DISPARITY, SEARCH_STEP
+    from depthloop.command.measure import DEFAULT_MAX_DISPARITY, SEARCH_STEP
 
     fits = max(SEARCH_STEP, width // 4 // SEARCH_STEP * SEARCH_STEP)
     return min(DEFAULT_MAX_DISPARITY, fits)
@@ -444,8 +445,8 @@ def measure_pieces(
 ) -> dict[str, float]:
     """Milliseconds (median of ``runs``) of the pieces of ``depthloop measure`` on one pair at
     ``size``, in this process: the project's SGBM, and the default fill of its map."""
+    from depthloop.command.measure import BLOCK_SIZE
     from depthloop.fill.filler import classical_filler
-    from depthloop.pipeline.measure import BLOCK_SIZE
     from depthloop.stereo.matcher import measure_disparity
 
     codes, rgb, right = source_frames(1, prepared, gen0)[0]
@@ -499,7 +500,7 @@ def native_report(
     if only_formats:
         return report
     # imported here: the floor's process imports this module and needs neither (nor torch)
-    from depthloop.pipeline.commands import default_checkpoint
+    from depthloop.command.fill import default_checkpoint
     from tools.bench_networks import save_random_guided
 
     with tempfile.TemporaryDirectory(prefix="native-model-") as work:

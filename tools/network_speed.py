@@ -17,11 +17,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from depthloop.classical import fill_nearest
 from depthloop.errors import run_stage
-from depthloop.fill.holes import fill_holes
+from depthloop.fill.algorithm1 import fill_holes
+from depthloop.fill.classical import fill_nearest
+from depthloop.io.atomic import write_json
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
-from depthloop.io.outputs import check_stage_outputs, write_json
+from depthloop.io.guards import check_stage_outputs
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.params import load_params
 from tools.bench_common import (
@@ -58,7 +59,7 @@ PAPER_LOOP = {"in_channels": 3, "base_width": 16, "depth": 4, "separable": False
 def fill_loop(measured: np.ndarray, predicted: np.ndarray) -> np.ndarray:
     """Algorithm 1 as the paper writes it: visit every pixel, take the prediction at holes.
 
-    The reference the vectorised ``depthloop.fill.holes.fill_holes`` is timed against; nothing
+    The reference the vectorised ``depthloop.fill.algorithm1.fill_holes`` is timed against; nothing
     else uses it.
     """
     height, width = measured.shape

@@ -29,8 +29,9 @@ from depthloop.data.synthetic.render import render_stereo_frame
 from depthloop.data.synthetic.shading import ego_vehicle_mask
 from depthloop.errors import run_stage
 from depthloop.fill.filler import classical_filler
+from depthloop.io.atomic import write_json
 from depthloop.io.cityscapes import Camera, encode_disparity, read_disparity
-from depthloop.io.outputs import check_stage_outputs, write_json
+from depthloop.io.guards import check_stage_outputs
 from depthloop.params import load_params
 from depthloop.stereo.matcher import measure_disparity
 from tools.bench_common import Row, add_size_argument, load_average, measure

@@ -23,7 +23,8 @@ from pathlib import Path
 import torch
 
 from depthloop.errors import run_stage
-from depthloop.io.outputs import check_stage_outputs, write_json
+from depthloop.io.atomic import write_json
+from depthloop.io.guards import check_stage_outputs
 from tools import native, png_levels
 from tools.bench_common import RUNS, TORCH_THREADS, add_size_argument, header, load_average
 from tools.bench_networks import HEIGHT, WIDTH, checked_size

@@ -19,7 +19,8 @@ from typing import cast
 import torch
 
 from depthloop.errors import DepthloopError, run_stage
-from depthloop.io.outputs import check_stage_outputs, write_json
+from depthloop.io.atomic import write_json
+from depthloop.io.guards import check_stage_outputs
 from depthloop.network.checkpoint import COMPLETION_KIND
 from depthloop.network.encodings import input_channels
 from depthloop.params import load_params

@@ -1,7 +1,7 @@
 """Measured pixels hidden like holes: a fill's error where the truth is known on any tree.
 
 Two hidings. ``hide_like_kinds`` hides measured pixels in the kinds and shares of the frame's
-own holes (``depthloop.stereo.holes.hole_kinds``: a fresh left band, the far side of measured
+own holes (``depthloop.stereo.holes.kind_map``: a fresh left band, the far side of measured
 jumps, low-texture pixels, its other holes moved); a fill's error at them says how hard the
 tree's holes are for it (``depthloop.fill.level``, the evaluate stages' kinds protocol).
 ``hide_like_holes`` hides them under another frame's holes, shifted, the frame's own holes grown
@@ -17,7 +17,7 @@ from depthloop.stereo.holes import (
     HOLE_KINDS,
     TEXTURELESS_GRADIENT,
     grey_gradient,
-    hole_kinds,
+    kind_map,
     kind_shares,
     row_runs,
 )
@@ -125,7 +125,7 @@ def measured_jumps(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.where(jump >= MIN_HIDDEN_JUMP_PX, jump, np.float32(0))
 
 
-def occlusion_like(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+def would_be_occluded(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Pixels on the far side of every measured jump, as many columns left of its edge
     (inclusive) as the jump is wide: where the right camera would be occluded, were the jump
     real. A jump smeared over a few pixels (``measured_jumps`` marks each) counts once, at its
@@ -192,8 +192,8 @@ def hide_like_kinds(
     kinds: np.ndarray | None = None,
 ) -> np.ndarray:
     """The measured pixels of ``valid`` to hide, in the kinds of hole of the frame
-    (``depthloop.stereo.holes.hole_kinds``) and in their shares (``shares``: e.g. a whole
-    tree's ``kind_shares``; default the frame's own). ``kinds``: the frame's ``hole_kinds``, if
+    (``depthloop.stereo.holes.kind_map``) and in their shares (``shares``: e.g. a whole
+    tree's ``kind_shares``; default the frame's own). ``kinds``: the frame's ``kind_map``, if
     the caller has them already.
 
     As many pixels as the frame has holes (between MIN_ and MAX_HIDDEN_OF_MEASURED of its
@@ -205,14 +205,14 @@ def hide_like_kinds(
     """
     height, width = valid.shape
     measured = int(valid.sum())
-    kinds = hole_kinds(disparity, valid, rgb) if kinds is None else kinds
+    kinds = kind_map(disparity, valid, rgb) if kinds is None else kinds
     shares = shares or kind_shares(kinds)
     holes = int((~valid).sum())
     total = np.clip(holes, MIN_HIDDEN_OF_MEASURED * measured, MAX_HIDDEN_OF_MEASURED * measured)
     budget = {name: int(total * shares.get(name, 0.0)) for name in HOLE_KINDS.values()}
     flat = smoothed_gradient(rgb) < TEXTURELESS_GRADIENT
     grid = cells(valid.shape)
-    occluded = valid & occlusion_like(disparity, valid)
+    occluded = valid & would_be_occluded(disparity, valid)
     candidates = {
         "occlusion": (occluded, strips(occluded)),  # whole strips along an edge, as real ones
         "textureless": (valid & flat, grid),

@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from depthloop.errors import file_error
-from depthloop.io.outputs import atomic_file
+from depthloop.io.atomic import atomic_file
 
 LOG_COLUMNS = ("epoch", "train_loss", "val_loss", "train_accuracy", "val_accuracy")
 FIGURE_SIZE_IN = (11.0, 4.2)  # two panels side by side, readable on a README page

@@ -18,6 +18,7 @@ from scipy.stats import spearmanr
 
 from depthloop.accuracy import BAD_PIXEL_PX, accuracy
 from depthloop.io.cityscapes import Camera
+from depthloop.stereo.holes import left_band
 
 MAX_DEPTH_M = 80.0  # depth cap for metrics, the usual driving-benchmark range
 SPARSIFICATION_FRACTIONS = np.arange(20) / 20  # shares of pixels removed: 0, 0.05, ..., 0.95
@@ -67,15 +68,9 @@ class FrameInputs:
     camera: Camera
     ground_truth: np.ndarray | None = None
     ground_truth_valid: np.ndarray | None = None
-    # named masks of holes (by kind: ``depthloop.stereo.holes.hole_kinds``) whose hole MAE is
+    # named masks of holes (by kind: ``depthloop.stereo.holes.kind_map``) whose hole MAE is
     # reported apart too: ``by_kind_<name>_hole_mae_px`` and ``by_kind_<name>_pct_of_holes``
     kind_masks: Mapping[str, np.ndarray] | None = None
-
-
-def left_border_band(valid: np.ndarray) -> np.ndarray:
-    """Holes with no measured pixel left of them on their row: the band at the left border
-    where a left-view matcher has nothing to match (about its search range wide)."""
-    return ~np.maximum.accumulate(valid, axis=1)
 
 
 def score_frame(inputs: FrameInputs) -> dict[str, float]:
@@ -95,7 +90,7 @@ def score_frame(inputs: FrameInputs) -> dict[str, float]:
         filled = scored & inputs.filled_valid
         pred_depth = disparity_to_depth(inputs.filled[filled], inputs.camera)
         gt_depth = disparity_to_depth(inputs.ground_truth[filled], inputs.camera)
-        band = left_border_band(inputs.measured_valid)[scored]
+        band = left_band(inputs.measured_valid)[scored]
         row |= {
             "hole_pixels": float(scored.sum()),
             "band_pixels": float(band.sum()),

@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 
 from depthloop.errors import file_error, run_stage
-from depthloop.io.outputs import write_text
+from depthloop.io.atomic import write_text
 
 PAPER_TABLE_2 = {
     1: (82.78, 58.3),
@@ -203,7 +203,7 @@ def group_table(real: dict, key: str) -> str:
     return markdown(["method", *groups, "pooled"], rows)
 
 
-# the hole MAE by kind of hole (``depthloop.stereo.holes.hole_kinds``, from the map and the
+# the hole MAE by kind of hole (``depthloop.stereo.holes.kind_map``, from the map and the
 # left view alone): (MAE field, share field, title) of the band and of the holes outside it
 KIND_COLUMNS = [
     ("band_hole_mae_px", "band_pct_of_holes", "left band"),

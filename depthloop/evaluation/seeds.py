@@ -23,7 +23,8 @@ import yaml
 
 from depthloop.errors import DepthloopError, file_error, run_stage
 from depthloop.evaluation.report import markdown
-from depthloop.io.outputs import check_stage_outputs, write_json, write_text
+from depthloop.io.atomic import write_json, write_text
+from depthloop.io.guards import check_stage_outputs
 
 LOOP_METRICS = ("accuracy", "corrected_pixels", "measured_accuracy", "hole_mae_px", "absrel")
 # the paper's completion, the guided fillers and the classical fills they are measured against

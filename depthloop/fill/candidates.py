@@ -15,7 +15,8 @@ from concurrent.futures import ThreadPoolExecutor
 import cv2
 import numpy as np
 
-from depthloop.classical import hole_runs, runs_background, runs_interpolation
+from depthloop.fill.classical import runs_background, runs_interpolation
+from depthloop.stereo.holes import hole_runs
 
 # the classical fills the network mixes, in channel order: the nearest measurement (2-D), the
 # farther of the row neighbours (occlusions), the farther of the column neighbours, and the
@@ -116,7 +117,7 @@ def candidate_fills(disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarra
     distance (px) of every pixel to its nearest measurement.
 
     The classical functions' values bit for bit, computed at the holes only from the runs of
-    holes along the rows (``depthloop.classical.hole_runs``; the columns as rows of the
+    holes along the rows (``depthloop.fill.classical.hole_runs``; the columns as rows of the
     transposed frame): each run's two neighbours give both row fills, as
     ``background_from_sides`` and ``interpolation_from_sides`` compute them from
     ``line_sides``, without a scan of every pixel. The nearest measurement

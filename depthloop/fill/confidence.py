@@ -56,9 +56,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from depthloop.classical import hole_runs
 from depthloop.errors import file_error
 from depthloop.fill.candidates import candidate_fills
+from depthloop.stereo.holes import hole_runs
 
 TABLE_VERSION = 4  # bumped when the JSON layout changes; an older table is refused
 
@@ -83,7 +83,7 @@ def measurement_distance(valid: np.ndarray) -> np.ndarray:
 
 def _gap_at_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """The gap (px) between each hole's measured row neighbours, in the raster order of the
-    holes, from the ends of the rows' hole runs (``depthloop.classical.hole_runs``); NaN where
+    holes, from the ends of the rows' hole runs (``depthloop.fill.classical.hole_runs``); NaN where
     a side has no measurement."""
     length, before, after, _ = hole_runs(disparity, valid)
     return np.repeat(np.abs(before - after), length)

@@ -5,7 +5,7 @@ when it reads them, the left and right RGB images of the same size; it returns t
 with every measured pixel bit-exact, and a per-pixel confidence when the method gives one (a
 classical fill given a confidence table, ``depthloop.fill.confidence``).
 ``classical_filler`` names a classical fill, ``network_filler`` runs one of the paper's
-networks; ``depthloop.pipeline.fillers.load_filler`` builds either (or the learned guided
+networks; ``depthloop.command.fillers.load_filler`` builds either (or the learned guided
 filler) from a name or a checkpoint.
 """
 
@@ -18,8 +18,8 @@ from typing import NamedTuple, cast
 import numpy as np
 import torch
 
-from depthloop.classical import BASELINES, GUIDED_BASELINES, fill_background
 from depthloop.errors import DepthloopError
+from depthloop.fill.classical import MAP_ALONE_FILLS, RGB_GUIDED_FILLS, fill_background
 from depthloop.fill.confidence import (
     ConfidenceTable,
     HoleFeatures,
@@ -41,10 +41,14 @@ from depthloop.network.checkpoint import (
 )
 
 PAPER_KINDS = (COMPLETION_KIND, LOOP_KIND)  # the checkpoints ``network_filler`` runs
-CLASSICAL_FILLS = (*BASELINES, *GUIDED_BASELINES, *STEREO_FILLS)  # ``classical_filler``'s names
+CLASSICAL_FILLS = (
+    *MAP_ALONE_FILLS,
+    *RGB_GUIDED_FILLS,
+    *STEREO_FILLS,
+)  # ``classical_filler``'s names
 CONFIDENCE_MAX_CODE = 65535  # confidence PNG: uint16 code = round(confidence * 65535)
 # what a stereo fill falls back to where its views disagree: the best fill of the map alone
-MAP_ALONE_FILL = "background"
+FALLBACK_FILL = "background"
 
 
 @dataclass(frozen=True)
@@ -219,10 +223,10 @@ def classical_fill(
     if name in STEREO_FILLS:
         assert rgb is not None and right is not None, f"{name} reads both views"
         return STEREO_FILLS[name](disparity, valid, rgb, right)
-    if name in GUIDED_BASELINES:
+    if name in RGB_GUIDED_FILLS:
         assert rgb is not None, f"{name} reads the RGB image"
-        return GUIDED_BASELINES[name](disparity, valid, rgb)
-    return BASELINES[name](disparity, valid)
+        return RGB_GUIDED_FILLS[name](disparity, valid, rgb)
+    return MAP_ALONE_FILLS[name](disparity, valid)
 
 
 def _confident_classical(name: str, table: ConfidenceTable) -> Callable[..., FilledFrame]:
@@ -236,8 +240,8 @@ def _confident_classical(name: str, table: ConfidenceTable) -> Callable[..., Fil
         # a stereo fill of the map alone states the background fill's errors, where the table
         # holds them
         fitted = name
-        if parts.distrusted is not None and MAP_ALONE_FILL in table.fills:
-            fitted = MAP_ALONE_FILL
+        if parts.distrusted is not None and FALLBACK_FILL in table.fills:
+            fitted = FALLBACK_FILL
         expected = table.expected_error(
             fitted, parts.features, parts.remeasured, parts.nearby_surface
         )
@@ -256,7 +260,7 @@ def classical_filler(name: str, confidence_table: ConfidenceTable | None = None)
     if confidence_table is not None:
         return Filler(
             name,
-            needs_rgb=name in STEREO_FILLS or name in GUIDED_BASELINES,
+            needs_rgb=name in STEREO_FILLS or name in RGB_GUIDED_FILLS,
             gives_confidence=True,
             run=_confident_classical(name, confidence_table),
             needs_right=name in STEREO_FILLS,
@@ -289,16 +293,16 @@ def classical_filler(name: str, confidence_table: ConfidenceTable | None = None)
         return Filler(
             name, True, gives_confidence=False, run=run_stereo, prepare=remeasure, needs_right=True
         )
-    if name in GUIDED_BASELINES:
-        guided = GUIDED_BASELINES[name]
+    if name in RGB_GUIDED_FILLS:
+        guided = RGB_GUIDED_FILLS[name]
 
         def run_guided(codes: np.ndarray, rgb: np.ndarray) -> np.ndarray:
             return encode_disparity(guided(*decode_disparity(codes), rgb))
 
         return Filler(name, needs_rgb=True, gives_confidence=False, run=run_guided)
-    if name not in BASELINES:
+    if name not in MAP_ALONE_FILLS:
         raise DepthloopError(f"no classical fill {name!r}; choose one of {CLASSICAL_FILLS}")
-    fill = BASELINES[name]
+    fill = MAP_ALONE_FILLS[name]
 
     def run(codes: np.ndarray, rgb: np.ndarray | None) -> np.ndarray:
         return encode_disparity(fill(*decode_disparity(codes)))

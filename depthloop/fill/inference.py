@@ -16,7 +16,7 @@ from tqdm import tqdm
 
 from depthloop.data.dataset import FrameDataset
 from depthloop.errors import FrameProblem
-from depthloop.fill.holes import fill_holes
+from depthloop.fill.algorithm1 import fill_holes
 from depthloop.io.cityscapes import Frame, encode_disparity, resize_disparity, resize_rgb
 from depthloop.network.checkpoint import LOOP_KIND, LoadedModel
 from depthloop.network.encodings import completion_input, rgb_input

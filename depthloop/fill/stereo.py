@@ -32,8 +32,8 @@ from concurrent.futures import ThreadPoolExecutor
 import cv2
 import numpy as np
 
-from depthloop.classical import fill_background
-from depthloop.stereo.holes import OTHER, band_widths, kinds_of_holes
+from depthloop.fill.classical import fill_background
+from depthloop.stereo.holes import OTHER, band_widths, kinds_of_asked_holes
 from depthloop.stereo.matcher import SGBM_LR_MAX_DIFF_PX, measure_disparity
 
 StereoFill = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -77,7 +77,7 @@ BAND_RANGE_MARGIN_PX = 2.0
 # is hidden behind that nearer surface), give or take SGBM's own left-right tolerance
 BAND_ORDER_TOLERANCE_PX = float(SGBM_LR_MAX_DIFF_PX)
 
-# A hole of the other kinds (``depthloop.stereo.holes.run_kinds``: not the band, not
+# A hole of the other kinds (``depthloop.stereo.holes.kinds_per_run``: not the band, not
 # occlusion-like, not textureless) may hold another surface than either of its row neighbours:
 # a farther one seen through a gap in a nearer object (between the spokes of a wheel, the tubes
 # of a frame), or a nearer thin one the matcher lost (a spoke, a cable). On the real frames a
@@ -370,7 +370,7 @@ def nearby_surface_at_holes(
     indices, raster order, every hole of the map): float32 (N,) px, NaN where the fill's own
     value ``filled`` ((N,) px) stays.
 
-    A hole of the other kinds (``kinds_of_holes``) has two candidates: the deepest measurement
+    A hole of the other kinds (``kinds_of_asked_holes``) has two candidates: the deepest measurement
     within ``FARTHER_RADIUS_PX`` where that is more than ``SURFACE_MIN_STEP_PX`` behind its fill
     (a surface seen through a gap), and the nearest within ``NEARER_RADIUS_PX`` where that is as
     far in front of it (a thin surface the matcher lost). It takes the one with the lower
@@ -382,7 +382,7 @@ def nearby_surface_at_holes(
     has_farther = farther < filled - SURFACE_MIN_STEP_PX  # never where there is none (inf)
     has_nearer = nearer > filled + SURFACE_MIN_STEP_PX
     asked = np.flatnonzero(has_farther | has_nearer)
-    asked = asked[kinds_of_holes(disparity, valid, left, holes, asked) == OTHER]
+    asked = asked[kinds_of_asked_holes(disparity, valid, left, holes, asked) == OTHER]
     if asked.size == 0:
         return surface
     pixels = holes[asked]

@@ -7,7 +7,7 @@ Two supervisions (``supervision``):
 - ``hidden_measurements``: self-supervised, for data without ground truth (Cityscapes, or any
   stereo tree of one's own). Measured pixels are hidden and become the target. The
   ``kinds`` hiding (the default, ``hide_like_kinds``) hides them in the kinds and shares of the
-  frame's own holes (``depthloop.stereo.holes.hole_kinds``); the ``donor`` hiding
+  frame's own holes (``depthloop.stereo.holes.kind_map``); the ``donor`` hiding
   (``hide_like_holes``, the first protocol) under another frame's holes, shifted, the frame's
   own holes grown sideways, and for some frames a fresh left-border band. The photometric term
   compares the left view with the right view warped by the fill on the true holes (and, with

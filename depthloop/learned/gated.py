@@ -44,7 +44,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from depthloop.classical import fill_background
+from depthloop.fill.classical import fill_background
 from depthloop.fill.confidence import (
     ConfidenceTable,
     candidate_spread,
@@ -57,7 +57,7 @@ from depthloop.learned.guided import (
     guided_finish,
     guided_prepare,
     hole_pixels,
-    nearby_surface_fixed,
+    took_nearby_surface,
 )
 from depthloop.network.checkpoint import LoadedModel
 
@@ -131,7 +131,7 @@ def table_finish(
     # view (those codes decode to SGBM's 1/16 px exactly, as the stereo fill holds them)
     disparity, valid = decode_disparity(codes)
     holes = hole_pixels(codes)
-    nearby_surface = nearby_surface_fixed(fixed, candidates)
+    nearby_surface = took_nearby_surface(fixed, candidates)
     expected = default_expected_error(
         table, disparity, valid, holes, candidates, with_right, nearby_surface
     )

@@ -42,7 +42,7 @@ from depthloop.stereo.holes import left_band, occlusion_at_holes
 # frames upscaled to 2048x1024 the hole error was no worse at 1/2 .. 1/4 than at full size
 # (docs/history.md); every frame the pipeline scores runs at full size.
 NETWORK_MAX_WIDTH = 768
-# an occlusion-like hole (``depthloop.stereo.holes.occlusion_like``: as wide as the disparity
+# an occlusion-like hole (``depthloop.stereo.holes.occlusion_like_runs``: as wide as the disparity
 # jump across it, the far side on its left) is background the right camera cannot see: it takes
 # the background candidate, the far side. The street renders have few such holes, and the
 # filler trained on them mixed others there, worse than the far side on every set
@@ -128,7 +128,7 @@ def fixed_at_holes(
     return fixed.astype(np.float32)
 
 
-def nearby_surface_fixed(fixed: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+def took_nearby_surface(fixed: np.ndarray, candidates: np.ndarray) -> np.ndarray:
     """Which of the holes ``fixed_at_holes`` fixed hold another surface nearby, bool (N,):
     those whose value is not the background candidate (the far side of an occlusion-like hole
     is; another surface is more than ``depthloop.fill.stereo.SURFACE_MIN_STEP_PX`` from it)."""

@@ -10,7 +10,7 @@ from typing import Any
 import torch
 
 from depthloop.errors import DepthloopError, file_error
-from depthloop.io.outputs import atomic_file
+from depthloop.io.atomic import atomic_file
 from depthloop.network.encodings import input_channels
 from depthloop.network.unet import UNet
 

@@ -20,7 +20,7 @@ import onnxruntime as ort
 import torch
 
 from depthloop.errors import file_error
-from depthloop.io.outputs import atomic_file
+from depthloop.io.atomic import atomic_file
 from depthloop.network.checkpoint import (
     COMPLETION_KIND,
     GUIDED_KIND,

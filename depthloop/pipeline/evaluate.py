@@ -58,6 +58,7 @@ from depthloop.fill.filler import CLASSICAL_FILLS, Filler, classical_filler, net
 from depthloop.fill.inference import predict_native
 from depthloop.fill.level import Level, sampled, tree_level
 from depthloop.fill.stereo import STEREO_FILLS
+from depthloop.io.atomic import atomic_dir, write_json, write_text
 from depthloop.io.cityscapes import (
     Frame,
     decode_disparity,
@@ -70,12 +71,12 @@ from depthloop.io.cityscapes import (
     resize_rgb,
     write_png,
 )
-from depthloop.io.outputs import atomic_dir, check_stage_outputs, write_json, write_text
+from depthloop.io.guards import check_stage_outputs
 from depthloop.io.panels import PANEL_ENTRIES, colour_range, panel
 from depthloop.network.checkpoint import LoadedModel
 from depthloop.params import Params
 from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
-from depthloop.stereo.holes import BAND, HOLE_KINDS, RIGHT_VIEWS, has_right_views, hole_kinds
+from depthloop.stereo.holes import BAND, HOLE_KINDS, RIGHT_VIEWS, has_right_views, kind_map
 
 # (measured codes, RGB, right RGB or None) -> codes
 CodesFn = Callable[[np.ndarray, np.ndarray, np.ndarray | None], np.ndarray]
@@ -256,7 +257,7 @@ def hidden_inputs(base: FrameInputs, reduced: np.ndarray, filled: np.ndarray) ->
 
 
 def kind_masks(kinds: np.ndarray) -> dict[str, np.ndarray]:
-    """The holes of a measured map by kind (its ``hole_kinds``, from the map and the left view
+    """The holes of a measured map by kind (its ``kind_map``, from the map and the left view
     alone), each scored apart (``by_kind_*``); the band is scored apart already (``band_*``)."""
     return {name: kinds == code for code, name in HOLE_KINDS.items() if code != BAND}
 
@@ -386,7 +387,7 @@ def evaluate(
         hidden_pixels += int(np.count_nonzero((measured > 0) & (reduced == 0)))
         measured_pixels += int(np.count_nonzero(measured > 0))
         disparity, valid = decode_disparity(measured)
-        kinds = hole_kinds(disparity, valid, rgb)
+        kinds = kind_map(disparity, valid, rgb)
         like_holes = hide_like_kinds(
             disparity, valid, rgb, np.random.default_rng([KIND_HIDING_SEED, index]), kinds=kinds
         )

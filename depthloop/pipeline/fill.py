@@ -11,7 +11,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from depthloop.evaluation.metrics import score_frame, summarise
-from depthloop.fill.holes import fill_holes
+from depthloop.fill.algorithm1 import fill_holes
+from depthloop.io.atomic import atomic_dir
 from depthloop.io.cityscapes import (
     Frame,
     frame_path,
@@ -20,7 +21,6 @@ from depthloop.io.cityscapes import (
     read_rgb,
     write_png,
 )
-from depthloop.io.outputs import atomic_dir
 from depthloop.io.panels import colour_range, panel
 from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
 from depthloop.pipeline.sharding import run_sharded

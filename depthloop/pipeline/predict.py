@@ -7,8 +7,8 @@ from pathlib import Path
 from depthloop.data.dataset import FrameDataset
 from depthloop.device import pick_device
 from depthloop.fill.inference import predict_codes
+from depthloop.io.atomic import atomic_dir
 from depthloop.io.cityscapes import Frame, frame_path, read_frame_index, write_png
-from depthloop.io.outputs import atomic_dir
 from depthloop.network.checkpoint import LOOP_KIND, load_checkpoint
 from depthloop.pipeline.sharding import run_sharded
 

@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from depthloop.accuracy import BAD_PIXEL_PX
 from depthloop.errors import file_error
+from depthloop.io.atomic import atomic_dirs
 from depthloop.io.cityscapes import (
     Camera,
     Frame,
@@ -30,7 +31,6 @@ from depthloop.io.cityscapes import (
     write_frame_index,
     write_png,
 )
-from depthloop.io.outputs import atomic_dirs
 from depthloop.io.panels import panel
 
 

@@ -18,8 +18,8 @@ import numpy as np
 from depthloop.data.real_frames import REAL_FRAMES, search_range
 from depthloop.data.synthetic.render import StereoFrame
 from depthloop.errors import DepthloopError
+from depthloop.io.atomic import atomic_dir
 from depthloop.io.cityscapes import Frame, write_frame_index
-from depthloop.io.outputs import atomic_dir
 from depthloop.params import PARAMS_FILE
 from depthloop.pipeline.synthesize import CITYSCAPES_FRAME_NUMBER, write_stereo_frame
 from depthloop.stereo.matcher import MATCHERS

@@ -9,8 +9,10 @@ from collections.abc import Callable, Sequence
 import torch
 
 
-def shard(items: Sequence, index: int, count: int) -> list:
-    """The ``index``-th of ``count`` interleaved shards of ``items``."""
+def interleaved_shard(items: Sequence, index: int, count: int) -> list:
+    """The ``index``-th of ``count`` interleaved shards of ``items``: items index, index +
+    count, ... in their order, so the shards are disjoint and together hold every item (the
+    stages' frames, and a tree's frames under ``depthloop fill --shard``)."""
     return list(items[index::count])
 
 
@@ -18,7 +20,7 @@ def _run_one(job: tuple[Callable, Sequence, int, int, tuple]) -> object:
     fn, items, index, count, args = job
     # each process gets its share of the cores, so n shards do not oversubscribe them
     torch.set_num_threads(max(1, (os.cpu_count() or 1) // count))
-    return fn(shard(items, index, count), *args)
+    return fn(interleaved_shard(items, index, count), *args)
 
 
 def run_sharded(fn: Callable, items: Sequence, workers: int, *args) -> list:

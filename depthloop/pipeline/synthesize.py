@@ -21,6 +21,7 @@ from tqdm import tqdm
 from depthloop.data.synthetic.render import StereoFrame, render_stereo_frame
 from depthloop.data.synthetic.shading import ego_vehicle_mask
 from depthloop.errors import DepthloopError
+from depthloop.io.atomic import atomic_dir
 from depthloop.io.cityscapes import (
     Camera,
     Frame,
@@ -29,7 +30,6 @@ from depthloop.io.cityscapes import (
     write_frame_index,
     write_png,
 )
-from depthloop.io.outputs import atomic_dir
 from depthloop.params import PARAMS_FILE
 from depthloop.stereo.matcher import measure_disparity
 

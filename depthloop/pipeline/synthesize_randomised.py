@@ -18,8 +18,8 @@ from depthloop.data.synthetic.randomised import (
     search_range,
 )
 from depthloop.errors import DepthloopError
+from depthloop.io.atomic import atomic_dir
 from depthloop.io.cityscapes import Frame, write_frame_index
-from depthloop.io.outputs import atomic_dir
 from depthloop.params import PARAMS_FILE
 from depthloop.pipeline.synthesize import (
     planned_frames,

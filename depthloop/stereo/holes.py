@@ -11,8 +11,6 @@ from pathlib import Path
 
 import numpy as np
 
-from depthloop.classical import hole_runs
-
 RIGHT_VIEWS = "rightImg8bit"  # the Cityscapes folder of the right camera's images
 
 
@@ -35,7 +33,7 @@ def has_right_views(root: Path) -> bool:
     return (Path(root) / RIGHT_VIEWS).is_dir()
 
 
-# the kinds of hole ``hole_kinds`` tells apart, by code (0: a measured pixel)
+# the kinds of hole ``kind_map`` tells apart, by code (0: a measured pixel)
 MEASURED, BAND, OCCLUSION, TEXTURELESS, OTHER = range(5)
 HOLE_KINDS = {BAND: "band", OCCLUSION: "occlusion", TEXTURELESS: "textureless", OTHER: "other"}
 # an occlusion's hole is as wide as the disparity jump across it; SGBM's window (5 px) and
@@ -59,6 +57,30 @@ def row_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rows, starts = np.nonzero(step == 1)
     _, ends = np.nonzero(step == -1)  # the same rows in the same order: runs alternate
     return rows, starts, ends
+
+
+def hole_runs(
+    disparity: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The runs of holes along the rows, in raster order: (length, value before, value after,
+    empty row) of each run, a missing side NaN, the runs of a row without any measurement
+    flagged empty. ``np.repeat(..., length)`` gives each hole's value in the raster order of
+    ``np.flatnonzero(~valid)``; the row fills (``runs_background``, ``runs_interpolation``)
+    are per-run values repeated."""
+    height, width = valid.shape
+    # hole runs never cross rows: each row padded by a measured column either side; the 1-D
+    # diff of the flat frame finds them several times faster than a 2-D nonzero
+    holes = np.zeros((height, width + 2), np.int8)
+    np.logical_not(valid, out=holes[:, 1:-1].view(np.bool_))
+    step = np.diff(holes.ravel())  # +1 where a run starts, -1 one past where it ends
+    starts, ends = np.flatnonzero(step == 1), np.flatnonzero(step == -1)
+    rows = starts // (width + 2)
+    first, end = starts - rows * (width + 2), ends - rows * (width + 2)  # columns in the row
+    flat, offsets, missing = disparity.ravel(), rows * width, np.float32(np.nan)
+    has_before, has_after = first > 0, end < width
+    before = np.where(has_before, flat.take(offsets + np.maximum(first - 1, 0)), missing)
+    after = np.where(has_after, flat.take(offsets + np.minimum(end, width - 1)), missing)
+    return end - first, before, after, ~(has_before | has_after)
 
 
 def grey_image(rgb: np.ndarray) -> np.ndarray:
@@ -110,7 +132,7 @@ def run_means(values: np.ndarray, rows: np.ndarray, starts: np.ndarray, ends: np
     return (sums[rows, ends] - sums[rows, starts]) / np.maximum(ends - starts, 1)
 
 
-def occlusion_like(width: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+def occlusion_like_runs(width: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
     """Which runs of holes along a row are occlusion-like, from their width (px) and the
     measurements left (``before``) and right (``after``) of them, NaN where a side has none:
     measured on both sides, the right one nearer than the left (the far side on the left, as
@@ -123,26 +145,26 @@ def occlusion_like(width: np.ndarray, before: np.ndarray, after: np.ndarray) -> 
 
 
 def occlusion_at_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Whether each hole lies in an occlusion-like run (``occlusion_like``), from the map
+    """Whether each hole lies in an occlusion-like run (``occlusion_like_runs``), from the map
     alone: bool, one per hole in the raster order of ``np.flatnonzero(~valid)``."""
     length, before, after, _ = hole_runs(disparity, valid)
-    return np.repeat(occlusion_like(length, before, after), length)
+    return np.repeat(occlusion_like_runs(length, before, after), length)
 
 
-def kinds_of_runs(
+def classify_runs(
     length: np.ndarray, before: np.ndarray, after: np.ndarray, textureless: np.ndarray
 ) -> np.ndarray:
     """The kind of each row run of holes (uint8 codes of ``HOLE_KINDS``) from its ``hole_runs``
     (length, the measurement before and after it, NaN where there is none) and whether the left
-    view is ``textureless`` over it (bool): the rules of ``run_kinds``, in their order (the band
+    view is ``textureless`` over it (bool): the rules of ``kinds_per_run``, in their order (the band
     over an occlusion-like run over a textureless one)."""
     kinds = np.where(textureless, TEXTURELESS, OTHER).astype(np.uint8)
-    kinds[occlusion_like(length, before, after)] = OCCLUSION
+    kinds[occlusion_like_runs(length, before, after)] = OCCLUSION
     kinds[np.isnan(before)] = BAND  # no measurement left of the run: it starts the row
     return kinds
 
 
-def run_kinds(
+def kinds_per_run(
     disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The kind of each row run of holes (uint8 codes of ``HOLE_KINDS``), with the runs
@@ -159,29 +181,29 @@ def run_kinds(
     rows, starts, ends = row_runs(~valid)
     flat = run_means(grey_gradient(rgb), rows, starts, ends) < TEXTURELESS_GRADIENT
     # the same runs in the same raster order, with the measurement either side of each
-    kinds = kinds_of_runs(*hole_runs(disparity, valid)[:3], flat)
+    kinds = classify_runs(*hole_runs(disparity, valid)[:3], flat)
     return kinds, rows, starts, ends
 
 
-def kinds_at_holes(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
-    """Each hole's kind (``run_kinds``), one per hole in the raster order of
+def kinds_per_hole(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+    """Each hole's kind (``kinds_per_run``), one per hole in the raster order of
     ``np.flatnonzero(~valid)``."""
-    kinds, _, starts, ends = run_kinds(disparity, valid, rgb)
+    kinds, _, starts, ends = kinds_per_run(disparity, valid, rgb)
     return np.repeat(kinds, ends - starts)
 
 
-def kinds_of_holes(
+def kinds_of_asked_holes(
     disparity: np.ndarray,
     valid: np.ndarray,
     rgb: np.ndarray,
     holes: np.ndarray,
     asked: np.ndarray,
 ) -> np.ndarray:
-    """``kinds_at_holes`` at the ``asked`` holes only (int positions, rising, in the raster
+    """``kinds_per_hole`` at the ``asked`` holes only (int positions, rising, in the raster
     order of ``holes``, the flat indices of every hole): uint8, one per asked hole. Only the
     runs holding them are told apart, and the textureless test is summed over the pixels of
     those the other tests leave open: on a 2048x1024 frame about half the time of
-    ``kinds_at_holes``."""
+    ``kinds_per_hole``."""
     length, before, after, _ = hole_runs(disparity, valid)
     ends = np.cumsum(length)
     # each asked hole's run: rising with the holes, so its distinct values need no sort
@@ -192,7 +214,7 @@ def kinds_of_holes(
     length, before, after = length[runs], before[runs], after[runs]
     # the textureless test only where the band and the occlusion test leave it to decide
     textureless = np.zeros(runs.size, bool)
-    open_runs = np.flatnonzero(~(np.isnan(before) | occlusion_like(length, before, after)))
+    open_runs = np.flatnonzero(~(np.isnan(before) | occlusion_like_runs(length, before, after)))
     sizes = length[open_runs]
     if sizes.size:
         first = holes[ends[runs[open_runs]] - sizes]  # flat index of each run's first pixel
@@ -200,13 +222,13 @@ def kinds_of_holes(
         gradient = grey_gradient_at(grey_image(rgb), np.repeat(first, sizes) + within)
         means = np.add.reduceat(gradient.astype(np.float64), np.cumsum(sizes) - sizes) / sizes
         textureless[open_runs] = means < TEXTURELESS_GRADIENT
-    return kinds_of_runs(length, before, after, textureless)[which]
+    return classify_runs(length, before, after, textureless)[which]
 
 
-def hole_kinds(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+def kind_map(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.ndarray:
     """Each pixel's kind (uint8 codes of ``HOLE_KINDS``, ``MEASURED`` for measured pixels):
-    ``run_kinds`` painted over the pixels of each run."""
-    kinds, rows, starts, ends = run_kinds(disparity, valid, rgb)
+    ``kinds_per_run`` painted over the pixels of each run."""
+    kinds, rows, starts, ends = kinds_per_run(disparity, valid, rgb)
     # paint each run's kind over its pixels: +kind at its start, -kind one past its end
     height, width = valid.shape
     paint = np.zeros((height, width + 1), np.int16)
@@ -216,7 +238,7 @@ def hole_kinds(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarray) -> np.
 
 
 def kind_shares(kinds: np.ndarray) -> dict[str, float]:
-    """The share of each kind among the hole pixels of a ``hole_kinds`` map (0 without holes)."""
+    """The share of each kind among the hole pixels of a ``kind_map`` map (0 without holes)."""
     counts = np.bincount(kinds.ravel(), minlength=len(HOLE_KINDS) + 1)[1:]
     total = max(int(counts.sum()), 1)
     return {

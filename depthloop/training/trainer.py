@@ -26,7 +26,7 @@ from tqdm import tqdm
 from depthloop.accuracy import accuracy
 from depthloop.device import pick_device
 from depthloop.errors import DepthloopError
-from depthloop.io.outputs import atomic_file
+from depthloop.io.atomic import atomic_file
 from depthloop.params import PARAMS_FILE
 
 

@@ -23,14 +23,13 @@ stages:
         - data/randomised
         - stages/train_guided.py
         - depthloop/accuracy.py
-        - depthloop/classical.py
+        - depthloop/fill/classical.py
         - depthloop/data/dataset.py
         - depthloop/data/hiding.py
         - depthloop/device.py
         - depthloop/errors.py
         - depthloop/fill/candidates.py
         - depthloop/io/cityscapes.py
-        - depthloop/io/outputs.py
         - depthloop/learned/dataset.py
         - depthloop/learned/encoding.py
         - depthloop/learned/loss.py
@@ -43,6 +42,9 @@ stages:
         - depthloop/training/distributed.py
         - depthloop/training/fit.py
         - depthloop/training/trainer.py
+        - depthloop/io/atomic.py
+        - depthloop/io/guards.py
+        - depthloop/io/temporaries.py
       params:
         - guided.supervisions
         - guided.base_width
@@ -82,7 +84,7 @@ stages:
       - models/confidence.json
       - stages/evaluate_guided.py
       - depthloop/accuracy.py
-      - depthloop/classical.py
+      - depthloop/fill/classical.py
       - depthloop/data/dataset.py
       - depthloop/data/hiding.py
       - depthloop/errors.py
@@ -91,13 +93,12 @@ stages:
       - depthloop/fill/candidates.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
-      - depthloop/fill/holes.py
+      - depthloop/fill/algorithm1.py
       - depthloop/fill/inference.py
       - depthloop/fill/level.py
       - depthloop/fill/runtime.py
       - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/learned/encoding.py
       - depthloop/learned/filler.py
@@ -113,6 +114,9 @@ stages:
       - depthloop/pipeline/scoring.py
       - depthloop/stereo/holes.py
       - depthloop/stereo/matcher.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - evaluate
       - completion.timing_frames
@@ -143,7 +147,7 @@ stages:
       - models/confidence.json
       - stages/evaluate_guided.py
       - depthloop/accuracy.py
-      - depthloop/classical.py
+      - depthloop/fill/classical.py
       - depthloop/data/dataset.py
       - depthloop/data/hiding.py
       - depthloop/errors.py
@@ -152,13 +156,12 @@ stages:
       - depthloop/fill/candidates.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
-      - depthloop/fill/holes.py
+      - depthloop/fill/algorithm1.py
       - depthloop/fill/inference.py
       - depthloop/fill/level.py
       - depthloop/fill/runtime.py
       - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/learned/encoding.py
       - depthloop/learned/filler.py
@@ -174,6 +177,9 @@ stages:
       - depthloop/pipeline/scoring.py
       - depthloop/stereo/holes.py
       - depthloop/stereo/matcher.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - evaluate
       - completion.timing_frames
@@ -204,7 +210,7 @@ stages:
       - models/confidence.json
       - stages/evaluate_guided.py
       - depthloop/accuracy.py
-      - depthloop/classical.py
+      - depthloop/fill/classical.py
       - depthloop/data/dataset.py
       - depthloop/data/hiding.py
       - depthloop/errors.py
@@ -213,13 +219,12 @@ stages:
       - depthloop/fill/candidates.py
       - depthloop/fill/confidence.py
       - depthloop/fill/filler.py
-      - depthloop/fill/holes.py
+      - depthloop/fill/algorithm1.py
       - depthloop/fill/inference.py
       - depthloop/fill/level.py
       - depthloop/fill/runtime.py
       - depthloop/fill/stereo.py
       - depthloop/io/cityscapes.py
-      - depthloop/io/outputs.py
       - depthloop/io/panels.py
       - depthloop/learned/encoding.py
       - depthloop/learned/filler.py
@@ -235,6 +240,9 @@ stages:
       - depthloop/pipeline/scoring.py
       - depthloop/stereo/holes.py
       - depthloop/stereo/matcher.py
+      - depthloop/io/atomic.py
+      - depthloop/io/guards.py
+      - depthloop/io/temporaries.py
     params:
       - evaluate
       - completion.timing_frames

@@ -109,9 +109,9 @@ def test_cluster_predict_is_the_local_predict_byte_for_byte(cluster, tmp_path):
 
 
 def test_a_wrong_cluster_address_is_a_clear_error(tmp_path, capsys, monkeypatch):
-    import depthloop.pipeline.cluster
+    import depthloop.command.cluster
 
-    monkeypatch.setattr(depthloop.pipeline.cluster, "CONNECT_TIMEOUT_S", 2)
+    monkeypatch.setattr(depthloop.command.cluster, "CONNECT_TIMEOUT_S", 2)
     tree = write_tree(tmp_path / "tree", FRAMES[:1])
     assert run(["fill", tree, tmp_path / "out", "--cluster", "tcp://127.0.0.1:9"]) == 2
     assert "no Dask scheduler there" in capsys.readouterr().err

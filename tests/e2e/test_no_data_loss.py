@@ -25,8 +25,10 @@ import torch
 import yaml
 
 from depthloop.cli import main as cli_main
+from depthloop.io.atomic import atomic_dir
 from depthloop.io.cityscapes import Frame, frame_path, read_disparity, write_png
-from depthloop.io.outputs import MARKER, TMP_MARKER, TMP_PREFIX, atomic_dir, temporary_proof
+from depthloop.io.guards import MARKER
+from depthloop.io.temporaries import TMP_MARKER, TMP_PREFIX, temporary_proof
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
 from tests.helpers import (
@@ -510,12 +512,12 @@ def run_in_process(argv: list) -> int:
 )
 def test_write_failure_names_the_output_and_the_cause(work, monkeypatch, capsys, code, words):
     """A full disk or a read-only file system (simulated: neither can be made here)."""
-    import depthloop.pipeline.frame_jobs
+    import depthloop.command.frame_jobs
 
     def failing_write(path, data):
         raise OSError(code, os.strerror(code), str(path))
 
-    monkeypatch.setattr(depthloop.pipeline.frame_jobs, "write_file", failing_write)
+    monkeypatch.setattr(depthloop.command.frame_jobs, "write_file", failing_write)
     out = work / "filled"
     before = snapshot(work)
     assert run_in_process(["fill", tree(work), out, "--model", model(work)]) == 2
@@ -739,13 +741,13 @@ def _signal_after(function):
 
 
 def interrupt_right_after_the_exchange() -> None:
-    import depthloop.io.outputs as outputs
+    import depthloop.io.atomic as outputs
 
     outputs._exchange = _signal_after(outputs._exchange)
 
 
 def interrupt_after_each_rename_without_exchange() -> None:
-    import depthloop.io.outputs as outputs
+    import depthloop.io.atomic as outputs
 
     outputs._exchange = lambda tmp, path: False  # an OS without renameat2: two renames
     outputs.os.rename = _signal_after(os.rename)

@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 import torch
 
+from depthloop.command.frame_jobs import Job
 from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import Frame, frame_path, read_disparity, write_png
-from depthloop.io.outputs import LOCK_SUFFIX, TMP_MARKER, TMP_PREFIX, temporary_proof
+from depthloop.io.temporaries import LOCK_SUFFIX, TMP_MARKER, TMP_PREFIX, temporary_proof
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
-from depthloop.pipeline.frame_jobs import Job
 from tests.helpers import (
     ForkedRun,
     forkserver,
@@ -109,7 +109,7 @@ def temporaries(folder: Path) -> list[str]:
 def fail_commit_of(name: str, how: str) -> None:
     """``setup``: the commit of the output named ``name`` fails: it ``appear``s just before (a
     folder or file of someone else's), or its rename is refused (``denied``, EACCES)."""
-    import depthloop.io.outputs as outputs
+    import depthloop.io.atomic as outputs
 
     for attribute in ("_commit_dir", "_commit_file"):
         original = getattr(outputs, attribute)
@@ -439,7 +439,7 @@ def test_cluster_predict_is_the_local_predict_with_the_drivers_checkpoint(work, 
 def test_a_worker_that_sees_another_checkpoint_refuses(work, tmp_path, cluster):
     """The same absolute path holding other bytes on a worker (here: the file changed after the
     driver hashed it)."""
-    from depthloop.pipeline.cluster import (
+    from depthloop.command.cluster import (
         WorkerTask,
         fill_function,
         process_frame,
@@ -497,9 +497,9 @@ def test_an_address_dask_cannot_use_is_a_clear_error(work, tmp_path, address):
 
 def short_worker_wait() -> None:
     """``setup``: stop after 2 s without a worker."""
-    import depthloop.pipeline.cluster
+    import depthloop.command.cluster
 
-    depthloop.pipeline.cluster.NO_WORKER_TIMEOUT_S = 2
+    depthloop.command.cluster.NO_WORKER_TIMEOUT_S = 2
 
 
 def test_a_cluster_without_workers_stops_with_an_error(work, tmp_path):

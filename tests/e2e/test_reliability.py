@@ -22,8 +22,9 @@ import numpy as np
 import pytest
 import yaml
 
+from depthloop.io.atomic import atomic_dir, atomic_file
 from depthloop.io.cityscapes import Frame, frame_path, write_png
-from depthloop.io.outputs import TMP_MARKER, TMP_PREFIX, atomic_dir, atomic_file, temporary_proof
+from depthloop.io.temporaries import TMP_MARKER, TMP_PREFIX, temporary_proof
 from tests.helpers import (
     BAD_TREE_COUNTS,
     SHRUNK,

@@ -1,5 +1,5 @@
 """The API validates its arguments as the command does: ``DepthloopError`` with the message
-the command prints for the same value (``depthloop.pipeline.arguments``)."""
+the command prints for the same value (``depthloop.command.arguments``)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from depthloop.command.export import export_checkpoint
+from depthloop.command.fill import fill_tree
+from depthloop.command.fillers import load_filler
+from depthloop.command.predict import predict_tree
 from depthloop.errors import DepthloopError
-from depthloop.pipeline.commands import export_checkpoint, fill_tree, predict_tree
-from depthloop.pipeline.fillers import load_filler
 from tests.helpers import run_cli, tiny_loop_checkpoint, write_tiny_tree
 
 

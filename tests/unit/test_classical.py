@@ -1,13 +1,13 @@
-"""Tests for the classical hole-filling baselines, table-driven over BASELINES."""
+"""Tests for the classical hole-filling baselines, table-driven over MAP_ALONE_FILLS."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from depthloop.classical import BASELINES, fill_ip_basic, fill_nearest, ip_basic_steps
+from depthloop.fill.classical import MAP_ALONE_FILLS, fill_ip_basic, fill_nearest, ip_basic_steps
 
-METHODS = sorted(BASELINES)
+METHODS = sorted(MAP_ALONE_FILLS)
 
 # Mean absolute error on the holes of the planar ramp below, in disparity pixels: measured
 # 0.116 / 0.117 / 0.072 / 0.266 (nearest, Telea, NS, IP-Basic) over three seeds, tolerances
@@ -66,7 +66,7 @@ def wide_hole() -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("method", METHODS)
 def test_fills_every_hole_and_keeps_measured_pixels(method, frame, request):
     disparity, valid = request.getfixturevalue(frame)
-    filled = BASELINES[method](disparity, valid)
+    filled = MAP_ALONE_FILLS[method](disparity, valid)
     assert filled.dtype == np.float32 and filled.shape == disparity.shape
     assert np.isfinite(filled).all()
     assert (filled >= 0).all()
@@ -77,7 +77,7 @@ def test_fills_every_hole_and_keeps_measured_pixels(method, frame, request):
 def test_does_not_mutate_inputs(method, rough):
     disparity, valid = rough
     disparity_before, valid_before = disparity.copy(), valid.copy()
-    filled = BASELINES[method](disparity, valid)
+    filled = MAP_ALONE_FILLS[method](disparity, valid)
     np.testing.assert_array_equal(bits(disparity), bits(disparity_before))
     np.testing.assert_array_equal(valid, valid_before)
     assert not np.shares_memory(filled, disparity)
@@ -86,7 +86,7 @@ def test_does_not_mutate_inputs(method, rough):
 @pytest.mark.parametrize("method", METHODS)
 def test_recovers_planar_ramp(method, ramp):
     disparity, valid = ramp
-    filled = BASELINES[method](disparity, valid)
+    filled = MAP_ALONE_FILLS[method](disparity, valid)
     error = np.abs(filled - disparity)[~valid].mean()
     assert error < RAMP_TOLERANCE_PX[method]
 
@@ -94,7 +94,7 @@ def test_recovers_planar_ramp(method, ramp):
 @pytest.mark.parametrize("method", METHODS)
 def test_frame_without_holes_comes_back_identical(method, ramp):
     disparity, _ = ramp
-    filled = BASELINES[method](disparity, np.ones(disparity.shape, bool))
+    filled = MAP_ALONE_FILLS[method](disparity, np.ones(disparity.shape, bool))
     np.testing.assert_array_equal(bits(filled), bits(disparity))
     assert filled is not disparity
 
@@ -103,7 +103,7 @@ def test_frame_without_holes_comes_back_identical(method, ramp):
 def test_frame_without_valid_pixel_raises(method, ramp):
     disparity, _ = ramp
     with pytest.raises(ValueError, match="no valid pixel"):
-        BASELINES[method](disparity, np.zeros(disparity.shape, bool))
+        MAP_ALONE_FILLS[method](disparity, np.zeros(disparity.shape, bool))
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -111,7 +111,7 @@ def test_measured_zero_disparity_is_not_a_hole(method):
     disparity = np.zeros((16, 16), np.float32)
     valid = np.ones(disparity.shape, bool)
     valid[4:12, 4:12] = False
-    filled = BASELINES[method](disparity, valid)
+    filled = MAP_ALONE_FILLS[method](disparity, valid)
     np.testing.assert_allclose(filled, 0, atol=1e-6)
 
 
@@ -128,7 +128,7 @@ def test_measured_zero_disparity_is_not_a_hole(method):
 @pytest.mark.parametrize("method", METHODS)
 def test_rejects_bad_inputs(method, disparity, valid, message):
     with pytest.raises(ValueError, match=message):
-        BASELINES[method](disparity, valid)
+        MAP_ALONE_FILLS[method](disparity, valid)
 
 
 def test_nearest_fill_on_hand_built_example():

@@ -12,7 +12,7 @@ import pytest
 import torch
 import yaml
 
-from depthloop.classical import fill_background
+from depthloop.fill.classical import fill_background
 from depthloop.fill.confidence import TABLE_VERSION, scale_from_confidence
 from depthloop.fill.filler import decode_confidence
 from depthloop.fill.stereo import fill_stereo_background
@@ -25,7 +25,7 @@ from depthloop.io.cityscapes import (
     read_rgb,
     write_png,
 )
-from depthloop.io.outputs import MARKER
+from depthloop.io.guards import MARKER
 from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
 from depthloop.network.unet import UNet
 from tests.helpers import (
@@ -446,7 +446,7 @@ def test_a_missing_guided_checkpoint_says_how_to_get_one(tree, tmp_path, monkeyp
 
 
 def test_default_checkpoints_follow_params(tree, tmp_path, monkeypatch, capsys):
-    from depthloop.pipeline.commands import default_checkpoint
+    from depthloop.command.fill import default_checkpoint
 
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     params["guided"]["default"] = "self"

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 import depthloop.io.cityscapes as cityscapes
+from depthloop.command.fill import fill_tree
 from depthloop.errors import DepthloopError
-from depthloop.pipeline.commands import fill_tree
 from tests.helpers import run_cli, tiny_confidence_table, tiny_loop_checkpoint, write_tiny_tree
 
 

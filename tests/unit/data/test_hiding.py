@@ -6,20 +6,25 @@ import numpy as np
 import pytest
 import torch
 
-from depthloop.data.hiding import MAX_HIDDEN_OF_MEASURED, hide_like_kinds, new_band, occlusion_like
+from depthloop.data.hiding import (
+    MAX_HIDDEN_OF_MEASURED,
+    hide_like_kinds,
+    new_band,
+    would_be_occluded,
+)
 from depthloop.learned.dataset import cropped
 from depthloop.stereo.holes import left_band
 
 
 def test_occlusion_like_sits_on_the_far_side_as_wide_as_the_jump():
     disparity = np.array([[4, 4, 4, 4, 4, 4, 4, 7, 7, 7]], np.float32)  # +3 px from 6 to 7
-    mask = occlusion_like(disparity, np.ones_like(disparity, bool))
+    mask = would_be_occluded(disparity, np.ones_like(disparity, bool))
     assert mask[0].tolist() == [False] * 4 + [True] * 3 + [False] * 3
 
 
 def test_occlusion_like_ignores_steps_towards_the_far_side():
     disparity = np.array([[7, 7, 7, 7, 4, 4, 4, 4]], np.float32)
-    assert not occlusion_like(disparity, np.ones_like(disparity, bool)).any()
+    assert not would_be_occluded(disparity, np.ones_like(disparity, bool)).any()
 
 
 def test_new_band_starts_at_each_rows_first_measurement():

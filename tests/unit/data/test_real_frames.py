@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from depthloop.classical import fill_background, fill_row_interpolation
 from depthloop.data.real_frames import (
     REAL_FRAMES,
     RealPair,
@@ -15,7 +14,8 @@ from depthloop.data.real_frames import (
     through_scene_folder,
 )
 from depthloop.errors import DepthloopError
-from depthloop.evaluation.metrics import calibration, left_border_band
+from depthloop.evaluation.metrics import calibration
+from depthloop.fill.classical import fill_background, fill_row_interpolation
 from depthloop.io.cityscapes import (
     Camera,
     decode_disparity,
@@ -25,6 +25,7 @@ from depthloop.io.cityscapes import (
     read_rgb,
 )
 from depthloop.pipeline.real_frames import write_real_tree
+from depthloop.stereo.holes import left_band
 
 
 def test_right_view_disparity_keeps_the_nearest_surface():
@@ -84,14 +85,14 @@ def test_real_tree_is_a_measured_cityscapes_test_tree(tmp_path):
     )
     assert read_rgb(frame_path(tmp_path / "real", "leftImg8bit", frame)).shape == (500, 741, 3)
     # real matcher holes, the left band among them; the measured pixels match the truth closely
-    assert 0.1 < (~valid).mean() < 0.3 and left_border_band(valid)[:, :60].mean() > 0.9
+    assert 0.1 < (~valid).mean() < 0.3 and left_band(valid)[:, :60].mean() > 0.9
     both = valid & gt_valid
     assert np.median(np.abs(measured[both] - gt[both])) < 0.5
 
 
-def test_left_border_band_is_the_holes_left_of_the_first_measurement():
+def test_left_band_is_the_holes_left_of_the_first_measurement():
     valid = np.array([[0, 0, 1, 0, 1], [0, 0, 0, 0, 0], [1, 0, 0, 0, 0]], bool)
-    assert left_border_band(valid).astype(int).tolist() == [
+    assert left_band(valid).astype(int).tolist() == [
         [1, 1, 0, 0, 0],
         [1, 1, 1, 1, 1],
         [0, 0, 0, 0, 0],
@@ -154,5 +155,5 @@ def test_every_matcher_writes_each_frame_as_a_city_of_its_own_matcher_by_matcher
     for first, second in [(0, 1), (0, 2), (1, 2)]:
         assert (maps[first] & ~maps[second]).mean() > 0.01
     for valid, row in zip(maps, (summary[city]["motorcycle"] for city in cities), strict=True):
-        assert left_border_band(valid)[:, :60].mean() > 0.9
+        assert left_band(valid)[:, :60].mean() > 0.9
         assert 10 < row["hole_pct"] < 35 and row["matcher_mae_px"] < 1.5

@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from depthloop.classical import (
+from depthloop.fill.classical import (
     _fill_empty_lines,
     _nearest_filled,
     background_from_sides,

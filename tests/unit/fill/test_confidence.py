@@ -8,9 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from depthloop.classical import line_sides
+from depthloop.command.fillers import make_filler
 from depthloop.errors import DepthloopError
 from depthloop.fill.candidates import candidate_fills
+from depthloop.fill.classical import line_sides
 from depthloop.fill.confidence import (
     TABLE_VERSION,
     Bins,
@@ -32,7 +33,6 @@ from depthloop.fill.filler import (
 )
 from depthloop.fill.stereo import STEREO_COMPLETIONS, STEREO_FILLS
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
-from depthloop.pipeline.fillers import make_filler
 
 DISTANCE_EDGES = np.array([1.5, 3.5])  # bins: 1 px, 2-3 px, 4+ px from a measurement
 GAP_EDGES = np.array([1.0])  # bins: sides within 1 px, sides further apart

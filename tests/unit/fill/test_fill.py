@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from depthloop.fill.holes import fill_holes
+from depthloop.fill.algorithm1 import fill_holes
 from depthloop.io.cityscapes import frame_path, read_disparity, read_frame_index
 from depthloop.pipeline.fill import fill_generation as fill
 from depthloop.pipeline.predict import predict_generation as predict

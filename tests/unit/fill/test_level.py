@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from depthloop.classical import fill_background
 from depthloop.data.hiding import hide_like_kinds
 from depthloop.errors import DepthloopError
+from depthloop.fill.classical import fill_background
 from depthloop.fill.confidence import load_confidence_table
 from depthloop.fill.level import (
     LEVEL_FRAMES,

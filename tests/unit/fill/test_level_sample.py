@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from depthloop.command.fill import fill_tree
 from depthloop.fill.confidence import load_confidence_table
 from depthloop.fill.level import MIN_LEVEL_PIXELS, LevelNotMeasured, tree_level
 from depthloop.io.cityscapes import Frame, encode_disparity, frame_path, read_disparity, write_png
-from depthloop.pipeline.commands import fill_tree
 from tests.helpers import tiny_confidence_table, write_tiny_tree
 
 

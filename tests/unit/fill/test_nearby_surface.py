@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from depthloop.classical import fill_background
+from depthloop.command.fillers import load_filler
 from depthloop.fill.candidates import CANDIDATES, candidate_fills
+from depthloop.fill.classical import fill_background
 from depthloop.fill.filler import classical_filler
 from depthloop.fill.stereo import (
     FARTHER_RADIUS_PX,
@@ -20,8 +21,7 @@ from depthloop.fill.stereo import (
 )
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.learned.guided import fixed_at_holes
-from depthloop.pipeline.fillers import load_filler
-from depthloop.stereo.holes import OTHER, kinds_at_holes
+from depthloop.stereo.holes import OTHER, kinds_per_hole
 from tests.helpers import tiny_guided_checkpoint
 
 WIDTH, HEIGHT = 96, 48
@@ -141,7 +141,7 @@ def test_the_window_takes_the_far_plane_and_the_board_keeps_its_surface(scene):
 def test_only_holes_of_the_other_kinds_farther_than_the_fill_are_asked(scene):
     left, right, disparity, valid, _ = scene
     holes = np.flatnonzero(~valid)
-    assert (kinds_at_holes(disparity, valid, left) == OTHER).all()
+    assert (kinds_per_hole(disparity, valid, left) == OTHER).all()
     background = fill_background(disparity, valid).ravel()[holes]
     through = nearby_surface_at_holes(disparity, valid, holes, background, left, right)
     assert through.shape == holes.shape and through.dtype == np.float32

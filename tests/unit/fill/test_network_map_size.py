@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import torch
 
+from depthloop.command.fill import fill_tree
+from depthloop.command.fillers import load_filler
 from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import encode_disparity, write_png
 from depthloop.network.checkpoint import COMPLETION_KIND
 from depthloop.network.unet import UNet
-from depthloop.pipeline.commands import fill_tree
-from depthloop.pipeline.fillers import load_filler
 from tests.helpers import save_tiny_checkpoint, tiny_loop_checkpoint
 
 INPUT = (32, 16)  # the tiny networks' input size; depth 2: no side under 32/4 x 16/4 px

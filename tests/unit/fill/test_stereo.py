@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from depthloop.classical import fill_background
+from depthloop.command.fillers import load_filler
 from depthloop.errors import DepthloopError
+from depthloop.fill.classical import fill_background
 from depthloop.fill.filler import classical_filler
 from depthloop.fill.stereo import (
     consistent_with_map,
@@ -16,7 +17,6 @@ from depthloop.fill.stereo import (
     search_range,
 )
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
-from depthloop.pipeline.fillers import load_filler
 from depthloop.stereo.holes import left_band
 from depthloop.stereo.matcher import measure_disparity
 from tests.helpers import tiny_guided_checkpoint

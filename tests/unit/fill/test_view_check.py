@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from depthloop.classical import fill_background
+from depthloop.command.fill import fill_tree
+from depthloop.fill.classical import fill_background
 from depthloop.fill.filler import classical_filler
 from depthloop.fill.stereo import (
     VIEW_CHECK_MIN_PIXELS,
@@ -24,7 +25,6 @@ from depthloop.io.cityscapes import (
     read_rgb,
     write_png,
 )
-from depthloop.pipeline.commands import fill_tree
 from depthloop.stereo.matcher import measure_disparity
 
 WIDTH, HEIGHT = 96, 40

@@ -1,4 +1,5 @@
-"""The sweep's rule and the joint commit of several outputs (``depthloop.io.outputs``)."""
+"""The sweep's rule (``depthloop.io.temporaries``) and the joint commit of several outputs
+(``depthloop.io.atomic``)."""
 
 from __future__ import annotations
 
@@ -6,9 +7,10 @@ import errno
 
 import pytest
 
-import depthloop.io.outputs as outputs
+import depthloop.io.atomic as outputs
 from depthloop.errors import DepthloopError
-from depthloop.io.outputs import TMP_MARKER, atomic_dirs, atomic_files, may_sweep
+from depthloop.io.atomic import atomic_dirs, atomic_files
+from depthloop.io.temporaries import TMP_MARKER, may_sweep
 
 
 @pytest.mark.parametrize(

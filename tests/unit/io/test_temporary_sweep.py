@@ -1,4 +1,4 @@
-"""The temporary sweep deletes only what it can prove it made (``depthloop.io.outputs``).
+"""The temporary sweep deletes only what it can prove it made (``depthloop.io.temporaries``).
 
 Every user entry below is named like a temporary of the output written beside it; each must
 survive the write. What a killed writer left (holding its proof) must still go.
@@ -11,14 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from depthloop.io.outputs import (
-    LOCK_SUFFIX,
-    TMP_MARKER,
-    TMP_PREFIX,
-    atomic_dir,
-    atomic_file,
-    temporary_proof,
-)
+from depthloop.io.atomic import atomic_dir, atomic_file
+from depthloop.io.temporaries import LOCK_SUFFIX, TMP_MARKER, TMP_PREFIX, temporary_proof
 from tests.helpers import snapshot
 
 
@@ -154,8 +148,8 @@ def test_a_replacing_write_keeps_a_users_file_that_appeared_meanwhile(tmp_path):
     import numpy as np
 
     from depthloop.errors import DepthloopError
+    from depthloop.io.atomic import atomic_files
     from depthloop.io.cityscapes import write_png
-    from depthloop.io.outputs import atomic_files
 
     out = tmp_path / "filled.png"
     write_png(out, np.ones((4, 4), np.uint16))  # what an earlier fill wrote
@@ -170,8 +164,8 @@ def test_a_replacing_write_keeps_a_users_file_that_appeared_meanwhile(tmp_path):
 def test_a_replacing_write_replaces_what_depthloop_wrote(tmp_path):
     import numpy as np
 
+    from depthloop.io.atomic import atomic_files
     from depthloop.io.cityscapes import read_disparity, write_png
-    from depthloop.io.outputs import atomic_files
 
     out = tmp_path / "filled.png"
     write_png(out, np.ones((4, 4), np.uint16))

@@ -8,14 +8,14 @@ import json
 import numpy as np
 import pytest
 
-from depthloop.classical import fill_background
+from depthloop.command.fillers import load_filler, make_filler
 from depthloop.errors import DepthloopError
+from depthloop.fill.classical import fill_background
 from depthloop.fill.confidence import confidence_from_scale, scale_from_confidence
 from depthloop.fill.filler import CLASSICAL_FILLS
 from depthloop.fill.stereo import fill_stereo_background
 from depthloop.io.cityscapes import decode_disparity, encode_disparity
 from depthloop.learned.gated import GATE_DEFAULT, gate_fills
-from depthloop.pipeline.fillers import load_filler, make_filler
 from tests.helpers import tiny_confidence_table, tiny_guided_checkpoint, tiny_loop_checkpoint
 
 

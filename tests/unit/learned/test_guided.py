@@ -12,7 +12,11 @@ import pytest
 import torch
 from scipy import ndimage
 
-from depthloop.classical import (
+from depthloop.data.hiding import grow_sideways, hide_like_holes
+from depthloop.errors import DepthloopError
+from depthloop.evaluation.metrics import sparsification
+from depthloop.fill.candidates import CANDIDATES, candidate_fills
+from depthloop.fill.classical import (
     background_from_sides,
     fill_background,
     fill_row_interpolation,
@@ -20,10 +24,6 @@ from depthloop.classical import (
     interpolation_from_sides,
     line_sides,
 )
-from depthloop.data.hiding import grow_sideways, hide_like_holes
-from depthloop.errors import DepthloopError
-from depthloop.evaluation.metrics import sparsification
-from depthloop.fill.candidates import CANDIDATES, candidate_fills
 from depthloop.fill.confidence import confidence_from_scale
 from depthloop.fill.runtime import MAX_SESSIONS, NetworkRunner, resolve_runtime
 from depthloop.io.cityscapes import (

@@ -8,10 +8,12 @@ from pathlib import Path
 import pytest
 import torch
 
+from depthloop.command.export import export_checkpoint
+from depthloop.command.fill import fill_tree
+from depthloop.command.fillers import load_filler
+from depthloop.command.predict import predict_tree
 from depthloop.errors import DepthloopError
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND, load_checkpoint
-from depthloop.pipeline.commands import export_checkpoint, fill_tree, predict_tree
-from depthloop.pipeline.fillers import load_filler
 from tests.helpers import run_cli, tiny_guided_checkpoint, tiny_loop_checkpoint, write_tiny_tree
 
 MISLABELLED = "label does not match its weights"

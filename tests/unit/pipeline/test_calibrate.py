@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from depthloop.command.fill import fill_tree
 from depthloop.errors import DepthloopError
 from depthloop.fill.confidence import TABLE_VERSION, scale_from_confidence
 from depthloop.fill.filler import CLASSICAL_FILLS, classical_filler, classical_parts
@@ -23,7 +24,6 @@ from depthloop.io.cityscapes import (
     write_png,
 )
 from depthloop.pipeline.calibrate import calibrate_confidence
-from depthloop.pipeline.commands import fill_tree
 from stages import calibrate_confidence as calibrate_stage
 from tests.helpers import ROOT
 

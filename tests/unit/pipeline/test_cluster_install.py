@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
+from depthloop.command.cluster import connect
 from depthloop.errors import DepthloopError
-from depthloop.pipeline.cluster import connect
 from tests.helpers import ROOT
 
 

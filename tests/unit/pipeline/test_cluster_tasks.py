@@ -1,4 +1,4 @@
-"""What the driver sends to Dask workers (``depthloop.pipeline.cluster``), without a cluster."""
+"""What the driver sends to Dask workers (``depthloop.command.cluster``), without a cluster."""
 
 from __future__ import annotations
 
@@ -8,8 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from depthloop.errors import DepthloopError
-from depthloop.pipeline.cluster import (
+from depthloop.command.cluster import (
     WorkerTask,
     checked_address,
     fill_function,
@@ -17,7 +16,8 @@ from depthloop.pipeline.cluster import (
     predict_function,
     task_for_workers,
 )
-from depthloop.pipeline.frame_jobs import Job
+from depthloop.command.frame_jobs import Job
+from depthloop.errors import DepthloopError
 
 
 def test_a_task_travels_with_resolved_paths_their_hashes_threads_and_device(tmp_path, monkeypatch):

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from depthloop.classical import BASELINES, GUIDED_BASELINES
 from depthloop.errors import DepthloopError
-from depthloop.fill.holes import fill_holes
+from depthloop.fill.algorithm1 import fill_holes
+from depthloop.fill.classical import MAP_ALONE_FILLS, RGB_GUIDED_FILLS
 from depthloop.fill.stereo import STEREO_FILLS
 from depthloop.io.cityscapes import (
     Camera,
@@ -55,7 +55,7 @@ TEST_FRAMES = 3
 CAMERA = Camera(baseline=0.209, fx=53.0, fy=53.0, u0=24.0, v0=16.0)
 LOOP_OFFSET_PX = 0.3  # the stand-in generation K: ground truth + this on every hole
 GUIDED = ["gt", "self"]  # the guided fillers of params.yaml's guided.supervisions
-DEFAULT_METHODS = [*BASELINES, *GUIDED_BASELINES, *STEREO_FILLS, "loop_final", "completion"]
+DEFAULT_METHODS = [*MAP_ALONE_FILLS, *RGB_GUIDED_FILLS, *STEREO_FILLS, "loop_final", "completion"]
 GUIDED_METHODS = [f"{way}_{n}" for n in GUIDED for way in ("guided", "gated")]
 METHODS = [*DEFAULT_METHODS, *(f"guided_{n}" for n in GUIDED)]
 KINDS = {
@@ -286,7 +286,7 @@ def test_without_ground_truth_only_the_hidden_protocol_is_reported(tmp_path):
     root = tmp_path / "real"
     write_tree(root, with_ground_truth=False)
     metrics, panels = run(root, baseline_methods())
-    for name in BASELINES:
+    for name in MAP_ALONE_FILLS:
         assert not any(key.startswith("hole_") for key in metrics[name]), name
         assert np.isfinite(metrics[name]["hidden_mae_px"])
     assert "spearman_hidden_vs_hole_mae" not in metrics["protocol"]

@@ -12,6 +12,7 @@ import struct
 import numpy as np
 import pytest
 
+from depthloop.command.fill import fill_tree
 from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import (
     Frame,
@@ -22,9 +23,8 @@ from depthloop.io.cityscapes import (
     read_png,
     write_png,
 )
-from depthloop.io.outputs import MARKER
+from depthloop.io.guards import MARKER
 from depthloop.io.pfm import read_pfm
-from depthloop.pipeline.commands import fill_tree
 from tests.helpers import TINY_CAMERA, run_cli, tiny_confidence_table, tiny_frame_arrays
 
 SEEDS = (0, 1)

@@ -13,7 +13,7 @@ from tests.helpers import ROOT
 SCRIPT = """
 import threading, time
 from depthloop.io.cityscapes import _quiet_stderr
-from depthloop.pipeline.frame_jobs import warn
+from depthloop.command.frame_jobs import warn
 
 decoding = threading.Event()
 

@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 import depthloop
+from depthloop.command.fill import fill_tree
+from depthloop.command.measure import measure_tree
 from depthloop.errors import DepthloopError
 from depthloop.io.cityscapes import (
     Camera,
@@ -21,7 +23,6 @@ from depthloop.io.cityscapes import (
     write_png,
 )
 from depthloop.io.pfm import read_pfm
-from depthloop.pipeline.commands import fill_tree, measure_tree
 from tests.helpers import run_cli, tiny_confidence_table
 
 SHIFT_PX = 6  # the pair's disparity everywhere

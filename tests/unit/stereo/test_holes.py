@@ -14,10 +14,10 @@ from depthloop.stereo.holes import (
     grey_gradient,
     grey_gradient_at,
     grey_image,
-    hole_kinds,
+    kind_map,
     kind_shares,
-    kinds_at_holes,
-    kinds_of_holes,
+    kinds_of_asked_holes,
+    kinds_per_hole,
     left_band,
     occlusion_at_holes,
     row_runs,
@@ -59,15 +59,15 @@ def test_row_runs_lists_each_run_once_in_raster_order():
 )
 def test_hole_kinds_of_one_run(left_px, right_px, start, end, textured, kind):
     disparity, valid, rgb = one_row(left_px, right_px, start, end, textured)
-    kinds = hole_kinds(disparity, valid, rgb)
+    kinds = kind_map(disparity, valid, rgb)
     assert kinds.dtype == np.uint8
     assert (kinds[valid] == MEASURED).all()
     assert (kinds[~valid] == kind).all()
 
 
 def test_occlusion_at_holes_is_the_occlusion_kind_from_the_map_alone():
-    """The same holes as ``hole_kinds``' occlusion kind, one flag per hole in raster order,
-    whatever the texture: it reads the map only (``hole_kinds`` gives a textureless
+    """The same holes as ``kind_map``' occlusion kind, one flag per hole in raster order,
+    whatever the texture: it reads the map only (``kind_map`` gives a textureless
     occlusion-like hole the occlusion kind too)."""
     rng = np.random.default_rng(1)
     valid = rng.random((16, 40)) < 0.7
@@ -77,7 +77,7 @@ def test_occlusion_at_holes_is_the_occlusion_kind_from_the_map_alone():
     found = occlusion_at_holes(disparity, valid)
     assert found.dtype == np.bool_ and found.shape == ((~valid).sum(),)
     assert found.any(), "the random map holds occlusion-like holes"
-    kinds = hole_kinds(disparity, valid, rgb).ravel()[np.flatnonzero(~valid)]
+    kinds = kind_map(disparity, valid, rgb).ravel()[np.flatnonzero(~valid)]
     np.testing.assert_array_equal(found, kinds == OCCLUSION)
     for textured in (True, False):
         assert occlusion_at_holes(*one_row(10.0, 16.0, 6, 12, textured)[:2]).all()
@@ -88,7 +88,7 @@ def test_band_kind_is_left_band():
     valid = rng.random((12, 30)) < 0.6
     disparity = rng.uniform(1, 20, valid.shape).astype(np.float32)
     rgb = rng.integers(0, 255, (*valid.shape, 3), dtype=np.uint8)
-    kinds = hole_kinds(disparity, valid, rgb)
+    kinds = kind_map(disparity, valid, rgb)
     assert ((kinds == BAND) == left_band(valid)).all()
     assert ((kinds == MEASURED) == valid).all()
     shares = kind_shares(kinds)
@@ -127,13 +127,15 @@ def test_the_grey_image_and_its_gradient_at_pixels_are_the_frame_s():
 def test_kinds_of_some_holes_are_their_kinds_in_the_whole_map(seed):
     disparity, valid, rgb = random_map(seed, plain_rows=5)
     holes = np.flatnonzero(~valid)
-    every = kinds_at_holes(disparity, valid, rgb)
-    np.testing.assert_array_equal(every, hole_kinds(disparity, valid, rgb).ravel()[holes])
+    every = kinds_per_hole(disparity, valid, rgb)
+    np.testing.assert_array_equal(every, kind_map(disparity, valid, rgb).ravel()[holes])
     assert set(np.unique(every)) == {BAND, OCCLUSION, TEXTURELESS, OTHER}
     np.testing.assert_array_equal(
-        kinds_of_holes(disparity, valid, rgb, holes, np.arange(holes.size)), every
+        kinds_of_asked_holes(disparity, valid, rgb, holes, np.arange(holes.size)), every
     )
     some = np.sort(np.random.default_rng(seed).choice(holes.size, holes.size // 4, False))
-    np.testing.assert_array_equal(kinds_of_holes(disparity, valid, rgb, holes, some), every[some])
-    none = kinds_of_holes(disparity, valid, rgb, holes, np.zeros(0, np.intp))
+    np.testing.assert_array_equal(
+        kinds_of_asked_holes(disparity, valid, rgb, holes, some), every[some]
+    )
+    none = kinds_of_asked_holes(disparity, valid, rgb, holes, np.zeros(0, np.intp))
     assert none.shape == (0,) and none.dtype == np.uint8

@@ -1,13 +1,8 @@
-"""What each ``depthloop`` command does, as one library call with the command's guards.
+"""``depthloop fill`` as one call: fill one disparity map or a whole tree with any filler.
 
-``fill_tree`` fills one disparity PNG or a whole Cityscapes tree (``leftImg8bit/``,
-``disparity/``, ``rightImg8bit/``) with any filler of ``depthloop.fill.filler``, ``predict_tree``
-predicts disparity from RGB, ``export_checkpoint`` writes a checkpoint as ONNX. Each checks its
-inputs and outputs before any work (``depthloop.io.outputs.check_output``), splits a tree with
-``shard="I/N"`` or sends it to a Dask cluster (``cluster="tcp://host:8786"``), reads ahead and
-writes behind in threads, and commits its output atomically: complete or not at all. A bad
-input raises ``DepthloopError`` naming the file, the problem and the fix; the command prints
-it as ``depthloop: error: ...`` and exits 2.
+``fill_tree`` fills one map (Cityscapes PNG, KITTI PNG, PFM, ``.npy``) or a Cityscapes, KITTI
+or Middlebury tree with a classical fill, the paper's networks or the guided filler, with the
+command's guards (``depthloop.command.inputs``) and atomic output, in the input's own format.
 
     from depthloop import fill_tree
 
@@ -17,49 +12,48 @@ it as ``depthloop: error: ...`` and exits 2.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
+from depthloop.command.arguments import (
+    RESIZE_MODES,
+    check_choice,
+    checked,
+    positive_number,
+)
+from depthloop.command.cluster import (
+    WorkerTask,
+    fill_function,
+)
+from depthloop.command.fillers import make_filler
+from depthloop.command.frame_jobs import (
+    TREE_LAYOUTS,
+    Job,
+    read_inputs,
+    tree_has_right_views,
+    tree_layout,
+)
+from depthloop.command.inputs import (
+    CONFIDENCE_TABLE,
+    Report,
+    check_apart,
+    check_calibrations,
+    check_input,
+    check_shared_arguments,
+    depth_file_suffix,
+    input_jobs,
+    refuse_tree_options,
+    write_frames,
+)
 from depthloop.errors import DepthloopError, file_error
 from depthloop.fill.confidence import load_confidence_table
 from depthloop.fill.filler import CLASSICAL_FILLS
 from depthloop.fill.level import Level, LevelNotMeasured, sampled, tree_level
 from depthloop.fill.runtime import RUNTIMES
-from depthloop.io.cityscapes import NOT_REGULAR, decode_disparity
-from depthloop.io.formats import FORMATS, file_format, read_calibration
-from depthloop.io.outputs import check_output, normalised
+from depthloop.io.cityscapes import decode_disparity
+from depthloop.io.formats import FORMATS, file_format
+from depthloop.io.guards import check_output
 from depthloop.network.checkpoint import COMPLETION_KIND, GUIDED_KIND, LOOP_KIND
 from depthloop.params import PARAMS_FILE, load_params
-from depthloop.pipeline.arguments import (
-    DEVICES,
-    RESIZE_MODES,
-    check_choice,
-    check_splits,
-    checked,
-    positive_integer,
-    positive_number,
-)
-from depthloop.pipeline.cluster import (
-    WorkerTask,
-    fill_function,
-    predict_function,
-    write_jobs_on_cluster,
-)
-from depthloop.pipeline.fillers import make_filler
-from depthloop.pipeline.frame_jobs import (
-    DEPTH_SUFFIXES,
-    TREE_LAYOUTS,
-    FrameFunction,
-    Job,
-    parse_shard,
-    read_inputs,
-    shard_jobs,
-    tree_has_right_views,
-    tree_jobs,
-    tree_layout,
-    write_jobs,
-)
-from depthloop.pipeline.measure import DEFAULT_MAX_DISPARITY, check_matcher, measure_parts
 from depthloop.stereo.holes import RIGHT_VIEWS
 
 # method -> the checkpoint kind it needs and where a pipeline writes it (run from the repo;
@@ -80,23 +74,8 @@ METHODS = (*NETWORK_METHODS, *CLASSICAL_FILLS)
 DEFAULT_METHOD = "stereo_background"
 # the default where there is no right view: the best fill of the disparity map alone there
 DEFAULT_WITHOUT_RIGHT = "background"
-# how each layout names its right views (Cityscapes, KITTI, Middlebury), in its errors
-RIGHT_VIEW_NAMES = (RIGHT_VIEWS, "image_3", "im1.png")
 # the way out where the default's right views are missing, named in its errors
 WITHOUT_RIGHT_FIX = f"or fill from the maps alone with --method {DEFAULT_WITHOUT_RIGHT}"
-# the classical fills' expected-error table, where calibrate_confidence writes it (run from
-# the project, like the checkpoints of NETWORK_METHODS): their --confidence reads it
-CONFIDENCE_TABLE = Path("models/confidence.json")
-
-
-@dataclass(frozen=True)
-class Report:
-    """What a command wrote: how many frames, with what, where; ``summary`` in one line."""
-
-    frames: int
-    method: str
-    output: Path
-    summary: str
 
 
 def default_checkpoint(method: str, params_path: Path = Path(PARAMS_FILE)) -> tuple[Path, str]:
@@ -171,153 +150,6 @@ def filler_recipe(
     return (method, checkpoint, *network, kind, runtime), checkpoint
 
 
-def check_input(input: Path, kind: str, layouts: bool = True) -> None:
-    """Refuse an INPUT that is neither a regular file nor a tree depthloop reads (a pipe, a
-    folder of no layout, a folder named like a PNG, a missing path); ``kind`` names the file a
-    user gives (e.g. "a disparity PNG"). ``layouts``: any tree layout (``tree_layout``:
-    Cityscapes, KITTI, Middlebury), else a Cityscapes root only (an RGB tree)."""
-    root = (
-        "a tree (a Cityscapes root, a KITTI or Middlebury folder)"
-        if layouts
-        else "a Cityscapes root (the folder holding leftImg8bit/)"
-    )
-    if input.is_dir():
-        found = "a folder, not a PNG file," if input.suffix.lower() == ".png" else "a folder"
-        if layouts:
-            try:
-                tree_layout(input)
-            except DepthloopError:
-                if input.suffix.lower() != ".png":
-                    raise  # its own message: what each layout would hold
-                raise file_error(
-                    input, f"is {found} and holds no tree depthloop reads; give {kind} or {root}"
-                ) from None
-        elif not (input / "leftImg8bit").is_dir():
-            raise file_error(
-                input,
-                f"is {found} but not a Cityscapes layout (no leftImg8bit/ in it); give {kind} "
-                f"or {root}",
-            )
-        return
-    if input.exists() and not input.is_file():
-        raise file_error(input, f"{NOT_REGULAR}, and give {kind} or {root}")
-    if not input.is_file():
-        raise file_error(input, f"missing; check the path ({kind} or {root})")
-
-
-def check_shared_arguments(
-    splits: object, shard: object, device: object, overwrite: object = False
-) -> None:
-    """The arguments ``fill_tree`` and ``predict_tree`` share with the command, checked as it
-    checks them (``depthloop.pipeline.arguments``)."""
-    check_splits(splits)
-    if shard is not None:
-        parse_shard(shard)  # type: ignore[arg-type]  # a non-string is refused there, named
-    check_choice("--device", device, DEVICES)
-    if not isinstance(overwrite, bool):
-        raise DepthloopError(f"argument --overwrite: give True or False, got {overwrite!r}")
-
-
-def _refuse_tree_options(input: Path, shard: str | None, cluster: str | None) -> None:
-    """``shard`` and ``cluster`` split a tree: refused for a single INPUT file."""
-    for flag, value in (("--shard", shard), ("--cluster", cluster)):
-        if value is not None:
-            raise file_error(input, f"{flag} splits a tree; INPUT is one file")
-
-
-def _tree_jobs(
-    input: Path,
-    splits: list[str] | None,
-    shard: str | None,
-    disparity: bool,
-    rgb: bool,
-    right: bool = False,
-    right_fix: str = "",
-    maps: str | None = None,
-    depth_suffix: str | None = None,
-) -> list[Job]:
-    """The jobs of a tree INPUT (any layout: ``tree_jobs``, with ``maps`` and ``depth_suffix``),
-    or of its ``shard``; a frame without the right view it needs is named with ``right_fix`` as
-    the other way out."""
-    try:
-        jobs = tree_jobs(input, splits, disparity, rgb, right, maps, depth_suffix)
-    except DepthloopError as error:
-        if right and right_fix and any(name in str(error) for name in RIGHT_VIEW_NAMES):
-            raise DepthloopError(f"{error}; {right_fix}") from None
-        raise
-    return jobs if shard is None else shard_jobs(jobs, *parse_shard(shard))
-
-
-def _write(
-    jobs: list[Job],
-    output: Path,
-    task: WorkerTask,
-    fn: FrameFunction,
-    description: str,
-    folder: bool,
-    overwrite: bool,
-    cluster: str | None,
-    confidence: Path | None = None,
-    start=None,
-    depth: Path | None = None,
-    raw: Path | None = None,
-) -> list[str]:
-    """``write_jobs`` here (``fn(start(...))`` when given ``start``), or on the Dask cluster at
-    ``cluster`` (``task`` rebuilds the whole frame function on each worker): the frames'
-    warnings."""
-    if cluster is None:
-        return write_jobs(
-            jobs, output, fn, description, folder, overwrite, confidence, start, depth, raw
-        )
-    return write_jobs_on_cluster(cluster, jobs, output, task, overwrite, confidence)
-
-
-def _check_confidence_output(
-    confidence: Path, output: Path, what: str = "confidence", other: str = "OUTPUT"
-) -> None:
-    """The confidence (or depth, or raw map: ``what``) output is neither ``output`` (the
-    command's ``other`` output) nor inside it, nor holds it."""
-    first, second = normalised(confidence).resolve(), normalised(output).resolve()
-    if first == second or first in second.parents or second in first.parents:
-        raise file_error(
-            confidence,
-            f"is, holds or lies inside {other} {output}; give the {what} its own path",
-        )
-
-
-def _depth_suffix(depth: Path, folder: bool, depth_format: str | None) -> str:
-    """The suffix of the depth files: a tree's from ``depth_format`` (default ``.npy``), a
-    file's from its own name."""
-    if folder:
-        suffix = "." + (depth_format or "npy").lower().lstrip(".")
-    else:
-        if depth_format is not None:
-            raise file_error(depth, "--depth-format is for a tree; a file's suffix says it")
-        suffix = depth.suffix.lower()
-    if suffix not in DEPTH_SUFFIXES:
-        raise file_error(
-            depth,
-            f"depth is written as .npy (float32 metres) or .png (uint16 millimetres), not "
-            f"{suffix or 'a file without suffix'}; give one of those",
-        )
-    return suffix
-
-
-def _check_calibrations(jobs: list[Job]) -> None:
-    """Refuse, before any work, a frame without a calibration file or one that lacks what
-    depth needs (each file read once)."""
-    for job in jobs:
-        if job.calibration is None:
-            raise file_error(
-                str(job.disparity or job.rgb),
-                "--depth: this frame has no calibration (a Cityscapes camera/ JSON, a KITTI "
-                "calib_cam_to_cam.txt or calib/ file, a Middlebury calib.txt); add it, or drop "
-                "--depth",
-            )
-    for path in sorted({job.calibration for job in jobs if job.calibration is not None}):
-        read_calibration(path)
-
-
 def fill_tree(
     input: str | Path,
     output: str | Path,
@@ -387,7 +219,7 @@ def fill_tree(
     check_input(input, "a disparity PNG")
     folder = input.is_dir()
     map_format = None if folder else file_format(input, format)
-    depth_suffix = None if depth is None else _depth_suffix(depth, folder, depth_format)
+    depth_suffix = None if depth is None else depth_file_suffix(depth, folder, depth_format)
     if depth is not None and cluster is not None:
         raise file_error(depth, "--depth is written here, not on a cluster; drop --cluster")
     if calibration is not None and (folder or depth is None):
@@ -466,7 +298,7 @@ def fill_tree(
                 raise file_error(value, f"{flag} is for one disparity file; a tree has {kind}/")
         # a filler that reads the right view when there is one (guided) reads the tree's
         reads = filler.needs_right or (filler.reads_right and tree_has_right_views(input))
-        jobs = _tree_jobs(
+        jobs = input_jobs(
             input, splits, shard, True, filler.needs_rgb, reads, right_fix, maps, depth_suffix
         )
         if format is not None and format != jobs[0].format:
@@ -482,7 +314,7 @@ def fill_tree(
             raise file_error(
                 input, f"the {filler.name} filler reads the right view; pass --right PATH"
             )
-        _refuse_tree_options(input, shard, cluster)
+        refuse_tree_options(input, shard, cluster)
         if maps is not None:
             raise file_error(input, "--maps names the maps of a tree; INPUT is one file")
         if depth is not None and calibration is None:
@@ -494,15 +326,15 @@ def fill_tree(
         assert map_format is not None  # a file's format, told or given
         jobs = [Job(input, rgb, Path(), right, map_format, calibration, depth)]
     if depth is not None:
-        _check_calibrations(jobs)
+        check_calibrations(jobs)
     check_output(output, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
     if confidence is not None:
-        _check_confidence_output(confidence, output)
+        check_apart(confidence, output)
         check_output(confidence, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
     if depth is not None:
         for other, name in ((output, "OUTPUT"), (confidence, "--confidence")):
             if other is not None:
-                _check_confidence_output(depth, other, "depth", name)
+                check_apart(depth, other, "depth", name)
         check_output(depth, inputs, overwrite=overwrite, folder=folder, suffix=depth_suffix)
     level_note = ""
     if table is not None and confidence is not None:  # the gate alone reads the fitted table
@@ -523,7 +355,7 @@ def fill_tree(
             recipe = (*recipe, level)
             filler = make_filler(*recipe)
     task = WorkerTask(fill_function, recipe)
-    warnings = _write(
+    warnings = write_frames(
         jobs,
         output,
         task,
@@ -549,140 +381,6 @@ def fill_tree(
         f"{level_note}{warned}"
     )
     return Report(len(jobs), filler.name, output, summary)
-
-
-def measure_tree(
-    left: str | Path,
-    right: str | Path | None,
-    output: str | Path,
-    *,
-    matcher: str = "sgbm",
-    max_disparity: int = DEFAULT_MAX_DISPARITY,
-    method: str = DEFAULT_METHOD,
-    format: str | None = None,
-    raw: str | Path | None = None,
-    confidence: str | Path | None = None,
-    confidence_table: str | Path | None = None,
-    depth: str | Path | None = None,
-    depth_format: str | None = None,
-    calibration: str | Path | None = None,
-    splits: list[str] | None = None,
-    shard: str | None = None,
-    overwrite: bool = False,
-) -> Report:
-    """Measure disparity from stereo pairs, then fill its holes, as ``depthloop measure`` does.
-
-    Args:
-        left: the left view (8-bit RGB PNG) of one pair, or a tree of pairs (Cityscapes
-            ``leftImg8bit/`` + ``rightImg8bit/``, KITTI ``image_2/`` + ``image_3/``, Middlebury
-            scenes' ``im0.png`` + ``im1.png``).
-        right: the right view of the pair (None for a tree).
-        output: the map file for one pair (its format from ``format`` or its suffix: ``.png``
-            Cityscapes, ``.pfm``, ``.npy``), or a root receiving the tree's layout (Cityscapes
-            ``disparity/``, KITTI ``disp_0/``, Middlebury ``disp0.pfm`` per scene).
-        matcher: ``sgbm`` (the project's), ``bm`` (block matching) or ``sgbm8`` (8-path).
-        max_disparity: the search range, px, a multiple of 16.
-        method: the fill of the matcher's holes (default: the default fill, on the pair).
-        raw: also write the matcher's own map, holes and all, there (same layout and format).
-        confidence: also write the fill's confidence there (``fill_tree``'s; with
-            ``confidence_table``, default ``CONFIDENCE_TABLE``, at its calibrated level).
-        depth, depth_format, calibration: metric depth, as ``fill_tree`` writes it.
-        splits, shard, overwrite: as ``fill_tree``.
-
-    Returns:
-        The ``Report``: frames written, the fill, the output.
-
-    Raises:
-        DepthloopError: a bad option, a missing or unreadable view, views of different sizes,
-            an output that may not be written; nothing is written.
-    """
-    left, output = Path(left), Path(output)
-    right_view, raw_path, confidence_path, depth_path, calibration_path = (
-        None if value is None else Path(value)
-        for value in (right, raw, confidence, depth, calibration)
-    )
-    check_matcher(matcher, max_disparity)
-    if method not in CLASSICAL_FILLS:
-        raise DepthloopError(f"--method {method}: measure fills with a classical fill")
-    folder = left.is_dir()
-    depth_suffix = None if depth_path is None else _depth_suffix(depth_path, folder, depth_format)
-    recipe: tuple = (method, None)
-    if confidence_path is not None:
-        table = CONFIDENCE_TABLE if confidence_table is None else Path(confidence_table)
-        if not table.is_file():
-            raise file_error(
-                table,
-                "missing: --confidence reads the expected-error table calibrate_confidence "
-                "writes here; run dvc repro in the project, or pass --confidence-table PATH",
-            )
-        recipe = (method, None, "cpu", "nearest", None, "auto", table.resolve(), False)
-    elif confidence_table is not None:
-        raise file_error(Path(confidence_table), "given without --confidence; drop it")
-    inputs = [left, right_view, calibration_path]
-    if folder:
-        if right_view is not None:
-            raise file_error(right_view, "LEFT is a tree of pairs; give no RIGHT")
-        if calibration_path is not None:
-            raise file_error(calibration_path, "a tree's frames have their own calibration")
-        jobs = _tree_jobs(left, splits, shard, False, True, True, "", None, depth_suffix)
-        if format is not None and format != jobs[0].format:
-            raise file_error(
-                left, f"this tree's maps are written as {jobs[0].format}; drop --format"
-            )
-        suffix = None
-    else:
-        if right_view is None:
-            raise file_error(left, "is one view; give LEFT RIGHT OUTPUT, or a tree of pairs")
-        for view in (left, right_view):
-            if not view.is_file():
-                raise file_error(view, "missing; give the pair's left and right PNG views")
-        _refuse_tree_options(left, shard, None)
-        map_format = file_format(output, format) if format or output.suffix else None
-        if map_format is None:
-            raise file_error(output, "give the output map a suffix (.png, .pfm, .npy)")
-        suffix = FORMATS[map_format].suffix
-        if depth_path is not None and calibration_path is None:
-            raise file_error(left, "--depth: the pair's depth needs its rig; pass --calibration")
-        jobs = [Job(None, left, Path(), right_view, map_format, calibration_path, depth_path)]
-    if depth_path is not None:
-        _check_calibrations(jobs)
-    check_output(output, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
-    for flag, side in (("confidence", confidence_path), ("raw", raw_path), ("depth", depth_path)):
-        if side is None:
-            continue
-        others = ((output, "OUTPUT"), (confidence_path, "--confidence"), (raw_path, "--raw"))
-        for other, name in others:
-            if other is not None and other is not side:
-                _check_confidence_output(side, other, flag, name)
-        side_suffix = depth_suffix if side is depth_path else suffix
-        check_output(side, inputs, overwrite=overwrite, folder=folder, suffix=side_suffix)
-    start, finish = measure_parts(matcher, max_disparity, *recipe)
-    write_jobs(
-        jobs,
-        output,
-        finish,
-        "measure",
-        folder,
-        overwrite,
-        confidence_path,
-        start,
-        depth_path,
-        raw_path,
-    )
-    extras = [
-        f"{what} into {path}"
-        for what, path in (
-            ("the matcher's map", raw_path),
-            ("confidence", confidence_path),
-            ("depth", depth_path),
-        )
-        if path is not None
-    ]
-    summary = (
-        f"measured {len(jobs)} pair(s) with {matcher} over {max_disparity} px, filled with "
-        f"{method}, into {output}" + "".join(f", {extra}" for extra in extras)
-    )
-    return Report(len(jobs), method, output, summary)
 
 
 def _input_level(
@@ -711,7 +409,7 @@ def _input_level(
         # the whole tree's frames, whatever the shard (every shard states the same level),
         # with their left views (a fill of the map alone reads none, its level does)
         try:
-            jobs = _tree_jobs(input, splits, None, True, True, jobs[0].right is not None, maps=maps)
+            jobs = input_jobs(input, splits, None, True, True, jobs[0].right is not None, maps=maps)
         except DepthloopError as error:  # e.g. no leftImg8bit/: named, the fill goes on
             return None, f"{calibrated}: {error}"
     if jobs[0].rgb is None:
@@ -726,67 +424,3 @@ def _input_level(
         return tree_level(loaded, name, frames), calibrated
     except LevelNotMeasured as error:  # too few pixels: the table's own level, and why
         return None, f"{calibrated}: {str(error).partition('; give it with')[0]}"
-
-
-def predict_tree(
-    input: str | Path,
-    output: str | Path,
-    loop_model: str | Path,
-    *,
-    splits: list[str] | None = None,
-    shard: str | None = None,
-    cluster: str | None = None,
-    overwrite: bool = False,
-    device: str = "auto",
-) -> Report:
-    """Predict disparity from the left RGB image of one PNG or of every frame of a Cityscapes
-    tree with a loop checkpoint, written at each image's resolution, as ``depthloop predict``."""
-    input, output, loop_model = Path(input), Path(output), Path(loop_model)
-    check_shared_arguments(splits, shard, device, overwrite)
-    check_input(input, "an RGB PNG", layouts=False)
-    inputs = [input, loop_model]
-    folder = input.is_dir()
-    if folder:
-        check_output(output, inputs, overwrite=overwrite, folder=True)
-        jobs = _tree_jobs(input, splits, shard, disparity=False, rgb=True)
-    else:
-        _refuse_tree_options(input, shard, cluster)
-        check_output(output, inputs, overwrite=overwrite, folder=False, suffix=".png")
-        jobs = [Job(None, input, Path())]
-    task = WorkerTask(predict_function, (loop_model, device))
-    _write(jobs, output, task, task.function(), "predict", folder, overwrite, cluster)
-    summary = f"predicted {len(jobs)} frame(s) into {output}"
-    return Report(len(jobs), "loop", output, summary)
-
-
-def export_checkpoint(
-    checkpoint: str | Path,
-    output: str | Path,
-    *,
-    width: int | None = None,
-    height: int | None = None,
-    overwrite: bool = False,
-) -> Report:
-    """Export a checkpoint to ONNX at ``width`` x ``height`` (default: its input size), checked
-    against torch before it is written, as ``depthloop export-onnx``."""
-    # imported here: onnx takes about a second to import, and fill / predict never need it
-    from depthloop.network.export import export_onnx, load_exportable
-
-    checkpoint, output = Path(checkpoint), Path(output)
-    for flag, value in (("--width", width), ("--height", height)):
-        if value is not None:
-            checked(flag, positive_integer, value)
-    if output.resolve() == checkpoint.resolve():
-        raise file_error(output, "is the checkpoint itself; write somewhere else")
-    if output.is_dir():
-        raise file_error(output, "is a folder; give the path of the .onnx file to write")
-    check_output(output, [checkpoint], overwrite=overwrite, folder=False, suffix=".onnx")
-    loaded = load_exportable(checkpoint)
-    width = loaded.input_size[0] if width is None else width
-    height = loaded.input_size[1] if height is None else height
-    difference = export_onnx(loaded, output, width, height, replace=overwrite)
-    summary = (
-        f"exported {loaded.kind} at {width}x{height} to {output} "
-        f"(onnxruntime vs torch max difference {difference:.2g})"
-    )
-    return Report(1, loaded.kind, output, summary)

@@ -18,6 +18,8 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from depthloop.stereo.holes import hole_runs
+
 DisparityFill = Callable[[np.ndarray, np.ndarray], np.ndarray]
 GuidedDisparityFill = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
@@ -322,30 +324,6 @@ def background_from_sides(
     return np.where(valid, disparity, background).astype(np.float32)
 
 
-def hole_runs(
-    disparity: np.ndarray, valid: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The runs of holes along the rows, in raster order: (length, value before, value after,
-    empty row) of each run, a missing side NaN, the runs of a row without any measurement
-    flagged empty. ``np.repeat(..., length)`` gives each hole's value in the raster order of
-    ``np.flatnonzero(~valid)``; the row fills (``runs_background``, ``runs_interpolation``)
-    are per-run values repeated."""
-    height, width = valid.shape
-    # hole runs never cross rows: each row padded by a measured column either side; the 1-D
-    # diff of the flat frame finds them several times faster than a 2-D nonzero
-    holes = np.zeros((height, width + 2), np.int8)
-    np.logical_not(valid, out=holes[:, 1:-1].view(np.bool_))
-    step = np.diff(holes.ravel())  # +1 where a run starts, -1 one past where it ends
-    starts, ends = np.flatnonzero(step == 1), np.flatnonzero(step == -1)
-    rows = starts // (width + 2)
-    first, end = starts - rows * (width + 2), ends - rows * (width + 2)  # columns in the row
-    flat, offsets, missing = disparity.ravel(), rows * width, np.float32(np.nan)
-    has_before, has_after = first > 0, end < width
-    before = np.where(has_before, flat.take(offsets + np.maximum(first - 1, 0)), missing)
-    after = np.where(has_after, flat.take(offsets + np.minimum(end, width - 1)), missing)
-    return end - first, before, after, ~(has_before | has_after)
-
-
 def runs_background(length: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
     """The background fill of each hole of the runs ``hole_runs`` gives, in their raster order:
     the smaller of the measurements either side of its run (one side only: that one; none:
@@ -454,7 +432,7 @@ def fill_weighted_median(disparity: np.ndarray, valid: np.ndarray, rgb: np.ndarr
     return np.where(valid, disparity, smoothed).astype(np.float32)
 
 
-BASELINES: dict[str, DisparityFill] = {
+MAP_ALONE_FILLS: dict[str, DisparityFill] = {
     "nearest": fill_nearest,
     "inpaint_telea": fill_inpaint_telea,
     "inpaint_ns": fill_inpaint_ns,
@@ -463,4 +441,4 @@ BASELINES: dict[str, DisparityFill] = {
     "background_columns": lambda disparity, valid: fill_background(disparity, valid, axis=0),
     "row_interpolation": fill_row_interpolation,
 }
-GUIDED_BASELINES: dict[str, GuidedDisparityFill] = {"weighted_median": fill_weighted_median}
+RGB_GUIDED_FILLS: dict[str, GuidedDisparityFill] = {"weighted_median": fill_weighted_median}

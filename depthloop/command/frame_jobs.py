@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from depthloop.errors import DepthloopError, FrameProblem, Incomplete, file_error
 from depthloop.fill.filler import NoMeasuredPixel, encode_confidence
+from depthloop.io.atomic import atomic_dirs, atomic_files
 from depthloop.io.calibration import StereoCalibration, encode_depth, npy_bytes
 from depthloop.io.cityscapes import (
     SUFFIX,
@@ -42,7 +43,6 @@ from depthloop.io.formats import (
 )
 from depthloop.io.kitti import check_kitti_views, discover_kitti, is_kitti_tree, view_folders
 from depthloop.io.middlebury import discover_scenes, is_middlebury
-from depthloop.io.outputs import atomic_dirs, atomic_files
 from depthloop.io.pfm import encode_pfm
 from depthloop.io.streams import BackgroundWriter, prefetched
 from depthloop.stereo.holes import RIGHT_VIEWS
@@ -560,9 +560,3 @@ def parse_shard(text: str) -> tuple[int, int]:
             f"--shard {shown}: give I/N with 0 <= I < N, e.g. --shard 0/4 for the first of 4"
         )
     return int(index), int(count)
-
-
-def shard_jobs(jobs: list[Job], index: int, count: int) -> list[Job]:
-    """Shard ``index`` of ``count`` of a tree's jobs: frames index, index + count, ... in the
-    tree's sorted order, so the shards are disjoint and together hold every frame."""
-    return jobs[index::count]

@@ -34,14 +34,8 @@ from typing import Any
 
 import torch
 
-from depthloop.device import pick_device
-from depthloop.errors import DepthloopError, FrameProblem, file_error
-from depthloop.fill.filler import NoMeasuredPixel
-from depthloop.fill.inference import predict_native
-from depthloop.io.outputs import TMP_MARKER
-from depthloop.network.checkpoint import LOOP_KIND, load_checkpoint
-from depthloop.pipeline.fillers import make_filler
-from depthloop.pipeline.frame_jobs import (
+from depthloop.command.fillers import make_filler
+from depthloop.command.frame_jobs import (
     FrameFunction,
     Job,
     confidence_bytes,
@@ -53,6 +47,12 @@ from depthloop.pipeline.frame_jobs import (
     write_tree,
     written_pattern,
 )
+from depthloop.device import pick_device
+from depthloop.errors import DepthloopError, FrameProblem, file_error
+from depthloop.fill.filler import NoMeasuredPixel
+from depthloop.fill.inference import predict_native
+from depthloop.io.temporaries import TMP_MARKER
+from depthloop.network.checkpoint import LOOP_KIND, load_checkpoint
 
 # the one command that adds Dask distributed to the README's install (the package's extra)
 CLUSTER_EXTRA = "install it with pip install -e .[cluster] (from the depthloop checkout)"

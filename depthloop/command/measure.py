@@ -1,0 +1,243 @@
+"""What ``depthloop measure`` does to one stereo pair: match it, then fill the matcher's holes.
+
+The matchers are the project's (``depthloop.stereo.matcher.MATCHERS``), by the names a user
+gives (``MATCHER_NAMES``): ``sgbm``, the project's 5-path StereoSGBM with its texture test (the
+measurement of the embedded data and of the real frames); ``bm``, OpenCV block matching;
+``sgbm8``, StereoSGBM in its full 8-path mode. The fill is the default fill of
+``depthloop fill`` on the pair's own views (``stereo_background``), or the classical fill
+named.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from depthloop.command.fill import DEFAULT_METHOD
+from depthloop.command.fillers import make_filler
+from depthloop.command.frame_jobs import (
+    FrameFunction,
+    Job,
+    write_jobs,
+)
+from depthloop.command.inputs import (
+    CONFIDENCE_TABLE,
+    Report,
+    check_apart,
+    check_calibrations,
+    depth_file_suffix,
+    input_jobs,
+    refuse_tree_options,
+)
+from depthloop.errors import DepthloopError, file_error
+from depthloop.fill.filler import CLASSICAL_FILLS, FilledFrame
+from depthloop.io.cityscapes import encode_disparity
+from depthloop.io.formats import FORMATS, file_format
+from depthloop.io.guards import check_output
+from depthloop.stereo.matcher import BM_BLOCK_SIZE, MATCHERS, SGBM_HH_BLOCK_SIZE
+
+# user-facing name -> the key of ``MATCHERS`` (the real frames' names carry the window size)
+MATCHER_NAMES = {
+    "sgbm": "sgbm",
+    "bm": f"bm{BM_BLOCK_SIZE}",
+    "sgbm8": f"sgbm_hh{SGBM_HH_BLOCK_SIZE}",
+}
+# the project SGBM's window (params.yaml synthesize.block_size: thin poles, enough texture)
+BLOCK_SIZE = 5
+# the search range where none is given: driving scenes at Cityscapes' and KITTI's
+# resolution hold their nearest cars within it; wider ranges cost matching time in proportion
+DEFAULT_MAX_DISPARITY = 128
+SEARCH_STEP = 16  # OpenCV's matchers search a multiple of 16 disparities
+
+
+@dataclass(frozen=True)
+class MeasuredFrame(FilledFrame):
+    """A filled map and the matcher's own map it was filled from (``measured``: uint16
+    Cityscapes codes (H, W), 0 at the matcher's holes)."""
+
+    measured: np.ndarray | None = None
+
+
+def check_matcher(name: str, max_disparity: int) -> str:
+    """The ``MATCHERS`` key of matcher ``name``, its search range checked.
+
+    Raises:
+        DepthloopError: an unknown name, or a range that is not a positive multiple of 16.
+    """
+    if name not in MATCHER_NAMES:
+        raise DepthloopError(f"--matcher {name}: give one of {', '.join(MATCHER_NAMES)}")
+    if max_disparity < SEARCH_STEP or max_disparity % SEARCH_STEP:
+        raise DepthloopError(
+            f"--max-disparity {max_disparity}: give a positive multiple of {SEARCH_STEP} "
+            "(OpenCV's matchers search in steps of 16), e.g. 128"
+        )
+    return MATCHER_NAMES[name]
+
+
+def measure_parts(
+    matcher: str, max_disparity: int, *recipe
+) -> tuple[Callable[..., tuple], Callable[[tuple], MeasuredFrame]]:
+    """``(start, finish)``: ``start(None, left, right)`` matches the pair with ``matcher`` (a
+    ``MATCHER_NAMES`` name) over ``max_disparity`` px and starts the fill of
+    ``make_filler(*recipe)`` (its confidence too, where the recipe names a table);
+    ``finish(started)`` fills and gives the ``MeasuredFrame``. In a tree, the next pair's
+    ``start`` runs in a thread of its own while this one finishes (``write_jobs``)."""
+    match = MATCHERS[check_matcher(matcher, max_disparity)]
+    filler = make_filler(*recipe)
+
+    def start(_codes: None, left: np.ndarray, right: np.ndarray) -> tuple:
+        disparity, valid = match(left, right, max_disparity, BLOCK_SIZE)
+        codes = encode_disparity(disparity, valid)
+        return codes, filler.start(codes, left, right)
+
+    def finish(started: tuple) -> MeasuredFrame:
+        codes, prepared = started
+        filled = filler.finish(prepared)
+        return MeasuredFrame(filled.disparity, filled.confidence, filled.notes, measured=codes)
+
+    return start, finish
+
+
+def measure_function(matcher: str, max_disparity: int, *recipe) -> FrameFunction:
+    """``(None, left, right) -> MeasuredFrame``: ``measure_parts``' two halves in one call."""
+    start, finish = measure_parts(matcher, max_disparity, *recipe)
+    return lambda codes, left, right: finish(start(codes, left, right))
+
+
+def measure_tree(
+    left: str | Path,
+    right: str | Path | None,
+    output: str | Path,
+    *,
+    matcher: str = "sgbm",
+    max_disparity: int = DEFAULT_MAX_DISPARITY,
+    method: str = DEFAULT_METHOD,
+    format: str | None = None,
+    raw: str | Path | None = None,
+    confidence: str | Path | None = None,
+    confidence_table: str | Path | None = None,
+    depth: str | Path | None = None,
+    depth_format: str | None = None,
+    calibration: str | Path | None = None,
+    splits: list[str] | None = None,
+    shard: str | None = None,
+    overwrite: bool = False,
+) -> Report:
+    """Measure disparity from stereo pairs, then fill its holes, as ``depthloop measure`` does.
+
+    Args:
+        left: the left view (8-bit RGB PNG) of one pair, or a tree of pairs (Cityscapes
+            ``leftImg8bit/`` + ``rightImg8bit/``, KITTI ``image_2/`` + ``image_3/``, Middlebury
+            scenes' ``im0.png`` + ``im1.png``).
+        right: the right view of the pair (None for a tree).
+        output: the map file for one pair (its format from ``format`` or its suffix: ``.png``
+            Cityscapes, ``.pfm``, ``.npy``), or a root receiving the tree's layout (Cityscapes
+            ``disparity/``, KITTI ``disp_0/``, Middlebury ``disp0.pfm`` per scene).
+        matcher: ``sgbm`` (the project's), ``bm`` (block matching) or ``sgbm8`` (8-path).
+        max_disparity: the search range, px, a multiple of 16.
+        method: the fill of the matcher's holes (default: the default fill, on the pair).
+        raw: also write the matcher's own map, holes and all, there (same layout and format).
+        confidence: also write the fill's confidence there (``fill_tree``'s; with
+            ``confidence_table``, default ``CONFIDENCE_TABLE``, at its calibrated level).
+        depth, depth_format, calibration: metric depth, as ``fill_tree`` writes it.
+        splits, shard, overwrite: as ``fill_tree``.
+
+    Returns:
+        The ``Report``: frames written, the fill, the output.
+
+    Raises:
+        DepthloopError: a bad option, a missing or unreadable view, views of different sizes,
+            an output that may not be written; nothing is written.
+    """
+    left, output = Path(left), Path(output)
+    right_view, raw_path, confidence_path, depth_path, calibration_path = (
+        None if value is None else Path(value)
+        for value in (right, raw, confidence, depth, calibration)
+    )
+    check_matcher(matcher, max_disparity)
+    if method not in CLASSICAL_FILLS:
+        raise DepthloopError(f"--method {method}: measure fills with a classical fill")
+    folder = left.is_dir()
+    depth_suffix = (
+        None if depth_path is None else depth_file_suffix(depth_path, folder, depth_format)
+    )
+    recipe: tuple = (method, None)
+    if confidence_path is not None:
+        table = CONFIDENCE_TABLE if confidence_table is None else Path(confidence_table)
+        if not table.is_file():
+            raise file_error(
+                table,
+                "missing: --confidence reads the expected-error table calibrate_confidence "
+                "writes here; run dvc repro in the project, or pass --confidence-table PATH",
+            )
+        recipe = (method, None, "cpu", "nearest", None, "auto", table.resolve(), False)
+    elif confidence_table is not None:
+        raise file_error(Path(confidence_table), "given without --confidence; drop it")
+    inputs = [left, right_view, calibration_path]
+    if folder:
+        if right_view is not None:
+            raise file_error(right_view, "LEFT is a tree of pairs; give no RIGHT")
+        if calibration_path is not None:
+            raise file_error(calibration_path, "a tree's frames have their own calibration")
+        jobs = input_jobs(left, splits, shard, False, True, True, "", None, depth_suffix)
+        if format is not None and format != jobs[0].format:
+            raise file_error(
+                left, f"this tree's maps are written as {jobs[0].format}; drop --format"
+            )
+        suffix = None
+    else:
+        if right_view is None:
+            raise file_error(left, "is one view; give LEFT RIGHT OUTPUT, or a tree of pairs")
+        for view in (left, right_view):
+            if not view.is_file():
+                raise file_error(view, "missing; give the pair's left and right PNG views")
+        refuse_tree_options(left, shard, None)
+        map_format = file_format(output, format) if format or output.suffix else None
+        if map_format is None:
+            raise file_error(output, "give the output map a suffix (.png, .pfm, .npy)")
+        suffix = FORMATS[map_format].suffix
+        if depth_path is not None and calibration_path is None:
+            raise file_error(left, "--depth: the pair's depth needs its rig; pass --calibration")
+        jobs = [Job(None, left, Path(), right_view, map_format, calibration_path, depth_path)]
+    if depth_path is not None:
+        check_calibrations(jobs)
+    check_output(output, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
+    for flag, side in (("confidence", confidence_path), ("raw", raw_path), ("depth", depth_path)):
+        if side is None:
+            continue
+        others = ((output, "OUTPUT"), (confidence_path, "--confidence"), (raw_path, "--raw"))
+        for other, name in others:
+            if other is not None and other is not side:
+                check_apart(side, other, flag, name)
+        side_suffix = depth_suffix if side is depth_path else suffix
+        check_output(side, inputs, overwrite=overwrite, folder=folder, suffix=side_suffix)
+    start, finish = measure_parts(matcher, max_disparity, *recipe)
+    write_jobs(
+        jobs,
+        output,
+        finish,
+        "measure",
+        folder,
+        overwrite,
+        confidence_path,
+        start,
+        depth_path,
+        raw_path,
+    )
+    extras = [
+        f"{what} into {path}"
+        for what, path in (
+            ("the matcher's map", raw_path),
+            ("confidence", confidence_path),
+            ("depth", depth_path),
+        )
+        if path is not None
+    ]
+    summary = (
+        f"measured {len(jobs)} pair(s) with {matcher} over {max_disparity} px, filled with "
+        f"{method}, into {output}" + "".join(f", {extra}" for extra in extras)
+    )
+    return Report(len(jobs), method, output, summary)
