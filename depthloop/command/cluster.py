@@ -34,7 +34,7 @@ from typing import Any
 
 import torch
 
-from depthloop.command.fillers import make_filler
+from depthloop.command.fillers import FillerOptions, make_filler
 from depthloop.command.frame_jobs import (
     FrameFunction,
     Job,
@@ -90,9 +90,9 @@ class WorkerTask:
         return self.build(*self.args)
 
 
-def fill_function(*recipe) -> FrameFunction:
-    """``make_filler(*recipe).fill``: a fill on a worker."""
-    return make_filler(*recipe).fill
+def fill_function(options: FillerOptions) -> FrameFunction:
+    """``make_filler(options).fill``: a fill on a worker."""
+    return make_filler(options).fill
 
 
 def predict_function(loop_model: Path, device: str) -> FrameFunction:
@@ -111,21 +111,26 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-# where each frame function's recipe holds its ``--device`` (a classical fill has none)
-DEVICE_ARGUMENT = {fill_function: 2, predict_function: 1}
-
-
 def task_for_workers(task: WorkerTask) -> WorkerTask:
-    """``task`` as the workers get it: each path argument absolute and resolved, the sha256 of
-    each file among them, this process's torch thread count, and ``auto`` as the device it
-    stands for here (a worker with a GPU runs what a CPU driver ran, the same bytes)."""
-    args = [arg.resolve() if isinstance(arg, Path) else arg for arg in task.args]
-    index = DEVICE_ARGUMENT.get(task.build)
-    if index is not None and index < len(args) and args[index] == "auto":
-        args[index] = pick_device("auto").type
-    files = tuple(
-        (str(arg), file_sha256(arg)) for arg in args if isinstance(arg, Path) and arg.is_file()
-    )
+    """``task`` as the workers get it: each path argument absolute and resolved (a filler's
+    options too: ``FillerOptions.for_workers``), the sha256 of each file among them, this
+    process's torch thread count, and ``auto`` as the device it stands for here (a worker with
+    a GPU runs what a CPU driver ran, the same bytes)."""
+    here = pick_device("auto").type
+    args: list = []
+    for arg in task.args:
+        if isinstance(arg, FillerOptions):
+            arg = arg.for_workers(here)
+        elif isinstance(arg, Path):
+            arg = arg.resolve()
+        args.append(here if task.build is predict_function and arg == "auto" else arg)
+    paths = [
+        path
+        for arg in args
+        for path in (arg.files() if isinstance(arg, FillerOptions) else (arg,))
+        if isinstance(path, Path) and path.is_file()
+    ]
+    files = tuple((str(path), file_sha256(path)) for path in paths)
     threads = torch.get_num_threads()
     return dataclasses.replace(task, args=tuple(args), files=files, threads=threads)
 

@@ -12,6 +12,8 @@ command's guards (``depthloop.command.inputs``) and atomic output, in the input'
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 
 from depthloop.command.arguments import (
@@ -24,7 +26,7 @@ from depthloop.command.cluster import (
     WorkerTask,
     fill_function,
 )
-from depthloop.command.fillers import make_filler
+from depthloop.command.fillers import ExpectedErrors, FillerOptions, make_filler
 from depthloop.command.frame_jobs import (
     TREE_LAYOUTS,
     Job,
@@ -46,7 +48,7 @@ from depthloop.command.inputs import (
 )
 from depthloop.errors import DepthloopError, file_error
 from depthloop.fill.confidence import load_confidence_table
-from depthloop.fill.filler import CLASSICAL_FILLS
+from depthloop.fill.filler import CLASSICAL_FILLS, Filler
 from depthloop.fill.level import Level, LevelNotMeasured, sampled, tree_level
 from depthloop.fill.runtime import RUNTIMES
 from depthloop.io.cityscapes import decode_disparity
@@ -101,53 +103,362 @@ def input_has_right_views(input: Path, right: Path | None) -> bool:
     return tree_has_right_views(input) if input.is_dir() else right is not None
 
 
-def filler_recipe(
-    input: Path,
-    method: str | None,
-    model: Path | None,
-    loop_model: Path | None,
-    right: Path | None,
-    device: str,
-    resize: str,
-    runtime: str,
-) -> tuple[tuple, Path | None]:
-    """The ``make_filler`` arguments of the filler ``fill_tree`` runs, and its checkpoint (None
-    for a classical fill).
+@dataclass(frozen=True)
+class ConfidenceRequest:
+    """The confidence a fill writes beside its maps: where, from which expected-error table,
+    at which level (each None where not given)."""
+
+    path: Path | None  # --confidence: where it is written (None: it is not)
+    table: Path | None  # --confidence-table (None: CONFIDENCE_TABLE, where one is read)
+    level: float | None  # --confidence-level (None: measured on the input, or 1)
+
+
+@dataclass(frozen=True)
+class DepthRequest:
+    """The metric depth a fill writes beside its maps (``path`` None: none)."""
+
+    path: Path | None  # --depth: a file for one map, a folder for a tree
+    format: str | None  # --depth-format: a tree's files, npy or png
+    calibration: Path | None  # --calibration: one map's rig
+    suffix: str | None  # the depth files' suffix (``depth_file_suffix``), None without depth
+
+
+@dataclass(frozen=True)
+class FillRequest:
+    """``fill_tree``'s arguments, checked once, as one value: what the steps of the fill read."""
+
+    input: Path
+    output: Path
+    method: str | None
+    model: Path | None
+    loop_model: Path | None
+    rgb: Path | None
+    right: Path | None
+    confidence: ConfidenceRequest
+    depth: DepthRequest
+    splits: list[str] | None
+    shard: str | None
+    cluster: str | None
+    overwrite: bool
+    device: str
+    resize: str
+    runtime: str
+    gated: bool
+    format: str | None  # --format as given
+    maps: str | None
+    folder: bool  # INPUT is a tree
+    map_format: str | None  # one file's format, told by its suffix or by --format
+
+    @property
+    def default(self) -> bool:
+        """Whether the filler is the default's (no method, model or loop model given)."""
+        return self.method is None and self.model is None and self.loop_model is None
+
+
+def fill_request(input: str | Path, output: str | Path, **given) -> FillRequest:
+    """``fill_tree``'s arguments checked as the command checks them, and what they tell of the
+    input (a tree or one file, and a file's format), before any filler is made."""
+    paths = ("model", "loop_model", "rgb", "right", "confidence", "depth", "calibration")
+    for name in paths:
+        given[name] = None if given[name] is None else Path(given[name])
+    input, output = Path(input), Path(output)
+    check_shared_arguments(given["splits"], given["shard"], given["device"], given["overwrite"])
+    check_choice("--resize", given["resize"], RESIZE_MODES)
+    check_choice("--runtime", given["runtime"], RUNTIMES)
+    level = given["confidence_level"]
+    if level is not None:
+        level = checked("--confidence-level", positive_number, level)
+        if given["confidence"] is None:
+            raise DepthloopError(
+                "--confidence-level states the level of the confidence --confidence writes; "
+                "pass --confidence PATH too, or drop --confidence-level"
+            )
+    check_input(input, "a disparity PNG")
+    folder = input.is_dir()
+    map_format = None if folder else file_format(input, given["format"])
+    depth, calibration = given["depth"], given["calibration"]
+    suffix = None if depth is None else depth_file_suffix(depth, folder, given["depth_format"])
+    if depth is not None and given["cluster"] is not None:
+        raise file_error(depth, "--depth is written here, not on a cluster; drop --cluster")
+    if calibration is not None and (folder or depth is None):
+        raise file_error(
+            calibration,
+            "--calibration is the rig of one map's --depth; "
+            + ("a tree's frames have their own" if folder else "pass --depth OUT too"),
+        )
+    request = FillRequest(
+        input=input,
+        output=output,
+        method=given["method"],
+        model=given["model"],
+        loop_model=given["loop_model"],
+        rgb=given["rgb"],
+        right=given["right"],
+        confidence=ConfidenceRequest(given["confidence"], given["confidence_table"], level),
+        depth=DepthRequest(depth, given["depth_format"], calibration, suffix),
+        splits=given["splits"],
+        shard=given["shard"],
+        cluster=given["cluster"],
+        overwrite=given["overwrite"],
+        device=given["device"],
+        resize=given["resize"],
+        runtime=given["runtime"],
+        gated=given["gated"],
+        format=given["format"],
+        maps=given["maps"],
+        folder=folder,
+        map_format=map_format,
+    )
+    if not folder and request.default and request.rgb is not None and request.right is None:
+        raise file_error(
+            request.rgb,
+            f"given with --rgb, but no --right: the default, {DEFAULT_METHOD}, reads the "
+            f"left and the right view; pass --right PATH too, or --method "
+            f"{DEFAULT_WITHOUT_RIGHT} without --rgb for the map alone",
+        )
+    return request
+
+
+def filler_options(request: FillRequest) -> FillerOptions:
+    """The options of the filler ``fill_tree`` runs.
 
     ``model`` runs whatever network its checkpoint holds (``method`` names which kind it must
     be, if given); ``loop_model`` a loop checkpoint; otherwise ``method`` (default
     ``DEFAULT_METHOD``, or ``DEFAULT_WITHOUT_RIGHT`` where INPUT has no right views), a network
-    with the checkpoint the pipeline writes for it.
+    with the checkpoint the pipeline writes for it. A classical fill's ``--confidence`` reads
+    its expected errors from the table, a guided filler's ``--confidence`` (calibrated by it)
+    and ``--gated`` the default fill's.
     """
+    method, model, loop_model = request.method, request.model, request.loop_model
     if method is not None:
         check_choice("--method", method, METHODS)
-    if method is None and model is None and loop_model is None:
-        method = DEFAULT_METHOD if input_has_right_views(input, right) else DEFAULT_WITHOUT_RIGHT
-    network = (device, resize)
+    if request.default:
+        has_right = input_has_right_views(request.input, request.right)
+        method = DEFAULT_METHOD if has_right else DEFAULT_WITHOUT_RIGHT
     if model is not None and loop_model is not None:
         raise DepthloopError("--model and --loop-model name two networks; give one")
     if loop_model is not None:
         if method not in (None, "loop"):
             raise DepthloopError(f"--loop-model runs the loop model; drop --method {method}")
-        return ("loop", loop_model, *network, LOOP_KIND, runtime), loop_model
-    if method in CLASSICAL_FILLS:
+        options = _network(request, "loop", loop_model, LOOP_KIND)
+    elif method in CLASSICAL_FILLS:
         if model is not None:
             raise file_error(model, f"--method {method} is a classical fill; drop --model")
-        return (method, None), None
-    if model is not None:
+        options = FillerOptions(method)
+    elif model is not None:
         kind = None if method is None else NETWORK_METHODS[method][0]
-        return (method, model, *network, kind, runtime), model
-    assert method is not None  # a classical or network method, or a model given
-    kind = NETWORK_METHODS[method][0]
+        options = _network(request, method, model, kind)
+    else:
+        assert method is not None  # a classical or network method, or a model given
+        kind = NETWORK_METHODS[method][0]
+        options = _network(request, method, _pipeline_checkpoint(method), kind)
+    return _with_table(request, options)
+
+
+def _network(
+    request: FillRequest, name: str | None, checkpoint: Path, kind: str | None
+) -> FillerOptions:
+    """The options of a network's filler, run as the request says."""
+    return FillerOptions(name, checkpoint, kind, request.device, request.resize, request.runtime)
+
+
+def _pipeline_checkpoint(method: str) -> Path:
+    """The checkpoint the pipeline writes for network ``method``, refused where missing."""
     checkpoint, source = default_checkpoint(method)
     if not checkpoint.is_file():
+        kind = NETWORK_METHODS[method][0]
         pipeline = f"dvc repro {LEARNED_PIPELINE}" if kind == GUIDED_KIND else "dvc repro"
         raise file_error(
             checkpoint,
             f"missing: --method {method} reads the checkpoint the pipeline "
             f"writes here ({source}); run {pipeline} in the project, or pass --model PATH",
         )
-    return (method, checkpoint, *network, kind, runtime), checkpoint
+    return checkpoint
+
+
+def _with_table(request: FillRequest, options: FillerOptions) -> FillerOptions:
+    """``options`` with the expected-error table where ``--confidence`` or ``--gated`` reads
+    it (its level 1 here: ``measured_level`` states it), refused where it is missing."""
+    confidence, given_table = request.confidence.path, request.confidence.table
+    if given_table is not None and confidence is None and not request.gated:
+        raise file_error(
+            given_table,
+            "given with --confidence-table, but neither --confidence nor --gated reads it; "
+            "drop --confidence-table",
+        )
+    if request.gated and options.name not in (None, "guided"):
+        raise DepthloopError(
+            f"--gated gates the guided filler (--method guided, or --model with a guided "
+            f"checkpoint); the {options.name} fill is not it"
+        )
+    network = options.checkpoint is not None
+    guided = network and options.kind in (None, GUIDED_KIND)
+    if not (request.gated or (confidence is not None and (not network or guided))):
+        return options
+    table = CONFIDENCE_TABLE if given_table is None else Path(given_table)
+    filler_name = "guided filler" if network else f"{options.name} fill"
+    flag = "--gated" if request.gated else f"--confidence with the {filler_name}"
+    if not table.is_file():
+        fix = (
+            "run dvc repro in the project, or pass --confidence-table PATH"
+            if given_table is None
+            else "check the path"
+        )
+        raise file_error(
+            table,
+            f"missing: {flag} reads the expected-error table calibrate_confidence "
+            f"writes here; {fix}",
+        )
+    # absolute: a worker of --cluster, in another folder, reads the same file
+    expected = ExpectedErrors(table.resolve())
+    kind = options.kind if network else None
+    return dataclasses.replace(options, kind=kind, expected=expected, gated=request.gated)
+
+
+def check_filler_reads(request: FillRequest, filler: Filler) -> None:
+    """Refuse a view or a confidence the filler does not read or give."""
+    if request.rgb is not None and not filler.needs_rgb:
+        raise file_error(
+            request.rgb,
+            f"given with --rgb, but the {filler.name} filler does not read RGB; drop --rgb",
+        )
+    if request.confidence.path is not None and not filler.gives_confidence:
+        raise file_error(
+            request.confidence.path,
+            f"--confidence: the {filler.name} filler gives no confidence (the guided filler and "
+            "the classical fills do)",
+        )
+    if request.right is not None and not (filler.needs_right or filler.reads_right):
+        raise file_error(
+            request.right,
+            f"given with --right, but the {filler.name} filler does not read the right view; "
+            "drop --right",
+        )
+
+
+def fill_jobs(request: FillRequest, filler: Filler) -> list[Job]:
+    """The frames to fill: a tree's (or its shard's), with the views the filler reads, or the
+    one file's; refused where the input lacks what the filler or an option needs."""
+    input, depth = request.input, request.depth
+    if request.folder:
+        views = (("--rgb", request.rgb, "leftImg8bit"), ("--right", request.right, RIGHT_VIEWS))
+        for flag, value, kind in views:
+            if value is not None:
+                raise file_error(value, f"{flag} is for one disparity file; a tree has {kind}/")
+        # a filler that reads the right view when there is one (guided) reads the tree's
+        reads = filler.needs_right or (filler.reads_right and tree_has_right_views(input))
+        right_fix = WITHOUT_RIGHT_FIX if request.default and filler.name == DEFAULT_METHOD else ""
+        jobs = input_jobs(
+            input,
+            request.splits,
+            request.shard,
+            True,
+            filler.needs_rgb,
+            reads,
+            right_fix,
+            request.maps,
+            depth.suffix,
+        )
+        if request.format is not None and request.format != jobs[0].format:
+            raise file_error(
+                input,
+                f"this tree's maps are {jobs[0].format} maps; drop --format {request.format}",
+            )
+    else:
+        if filler.needs_rgb and request.rgb is None:
+            raise file_error(
+                input, f"the {filler.name} filler reads the RGB image; pass --rgb PATH"
+            )
+        if filler.needs_right and request.right is None:
+            raise file_error(
+                input, f"the {filler.name} filler reads the right view; pass --right PATH"
+            )
+        refuse_tree_options(input, request.shard, request.cluster)
+        if request.maps is not None:
+            raise file_error(input, "--maps names the maps of a tree; INPUT is one file")
+        if depth.path is not None and depth.calibration is None:
+            raise file_error(
+                input,
+                "--depth: one map's depth needs its rig; pass --calibration PATH (a Cityscapes "
+                "camera JSON, a KITTI calib_cam_to_cam.txt, a Middlebury calib.txt)",
+            )
+        assert request.map_format is not None  # a file's format, told or given
+        job = Job(input, request.rgb, Path(), request.right, request.map_format, depth.calibration)
+        jobs = [dataclasses.replace(job, depth=depth.path)]
+    if depth.path is not None:
+        check_calibrations(jobs)
+    return jobs
+
+
+def check_fill_outputs(request: FillRequest, options: FillerOptions) -> None:
+    """Refuse, before any work, an output, confidence or depth that may not be written, or
+    one inside another."""
+    table = None if options.expected is None else options.expected.table
+    inputs = [
+        request.input,
+        options.checkpoint,
+        request.rgb,
+        request.right,
+        table,
+        request.depth.calibration,
+    ]
+    suffix = None if request.map_format is None else FORMATS[request.map_format].suffix
+    output, confidence, depth = request.output, request.confidence.path, request.depth.path
+    guards = {"overwrite": request.overwrite, "folder": request.folder}
+    check_output(output, inputs, suffix=suffix, **guards)
+    if confidence is not None:
+        check_apart(confidence, output)
+        check_output(confidence, inputs, suffix=suffix, **guards)
+    if depth is not None:
+        for other, name in ((output, "OUTPUT"), (confidence, "--confidence")):
+            if other is not None:
+                check_apart(depth, other, "depth", name)
+        check_output(depth, inputs, suffix=request.depth.suffix, **guards)
+
+
+def measured_level(
+    request: FillRequest, options: FillerOptions, jobs: list[Job]
+) -> tuple[FillerOptions, str]:
+    """``options`` with the table at the input's level (or the given one) where a confidence
+    is written, and the summary's note on that level ("" where none is written: the gate
+    alone reads the fitted table)."""
+    if options.expected is None or request.confidence.path is None:
+        return options, ""
+    # the table's fill: a classical fill's own, the default's for a guided filler
+    name = str(options.name)
+    if options.checkpoint is not None:
+        from depthloop.learned.gated import GATE_DEFAULT  # a guided filler: the default's
+
+        name = GATE_DEFAULT[jobs[0].right is not None]
+    level = request.confidence.level
+    if level is None:
+        measured, why_not = _input_level(options.expected.table, name, jobs, request)
+        level = 1.0 if measured is None else measured.level
+        note = f"; {measured.describe(name) if measured else why_not}"
+    else:
+        note = f"; confidence level {level:g} (given)"
+    return (options if level == 1.0 else options.at_level(level)), note
+
+
+def fill_summary(
+    request: FillRequest, filler: Filler, jobs: list[Job], level_note: str, warnings: list
+) -> str:
+    """The command's one line: what was filled with what, where, and what it noticed."""
+    confidence, depth = request.confidence.path, request.depth.path
+    written = f" and its confidence into {confidence}" if confidence else ""
+    written += f", metric depth into {depth}" if depth else ""
+    fallback = ""
+    if request.default and filler.name == DEFAULT_WITHOUT_RIGHT:
+        views = dict(zip(TREE_LAYOUTS, ("rightImg8bit/", "image_3/", "im1.png"), strict=True))
+        missing = (
+            f"INPUT has no {views[tree_layout(request.input)]}" if request.folder else "no --right"
+        )
+        fallback = f" ({missing}: the default, {DEFAULT_METHOD}, reads the right views)"
+    warned = f"; {len(warnings)} warning(s) above, each naming its frame" if warnings else ""
+    return (
+        f"filled {len(jobs)} frame(s) with {filler.name} into {request.output}{written}"
+        f"{fallback}{level_note}{warned}"
+    )
 
 
 def fill_tree(
@@ -201,196 +512,58 @@ def fill_tree(
     calibrated). ``gated``: a guided filler keeps the default fill's value wherever that table
     expects it to err less (``depthloop.learned.gated``). Measured pixels stay bit-exact.
     """
-    input, output = Path(input), Path(output)
-    model, loop_model, rgb, right, confidence, depth, calibration = (
-        None if value is None else Path(value)
-        for value in (model, loop_model, rgb, right, confidence, depth, calibration)
+    request = fill_request(
+        input,
+        output,
+        method=method,
+        model=model,
+        loop_model=loop_model,
+        rgb=rgb,
+        right=right,
+        confidence=confidence,
+        splits=splits,
+        shard=shard,
+        cluster=cluster,
+        overwrite=overwrite,
+        device=device,
+        resize=resize,
+        runtime=runtime,
+        confidence_table=confidence_table,
+        gated=gated,
+        confidence_level=confidence_level,
+        format=format,
+        maps=maps,
+        depth=depth,
+        depth_format=depth_format,
+        calibration=calibration,
     )
-    check_shared_arguments(splits, shard, device, overwrite)
-    check_choice("--resize", resize, RESIZE_MODES)
-    check_choice("--runtime", runtime, RUNTIMES)
-    if confidence_level is not None:
-        confidence_level = checked("--confidence-level", positive_number, confidence_level)
-        if confidence is None:
-            raise DepthloopError(
-                "--confidence-level states the level of the confidence --confidence writes; "
-                "pass --confidence PATH too, or drop --confidence-level"
-            )
-    check_input(input, "a disparity PNG")
-    folder = input.is_dir()
-    map_format = None if folder else file_format(input, format)
-    depth_suffix = None if depth is None else depth_file_suffix(depth, folder, depth_format)
-    if depth is not None and cluster is not None:
-        raise file_error(depth, "--depth is written here, not on a cluster; drop --cluster")
-    if calibration is not None and (folder or depth is None):
-        raise file_error(
-            calibration,
-            "--calibration is the rig of one map's --depth; "
-            + ("a tree's frames have their own" if folder else "pass --depth OUT too"),
-        )
-    if not folder and method is None and model is None and loop_model is None:
-        if rgb is not None and right is None:
-            raise file_error(
-                rgb,
-                f"given with --rgb, but no --right: the default, {DEFAULT_METHOD}, reads the "
-                f"left and the right view; pass --right PATH too, or --method "
-                f"{DEFAULT_WITHOUT_RIGHT} without --rgb for the map alone",
-            )
-    recipe, checkpoint = filler_recipe(
-        input, method, model, loop_model, right, device, resize, runtime
-    )
-    table = None
-    if confidence_table is not None and confidence is None and not gated:
-        raise file_error(
-            confidence_table,
-            "given with --confidence-table, but neither --confidence nor --gated reads it; "
-            "drop --confidence-table",
-        )
-    if gated and recipe[0] not in (None, "guided"):
-        raise DepthloopError(
-            f"--gated gates the guided filler (--method guided, or --model with a guided "
-            f"checkpoint); the {recipe[0]} fill is not it"
-        )
-    # a classical fill's expected errors for its --confidence; the default's for a guided
-    # filler's --confidence (calibrated by it) and for --gated
-    guided = checkpoint is not None and recipe[4] in (None, GUIDED_KIND)
-    if gated or (confidence is not None and (checkpoint is None or guided)):
-        table = CONFIDENCE_TABLE if confidence_table is None else Path(confidence_table)
-        filler_name = "guided filler" if checkpoint is not None else f"{recipe[0]} fill"
-        flag = "--gated" if gated else f"--confidence with the {filler_name}"
-        if not table.is_file():
-            fix = (
-                "run dvc repro in the project, or pass --confidence-table PATH"
-                if confidence_table is None
-                else "check the path"
-            )
-            raise file_error(
-                table,
-                f"missing: {flag} reads the expected-error table calibrate_confidence "
-                f"writes here; {fix}",
-            )
-        # absolute: a worker of --cluster, in another folder, reads the same file
-        kind = recipe[4] if checkpoint is not None else None
-        recipe = (recipe[0], checkpoint, device, resize, kind, runtime, table.resolve(), gated)
-    filler = make_filler(*recipe)
-    if rgb is not None and not filler.needs_rgb:
-        raise file_error(
-            rgb, f"given with --rgb, but the {filler.name} filler does not read RGB; drop --rgb"
-        )
-    if confidence is not None and not filler.gives_confidence:
-        raise file_error(
-            confidence,
-            f"--confidence: the {filler.name} filler gives no confidence (the guided filler and "
-            "the classical fills do)",
-        )
-    if right is not None and not (filler.needs_right or filler.reads_right):
-        raise file_error(
-            right,
-            f"given with --right, but the {filler.name} filler does not read the right view; "
-            "drop --right",
-        )
-    right_fix = WITHOUT_RIGHT_FIX if method is None and filler.name == DEFAULT_METHOD else ""
-    inputs = [input, checkpoint, rgb, right, table, calibration]
-    suffix = None if map_format is None else FORMATS[map_format].suffix
-    if folder:
-        for flag, value, kind in (("--rgb", rgb, "leftImg8bit"), ("--right", right, RIGHT_VIEWS)):
-            if value is not None:
-                raise file_error(value, f"{flag} is for one disparity file; a tree has {kind}/")
-        # a filler that reads the right view when there is one (guided) reads the tree's
-        reads = filler.needs_right or (filler.reads_right and tree_has_right_views(input))
-        jobs = input_jobs(
-            input, splits, shard, True, filler.needs_rgb, reads, right_fix, maps, depth_suffix
-        )
-        if format is not None and format != jobs[0].format:
-            raise file_error(
-                input, f"this tree's maps are {jobs[0].format} maps; drop --format {format}"
-            )
-    else:
-        if filler.needs_rgb and rgb is None:
-            raise file_error(
-                input, f"the {filler.name} filler reads the RGB image; pass --rgb PATH"
-            )
-        if filler.needs_right and right is None:
-            raise file_error(
-                input, f"the {filler.name} filler reads the right view; pass --right PATH"
-            )
-        refuse_tree_options(input, shard, cluster)
-        if maps is not None:
-            raise file_error(input, "--maps names the maps of a tree; INPUT is one file")
-        if depth is not None and calibration is None:
-            raise file_error(
-                input,
-                "--depth: one map's depth needs its rig; pass --calibration PATH (a Cityscapes "
-                "camera JSON, a KITTI calib_cam_to_cam.txt, a Middlebury calib.txt)",
-            )
-        assert map_format is not None  # a file's format, told or given
-        jobs = [Job(input, rgb, Path(), right, map_format, calibration, depth)]
-    if depth is not None:
-        check_calibrations(jobs)
-    check_output(output, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
-    if confidence is not None:
-        check_apart(confidence, output)
-        check_output(confidence, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
-    if depth is not None:
-        for other, name in ((output, "OUTPUT"), (confidence, "--confidence")):
-            if other is not None:
-                check_apart(depth, other, "depth", name)
-        check_output(depth, inputs, overwrite=overwrite, folder=folder, suffix=depth_suffix)
-    level_note = ""
-    if table is not None and confidence is not None:  # the gate alone reads the fitted table
-        # the table's fill: a classical fill's own, the default's for a guided filler
-        name = recipe[0]
-        if checkpoint is not None:
-            from depthloop.learned.gated import GATE_DEFAULT  # a guided filler: the default's
-
-            name = GATE_DEFAULT[jobs[0].right is not None]
-        level = confidence_level
-        if level is None:
-            measured, why_not = _input_level(table, name, jobs, input, folder, splits, maps)
-            level = 1.0 if measured is None else measured.level
-            level_note = f"; {measured.describe(name) if measured else why_not}"
-        else:
-            level_note = f"; confidence level {level:g} (given)"
-        if level != 1.0:
-            recipe = (*recipe, level)
-            filler = make_filler(*recipe)
-    task = WorkerTask(fill_function, recipe)
+    options = filler_options(request)
+    filler = make_filler(options)
+    check_filler_reads(request, filler)
+    jobs = fill_jobs(request, filler)
+    check_fill_outputs(request, options)
+    leveled, level_note = measured_level(request, options, jobs)
+    if leveled != options:
+        options, filler = leveled, make_filler(leveled)
     warnings = write_frames(
         jobs,
-        output,
-        task,
+        request.output,
+        WorkerTask(fill_function, (options,)),
         filler.finish,
         "fill",
-        folder,
-        overwrite,
-        cluster,
-        confidence,
+        request.folder,
+        request.overwrite,
+        request.cluster,
+        request.confidence.path,
         filler.start,
-        depth,
+        request.depth.path,
     )
-    written = f" and its confidence into {confidence}" if confidence else ""
-    written += f", metric depth into {depth}" if depth else ""
-    fallback = ""
-    if method is None and filler.name == DEFAULT_WITHOUT_RIGHT:
-        views = dict(zip(TREE_LAYOUTS, ("rightImg8bit/", "image_3/", "im1.png"), strict=True))
-        missing = f"INPUT has no {views[tree_layout(input)]}" if folder else "no --right"
-        fallback = f" ({missing}: the default, {DEFAULT_METHOD}, reads the right views)"
-    warned = f"; {len(warnings)} warning(s) above, each naming its frame" if warnings else ""
-    summary = (
-        f"filled {len(jobs)} frame(s) with {filler.name} into {output}{written}{fallback}"
-        f"{level_note}{warned}"
-    )
-    return Report(len(jobs), filler.name, output, summary)
+    summary = fill_summary(request, filler, jobs, level_note, warnings)
+    return Report(len(jobs), filler.name, request.output, summary)
 
 
 def _input_level(
-    table: Path,
-    name: str,
-    jobs: list[Job],
-    input: Path,
-    folder: bool,
-    splits: list[str] | None,
-    maps: str | None = None,
+    table: Path, name: str, jobs: list[Job], request: FillRequest
 ) -> tuple[Level | None, str]:
     """The level (``depthloop.fill.level``) of fill ``name`` of ``table`` on up to
     ``LEVEL_FRAMES`` of the input's frames (``sampled``; a tree's whole, not its shard's),
@@ -405,11 +578,14 @@ def _input_level(
             "measure the level against"
         )
     no_view = f"{calibrated}: no left view to measure the input's level on"
-    if folder:
+    if request.folder:
         # the whole tree's frames, whatever the shard (every shard states the same level),
         # with their left views (a fill of the map alone reads none, its level does)
         try:
-            jobs = input_jobs(input, splits, None, True, True, jobs[0].right is not None, maps=maps)
+            with_right = jobs[0].right is not None
+            jobs = input_jobs(
+                request.input, request.splits, None, True, True, with_right, maps=request.maps
+            )
         except DepthloopError as error:  # e.g. no leftImg8bit/: named, the fill goes on
             return None, f"{calibrated}: {error}"
     if jobs[0].rgb is None:

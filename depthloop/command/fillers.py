@@ -9,6 +9,8 @@ guided checkpoint is loaded: the default path never imports the learned family);
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 
 from depthloop.device import pick_device
@@ -77,32 +79,80 @@ def load_filler(
     return guided_filler(loaded, pick_device(device), runtime, table, gated)
 
 
-def make_filler(
-    name: str,
-    checkpoint: str | Path | None,
-    device: str = "auto",
-    resize: str = "nearest",
-    kind: str | None = None,
-    runtime: str = "auto",
-    confidence_table: str | Path | None = None,
-    gated: bool = False,
-    confidence_level: float = 1.0,
-) -> Filler:
-    """The classical fill ``name`` (no ``checkpoint``; with the confidence table at
-    ``confidence_table``, if given, it gives its confidence), or ``load_filler`` of
-    ``checkpoint`` (a guided one's confidence calibrated by the table at ``confidence_table``,
-    if given, or with ``gated`` gated by it), the table stating its errors at
-    ``confidence_level`` (the tree's, ``depthloop.fill.level``): one recipe in plain values, so
-    a worker process can build the same filler."""
-    if confidence_table is None:
-        if gated:
+@dataclass(frozen=True)
+class ExpectedErrors:
+    """The classical fills' expected-error table a filler's confidence (or gate) reads, and
+    the level it states their errors at (``depthloop.fill.level``; 1: as calibrated)."""
+
+    table: Path  # a JSON calibrate_confidence wrote (absolute: a cluster's worker reads it too)
+    level: float = 1.0
+
+
+@dataclass(frozen=True)
+class FillerOptions:
+    """Everything ``make_filler`` builds a filler from, in plain values: the command, the API,
+    measure and a cluster's workers build the same filler from the same options.
+
+    ``name`` is a classical fill (no ``checkpoint``), or for a checkpoint the method it was
+    asked as (``guided``, ``completion``, ``loop``; None: whatever network it holds), ``kind``
+    the checkpoint kind it must be (None: any). ``expected``: with it a classical fill gives
+    its confidence and a guided filler's is calibrated by it; ``gated`` also gates a guided
+    filler by it.
+    """
+
+    name: str | None
+    checkpoint: Path | None = None
+    kind: str | None = None
+    device: str = "auto"  # a network's: auto (CUDA when present), cpu or cuda
+    resize: str = "nearest"  # how the paper's networks resize the map to their input size
+    runtime: str = "auto"  # what runs the guided filler's network (fill.runtime.RUNTIMES)
+    expected: ExpectedErrors | None = None
+    gated: bool = False
+
+    def at_level(self, level: float) -> FillerOptions:
+        """These options with the table stating its errors at ``level``."""
+        assert self.expected is not None, "a level is the level of an expected-error table"
+        return dataclasses.replace(self, expected=ExpectedErrors(self.expected.table, level))
+
+    def files(self) -> tuple[Path, ...]:
+        """The files the filler reads: its checkpoint and its table, where it has them."""
+        table = None if self.expected is None else self.expected.table
+        return tuple(path for path in (self.checkpoint, table) if path is not None)
+
+    def for_workers(self, device: str) -> FillerOptions:
+        """These options as a cluster's workers get them: the paths absolute and resolved, and
+        ``device`` for ``auto`` (the device ``auto`` stands for here)."""
+        expected = self.expected
+        if expected is not None:
+            expected = ExpectedErrors(expected.table.resolve(), expected.level)
+        checkpoint = None if self.checkpoint is None else self.checkpoint.resolve()
+        chosen = device if self.device == "auto" else self.device
+        return dataclasses.replace(self, checkpoint=checkpoint, expected=expected, device=chosen)
+
+
+def make_filler(options: FillerOptions) -> Filler:
+    """The filler ``options`` name: a classical fill (no checkpoint; with ``expected`` it gives
+    its confidence), or ``load_filler`` of the checkpoint (a guided one's confidence calibrated
+    by ``expected``, or with ``gated`` gated by it), the table stating its errors at
+    ``expected.level``.
+
+    Raises:
+        DepthloopError: a table without the entries the filler reads, a gate without a table,
+            and what ``load_filler`` and ``classical_filler`` refuse.
+    """
+    checkpoint = options.checkpoint
+    run = (options.device, options.resize, options.kind, options.runtime)
+    if options.expected is None:
+        if options.gated:
             raise DepthloopError("gating reads the default fill's expected error: pass its table")
         if checkpoint is None:
-            return classical_filler(name)
-        return load_filler(checkpoint, device, resize, kind, runtime)
-    table = load_confidence_table(confidence_table).at_level(confidence_level)
+            assert options.name is not None, "a classical fill is named"
+            return classical_filler(options.name)
+        return load_filler(checkpoint, *run)
+    path = options.expected.table
+    table = load_confidence_table(path).at_level(options.expected.level)
     if checkpoint is None:
-        needed = [name]  # a classical fill reads its own entry
+        needed = [str(options.name)]  # a classical fill reads its own entry
     else:
         from depthloop.learned.gated import GATE_DEFAULT  # a guided filler: the default's
 
@@ -110,10 +160,11 @@ def make_filler(
     missing = [fill for fill in needed if fill not in table.fills]
     if missing:
         raise file_error(
-            confidence_table,
+            path,
             f"holds no entry for the {' and '.join(missing)} fill; run dvc repro "
             "calibrate_confidence",
         )
     if checkpoint is not None:
-        return load_filler(checkpoint, device, resize, kind, runtime, table, gated)
-    return classical_filler(name, table)
+        return load_filler(checkpoint, *run, table, options.gated)
+    assert options.name is not None, "a classical fill is named"
+    return classical_filler(options.name, table)

@@ -17,9 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from depthloop.command.fill import DEFAULT_METHOD
-from depthloop.command.fillers import make_filler
+from depthloop.command.fillers import ExpectedErrors, FillerOptions, make_filler
 from depthloop.command.frame_jobs import (
-    FrameFunction,
     Job,
     write_jobs,
 )
@@ -78,15 +77,15 @@ def check_matcher(name: str, max_disparity: int) -> str:
 
 
 def measure_parts(
-    matcher: str, max_disparity: int, *recipe
+    matcher: str, max_disparity: int, options: FillerOptions
 ) -> tuple[Callable[..., tuple], Callable[[tuple], MeasuredFrame]]:
     """``(start, finish)``: ``start(None, left, right)`` matches the pair with ``matcher`` (a
     ``MATCHER_NAMES`` name) over ``max_disparity`` px and starts the fill of
-    ``make_filler(*recipe)`` (its confidence too, where the recipe names a table);
+    ``make_filler(options)`` (its confidence too, where the options name a table);
     ``finish(started)`` fills and gives the ``MeasuredFrame``. In a tree, the next pair's
     ``start`` runs in a thread of its own while this one finishes (``write_jobs``)."""
     match = MATCHERS[check_matcher(matcher, max_disparity)]
-    filler = make_filler(*recipe)
+    filler = make_filler(options)
 
     def start(_codes: None, left: np.ndarray, right: np.ndarray) -> tuple:
         disparity, valid = match(left, right, max_disparity, BLOCK_SIZE)
@@ -99,12 +98,6 @@ def measure_parts(
         return MeasuredFrame(filled.disparity, filled.confidence, filled.notes, measured=codes)
 
     return start, finish
-
-
-def measure_function(matcher: str, max_disparity: int, *recipe) -> FrameFunction:
-    """``(None, left, right) -> MeasuredFrame``: ``measure_parts``' two halves in one call."""
-    start, finish = measure_parts(matcher, max_disparity, *recipe)
-    return lambda codes, left, right: finish(start(codes, left, right))
 
 
 def measure_tree(
@@ -164,7 +157,7 @@ def measure_tree(
     depth_suffix = (
         None if depth_path is None else depth_file_suffix(depth_path, folder, depth_format)
     )
-    recipe: tuple = (method, None)
+    options = FillerOptions(method)
     if confidence_path is not None:
         table = CONFIDENCE_TABLE if confidence_table is None else Path(confidence_table)
         if not table.is_file():
@@ -173,7 +166,7 @@ def measure_tree(
                 "missing: --confidence reads the expected-error table calibrate_confidence "
                 "writes here; run dvc repro in the project, or pass --confidence-table PATH",
             )
-        recipe = (method, None, "cpu", "nearest", None, "auto", table.resolve(), False)
+        options = FillerOptions(method, device="cpu", expected=ExpectedErrors(table.resolve()))
     elif confidence_table is not None:
         raise file_error(Path(confidence_table), "given without --confidence; drop it")
     inputs = [left, right_view, calibration_path]
@@ -214,7 +207,7 @@ def measure_tree(
                 check_apart(side, other, flag, name)
         side_suffix = depth_suffix if side is depth_path else suffix
         check_output(side, inputs, overwrite=overwrite, folder=folder, suffix=side_suffix)
-    start, finish = measure_parts(matcher, max_disparity, *recipe)
+    start, finish = measure_parts(matcher, max_disparity, options)
     write_jobs(
         jobs,
         output,

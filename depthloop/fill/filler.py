@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple, cast
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -81,27 +81,20 @@ class NoMeasuredPixel(DepthloopError):
 class Filler:
     """A way of filling holes at the input's native resolution.
 
-    ``run(codes, rgb)`` (``run(codes, rgb, right)`` when it reads the right view) returns the filled
-    codes, or (codes, confidence) when ``gives_confidence``; ``fill`` checks the inputs and
-    wraps the result. A filler with a ``prepare`` step runs as ``run(*prepare(codes, rgb))``:
-    ``start`` and ``finish`` are the two halves of ``fill``, so a tree's next frame can be
-    prepared in another thread while this one runs the network.
+    ``fill(codes, rgb, right)`` checks the inputs and returns a ``FilledFrame``. Its two halves,
+    ``start`` (the checks and the ``prepare`` step) and ``finish`` (``run`` on what ``start``
+    returned), let a tree's next frame be prepared in another thread while this one runs the
+    network. ``run`` always returns a ``FilledFrame``: its ``confidence`` is None unless
+    ``gives_confidence``.
     """
 
     name: str
     needs_rgb: bool  # whether ``fill`` needs the left RGB image
     gives_confidence: bool
-    run: Callable[..., object]  # codes, or (codes, confidence) when ``gives_confidence``
+    run: Callable[..., FilledFrame]  # ``prepare``'s output (or the frame's images) -> the fill
     prepare: Callable[..., tuple] | None = None  # (codes, rgb[, right]) -> ``run``'s arguments
     needs_right: bool = False  # whether ``fill`` needs the right RGB image too
     reads_right: bool = False  # whether ``fill`` uses the right RGB image when it is given
-
-    def inputs(
-        self, disparity: np.ndarray, rgb: np.ndarray | None, right: np.ndarray | None
-    ) -> tuple:
-        """What ``run`` (or ``prepare``) takes of the frame's images."""
-        inputs = (disparity, rgb if self.needs_rgb else None)
-        return (*inputs, right) if self.needs_right or self.reads_right else inputs
 
     def start(
         self, disparity: np.ndarray, rgb: np.ndarray | None = None, right: np.ndarray | None = None
@@ -124,31 +117,14 @@ class Filler:
                     f"{view} {image.shape[1]}x{image.shape[0]} and disparity "
                     f"{disparity.shape[1]}x{disparity.shape[0]} differ in size"
                 )
-        inputs = self.inputs(disparity, rgb, right)
+        inputs: tuple = (disparity, rgb if self.needs_rgb else None)
+        if self.needs_right or self.reads_right:
+            inputs = (*inputs, right)
         return inputs if self.prepare is None else self.prepare(*inputs)
-
-    def result(
-        self, disparity: np.ndarray, rgb: np.ndarray | None = None, right: np.ndarray | None = None
-    ) -> object:
-        """``run`` on unchecked inputs (a pipeline that checked them): codes, or (codes,
-        confidence) when ``gives_confidence``."""
-        inputs = self.inputs(disparity, rgb, right)
-        result = self.run(*(inputs if self.prepare is None else self.prepare(*inputs)))
-        if isinstance(result, FilledFrame):  # a run with notes on the frame: without them
-            return (
-                (result.disparity, result.confidence) if self.gives_confidence else result.disparity
-            )
-        return result
 
     def finish(self, prepared: tuple) -> FilledFrame:
         """The filled frame from what ``start`` returned."""
-        result = self.run(*prepared)
-        if isinstance(result, FilledFrame):  # a run with notes on the frame
-            return result
-        if self.gives_confidence:
-            codes, confidence = cast(tuple[np.ndarray, np.ndarray], result)
-            return FilledFrame(codes, confidence)
-        return FilledFrame(cast(np.ndarray, result))
+        return self.run(*prepared)
 
     def fill(
         self, disparity: np.ndarray, rgb: np.ndarray | None = None, right: np.ndarray | None = None
@@ -171,7 +147,7 @@ def network_filler(loaded: LoadedModel, device: torch.device, resize: str = "nea
         name,
         needs_rgb=needs_rgb(loaded),
         gives_confidence=False,
-        run=lambda codes, rgb: fill_native(loaded, codes, rgb, device, resize),
+        run=lambda codes, rgb: FilledFrame(fill_native(loaded, codes, rgb, device, resize)),
     )
 
 
@@ -284,11 +260,11 @@ def classical_filler(name: str, confidence_table: ConfidenceTable | None = None)
             rgb: np.ndarray,
             right: np.ndarray,
             distrusted: str | None,
-        ) -> np.ndarray | FilledFrame:
+        ) -> FilledFrame:
             if distrusted is not None:
                 filled = encode_disparity(fill_background(disparity, valid))
                 return FilledFrame(filled, notes=(distrusted,))
-            return encode_disparity(complete(disparity, valid, rgb, right)[0])
+            return FilledFrame(encode_disparity(complete(disparity, valid, rgb, right)[0]))
 
         return Filler(
             name, True, gives_confidence=False, run=run_stereo, prepare=remeasure, needs_right=True
@@ -296,15 +272,15 @@ def classical_filler(name: str, confidence_table: ConfidenceTable | None = None)
     if name in RGB_GUIDED_FILLS:
         guided = RGB_GUIDED_FILLS[name]
 
-        def run_guided(codes: np.ndarray, rgb: np.ndarray) -> np.ndarray:
-            return encode_disparity(guided(*decode_disparity(codes), rgb))
+        def run_guided(codes: np.ndarray, rgb: np.ndarray) -> FilledFrame:
+            return FilledFrame(encode_disparity(guided(*decode_disparity(codes), rgb)))
 
         return Filler(name, needs_rgb=True, gives_confidence=False, run=run_guided)
     if name not in MAP_ALONE_FILLS:
         raise DepthloopError(f"no classical fill {name!r}; choose one of {CLASSICAL_FILLS}")
     fill = MAP_ALONE_FILLS[name]
 
-    def run(codes: np.ndarray, rgb: np.ndarray | None) -> np.ndarray:
-        return encode_disparity(fill(*decode_disparity(codes)))
+    def run(codes: np.ndarray, rgb: np.ndarray | None) -> FilledFrame:
+        return FilledFrame(encode_disparity(fill(*decode_disparity(codes))))
 
     return Filler(name, needs_rgb=False, gives_confidence=False, run=run)

@@ -8,13 +8,13 @@ the default fill's value wherever that table expects it to err less (``depthloop
 
 from __future__ import annotations
 
-import functools
+from collections.abc import Callable
 
 import torch
 
 from depthloop.errors import DepthloopError
 from depthloop.fill.confidence import ConfidenceTable
-from depthloop.fill.filler import Filler
+from depthloop.fill.filler import FilledFrame, Filler
 from depthloop.fill.runtime import NetworkRunner
 from depthloop.learned.gated import table_finish, table_prepare
 from depthloop.learned.guided import guided_finish, guided_prepare
@@ -33,12 +33,17 @@ def guided_filler(
     if loaded.kind != GUIDED_KIND:
         raise DepthloopError(f"a {loaded.kind} checkpoint is not a guided filler")
     network = NetworkRunner(loaded.model, device, runtime)
+
+    def framed(finish, *args) -> Callable[..., FilledFrame]:
+        """``finish(*args, *prepared)`` -> (codes, confidence), as the filler's ``FilledFrame``."""
+        return lambda *prepared: FilledFrame(*finish(*args, *prepared))
+
     if table is not None:
         return Filler(
             "gated" if gated else "guided",
             needs_rgb=True,
             gives_confidence=True,
-            run=functools.partial(table_finish, loaded, network, table, gated),
+            run=framed(table_finish, loaded, network, table, gated),
             prepare=table_prepare,
             reads_right=True,
         )
@@ -48,7 +53,7 @@ def guided_filler(
         "guided",
         needs_rgb=True,
         gives_confidence=True,
-        run=functools.partial(guided_finish, loaded, network),
+        run=framed(guided_finish, loaded, network),
         prepare=guided_prepare,
         reads_right=True,
     )

@@ -35,7 +35,6 @@ import argparse
 import dataclasses
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import cast
 
 import numpy as np
 import torch
@@ -115,15 +114,20 @@ class Method:
 
 
 def codes_fn(filler: Filler) -> CodesFn:
-    """``filler.result`` of a filler without a confidence: it returns the filled codes."""
-    assert not filler.gives_confidence, f"{filler.name} gives (codes, confidence)"
-    return cast(CodesFn, filler.result)
+    """The filled codes of ``filler.fill``: what a method is timed on and scored by."""
+    return lambda measured, rgb, right: filler.fill(measured, rgb, right).disparity
 
 
 def confident_fn(filler: Filler) -> ConfidentFn:
-    """``filler.result`` of a filler with a confidence: it returns (codes, confidence)."""
+    """(codes, confidence) of ``filler.fill``, for a filler that gives a confidence."""
     assert filler.gives_confidence, f"{filler.name} gives no confidence"
-    return cast(ConfidentFn, filler.result)
+
+    def confident(measured, rgb, right):
+        filled = filler.fill(measured, rgb, right)
+        assert filled.confidence is not None
+        return filled.disparity, filled.confidence
+
+    return confident
 
 
 def tree_levels(

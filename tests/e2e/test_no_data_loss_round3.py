@@ -445,9 +445,10 @@ def test_a_worker_that_sees_another_checkpoint_refuses(work, tmp_path, cluster):
         process_frame,
         task_for_workers,
     )
+    from depthloop.command.fillers import FillerOptions
 
     checkpoint = work / "models" / "completion.pt"
-    task = task_for_workers(WorkerTask(fill_function, ("completion", checkpoint)))
+    task = task_for_workers(WorkerTask(fill_function, (FillerOptions("completion", checkpoint),)))
     save(checkpoint, COMPLETION_KIND, MODEL_ARGS | {"base_width": 8})
     job = Job(frame_path(tree(work), "disparity", FIRST), None, Path("x.png"))
     with distributed.Client(cluster) as client:

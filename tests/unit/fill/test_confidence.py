@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from depthloop.command.fillers import make_filler
+from depthloop.command.fillers import ExpectedErrors, FillerOptions, make_filler
 from depthloop.errors import DepthloopError
 from depthloop.fill.candidates import candidate_fills
 from depthloop.fill.classical import line_sides
@@ -200,13 +200,13 @@ def test_classical_fillers_give_the_tables_confidence(table_path):
 
 
 def test_make_filler_reads_the_table_and_refuses_one_without_the_fill(table_path):
-    filler = make_filler("background", None, confidence_table=table_path)
+    filler = make_filler(FillerOptions("background", expected=ExpectedErrors(table_path)))
     assert filler.gives_confidence and filler.name == "background"
     data = json.loads(table_path.read_text())
     del data["fills"]["background"]
     table_path.write_text(json.dumps(data))
     with pytest.raises(DepthloopError, match="holds no entry for the background fill"):
-        make_filler("background", None, confidence_table=table_path)
+        make_filler(FillerOptions("background", expected=ExpectedErrors(table_path)))
 
 
 @pytest.fixture

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from depthloop.command.fillers import load_filler, make_filler
+from depthloop.command.fillers import ExpectedErrors, FillerOptions, load_filler, make_filler
 from depthloop.errors import DepthloopError
 from depthloop.fill.classical import fill_background
 from depthloop.fill.confidence import confidence_from_scale, scale_from_confidence
@@ -62,8 +62,16 @@ def test_a_confident_default_is_the_default_fill_and_a_doubtful_one_the_guided(
     checkpoint, view, guided = plain_fill
     sure_table = tiny_confidence_table(tmp_path / "a", 0)
     unsure_table = tiny_confidence_table(tmp_path / "b", 1e6)
-    sure = make_filler("guided", checkpoint, "cpu", confidence_table=sure_table, gated=True)
-    unsure = make_filler("guided", checkpoint, "cpu", confidence_table=unsure_table, gated=True)
+    sure = make_filler(
+        FillerOptions(
+            "guided", checkpoint, device="cpu", expected=ExpectedErrors(sure_table), gated=True
+        )
+    )
+    unsure = make_filler(
+        FillerOptions(
+            "guided", checkpoint, device="cpu", expected=ExpectedErrors(unsure_table), gated=True
+        )
+    )
     assert sure.name == "gated" and sure.gives_confidence and sure.reads_right
     disparity, valid = decode_disparity(codes)
     default = (
@@ -86,17 +94,25 @@ def test_only_a_guided_checkpoint_is_gated_and_the_table_must_hold_the_default(t
     table = tiny_confidence_table(tmp_path / "t.json", 1.0)
     loop = tiny_loop_checkpoint(tmp_path / "loop.pt")
     with pytest.raises(DepthloopError, match="loop.pt.*only a guided filler is gated"):
-        make_filler("loop", loop, "cpu", confidence_table=table, gated=True)
+        make_filler(
+            FillerOptions("loop", loop, device="cpu", expected=ExpectedErrors(table), gated=True)
+        )
     # without the gate a loop checkpoint reads no table: it gives no confidence
-    assert not make_filler("loop", loop, "cpu", confidence_table=table).gives_confidence
+    assert not make_filler(
+        FillerOptions("loop", loop, device="cpu", expected=ExpectedErrors(table))
+    ).gives_confidence
     with pytest.raises(DepthloopError, match="pass its table"):
-        make_filler("guided", tiny_guided_checkpoint(tmp_path / "g0.pt"), "cpu", gated=True)
+        make_filler(
+            FillerOptions(
+                "guided", tiny_guided_checkpoint(tmp_path / "g0.pt"), device="cpu", gated=True
+            )
+        )
     data = json.loads(table.read_text())
     del data["fills"]["background"]
     table.write_text(json.dumps(data))
     guided = tiny_guided_checkpoint(tmp_path / "g.pt")
     with pytest.raises(DepthloopError, match="t.json.*no entry for the background fill"):
-        make_filler("guided", guided, "cpu", confidence_table=table)
+        make_filler(FillerOptions("guided", guided, device="cpu", expected=ExpectedErrors(table)))
 
 
 def test_the_calibrated_confidence_is_the_geometric_mean_of_the_two_expected_errors(
@@ -105,7 +121,12 @@ def test_the_calibrated_confidence_is_the_geometric_mean_of_the_two_expected_err
     codes, left, _ = pair
     checkpoint, view, guided = plain_fill
     calibrated = make_filler(
-        "guided", checkpoint, "cpu", confidence_table=tiny_confidence_table(tmp_path / "t", 4.0)
+        FillerOptions(
+            "guided",
+            checkpoint,
+            device="cpu",
+            expected=ExpectedErrors(tiny_confidence_table(tmp_path / "t", 4.0)),
+        )
     )
     assert calibrated.name == "guided" and calibrated.gives_confidence and calibrated.reads_right
     filled = calibrated.fill(codes, left, view)
@@ -136,11 +157,17 @@ def test_occlusion_like_holes_take_the_far_side_and_the_table_s_confidence(tmp_p
     checkpoint = tiny_guided_checkpoint(tmp_path / "g.pt", (80, 40))
     table = tiny_confidence_table(tmp_path / "t", 4.0)
     plain = load_filler(checkpoint, "cpu").fill(codes, left)
-    calibrated = make_filler("guided", checkpoint, "cpu", confidence_table=table).fill(codes, left)
+    calibrated = make_filler(
+        FillerOptions("guided", checkpoint, device="cpu", expected=ExpectedErrors(table))
+    ).fill(codes, left)
     # a table that expects more error than the network anywhere: the gate keeps every guided
     # value, and at the occlusion-like holes states the table's error, not the network's
     doubtful = tiny_confidence_table(tmp_path / "doubtful", 1000.0)
-    gated = make_filler("guided", checkpoint, "cpu", confidence_table=doubtful, gated=True)
+    gated = make_filler(
+        FillerOptions(
+            "guided", checkpoint, device="cpu", expected=ExpectedErrors(doubtful), gated=True
+        )
+    )
     gated_fill = gated.fill(codes, left)
     occlusion = np.zeros_like(valid)
     occlusion[10:20, 44:50] = True
@@ -172,12 +199,13 @@ def test_at_a_level_the_gate_keeps_the_same_values_and_states_the_table_times_it
     for level in (1.0, 0.25):
         for gated in (True, False):
             filler = make_filler(
-                "guided",
-                checkpoint,
-                "cpu",
-                confidence_table=table,
-                gated=gated,
-                confidence_level=level,
+                FillerOptions(
+                    "guided",
+                    checkpoint,
+                    device="cpu",
+                    expected=ExpectedErrors(table, level),
+                    gated=gated,
+                )
             )
             fills[level, gated] = filler.fill(codes, left, view)
     for gated in (True, False):

@@ -16,6 +16,7 @@ from depthloop.command.cluster import (
     predict_function,
     task_for_workers,
 )
+from depthloop.command.fillers import FillerOptions
 from depthloop.command.frame_jobs import Job
 from depthloop.errors import DepthloopError
 
@@ -26,15 +27,15 @@ def test_a_task_travels_with_resolved_paths_their_hashes_threads_and_device(tmp_
     checkpoint.write_bytes(b"weights")
     monkeypatch.chdir(tmp_path)
     torch.set_num_threads(3)
-    recipe = ("guided", Path("models/../models/g.pt"), "auto", "nearest", None, "auto")
-    sent = task_for_workers(WorkerTask(fill_function, recipe))
-    assert sent.args == ("guided", checkpoint, "cpu", "nearest", None, "auto")
+    options = FillerOptions("guided", Path("models/../models/g.pt"))
+    sent = task_for_workers(WorkerTask(fill_function, (options,)))
+    assert sent.args == (FillerOptions("guided", checkpoint, device="cpu"),)
     assert sent.files == ((str(checkpoint), hashlib.sha256(b"weights").hexdigest()),)
     assert sent.threads == 3
     predict = task_for_workers(WorkerTask(predict_function, (Path("models/g.pt"), "auto")))
     assert predict.args == (checkpoint, "cpu")
-    classical = task_for_workers(WorkerTask(fill_function, ("nearest", None)))
-    assert classical.args == ("nearest", None) and classical.files == ()
+    classical = task_for_workers(WorkerTask(fill_function, (FillerOptions("nearest"),)))
+    assert classical.args[0].name == "nearest" and classical.files == ()
 
 
 def test_a_job_travels_with_resolved_inputs_and_its_relative_output(tmp_path, monkeypatch):
