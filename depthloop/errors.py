@@ -15,7 +15,22 @@ SIGNAL_EXIT_BASE = 128  # a shell reports death by signal N as 128 + N: 130 for 
 
 
 class DepthloopError(Exception):
-    """A problem with the user's input, files or params; the message names the file and the fix."""
+    """A problem with the user's input, files or params; the message names the file and the fix.
+
+    Every public function raises it for bad input, as ``<file>: <problem>; <fix>`` where a file
+    is at fault; the command prints it as ``depthloop: error: ...`` and exits with
+    ``exit_code`` (2, as argparse does for bad usage; an incomplete run: 1).
+
+    Example:
+        >>> import tempfile
+        >>> import depthloop
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     try:
+        ...         depthloop.read_disparity(f"{tmp}/missing_disparity.png")
+        ...     except depthloop.DepthloopError as error:
+        ...         print(str(error).replace(tmp, "TMP"), error.exit_code)
+        TMP/missing_disparity.png: missing; check the path, or restore the file 2
+    """
 
     exit_code = EXIT_USER_ERROR
 

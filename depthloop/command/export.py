@@ -23,8 +23,51 @@ def export_checkpoint(
     height: int | None = None,
     overwrite: bool = False,
 ) -> Report:
-    """Export a checkpoint to ONNX at ``width`` x ``height`` (default: its input size), checked
-    against torch before it is written, as ``depthloop export-onnx``."""
+    """Export a checkpoint to ONNX, checked against torch before it is written.
+
+    As ``depthloop export-onnx``: the network is traced at one ``width`` x ``height`` (the
+    U-Net decides its padding from the input size; the batch axis stays dynamic), run by
+    onnxruntime and by torch on the same random input, and written only if the two agree;
+    the file carries the checkpoint's kind, target scale and sizes as ONNX metadata.
+    onnx is imported only here (about a second), never by fill or predict.
+
+    Args:
+        checkpoint: a loop, completion or guided checkpoint depthloop wrote.
+        output: the ``.onnx`` file to write (not a folder, not the checkpoint itself).
+        width: the exported input width, px (default: the checkpoint's input width).
+        height: the exported input height, px (default: the checkpoint's input height).
+        overwrite: replace an existing ``output`` that depthloop wrote.
+
+    Returns:
+        The ``Report``: ``frames`` 1, ``method`` the checkpoint's kind, ``output``, and a
+        ``summary`` naming the size and the largest onnxruntime - torch difference (network
+        output units; at most ``CHECK_ATOL``).
+
+    Raises:
+        DepthloopError: a width or height that is not a positive integer or is too large, an
+            output that is the checkpoint, a folder, exists (without ``overwrite``) or is not
+            ``.onnx``, a missing or wrong-kind checkpoint, or onnxruntime disagreeing with
+            torch; nothing is written.
+
+    Example:
+        >>> import tempfile
+        >>> import numpy as np
+        >>> import torch
+        >>> import depthloop
+        >>> from depthloop.network.checkpoint import LOOP_KIND, save_checkpoint
+        >>> from depthloop.network.unet import UNet
+        >>> tmp = tempfile.TemporaryDirectory()
+        >>> # a random tiny loop U-Net, saved as the train stage saves one (yours: models/unet_5.pt)
+        >>> args = {"in_channels": 3, "out_channels": 1, "base_width": 4, "depth": 2}
+        >>> args["separable"] = False
+        >>> _ = torch.manual_seed(0)
+        >>> save_checkpoint(f"{tmp.name}/unet.pt", UNet(**args), kind=LOOP_KIND, model_args=args,
+        ...                 target_scale=32.0, input_size=(32, 16), params={})
+        >>> report = depthloop.export_checkpoint(f"{tmp.name}/unet.pt", f"{tmp.name}/unet.onnx")
+        >>> tmp.cleanup()
+        >>> report.frames, report.method, report.summary
+        (1, 'disparity_unet', 'exported disparity_unet at 32x16 to .../unet.onnx (...)')
+    """
     # imported here: onnx takes about a second to import, and fill / predict never need it
     from depthloop.network.export import export_onnx, load_exportable
 

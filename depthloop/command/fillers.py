@@ -38,23 +38,55 @@ def load_filler(
 ) -> Filler:
     """The filler a checkpoint holds (guided, completion or loop; ``kind`` to require one).
 
+    The paper's networks (loop, completion) run at their input size and give no confidence;
+    the learned guided filler runs at the frame's own size, and its modules are imported only
+    when a guided checkpoint is loaded.
+
     Args:
-        path: a checkpoint ``depthloop`` wrote (``torch.save`` of weights and their recipe).
+        path: a checkpoint ``depthloop`` wrote (``torch.save`` of weights and their recipe),
+            read with ``torch.load(weights_only=True)``: no code in the file runs.
         device: ``auto`` (CUDA when present), ``cpu`` or ``cuda``.
         resize: how the paper's networks resize the map to their input size (``nearest`` or
             ``linear``, mask-aware); the guided filler runs at the frame's own size.
         kind: the checkpoint kind required, or None for any of ``FILLER_KINDS``.
         runtime: runs the guided filler's network (``depthloop.fill.runtime.RUNTIMES``).
-        table: the classical fills' confidence table: calibrates a guided filler's confidence.
+        table: the classical fills' confidence table (``load_confidence_table``): calibrates a
+            guided filler's confidence.
         gated: with ``table``, the guided filler keeps the default fill's value wherever the
-            table expects it to err less.
+            table expects it to err less (a guided checkpoint only).
 
     Returns:
-        A ``Filler``: ``fill(codes, rgb, right)`` on uint16 codes (H, W) gives a
-        ``FilledFrame`` of the same size, measured pixels bit-exact.
+        A ``Filler``: ``fill(codes, rgb, right)`` on uint16 Cityscapes codes (H, W) and uint8
+        RGB views (H, W, 3) gives a ``FilledFrame`` of the same size, measured pixels
+        bit-exact, the filled ones at the network's disparity (px, 1/256 px a code).
 
     Raises:
-        DepthloopError: a missing, unreadable or wrong-kind checkpoint, or a bad option, named.
+        DepthloopError: a missing, unreadable or wrong-kind checkpoint, a bad ``resize``,
+            ``gated`` for a network that is not a guided filler or without ``table``; the
+            message names the checkpoint.
+
+    Example:
+        >>> import tempfile
+        >>> import numpy as np
+        >>> import torch
+        >>> import depthloop
+        >>> from depthloop.network.checkpoint import LOOP_KIND, save_checkpoint
+        >>> from depthloop.network.unet import UNet
+        >>> tmp = tempfile.TemporaryDirectory()
+        >>> # a random tiny loop U-Net, saved as the train stage saves one (yours: models/unet_5.pt)
+        >>> args = {"in_channels": 3, "out_channels": 1, "base_width": 4, "depth": 2}
+        >>> args["separable"] = False
+        >>> _ = torch.manual_seed(0)
+        >>> save_checkpoint(f"{tmp.name}/unet.pt", UNet(**args), kind=LOOP_KIND, model_args=args,
+        ...                 target_scale=32.0, input_size=(32, 16), params={})
+        >>> filler = depthloop.load_filler(f"{tmp.name}/unet.pt", device="cpu")
+        >>> tmp.cleanup()
+        >>> filler.name, filler.needs_rgb, filler.gives_confidence
+        ('loop', True, False)
+        >>> codes = depthloop.encode_disparity(np.full((24, 40), 3.0), valid=np.eye(24, 40) == 0)
+        >>> filled = filler.fill(codes, np.zeros((24, 40, 3), np.uint8))  # at the frame's size
+        >>> filled.disparity.shape, np.array_equal(filled.disparity[codes > 0], codes[codes > 0])
+        ((24, 40), True)
     """
     if resize not in ("nearest", "linear"):
         raise file_error(path, f"resize must be 'nearest' or 'linear', found {resize!r}")

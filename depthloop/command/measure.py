@@ -151,6 +151,24 @@ def measure_tree(
     Raises:
         DepthloopError: a bad option, a missing or unreadable view, views of different sizes,
             an output that may not be written; nothing is written.
+
+    Example:
+        >>> import tempfile
+        >>> import numpy as np
+        >>> import depthloop
+        >>> left = np.random.default_rng(0).integers(0, 256, (32, 64, 3), dtype=np.uint8)
+        >>> right = np.roll(left, -4, axis=1)  # a textured plane 4 px away
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     depthloop.write_png(f"{tmp}/left.png", left)
+        ...     depthloop.write_png(f"{tmp}/right.png", right)
+        ...     report = depthloop.measure_tree(
+        ...         f"{tmp}/left.png", f"{tmp}/right.png", f"{tmp}/disp.pfm", max_disparity=16
+        ...     )
+        ...     disparity = depthloop.read_pfm(f"{tmp}/disp.pfm")
+        >>> report.frames, report.method  # matched with sgbm, then filled with the default
+        (1, 'stereo_background')
+        >>> disparity.shape, bool(np.isfinite(disparity).all()), float(np.median(disparity))
+        ((32, 64), True, 4.0)
     """
     left, output = Path(left), Path(output)
     right_view, raw_path, confidence_path, depth_path, calibration_path = (

@@ -33,8 +33,57 @@ def predict_tree(
     overwrite: bool = False,
     device: str = "auto",
 ) -> Report:
-    """Predict disparity from the left RGB image of one PNG or of every frame of a Cityscapes
-    tree with a loop checkpoint, written at each image's resolution, as ``depthloop predict``."""
+    """Predict disparity from left RGB images with a loop checkpoint, as ``depthloop predict``.
+
+    The network runs on one PNG or on the left image of every frame of a Cityscapes tree; each
+    prediction is written at its image's own resolution, with the command's guards and
+    atomic output.
+
+    Args:
+        input: an 8-bit RGB PNG, or a Cityscapes root (``leftImg8bit/``).
+        output: the PNG to write for one image (``.png``), or a root receiving the tree's
+            predictions in Cityscapes layout; uint16 Cityscapes codes (H, W) of the image's
+            size, ``d = (p - 1) / 256`` px.
+        loop_model: a loop checkpoint (``models/unet_K.pt``, the paper's disparity U-Net).
+        splits: the tree's splits to predict (default: every folder in ``leftImg8bit/``).
+        shard: ``"I/N"``: only shard I of N of the tree (frames I, I+N, ... in sorted order).
+        cluster: the address of a Dask scheduler to run the tree on (``tcp://host:8786``).
+        overwrite: replace an existing ``output`` that depthloop wrote.
+        device: ``auto`` (CUDA when present), ``cpu`` or ``cuda``.
+
+    Returns:
+        The ``Report``: ``frames`` predicted, ``method`` ``"loop"``, ``output``, and its
+        ``summary`` line.
+
+    Raises:
+        DepthloopError: a bad option, an input that is neither a PNG nor a tree, an output
+            that exists (without ``overwrite``) or has the wrong suffix, ``shard`` or
+            ``cluster`` for one file, a missing or wrong-kind checkpoint, or an unreadable
+            image; the message names the file and the fix.
+
+    Example:
+        >>> import tempfile
+        >>> import numpy as np
+        >>> import torch
+        >>> import depthloop
+        >>> from depthloop.network.checkpoint import LOOP_KIND, save_checkpoint
+        >>> from depthloop.network.unet import UNet
+        >>> tmp = tempfile.TemporaryDirectory()
+        >>> # a random tiny loop U-Net, saved as the train stage saves one (yours: models/unet_5.pt)
+        >>> args = {"in_channels": 3, "out_channels": 1, "base_width": 4, "depth": 2}
+        >>> args["separable"] = False
+        >>> _ = torch.manual_seed(0)
+        >>> save_checkpoint(f"{tmp.name}/unet.pt", UNet(**args), kind=LOOP_KIND, model_args=args,
+        ...                 target_scale=32.0, input_size=(32, 16), params={})
+        >>> left = f"{tmp.name}/frame_leftImg8bit.png"
+        >>> depthloop.write_png(left, np.zeros((24, 40, 3), np.uint8))
+        >>> report = depthloop.predict_tree(left, f"{tmp.name}/pred.png", f"{tmp.name}/unet.pt",
+        ...                                 device="cpu")
+        >>> predicted = depthloop.read_disparity(f"{tmp.name}/pred.png")
+        >>> tmp.cleanup()
+        >>> report.frames, report.method, predicted.dtype, predicted.shape  # the image's size
+        (1, 'loop', dtype('uint16'), (24, 40))
+    """
     input, output, loop_model = Path(input), Path(output), Path(loop_model)
     check_shared_arguments(splits, shard, device, overwrite)
     check_input(input, "an RGB PNG", layouts=False)

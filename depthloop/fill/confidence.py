@@ -232,7 +232,48 @@ class ConfidenceTable:
 
 
 def load_confidence_table(path: str | Path) -> ConfidenceTable:
-    """The table ``calibrate_confidence`` wrote to ``path`` (JSON), checked."""
+    """The table ``calibrate_confidence`` wrote to ``path`` (JSON), checked.
+
+    The table holds each classical fill's expected absolute error (px) at a hole pixel, by
+    bins of the pixel's ``gap`` (two-sided) or ``distance`` (one-sided) and ``spread`` (the
+    module's docstring says why these), and its MAE at the calibration frames' hidden
+    measurements (``hidden_mae``), the reference of a tree's level (``tree_level``).
+
+    Args:
+        path: the JSON file (the pipeline's ``models/confidence.json``), of version
+            ``TABLE_VERSION``: ``distance_edges``, ``gap_edges``, ``spread_edges`` (inner bin
+            edges, px, rising) and per fill ``two_sided``, ``one_sided`` (px per bin),
+            ``remeasured``, ``nearby_surface`` and ``hidden_mae`` (px, or null).
+
+    Returns:
+        The ``ConfidenceTable``: ``bins``, ``fills`` (a ``FillTable`` per fill, by name) and
+        ``level`` 1 (as fitted on the calibration frames); ``at_level(level)`` states its
+        errors at a tree's level, ``expected_error`` gives float32 px per pixel.
+
+    Raises:
+        DepthloopError: the file is missing, not JSON, of another version (an older table is
+            refused), lacks an entry or holds a bad one, or a fill's bins do not match the
+            edges; the message names the file and says to rerun ``calibrate_confidence``.
+
+    Example:
+        >>> import json
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import numpy as np
+        >>> import depthloop
+        >>> entry = {"two_sided": [[1.5]], "one_sided": [[3.0]], "remeasured": None,
+        ...          "nearby_surface": None, "hidden_mae": 0.5}  # px, one bin each
+        >>> data = {"version": 4, "distance_edges": [], "gap_edges": [], "spread_edges": [],
+        ...         "fills": {"background": entry}}
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     _ = Path(tmp, "confidence.json").write_text(json.dumps(data))
+        ...     table = depthloop.load_confidence_table(Path(tmp, "confidence.json"))
+        >>> sorted(table.fills), table.level, table.at_level(2.0).level
+        (['background'], 1.0, 2.0)
+        >>> codes = np.array([[257, 0, 513]], np.uint16)  # a hole between two measurements
+        >>> depthloop.classical_filler("background", table).fill(codes).confidence
+        array([[1. , 0.4, 1. ]], dtype=float32)
+    """
     path = Path(path)
     fix = "run dvc repro calibrate_confidence (or pass the table it writes)"
     try:

@@ -253,8 +253,51 @@ def _confident_classical(name: str, table: ConfidenceTable) -> Callable[..., Fil
 
 
 def classical_filler(name: str, confidence_table: ConfidenceTable | None = None) -> Filler:
-    """A classical fill by name (``CLASSICAL_FILLS``), on codes; with ``confidence_table``
-    (which holds ``name``) it gives its confidence too."""
+    """A classical fill by name (``CLASSICAL_FILLS``), on codes, as a ``Filler``.
+
+    The fills of the map alone read only the codes; ``weighted_median`` reads the left view
+    too; ``stereo_background`` (``depthloop fill``'s default) reads both views: it matches the
+    left-border band again from the right view, then fills every other hole from the farther
+    of its row neighbours, checking each choice against the right view. A pair whose views
+    disagree (swapped, another frame's: ``views_disagree``) is filled from the map alone with
+    the ``background`` fill, and the ``FilledFrame``'s ``notes`` say why.
+
+    Args:
+        name: one of ``CLASSICAL_FILLS``: the map alone (``nearest``, ``inpaint_telea``,
+            ``inpaint_ns``, ``ip_basic``, ``background``, ``background_columns``,
+            ``row_interpolation``), the left view (``weighted_median``) or both views
+            (``stereo_background``).
+        confidence_table: a ``ConfidenceTable`` (``load_confidence_table``) holding ``name``:
+            the filler then gives its confidence too, ``1 / (1 + b)`` per pixel with ``b`` the
+            table's expected absolute error (px) at each hole, 1 at measured pixels.
+
+    Returns:
+        A ``Filler``: ``fill(codes, rgb, right)`` on uint16 Cityscapes codes (H, W), 0 a hole,
+        and uint8 RGB views (H, W, 3) where it reads them (``needs_rgb``, ``needs_right``)
+        gives a ``FilledFrame`` of the same size: every measured pixel bit-exact, the holes
+        filled, and with a table a float32 (H, W) ``confidence`` in (0, 1].
+
+    Raises:
+        DepthloopError: ``name`` is not a classical fill. (``fill`` raises it too, for codes
+            that are not uint16 (H, W), a map with no measured pixel, a view it needs that is
+            missing, or views of another size.)
+
+    Example:
+        >>> import numpy as np
+        >>> import depthloop
+        >>> rng = np.random.default_rng(0)
+        >>> left = rng.integers(0, 256, (32, 48, 3), dtype=np.uint8)  # a textured plane...
+        >>> right = np.roll(left, -2, axis=1)  # ...2 px away: right column x - 2 is left's x
+        >>> codes = depthloop.encode_disparity(np.full((32, 48), 2.0), rng.random((32, 48)) < 0.5)
+        >>> default = depthloop.classical_filler("stereo_background")
+        >>> filled = default.fill(codes, left, right)
+        >>> bool((filled.disparity > 0).all()), filled.confidence, filled.notes
+        (True, None, ())
+        >>> np.array_equal(filled.disparity[codes > 0], codes[codes > 0])  # measured: bit-exact
+        True
+        >>> len(default.fill(codes, right, left).notes)  # views swapped: from the map alone
+        1
+    """
     if name not in CLASSICAL_FILLS:
         raise DepthloopError(f"no classical fill {name!r}; choose one of {CLASSICAL_FILLS}")
     if confidence_table is not None:

@@ -107,12 +107,55 @@ def hidden_mae(name: str, frames: Iterable[LevelFrame]) -> tuple[float, int, int
 
 
 def tree_level(table: ConfidenceTable, name: str, frames: Iterable[LevelFrame]) -> Level | None:
-    """The level of the tree ``frames`` come from (``sampled`` ones: the caller picks them) for
-    the classical fill ``name`` of ``table``: its hidden MAE there over the table's; None where
-    the table holds no hidden MAE for the fill (nothing to measure the level against).
+    """The level of the tree ``frames`` come from, for the classical fill ``name`` of ``table``.
+
+    The level is the fill's MAE at the frames' measured pixels hidden in their own kinds of
+    hole (``hide_like_kinds``; the i-th frame drawn with ``level_rng(i)``), over the table's
+    ``hidden_mae`` at the calibration frames; ``table.at_level(level.level)`` states the
+    table's errors at it (the module's docstring says why this carries over). Nothing in it
+    is fitted.
+
+    Args:
+        table: a ``ConfidenceTable`` (``load_confidence_table``) holding ``name``.
+        name: one of the table's classical fills.
+        frames: the tree's frames to measure on (the caller picks them: ``sampled``, at most
+            ``LEVEL_FRAMES`` spread evenly), each ``(disparity, valid, left, right)``:
+            float32 (H, W) px with 0 at holes, bool (H, W), uint8 (H, W, 3) RGB, and the
+            right view uint8 (H, W, 3) or None (a stereo fill needs it).
+
+    Returns:
+        The ``Level``: ``level`` (> 1: the tree's holes are harder than the calibration
+        frames'), ``hidden_mae`` (px), the hidden ``pixels`` and the ``frames`` it was
+        measured on; None where the table holds no hidden MAE > 0 for the fill (nothing to
+        measure the level against).
 
     Raises:
-        LevelNotMeasured: fewer than ``MIN_LEVEL_PIXELS`` measured pixels were hidden.
+        LevelNotMeasured: a ``DepthloopError``: fewer than ``MIN_LEVEL_PIXELS`` measured
+            pixels were hidden (the mean of fewer errors is decided by the few pixels drawn).
+        KeyError: ``name`` is not a fill of ``table``.
+
+    Example:
+        >>> import json
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import numpy as np
+        >>> import depthloop
+        >>> entry = {"two_sided": [[1.0]], "one_sided": [[1.0]], "remeasured": None,
+        ...          "nearby_surface": None, "hidden_mae": 0.5}  # px at the calibration frames
+        >>> data = {"version": 4, "distance_edges": [], "gap_edges": [], "spread_edges": [],
+        ...         "fills": {"background": entry}}
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     _ = Path(tmp, "confidence.json").write_text(json.dumps(data))
+        ...     table = depthloop.load_confidence_table(Path(tmp, "confidence.json"))
+        >>> rng = np.random.default_rng(0)
+        >>> ys, xs = np.mgrid[0:32, 0:48]
+        >>> valid = rng.random((32, 48)) > 0.3
+        >>> disparity = np.where(valid, 4.0 + 0.05 * xs + 0.02 * ys, 0).astype(np.float32)
+        >>> frames = [(disparity, valid, np.zeros((32, 48, 3), np.uint8), None)]
+        >>> level = depthloop.tree_level(table, "background", frames)
+        >>> print(level.describe("background"))
+        confidence level 1.21: the background fill errs 0.607 px at 579 measured pixels of 1
+        frame(s) hidden like their holes, 0.5 px at the table's calibration frames
     """
     reference = table.fills[name].hidden_mae
     if reference is None or not reference > 0:

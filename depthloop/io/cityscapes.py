@@ -79,7 +79,34 @@ def frame_path(root: str | Path, kind: str, frame: Frame) -> Path:
 
 @dataclass(frozen=True)
 class Camera:
-    """The rectified rig: baseline in metres, intrinsics in pixels."""
+    """The rectified rig: baseline in metres, intrinsics in pixels.
+
+    Depth is ``baseline * fx / d`` m for a disparity ``d`` px. ``from_json`` reads a
+    Cityscapes ``*_camera.json`` (raising ``DepthloopError`` for a missing file, a file that is
+    not JSON, a missing key, a value that is not a number, or a baseline or focal length that is
+    not finite and > 0); ``to_dict`` gives that file's content.
+
+    Attributes:
+        baseline: distance between the two cameras, m (``extrinsic.baseline``).
+        fx: horizontal focal length, px (``intrinsic.fx``).
+        fy: vertical focal length, px (``intrinsic.fy``).
+        u0: principal point's column, px (``intrinsic.u0``).
+        v0: principal point's row, px (``intrinsic.v0``).
+
+    Example:
+        >>> import json
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import depthloop
+        >>> camera = depthloop.Camera(baseline=0.2, fx=2000.0, fy=2000.0, u0=1024.0, v0=512.0)
+        >>> camera.baseline * camera.fx / 10.0  # depth in m at a disparity of 10 px
+        40.0
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     path = Path(tmp, "frame_camera.json")
+        ...     _ = path.write_text(json.dumps(camera.to_dict()))
+        ...     depthloop.Camera.from_json(path) == camera
+        True
+    """
 
     baseline: float
     fx: float
@@ -150,7 +177,33 @@ class Camera:
 
 
 def encode_disparity(disparity: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
-    """Encode disparity in pixels as Cityscapes uint16; holes (``~valid``, NaN, d < 0) get 0."""
+    """Encode disparity in pixels as Cityscapes uint16 codes, 0 at holes.
+
+    Each value becomes ``p = round(256 d + 1)`` (rounded in float64: in float32, ``256 d + 1``
+    rounds to other codes at some ties), clipped to [0, 65535]: a disparity above
+    65534 / 256 px (about 255.99, inf included) gets the top code 65535.
+
+    Args:
+        disparity: float array of any shape, usually (H, W), or a scalar: disparity in px.
+        valid: optional bool array of the same shape; where False the code is 0 (a hole).
+
+    Returns:
+        uint16 codes of the same shape (a NumPy scalar for a scalar): 0 where ``valid`` is
+        False, where ``disparity`` is NaN or -inf, and where it is negative enough to round
+        below code 1 (``d <= -1/512`` px; a ``d`` just below 0 gets code 1, 0 px).
+
+    Raises:
+        Nothing of its own: every float value encodes (out-of-range ones clipped).
+
+    Example:
+        >>> import numpy as np
+        >>> import depthloop
+        >>> depthloop.encode_disparity(np.array([[1.0, 2.5], [np.nan, -1.0]]))
+        array([[257, 641],
+               [  0,   0]], dtype=uint16)
+        >>> depthloop.encode_disparity(np.array([1.0, 2.0]), valid=np.array([True, False]))
+        array([257,   0], dtype=uint16)
+    """
     # in float64 (in float32, d * 256 + 1 rounds to other codes at some ties), in place in one
     # copy: about half the time of a temporary per step at 2048x1024
     d = np.array(disparity, dtype=np.float64)
@@ -166,7 +219,30 @@ def encode_disparity(disparity: np.ndarray, valid: np.ndarray | None = None) -> 
 
 
 def decode_disparity(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Decode Cityscapes uint16 into (disparity px as float32 with 0 at holes, valid mask)."""
+    """Decode Cityscapes uint16 codes into disparity in px and a validity mask.
+
+    Code ``p = 0`` is a hole, any other code is a measurement ``d = (p - 1) / 256`` px: code 1
+    is a measured 0 px, which only ``valid`` tells from a hole.
+
+    Args:
+        codes: uint16 array of any shape, usually (H, W): Cityscapes disparity codes.
+
+    Returns:
+        ``(disparity, valid)``, both of the shape of ``codes``: ``disparity`` float32 px, 0 at
+        holes; ``valid`` bool, True where the code is not 0.
+
+    Raises:
+        Nothing of its own: every uint16 code decodes.
+
+    Example:
+        >>> import numpy as np
+        >>> import depthloop
+        >>> disparity, valid = depthloop.decode_disparity(np.array([[0, 1, 257, 641]], np.uint16))
+        >>> disparity
+        array([[0. , 0. , 1. , 2.5]], dtype=float32)
+        >>> valid
+        array([[False,  True,  True,  True]])
+    """
     valid = codes > 0
     # in place in one float32 copy (a temporary per step costs several times as long); the
     # holes' (0 - 1) / 256 < 0 is raised to 0, every measured code gives d >= 0
@@ -309,7 +385,34 @@ def read_png(path: str | Path) -> np.ndarray:
 
 
 def read_rgb(path: str | Path) -> np.ndarray:
-    """Read an 8-bit colour PNG as RGB uint8 (H, W, 3)."""
+    """Read an 8-bit colour PNG as an RGB image.
+
+    The file is read by Python and decoded from its bytes (any file name works), after its
+    signature, its chunks' CRCs and a size that fits memory (at most 2**27 pixels) are checked.
+
+    Args:
+        path: an 8-bit RGB or RGBA PNG file (e.g. ``*_leftImg8bit.png``).
+
+    Returns:
+        uint8 (H, W, 3) in RGB channel order (not OpenCV's BGR); an alpha channel is dropped.
+
+    Raises:
+        DepthloopError: the file is missing, a folder, not a regular file (a pipe), unreadable,
+            not a PNG, damaged or truncated, too large, undecodable, or not 8-bit with 3 or 4
+            channels (a grey or 16-bit PNG); the message names the file and the fix.
+
+    Example:
+        >>> import tempfile
+        >>> import numpy as np
+        >>> import depthloop
+        >>> rgb = np.zeros((2, 3, 3), np.uint8)
+        >>> rgb[..., 0] = 255  # red
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     depthloop.write_png(f"{tmp}/frame_leftImg8bit.png", rgb)
+        ...     read = depthloop.read_rgb(f"{tmp}/frame_leftImg8bit.png")
+        >>> read.dtype, read.shape, read[0, 0].tolist()
+        (dtype('uint8'), (2, 3, 3), [255, 0, 0])
+    """
     path = Path(path)
     image = _imread(path)
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] not in (3, 4):
@@ -322,7 +425,33 @@ def read_rgb(path: str | Path) -> np.ndarray:
 
 
 def read_disparity(path: str | Path) -> np.ndarray:
-    """Read a Cityscapes disparity PNG as uint16 codes (H, W)."""
+    """Read a Cityscapes disparity PNG as uint16 codes.
+
+    The PNG is checked as ``read_rgb`` checks one (signature, chunks' CRCs, size).
+
+    Args:
+        path: a 16-bit single-channel PNG file (e.g. ``*_disparity.png``).
+
+    Returns:
+        uint16 (H, W) Cityscapes codes: ``p = 0`` a hole, otherwise ``d = (p - 1) / 256`` px
+        (``decode_disparity``).
+
+    Raises:
+        DepthloopError: the file is missing, a folder, not a regular file, unreadable, not a
+            PNG, damaged or truncated, too large or undecodable, or not uint16 with one channel
+            (an 8-bit picture of a map); the message names the file and the fix.
+
+    Example:
+        >>> import tempfile
+        >>> import numpy as np
+        >>> import depthloop
+        >>> codes = np.array([[0, 257], [513, 0]], np.uint16)  # holes, 1 px and 2 px
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     depthloop.write_png(f"{tmp}/frame_disparity.png", codes)
+        ...     read = depthloop.read_disparity(f"{tmp}/frame_disparity.png")
+        >>> read.dtype, read.shape, np.array_equal(read, codes)
+        (dtype('uint16'), (2, 2), True)
+    """
     path = Path(path)
     image = _imread(path)
     if image.dtype != np.uint16 or image.ndim != 2:
@@ -348,8 +477,36 @@ def encode_png(image: np.ndarray, compression: int | None = None) -> bytes:
 
 
 def write_png(path: str | Path, image: np.ndarray, compression: int | None = None) -> None:
-    """Write RGB uint8 (H, W, 3) or uint16 codes (H, W) as PNG, creating folders
-    (``compression``: as ``encode_png``)."""
+    """Write an RGB image or a map of uint16 codes as a PNG file, creating its folders.
+
+    The bytes are those ``cv2.imwrite`` writes, written by Python (any file name works).
+
+    Args:
+        path: the PNG file to write; missing folders above it are created.
+        image: uint8 (H, W, 3) RGB (converted to the file's BGR order here), or uint16 (H, W)
+            Cityscapes codes (``encode_disparity``); no other dtype is checked for (OpenCV writes
+            an other depth as 8 bits), so give only these.
+        compression: zlib's level 0-9 (smaller files, slower writes), or None for OpenCV's
+            default (as ``encode_png``).
+
+    Returns:
+        None.
+
+    Raises:
+        ValueError: OpenCV could not encode the image as PNG.
+        cv2.error: OpenCV refused the image's shape (e.g. two channels).
+        OSError: the file could not be written (a full disk); the error names ``path``.
+
+    Example:
+        >>> import tempfile
+        >>> import numpy as np
+        >>> import depthloop
+        >>> codes = depthloop.encode_disparity(np.full((4, 6), 2.5))
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     depthloop.write_png(f"{tmp}/out/frame_disparity.png", codes)
+        ...     depthloop.read_disparity(f"{tmp}/out/frame_disparity.png")[0, :2]
+        array([641, 641], dtype=uint16)
+    """
     write_file(path, encode_png(image, compression))
 
 

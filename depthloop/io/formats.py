@@ -215,18 +215,37 @@ class MapFrame:
 
 
 def read_map(path: str | Path, format: str) -> MapFrame:
-    """Read a disparity map in ``format`` (``FORMATS``).
+    """Read a disparity map in ``format`` (``FORMATS``), as stored.
 
     Args:
         path: the file.
-        format: one of ``FORMAT_NAMES``.
+        format: one of ``FORMAT_NAMES``: ``cityscapes`` (uint16 PNG ``p = 256 d + 1``, 0 a
+            hole), ``kitti`` (uint16 PNG ``p = 256 d``, 0 a hole), ``pfm`` (float32 PFM, inf
+            a hole) or ``npy`` (a float ``.npy``, 0 / NaN / inf a hole); docs/formats.md.
 
     Returns:
-        The ``MapFrame``: the map as stored and its format.
+        The ``MapFrame``: ``stored``, the map (H, W) as stored in the format's encoding, its
+        ``format`` and ``path``; ``decoded()`` gives (disparity float32 px with 0 at holes,
+        valid bool), ``codes()`` the uint16 Cityscapes codes (H, W) the fills read, and
+        ``filled(codes)`` the stored map with only its holes taken from filled codes.
 
     Raises:
         DepthloopError: the file is missing or not a map of that format (the message names the
             file and the fix).
+        KeyError: ``format`` is not one of ``FORMAT_NAMES`` (``file_format`` checks a
+            user's ``--format`` first).
+
+    Example:
+        >>> import tempfile
+        >>> import numpy as np
+        >>> import depthloop
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     depthloop.write_pfm(f"{tmp}/disp0.pfm", np.array([[2.5, np.inf]], np.float32))
+        ...     frame = depthloop.read_map(f"{tmp}/disp0.pfm", "pfm")
+        >>> frame.format, frame.stored.dtype.str, frame.stored.shape
+        ('pfm', '<f4', (1, 2))
+        >>> frame.codes()  # what the fills read: Cityscapes codes, 0 at the hole
+        array([[641,   0]], dtype=uint16)
     """
     path = Path(path)
     return MapFrame(format, FORMATS[format].read(path), path)
@@ -286,18 +305,36 @@ def file_format(path: Path, format: str | None) -> str:
 
 
 def read_calibration(path: str | Path) -> StereoCalibration:
-    """Read a frame's calibration, whichever layout's it is: a Cityscapes ``*_camera.json``,
-    a Middlebury ``calib.txt`` (``key=value`` rows with ``cam0``) or a KITTI calibration file
-    (``KEY: values`` rows with ``P_rect_02`` / ``P2``).
+    """Read a frame's calibration, whichever layout's it is.
+
+    A ``.json`` file is a Cityscapes ``*_camera.json``; a file with a ``cam0=`` row is a
+    Middlebury ``calib.txt`` (``key=value`` rows: ``cam0``, ``baseline`` in mm, ``doffs``);
+    any other is a KITTI calibration file (``KEY: values`` rows with ``P_rect_02`` /
+    ``P_rect_03``, or ``P2`` / ``P3``).
 
     Args:
         path: the file.
 
     Returns:
-        The rig: focal length px, baseline m, doffs px.
+        The rig, a ``StereoCalibration``: ``focal_px`` (px), ``baseline_m`` (m), ``doffs_px``
+        (px, Middlebury's; 0 for the others) and ``source`` (the file, named in errors);
+        ``depth(disparity, has_value)`` gives metric depth ``B * f / (d + doffs)`` in m.
 
     Raises:
         DepthloopError: the file is missing or lacks what depth needs (the message names it).
+
+    Example:
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import depthloop
+        >>> # a Middlebury scene's calib.txt: cam0's f (px), doffs (px), baseline (mm)
+        >>> calib = "cam0=[1000 0 50; 0 1000 40; 0 0 1]\\ndoffs=2\\nbaseline=200\\n"
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     path = Path(tmp, "calib.txt")
+        ...     _ = path.write_text(calib)
+        ...     rig = depthloop.read_calibration(path)
+        >>> rig.focal_px, rig.baseline_m, rig.doffs_px
+        (1000.0, 0.2, 2.0)
     """
     path = Path(path)
     if path.suffix.lower() == ".json":

@@ -68,17 +68,32 @@ def cityscapes_to_kitti(codes: np.ndarray) -> np.ndarray:
 
 
 def read_kitti_disparity(path: str | Path) -> np.ndarray:
-    """Read a KITTI disparity PNG.
+    """Read a KITTI disparity PNG as KITTI's uint16 codes.
+
+    KITTI stores ``p = 256 d`` (its devkit's ``disp_read.m``), Cityscapes ``256 d + 1``: the same
+    1/256 px step, one code apart; ``read_map(path, "kitti").codes()`` gives the Cityscapes
+    codes the fills read.
 
     Args:
-        path: the PNG file.
+        path: the PNG file: single-channel uint16 (KITTI's ``disp_occ_0/`` or ``disp_noc_0/``).
 
     Returns:
         uint16 codes (H, W): 0 a hole, else ``d = p / 256`` px.
 
     Raises:
-        DepthloopError: the file is missing, damaged, 8-bit, or has several channels; the
-            message names the file and the fix.
+        DepthloopError: the file is missing, not a PNG, damaged, 8-bit, or has several channels
+            (a coloured picture of a map); the message names the file and the fix.
+
+    Example:
+        >>> import tempfile
+        >>> import numpy as np
+        >>> import depthloop
+        >>> codes = np.array([[0, 256, 640]], np.uint16)  # a hole, 1 px and 2.5 px
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     depthloop.write_png(f"{tmp}/000000_10.png", codes)
+        ...     read = depthloop.read_kitti_disparity(f"{tmp}/000000_10.png")
+        >>> read.dtype, read.tolist()
+        (dtype('uint16'), [[0, 256, 640]])
     """
     path = Path(path)
     image = read_png(path)

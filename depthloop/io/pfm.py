@@ -72,18 +72,34 @@ def _header(path: Path, data: bytes) -> tuple[int, int, float, int]:
 
 
 def read_pfm(path: str | Path) -> np.ndarray:
-    """Read a one-channel PFM map as stored.
+    """Read a one-channel PFM map as stored (Middlebury's and ETH3D's disparity maps).
+
+    The scale's magnitude is not applied (Middlebury's own reader ignores it); the values are
+    kept in the file's byte order, so writing what was read gives the same bytes per pixel.
 
     Args:
-        path: the ``.pfm`` file.
+        path: the ``.pfm`` file (header ``Pf``, ``WIDTH HEIGHT``, scale; rows bottom to top).
 
     Returns:
-        float32 (H, W), top row first, in the file's byte order (``<f4`` where the scale is
-        negative, ``>f4`` where positive); inf, NaN and negative values are holes.
+        float32 (H, W) disparity in px, top row first, in the file's byte order (``<f4``
+        where the scale is negative, ``>f4`` where positive); inf, NaN and negative values are
+        holes (Middlebury's hole is inf).
 
     Raises:
-        DepthloopError: the file is missing, its header is broken or names three channels, or
-            its size does not match its data; the message names the file.
+        DepthloopError: the file is missing, a folder or unreadable, its header is broken or
+            names three channels (``PF``, a colour image), or its size does not match its
+            data; the message names the file.
+
+    Example:
+        >>> import tempfile
+        >>> import numpy as np
+        >>> import depthloop
+        >>> values = np.array([[1.5, np.inf], [0.25, 3.0]], np.float32)  # inf: a hole
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     depthloop.write_pfm(f"{tmp}/disp0.pfm", values)
+        ...     read = depthloop.read_pfm(f"{tmp}/disp0.pfm")
+        >>> read.dtype.str, read.shape, read[0].tolist()
+        ('<f4', (2, 2), [1.5, inf])
     """
     path = Path(path)
     try:
@@ -129,7 +145,31 @@ def encode_pfm(values: np.ndarray) -> bytes:
 
 
 def write_pfm(path: str | Path, values: np.ndarray) -> None:
-    """Write ``values`` (float32 (H, W)) as a PFM file (``encode_pfm``), creating folders."""
+    """Write a one-channel float32 map as a PFM file, creating its folders.
+
+    Args:
+        path: the ``.pfm`` file to write; missing folders above it are created.
+        values: float32 (H, W) disparity in px, top row first, inf at holes (Middlebury's);
+            its byte order (``<f4`` or ``>f4``) is kept, the scale written as -1
+            (little-endian) or 1 (big-endian), the rows bottom to top (``encode_pfm``).
+
+    Returns:
+        None.
+
+    Raises:
+        ValueError: ``values`` is not float32 (H, W).
+        OSError: the file could not be written.
+
+    Example:
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> import numpy as np
+        >>> import depthloop
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     depthloop.write_pfm(f"{tmp}/scene/disp0.pfm", np.ones((1, 2), "<f4"))
+        ...     Path(tmp, "scene", "disp0.pfm").read_bytes()[:12]  # the header
+        b'Pf\\n2 1\\n-1.0\\n'
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(encode_pfm(values))
