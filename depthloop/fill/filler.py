@@ -53,7 +53,15 @@ FALLBACK_FILL = "background"
 
 @dataclass(frozen=True)
 class FilledFrame:
-    """A filled disparity map and, where the filler gives one, its per-pixel confidence."""
+    """A filled disparity map and, where the filler gives one, its per-pixel confidence.
+
+    Example:
+        >>> import numpy as np
+        >>> import depthloop
+        >>> codes = np.array([[257, 0, 513]], np.uint16)  # 1 px, a hole, 2 px
+        >>> depthloop.classical_filler("background").fill(codes)  # the farther neighbour's
+        FilledFrame(disparity=array([[257, 257, 513]], dtype=uint16), confidence=None, notes=())
+    """
 
     disparity: np.ndarray  # uint16 codes (H, W); measured pixels exactly as in the input
     # float32 (H, W) in (0, 1]: 1 / (1 + b), b the expected |error| in px; 1 at measured pixels
