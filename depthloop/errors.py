@@ -17,9 +17,10 @@ SIGNAL_EXIT_BASE = 128  # a shell reports death by signal N as 128 + N: 130 for 
 class DepthloopError(Exception):
     """A problem with the user's input, files or params; the message names the file and the fix.
 
-    Every public function raises it for bad input, as ``<file>: <problem>; <fix>`` where a file
-    is at fault; the command prints it as ``depthloop: error: ...`` and exits with
-    ``exit_code`` (2, as argparse does for bad usage; an incomplete run: 1).
+    The public functions raise it for input, files or options a user can fix, as
+    ``<file>: <problem>; <fix>`` where a file is at fault; the command prints it as
+    ``depthloop: error: ...`` and exits with ``exit_code`` (2, as argparse does for bad usage;
+    an incomplete run: 1).
 
     Example:
         >>> import tempfile

@@ -57,8 +57,8 @@ def load_filler(
 
     Returns:
         A ``Filler``: ``fill(codes, rgb, right)`` on uint16 Cityscapes codes (H, W) and uint8
-        RGB views (H, W, 3) gives a ``FilledFrame`` of the same size, measured pixels
-        bit-exact, the filled ones at the network's disparity (px, 1/256 px a code).
+        RGB views (H, W, 3) gives a ``FilledFrame`` of the same size: measured pixels
+        bit-exact, holes from the network's prediction.
 
     Raises:
         DepthloopError: a missing, unreadable or wrong-kind checkpoint, a bad ``resize``,

@@ -41,9 +41,9 @@ def predict_tree(
 
     Args:
         input: an 8-bit RGB PNG, or a Cityscapes root (``leftImg8bit/``).
-        output: the PNG to write for one image (``.png``), or a root receiving the tree's
-            predictions in Cityscapes layout; uint16 Cityscapes codes (H, W) of the image's
-            size, ``d = (p - 1) / 256`` px.
+        output: the PNG to write for one image (``.png``), or a root receiving a tree's
+            predictions as ``disparity/SPLIT/CITY/STEM_disparity.png``; each map is uint16
+            Cityscapes codes (H, W) of its image's size, ``d = (p - 1) / 256`` px.
         loop_model: a loop checkpoint (``models/unet_K.pt``, the paper's disparity U-Net).
         splits: the tree's splits to predict (default: every folder in ``leftImg8bit/``).
         shard: ``"I/N"``: only shard I of N of the tree (frames I, I+N, ... in sorted order).
