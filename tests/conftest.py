@@ -15,7 +15,7 @@ from tests.helpers import write_tiny_tree
 # longest first so that no long one starts last: the xdist groups (tests sharing a fixture of
 # module or session scope) in this order, then these long tests, then the rest as collected
 # (tests/e2e before tests/unit). Only the order changes: every test still runs.
-FIRST_GROUPS = ("reproduced", "reliability_runs", "cluster_round3", "cluster")
+FIRST_GROUPS = ("reproduced", "interrupted_repro", "cluster_faults", "cluster")
 FIRST_TESTS = (
     "test_tools.py::test_speed_times_every_row_at_a_tiny_size",
     "test_distributed.py::",

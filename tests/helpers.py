@@ -458,3 +458,157 @@ def snapshot(root: Path) -> dict[str, str]:
         else:
             entries[key] = hashlib.sha256(path.read_bytes()).hexdigest()
     return entries
+
+
+# ------------------------------------ the user's folder of the command's end-to-end cases
+
+MODEL_SIZE = (32, 16)
+MODEL_ARGS = {"in_channels": 2, "out_channels": 1, "base_width": 4, "depth": 2, "separable": False}
+# a case that runs this long is hung: ForkedRun fails it
+CASE_TIMEOUT_S = 60
+FIRST = Frame("test", "city1", 0, 0)
+INPUT = "is, holds or lies inside the input"  # the guards' words for an output over an input
+BAD_NAME = os.fsdecode(b"bad\xffname")  # a file name that is not UTF-8
+
+
+def save_tiny_model(path: Path, kind: str, args: dict) -> Path:
+    """A tiny U-Net (seed 0) of ``kind`` whose output sits around 6 px, saved as its stage
+    saves one (a completion model of 5 input channels as one with RGB)."""
+    import torch
+
+    from depthloop.network.unet import UNet
+
+    torch.manual_seed(0)
+    model = UNet(**args).eval()
+    with torch.no_grad():
+        output_bias(model).fill_(0.2)  # about 6 px: holes get a positive value
+    save_tiny_checkpoint(path, model, kind, args, MODEL_SIZE, 32.0)
+    if args["in_channels"] == 5:  # completion with RGB: what the stage stores for use_rgb
+        raw = torch.load(path, weights_only=True)
+        raw["extra"]["use_rgb"] = True
+        torch.save(raw, path)
+    return path
+
+
+def write_user_folder(root: Path) -> Path:
+    """The user's folder of the command's cases (the ``work`` fixture): a tree without right
+    views, checkpoints (completion, completion with RGB, loop, guided), the confidence table
+    at models/confidence.json and a user's notes; every case snapshots it."""
+    from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND
+
+    write_tiny_tree(root / "cityscapes", {"val": 2, "test": 2}, with_right=False)
+    models = root / "models"
+    save_tiny_model(models / "completion.pt", COMPLETION_KIND, MODEL_ARGS)
+    save_tiny_model(models / "completion_rgb.pt", COMPLETION_KIND, MODEL_ARGS | {"in_channels": 5})
+    save_tiny_model(models / "unet.pt", LOOP_KIND, MODEL_ARGS | {"in_channels": 3})
+    tiny_guided_checkpoint(models / "guided.pt")
+    tiny_confidence_table(models / "confidence.json")  # calibrates the guided confidence
+    (root / "notes.txt").write_text("a user's own notes\n")
+    return root
+
+
+def tree(work: Path) -> Path:
+    return work / "cityscapes"
+
+
+def model(work: Path, name: str = "completion") -> Path:
+    return work / "models" / f"{name}.pt"
+
+
+def guided(work: Path) -> list:
+    return ["--model", model(work, "guided")]
+
+
+def one_disparity(work: Path) -> Path:
+    return frame_path(tree(work), "disparity", FIRST)
+
+
+def one_frame(work: Path) -> list:
+    """A single disparity map and its RGB image (the guided filler reads both)."""
+    return [one_disparity(work), "--rgb", frame_path(tree(work), "leftImg8bit", FIRST)]
+
+
+def temporaries(folder: Path) -> list[str]:
+    """The names of the temporaries in ``folder``."""
+    from depthloop.io.temporaries import TMP_PREFIX
+
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith(TMP_PREFIX))
+
+
+def without(entries: dict[str, str], top: str) -> dict[str, str]:
+    """``entries`` (a ``snapshot``) less ``top`` and everything under it."""
+    return {k: v for k, v in entries.items() if k != top and not k.startswith(top + os.sep)}
+
+
+def non_utf8_city(root: Path) -> Path:
+    """Rename the test split's city folder to a name that is not UTF-8; return one image."""
+    for kind in ("leftImg8bit", "disparity", "camera", "disparity_gt"):
+        folder = root / kind / "test" / "city1"
+        if folder.exists():
+            for path in folder.iterdir():
+                path.rename(path.with_name(path.name.replace("city1", BAD_NAME)))
+            folder.rename(folder.with_name(BAD_NAME))
+    return sorted((root / "leftImg8bit" / "test" / BAD_NAME).iterdir())[0]
+
+
+def forked_case(argv, cwd: Path, logs: Path, **options) -> ForkedRun:
+    """``depthloop ARGV`` (``stage``: a stage) forked from the test files' forkserver."""
+    return ForkedRun(forkserver([]), CASE_TIMEOUT_S, argv, cwd, logs, **options)
+
+
+def assert_refused(
+    result: ForkedRun, code: int, path, problem: str, prog: str = "depthloop"
+) -> None:
+    """``result`` exits ``code`` without a traceback, its last line the error naming ``path``
+    and holding ``problem``."""
+    assert result.wait() == code, result.output
+    assert "Traceback" not in result.output, result.output
+    assert result.last_line.startswith(f"{prog}: error: {shown(path)}: "), result.last_line
+    assert problem in result.last_line, result.last_line
+
+
+def refuse_case(work, tmp_path, argv, path, problem, cwd=None, code=2) -> ForkedRun:
+    """Run ``depthloop ARGV``: it must fail cleanly and leave ``work`` exactly as it was."""
+    before = snapshot(work)
+    result = forked_case(argv, cwd or work, tmp_path / "logs")
+    assert_refused(result, code, path, problem)
+    assert snapshot(work) == before
+    return result
+
+
+def stage_project(work: Path, tmp_path: Path, splits=("val", "test")) -> Path:
+    """A project folder beside ``work`` (not above it) whose params read the work tree."""
+    params = base_params()
+    params["data"] |= {"source": "cityscapes", "root": str(tree(work)), "splits": list(splits)}
+    params["prepare"] |= {"width": 32, "height": 16, "panels": 1}
+    project = tmp_path / "project"
+    project.mkdir(exist_ok=True)
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    return project
+
+
+def flags(options: dict) -> list:
+    return [item for key, value in options.items() for item in (f"--{key}", value)]
+
+
+def prepare_options(work: Path, **changes) -> dict:
+    out = work / "out"
+    return {
+        "synthetic": out / "unused",
+        "prepared": out / "prepared",
+        "gen0": out / "gen_0",
+        "panels": out / "panels",
+        "metrics": out / "prepare.json",
+    } | changes
+
+
+def stage_case(work, tmp_path, stage, options, path, problem, splits=("val", "test")):
+    """Run ``python -m stages.STAGE``: it must refuse ``path`` and leave ``work`` as it was."""
+    project = stage_project(work, tmp_path, splits)
+    (work / "results").mkdir(exist_ok=True)
+    (work / "results" / "mine.txt").write_text("keep me\n")
+    before = snapshot(work)
+    result = forked_case(flags(options), project, tmp_path / "logs", stage=stage)
+    assert_refused(result, 2, path, problem, prog=stage)
+    assert snapshot(work) == before
+    return result

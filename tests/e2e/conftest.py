@@ -1,6 +1,7 @@
 """Every test in tests/e2e/ runs the pipeline, stage processes or a cluster: marked slow here,
 by its folder, so ``python -m pytest -m "not slow"`` (or ``python -m pytest tests/unit``) skips
-them while developing."""
+them while developing. The fixtures: the reproduced shrunk project, and the user's folder the
+command's cases run in (``work``)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import run, shrunk_project
+from tests.helpers import run, shrunk_project, write_user_folder
 
 E2E = Path(__file__).resolve().parent
 
@@ -35,3 +36,10 @@ def reproduced_copy(reproduced, tmp_path) -> Path:
     copy = tmp_path / "origin"
     shutil.copytree(reproduced, copy, symlinks=True)
     return copy
+
+
+@pytest.fixture
+def work(tmp_path) -> Path:
+    """The user's folder (``write_user_folder``): a tree, checkpoints, notes; every case of the
+    command snapshots it (a module may define its own ``work``)."""
+    return write_user_folder(tmp_path / "work")

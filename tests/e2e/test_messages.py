@@ -1,5 +1,5 @@
 """What the command says when INPUT lacks something, each case in its own process (forked from
-a forkserver that imported depthloop once, as in test_no_data_loss.py: a real exit status and
+a forkserver that imported depthloop once, as in test_output_guards.py: a real exit status and
 a stderr of its own, without seconds of imports per case).
 
 Each message is ``<file>: <problem>; <fix>``: exit 2, one line, no traceback, nothing written
