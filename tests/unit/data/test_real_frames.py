@@ -90,15 +90,6 @@ def test_real_tree_is_a_measured_cityscapes_test_tree(tmp_path):
     assert np.median(np.abs(measured[both] - gt[both])) < 0.5
 
 
-def test_left_band_is_the_holes_left_of_the_first_measurement():
-    valid = np.array([[0, 0, 1, 0, 1], [0, 0, 0, 0, 0], [1, 0, 0, 0, 0]], bool)
-    assert left_band(valid).astype(int).tolist() == [
-        [1, 1, 0, 0, 0],
-        [1, 1, 1, 1, 1],
-        [0, 0, 0, 0, 0],
-    ]
-
-
 def test_calibration_table():
     errors = np.array([1.0, 2.0, 3.0, 4.0])
     scores = calibration(errors, np.array([0.5, 1.0, 1.5, 2.0]))

@@ -1,4 +1,5 @@
-"""The left-border band matched again from the right view, and the stereo_background fill."""
+"""The left-border band matched again from the right view, the measured range and search range
+it is matched in, and the stereo_background fill."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from depthloop.fill.stereo import (
     consistent_with_map,
     fill_stereo_background,
     measure_in_strips,
+    measured_range,
     remeasure_band,
     search_range,
 )
@@ -237,3 +239,11 @@ def test_maps_smaller_than_the_matchers_window_are_not_matched_again(shape):
     assert remeasured is disparity and now_valid is valid
     filled = fill_stereo_background(disparity, valid, view, view)
     np.testing.assert_array_equal(filled, fill_background(disparity, valid))
+
+
+def test_measured_range_ignores_holes():
+    disparity = np.array([[9.0, 1.5, 30.0], [2.5, 0.0, 4.0]], np.float32)
+    valid = np.array([[False, True, False], [True, False, True]])
+    low, high = measured_range(disparity, valid)
+    assert (low, high) == (1.5, 4.0) and low.dtype == np.float32
+    assert search_range(disparity, valid) == 16

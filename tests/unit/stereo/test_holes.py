@@ -1,4 +1,5 @@
-"""Hole kinds from the map alone: the band, occlusions, textureless and other holes."""
+"""Hole kinds from the map alone: the band, occlusions, textureless and other holes; the left
+band (``left_band``: holes with no measurement left of them) and its widths (``band_widths``)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from depthloop.stereo.holes import (
     OCCLUSION,
     OTHER,
     TEXTURELESS,
+    band_widths,
     grey_gradient,
     grey_gradient_at,
     grey_image,
@@ -139,3 +141,26 @@ def test_kinds_of_some_holes_are_their_kinds_in_the_whole_map(seed):
     )
     none = kinds_of_asked_holes(disparity, valid, rgb, holes, np.zeros(0, np.intp))
     assert none.shape == (0,) and none.dtype == np.uint8
+
+
+def test_left_band_is_the_holes_left_of_the_first_measurement():
+    valid = np.array([[0, 0, 1, 0, 1], [0, 0, 0, 0, 0], [1, 0, 0, 0, 0]], bool)
+    assert left_band(valid).astype(int).tolist() == [
+        [1, 1, 0, 0, 0],
+        [1, 1, 1, 1, 1],
+        [0, 0, 0, 0, 0],
+    ]
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_band_widths_give_the_left_band(seed):
+    rng = np.random.default_rng(seed)
+    height, width = rng.integers(1, 30, 2)
+    valid = rng.random((height, width)) > rng.choice([0.1, 0.5, 0.95])
+    valid[rng.integers(height)] = False  # a row without a measurement: all band
+    widths = band_widths(valid)
+    # the accumulated mask: a hole until the row's first measurement
+    np.testing.assert_array_equal(left_band(valid), ~np.maximum.accumulate(valid, axis=1))
+    for row, width_ in enumerate(widths):
+        measured = np.flatnonzero(valid[row])
+        assert width_ == (measured[0] if measured.size else width)
