@@ -254,7 +254,7 @@ def _nearest_in_empty_lines(
     frame where it is nearer than every line outside the crop; otherwise its distance bounds
     the true one, and the crop widened by the largest such distance holds every candidate.
     Lines outside then hold no pixel as near, so the transform, run in the map's own
-    orientation, breaks its ties as on the whole frame (tests/unit/fill/test_background_runs.py
+    orientation, breaks its ties as on the whole frame (tests/unit/fill/test_classical.py
     checks it against the whole frame on random masks with ties). On a 2048x1024 street frame
     whose bottom 85 rows are empty it transforms about 250 rows instead of 1024.
     """

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from depthloop.io.atomic import atomic_dir, atomic_file
-from depthloop.io.temporaries import LOCK_SUFFIX, TMP_MARKER, TMP_PREFIX, temporary_proof
+from depthloop.io.temporaries import LOCK_SUFFIX, TMP_MARKER, TMP_PREFIX, may_sweep, temporary_proof
 from tests.helpers import snapshot
 
 
@@ -172,3 +172,22 @@ def test_a_replacing_write_replaces_what_depthloop_wrote(tmp_path):
     with atomic_files([out], replace=True, marker=True) as (tmp,):
         write_png(tmp, np.full((4, 4), 7, np.uint16))
     assert (read_disparity(out) == 7).all()
+
+
+@pytest.mark.parametrize(
+    ("is_dir", "beside_lock", "proven", "empty", "swept", "why"),
+    [
+        (False, True, False, False, True, "a file beside its proven free lock: a killed writer's"),
+        (False, False, False, False, False, "a bare .tmp-NAME.XXXXXXXX.png: may be anyone's"),
+        (True, True, True, False, True, "a folder holding its proof"),
+        (True, False, True, False, True, "its proof proves it without a lock"),
+        (True, True, False, True, True, "empty beside its proven lock: killed before its marker"),
+        (True, False, False, True, False, "a user's empty .tmp-results.emptyd01/"),
+        (True, False, False, False, False, "a user's .tmp-results.mydata01/notes.txt"),
+        (True, True, False, False, False, "entries but no proof, even beside a proven free lock"),
+    ],
+)
+def test_the_sweep_removes_only_provable_temporaries(
+    is_dir, beside_lock, proven, empty, swept, why
+):
+    assert may_sweep(is_dir, beside_lock, proven, empty) == swept, why
