@@ -212,6 +212,8 @@ stages:
         - depthloop/io/atomic.py
         - depthloop/io/guards.py
         - depthloop/io/temporaries.py
+        - depthloop/data/hiding.py
+        - depthloop/stereo/holes.py
       params:  # key by key: train.num_workers changes no result, so it reruns nothing
         - train.epochs
         - train.batch_size
@@ -255,6 +257,8 @@ stages:
         - depthloop/io/atomic.py
         - depthloop/io/guards.py
         - depthloop/io/temporaries.py
+        - depthloop/data/hiding.py
+        - depthloop/stereo/holes.py
       params:
         - predict
         - train.device
@@ -337,6 +341,7 @@ stages:
       - depthloop/io/atomic.py
       - depthloop/io/guards.py
       - depthloop/io/temporaries.py
+      - depthloop/data/hiding.py
     params:
       - completion
       - loop.final
@@ -398,6 +403,8 @@ stages:
       - depthloop/io/atomic.py
       - depthloop/io/guards.py
       - depthloop/io/temporaries.py
+      - depthloop/evaluation/method_panels.py
+      - depthloop/pipeline/methods.py
     params:
       - evaluate
       - completion.timing_frames
@@ -453,6 +460,8 @@ stages:
       - depthloop/io/atomic.py
       - depthloop/io/guards.py
       - depthloop/io/temporaries.py
+      - depthloop/evaluation/method_panels.py
+      - depthloop/pipeline/methods.py
     params:
       - evaluate
       - completion.timing_frames
@@ -509,6 +518,8 @@ stages:
       - depthloop/io/atomic.py
       - depthloop/io/guards.py
       - depthloop/io/temporaries.py
+      - depthloop/evaluation/method_panels.py
+      - depthloop/pipeline/methods.py
     params:
       - evaluate
       - completion.timing_frames

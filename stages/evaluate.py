@@ -20,12 +20,10 @@ from depthloop.network.checkpoint import COMPLETION_KIND, LOOP_KIND, load_checkp
 from depthloop.params import load_params
 from depthloop.pipeline.evaluate import (
     add_stage_arguments,
-    baseline_methods,
     check_stage_arguments,
-    network_methods,
     run_stage_evaluation,
-    tree_levels,
 )
+from depthloop.pipeline.methods import baseline_methods, network_methods, tree_levels
 from depthloop.stereo.holes import has_right_views
 
 

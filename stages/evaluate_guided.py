@@ -25,10 +25,9 @@ from depthloop.params import load_params
 from depthloop.pipeline.evaluate import (
     add_stage_arguments,
     check_stage_arguments,
-    confident_methods,
     run_stage_evaluation,
-    tree_levels,
 )
+from depthloop.pipeline.methods import confident_methods, tree_levels
 from depthloop.stereo.holes import has_right_views
 
 

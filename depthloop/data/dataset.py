@@ -8,19 +8,13 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from depthloop.data.hiding import hide_donor_holes
 from depthloop.errors import file_error
 from depthloop.io.cityscapes import Frame, decode_disparity, frame_path, read_disparity, read_rgb
 from depthloop.network.encodings import completion_input, rgb_input
 
 # one frame as a dataset yields it: named tensors, and the frame's position under "index"
 Item = dict[str, torch.Tensor | int]
-
-
-def hide_donor_holes(measured: np.ndarray, donor: np.ndarray) -> np.ndarray:
-    """Measured codes with every pixel that is a hole in ``donor`` turned into a hole too."""
-    if measured.shape != donor.shape:
-        raise ValueError(f"measured {measured.shape} and donor {donor.shape} differ in size")
-    return np.where(donor > 0, measured, np.uint16(0)).astype(np.uint16)
 
 
 class FrameDataset(Dataset):

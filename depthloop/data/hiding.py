@@ -228,3 +228,10 @@ def smoothed_gradient(rgb: np.ndarray) -> np.ndarray:
     """The left view's grey gradient (``grey_gradient``) averaged over a matching window:
     what decides whether the matcher had texture at a pixel."""
     return cv2.blur(grey_gradient(rgb), (GRADIENT_WINDOW_PX, GRADIENT_WINDOW_PX))
+
+
+def hide_donor_holes(measured: np.ndarray, donor: np.ndarray) -> np.ndarray:
+    """Measured codes with every pixel that is a hole in ``donor`` turned into a hole too."""
+    if measured.shape != donor.shape:
+        raise ValueError(f"measured {measured.shape} and donor {donor.shape} differ in size")
+    return np.where(donor > 0, measured, np.uint16(0)).astype(np.uint16)

@@ -5,10 +5,11 @@ Methods, each row with its ``kind``: the classical fills (``classical``), ``loop
 paper's networks: ``paper``), and ``guided_<name>``, the guided fillers (``learned``), which
 are also scored on how their confidence ranks their errors (``sparsification``) and states them
 (``calibration``), as are the classical fills given the expected-error table of
-``calibrate_confidence`` (``depthloop.fill.confidence``). Every method
-runs as ``depthloop fill`` runs it, at the frame's resolution, so the same code scores the
-test split and the shifted camera. Two protocols, both scored by
-``depthloop.evaluation.metrics``:
+``calibrate_confidence`` (``depthloop.fill.confidence``); ``depthloop.pipeline.methods``
+builds them. Every method runs as ``depthloop fill`` runs it, at the frame's resolution, so the
+same code scores the test split and the shifted camera. Three protocols, each scored by
+``depthloop.evaluation.metrics`` (``scored_frame`` makes a frame's maps for all three,
+``score_method`` fills and scores them):
 
 - ground truth (synthetic data): each method fills the measured map; ``summarise`` of the fill
   gives the ``hole_*`` errors against ground truth on the holes. Eq. 3's target is generation K
@@ -33,7 +34,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -41,9 +42,9 @@ import torch
 from scipy.stats import spearmanr
 from tqdm import tqdm
 
-from depthloop.data.dataset import hide_donor_holes
-from depthloop.data.hiding import hide_like_kinds
+from depthloop.data.hiding import hide_donor_holes, hide_like_kinds
 from depthloop.errors import DepthloopError, file_error
+from depthloop.evaluation.method_panels import all_methods_panel, method_panel, write_panels
 from depthloop.evaluation.metrics import (
     FrameInputs,
     calibration,
@@ -52,35 +53,22 @@ from depthloop.evaluation.metrics import (
     summarise,
 )
 from depthloop.evaluation.timing import median_ms
-from depthloop.fill.confidence import ConfidenceTable, scale_from_confidence
-from depthloop.fill.filler import CLASSICAL_FILLS, Filler, classical_filler, network_filler
-from depthloop.fill.inference import predict_native
-from depthloop.fill.level import Level, sampled, tree_level
-from depthloop.fill.stereo import STEREO_FILLS
-from depthloop.io.atomic import atomic_dir, write_json, write_text
+from depthloop.fill.confidence import scale_from_confidence
+from depthloop.fill.level import Level
+from depthloop.io.atomic import write_json, write_text
 from depthloop.io.cityscapes import (
     Frame,
     decode_disparity,
-    encode_disparity,
     frame_path,
     read_disparity,
     read_frame_index,
-    read_rgb,
-    resize_disparity,
-    resize_rgb,
-    write_png,
 )
 from depthloop.io.guards import check_stage_outputs
-from depthloop.io.panels import PANEL_ENTRIES, colour_range, panel
-from depthloop.network.checkpoint import LoadedModel
+from depthloop.io.panels import PANEL_ENTRIES
 from depthloop.params import Params
-from depthloop.pipeline.scoring import SCORED_SPLIT, score_inputs
+from depthloop.pipeline.methods import Method
+from depthloop.pipeline.scoring import SCORED_SPLIT, read_scored_frame, score_inputs
 from depthloop.stereo.holes import BAND, HOLE_KINDS, RIGHT_VIEWS, has_right_views, kind_map
-
-# (measured codes, RGB, right RGB or None) -> codes
-CodesFn = Callable[[np.ndarray, np.ndarray, np.ndarray | None], np.ndarray]
-# the same inputs -> (codes, per-pixel confidence)
-ConfidentFn = Callable[[np.ndarray, np.ndarray, np.ndarray | None], tuple[np.ndarray, np.ndarray]]
 
 # the hidden protocol reports the hole errors of ``summarise`` under these names
 HIDDEN_FIELDS = {
@@ -92,127 +80,10 @@ HIDDEN_FIELDS = {
 # the protocol hiding pixels like the frame's own holes: the same fields under this prefix
 KIND_PREFIX = "kind_"
 KIND_HIDING_SEED = 7  # the kinds protocol's masks: frame i hides with default_rng([seed, i])
-# the kind of every method row: a classical fill, the paper's networks, or a learned fill of ours
-CLASSICAL, PAPER, LEARNED = "classical", "paper", "learned"
 # how far the hidden protocol can be trusted, from the methods scored by both protocols; the
 # kinds protocol's agreement has the same fields under AGREEMENT_KIND_PREFIX
 AGREEMENT_FIELDS = ("spearman_hidden_vs_hole_mae", "median_hidden_over_hole_mae")
 AGREEMENT_KIND_PREFIX = "kinds_"
-
-
-@dataclasses.dataclass(frozen=True)
-class Method:
-    """One way of filling a frame's holes, as ``evaluate`` runs, scores and times it."""
-
-    fill: CodesFn  # timed; the hidden protocol's fill, and the ground-truth one unless stored
-    kind: str = CLASSICAL  # what it is: classical, paper (the reproduction) or learned (ours)
-    output: CodesFn | None = None  # raw output, Eq. 3's P^; None: the fill itself
-    stored: Path | None = None  # a generation on disk holding the ground-truth protocol's fill
-    # (codes, per-pixel confidence) in one pass, for a filler that gives a confidence
-    confident_fill: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
-    needs_right: bool = False  # reads the right view (rightImg8bit/ of the prepared tree)
-
-
-def codes_fn(filler: Filler) -> CodesFn:
-    """The filled codes of ``filler.fill``: what a method is timed on and scored by."""
-    return lambda measured, rgb, right: filler.fill(measured, rgb, right).disparity
-
-
-def confident_fn(filler: Filler) -> ConfidentFn:
-    """(codes, confidence) of ``filler.fill``, for a filler that gives a confidence."""
-    assert filler.gives_confidence, f"{filler.name} gives no confidence"
-
-    def confident(measured, rgb, right):
-        filled = filler.fill(measured, rgb, right)
-        assert filled.confidence is not None
-        return filled.disparity, filled.confidence
-
-    return confident
-
-
-def tree_levels(
-    prepared: Path, gen0: Path, table: ConfidenceTable, right_views: bool
-) -> dict[str, Level]:
-    """The level (``depthloop.fill.level``) of each fill of ``table`` on the scored frames of
-    ``prepared`` (measured maps in ``gen0``), as ``depthloop fill`` measures it on a tree: on
-    up to ``LEVEL_FRAMES`` of them (``sampled``); the stereo fills only with ``right_views``,
-    and only the fills whose hidden MAE the table holds."""
-    frames = read_frame_index(prepared / "frames.csv", [SCORED_SPLIT])
-    chosen = [frames[index] for index in sampled(len(frames))]
-    inputs = []
-    for frame in chosen:
-        measured, rgb, right = _read_frame(prepared, gen0, frame, right_views)
-        inputs.append((*decode_disparity(measured), rgb, right))
-    names = [n for n in table.fills if right_views or n not in STEREO_FILLS]
-    levels = {name: tree_level(table, name, inputs) for name in names}
-    return {name: level for name, level in levels.items() if level is not None}
-
-
-def baseline_methods(
-    right_views: bool = True,
-    confidence_table: ConfidenceTable | None = None,
-    levels: dict[str, Level] | None = None,
-) -> dict[str, Method]:
-    """The classical fills, each judged on its own fill; those that read the right view only
-    with ``right_views``. With ``confidence_table`` the fills it holds are scored on their
-    confidence too (timed, and run by the hidden protocol, without it), each at its level of
-    ``levels`` (``tree_levels``) where given."""
-
-    def method(name: str) -> Method:
-        filler = classical_filler(name)
-        confident = None
-        if confidence_table is not None and name in confidence_table.fills:
-            table = confidence_table
-            if levels is not None and name in levels:
-                table = table.at_level(levels[name].level)
-            confident = confident_fn(classical_filler(name, table))
-        return Method(
-            fill=codes_fn(filler), confident_fill=confident, needs_right=filler.needs_right
-        )
-
-    return {
-        name: method(name)
-        for name in CLASSICAL_FILLS
-        if right_views or not classical_filler(name).needs_right
-    }
-
-
-def network_methods(
-    loop: LoadedModel, completion: LoadedModel, final: Path | None, device: torch.device
-) -> dict[str, Method]:
-    """The paper's networks, run as ``depthloop fill`` runs them (at the frame's resolution):
-    ``loop_final`` (generation K from ``final`` when given) and ``completion``."""
-
-    def output(loaded: LoadedModel) -> CodesFn:  # Eq. 3's P^: the raw network output
-        return lambda measured, rgb, _right: predict_native(loaded, measured, rgb, device)
-
-    return {
-        "loop_final": Method(
-            kind=PAPER,
-            fill=codes_fn(network_filler(loop, device)),
-            output=output(loop),
-            stored=final,
-        ),
-        "completion": Method(
-            kind=PAPER, fill=codes_fn(network_filler(completion, device)), output=output(completion)
-        ),
-    }
-
-
-def confident_methods(fillers: dict[str, Filler], kind: str = LEARNED) -> dict[str, Method]:
-    """One row per filler that gives a confidence (the learned guided fillers of
-    experiments/guided/dvc.yaml), scored on its fill and on how its confidence ranks and
-    states its errors."""
-
-    def method(filler: Filler) -> Method:
-        confident = confident_fn(filler)
-        return Method(
-            kind=kind,
-            fill=lambda measured, rgb, right: confident(measured, rgb, right)[0],
-            confident_fill=confident,
-        )
-
-    return {name: method(filler) for name, filler in fillers.items()}
 
 
 def check_measured_kept(name: str, frame: Frame, measured: np.ndarray, filled: np.ndarray) -> None:
@@ -295,25 +166,145 @@ def protocol_agreement(
     return dict(zip(names, (rho, ratio), strict=True))
 
 
-def _read_frame(
-    prepared: Path, gen0: Path, frame: Frame, right: bool
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Measured codes, RGB and (with ``right``) right RGB of one frame, checked to match in
-    size and to hold a measurement."""
-    path = frame_path(gen0, "disparity", frame)
-    measured = read_disparity(path)
-    views = ("leftImg8bit", RIGHT_VIEWS) if right else ("leftImg8bit",)
-    images = [read_rgb(frame_path(prepared, view, frame)) for view in views]
-    for image in images:
-        if image.shape[:2] != measured.shape:
-            raise file_error(
-                path,
-                f"size {measured.shape[1]}x{measured.shape[0]} does not match its RGB image "
-                f"({image.shape[1]}x{image.shape[0]})",
-            )
-    if not (measured > 0).any():
-        raise file_error(path, "has no measured pixel: no method has anything to fill from")
-    return measured, images[0], images[1] if right else None
+@dataclasses.dataclass
+class MethodRows:
+    """One method's per-frame scores under each protocol, and the |error| and confidence of
+    its scored hole pixels on each frame where it gives a confidence (``error_frames``: which)."""
+
+    truth: list[dict[str, float]] = dataclasses.field(default_factory=list)
+    hidden: list[dict[str, float]] = dataclasses.field(default_factory=list)
+    kinds: list[dict[str, float]] = dataclasses.field(default_factory=list)
+    errors: list[np.ndarray] = dataclasses.field(default_factory=list)
+    confidences: list[np.ndarray] = dataclasses.field(default_factory=list)
+    error_frames: list[int] = dataclasses.field(default_factory=list)
+
+    def scores(self, chosen: list[int], accuracy: bool) -> dict[str, float]:
+        """``method_scores`` on the frames ``chosen`` (indices); without ``accuracy`` (no
+        generation K on these frames: Eq. 3 has no target) its ``accuracy`` dropped."""
+        kept = [k for k, index in enumerate(self.error_frames) if index in chosen]
+        row = method_scores(
+            [self.truth[index] for index in chosen],
+            [self.hidden[index] for index in chosen],
+            [self.errors[k] for k in kept],
+            [self.confidences[k] for k in kept],
+            [self.kinds[index] for index in chosen],
+        )
+        if not accuracy:
+            del row["accuracy"]
+        return row
+
+
+@dataclasses.dataclass(frozen=True)
+class ScoredFrame:
+    """One test frame as the three protocols score it."""
+
+    measured: np.ndarray  # uint16 codes: what every method fills (the ground-truth protocol)
+    rgb: np.ndarray
+    right: np.ndarray | None
+    reduced: np.ndarray  # the hidden protocol's map: the donor frame's holes hidden too
+    reduced_like: np.ndarray  # the kinds protocol's: measured pixels hidden like its holes
+    base: FrameInputs  # what ``score_frame`` compares a fill with, its kinds of hole included
+    kind_hidden: int  # how many pixels the kinds protocol hid
+
+
+def check_protocol(
+    prepared: Path, count: int, donor_offset: int, panel_frame: int, methods: dict[str, Method]
+) -> bool:
+    """Refuse a test split the hidden protocol cannot score, a panel frame past it, or a
+    method reading right views the tree lacks; whether the tree has right views."""
+    if count < 2:
+        raise file_error(
+            prepared / "frames.csv",
+            f"the hidden-mask protocol needs at least 2 {SCORED_SPLIT} frames, found {count}",
+        )
+    if donor_offset % count == 0:
+        raise DepthloopError(
+            f"evaluate.donor_offset {donor_offset} is a multiple of the {count} {SCORED_SPLIT} "
+            "frames: each frame would borrow its own holes and hide nothing; pick another offset"
+        )
+    if panel_frame >= count:
+        raise DepthloopError(
+            f"evaluate.panel_frame {panel_frame} is past the last of {count} {SCORED_SPLIT} frames"
+        )
+    right = has_right_views(prepared)  # read where there: the guided filler uses it
+    if not right and any(method.needs_right for method in methods.values()):
+        names = ", ".join(name for name, method in methods.items() if method.needs_right)
+        raise file_error(prepared, f"has no {RIGHT_VIEWS}/, which {names} read")
+    return right
+
+
+def scored_frame(
+    prepared: Path,
+    gen0: Path,
+    final: Path | None,
+    frames: list[Frame],
+    index: int,
+    donor_offset: int,
+    right: bool,
+) -> ScoredFrame:
+    """Frame ``index`` of ``frames`` with the maps of the three protocols: its measured map,
+    the map without the holes of frame ``index + donor_offset`` too, and the map hidden like
+    its own holes (seeded by ``index``)."""
+    frame = frames[index]
+    measured, rgb, right_rgb = read_scored_frame(prepared, gen0, frame, right)
+    donor_frame = frames[(index + donor_offset) % len(frames)]
+    donor = read_disparity(frame_path(gen0, "disparity", donor_frame))
+    if donor.shape != measured.shape:
+        raise file_error(
+            frame_path(gen0, "disparity", donor_frame),
+            f"size {donor.shape[1]}x{donor.shape[0]} differs from the frame it lends its "
+            f"holes to ({frame.stem}, {measured.shape[1]}x{measured.shape[0]})",
+        )
+    reduced = hide_donor_holes(measured, donor)
+    if not (reduced > 0).any():
+        raise DepthloopError(
+            f"{frame.stem}: the holes of donor frame {donor_frame.stem} cover every measured "
+            "pixel, nothing is left to fill from; change evaluate.donor_offset"
+        )
+    disparity, valid = decode_disparity(measured)
+    kinds = kind_map(disparity, valid, rgb)
+    like_holes = hide_like_kinds(
+        disparity, valid, rgb, np.random.default_rng([KIND_HIDING_SEED, index]), kinds=kinds
+    )
+    reduced_like = np.where(like_holes, np.uint16(0), measured)
+    target = measured if final is None else read_disparity(frame_path(final, "disparity", frame))
+    base = score_inputs(
+        prepared, frame, target=target, predicted=target, measured=measured, filled=measured
+    )
+    base = dataclasses.replace(base, kind_masks=kind_masks(kinds))
+    hidden = int(np.count_nonzero(like_holes))
+    return ScoredFrame(measured, rgb, right_rgb, reduced, reduced_like, base, hidden)
+
+
+def score_method(
+    name: str, method: Method, frame: Frame, index: int, scored: ScoredFrame, rows: MethodRows
+) -> np.ndarray:
+    """Fill ``scored`` with ``method`` under each protocol and add its scores to ``rows``
+    (each fill checked to keep its input's measured pixels); its fill of the measured map."""
+    measured, rgb, right, base = scored.measured, scored.rgb, scored.right, scored.base
+    confidence = None
+    if method.stored is not None:
+        filled = read_disparity(frame_path(method.stored, "disparity", frame))
+    elif method.confident_fill is not None:
+        filled, confidence = method.confident_fill(measured, rgb, right)
+    else:
+        filled = method.fill(measured, rgb, right)
+    check_measured_kept(name, frame, measured, filled)
+    if confidence is not None and base.ground_truth is not None:
+        holes = ~base.measured_valid & base.ground_truth_valid
+        error = decode_disparity(filled)[0][holes] - base.ground_truth[holes]
+        rows.errors.append(np.abs(error))
+        rows.confidences.append(confidence[holes])
+        rows.error_frames.append(index)
+    predicted = filled if method.output is None else method.output(measured, rgb, right)
+    rows.truth.append(score_frame(with_fill(base, predicted, filled)))
+    hidden_filled = method.fill(scored.reduced, rgb, right)
+    check_measured_kept(name, frame, scored.reduced, hidden_filled)
+    rows.hidden.append(score_frame(hidden_inputs(base, scored.reduced, hidden_filled)))
+    like_filled = method.fill(scored.reduced_like, rgb, right)
+    check_measured_kept(name, frame, scored.reduced_like, like_filled)
+    rows.kinds.append(score_frame(hidden_inputs(base, scored.reduced_like, like_filled)))
+    return filled
 
 
 def evaluate(
@@ -342,117 +333,32 @@ def evaluate(
     """
     frames = read_frame_index(prepared / "frames.csv", [SCORED_SPLIT])
     count = len(frames)
-    if count < 2:
-        raise file_error(
-            prepared / "frames.csv",
-            f"the hidden-mask protocol needs at least 2 {SCORED_SPLIT} frames, found {count}",
-        )
-    if donor_offset % count == 0:
-        raise DepthloopError(
-            f"evaluate.donor_offset {donor_offset} is a multiple of the {count} {SCORED_SPLIT} "
-            "frames: each frame would borrow its own holes and hide nothing; pick another offset"
-        )
-    if panel_frame >= count:
-        raise DepthloopError(
-            f"evaluate.panel_frame {panel_frame} is past the last of {count} {SCORED_SPLIT} frames"
-        )
-    right = has_right_views(prepared)  # read where there: the guided filler uses it
-    if not right and any(method.needs_right for method in methods.values()):
-        names = ", ".join(name for name, method in methods.items() if method.needs_right)
-        raise file_error(prepared, f"has no {RIGHT_VIEWS}/, which {names} read")
-    rows: dict[str, list[dict[str, float]]] = {name: [] for name in methods}
-    hidden_rows: dict[str, list[dict[str, float]]] = {name: [] for name in methods}
-    kind_rows: dict[str, list[dict[str, float]]] = {name: [] for name in methods}
-    # per filler with a confidence: |error| and confidence of its scored hole pixels, per frame
-    errors: dict[str, list[np.ndarray]] = {
-        name: [] for name, method in methods.items() if method.confident_fill is not None
-    }
-    confidences: dict[str, list[np.ndarray]] = {name: [] for name in errors}
-    error_frames: dict[str, list[int]] = {name: [] for name in errors}  # whose pixels they are
+    right = check_protocol(prepared, count, donor_offset, panel_frame, methods)
+    rows = {name: MethodRows() for name in methods}
     hidden_pixels = measured_pixels = kind_hidden_pixels = 0
     timing_inputs: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = []
     panels: dict[str, np.ndarray] = {}
     for index, frame in enumerate(tqdm(frames, desc="evaluate")):
-        measured, rgb, right_rgb = _read_frame(prepared, gen0, frame, right)
-        donor_frame = frames[(index + donor_offset) % count]
-        donor = read_disparity(frame_path(gen0, "disparity", donor_frame))
-        if donor.shape != measured.shape:
-            raise file_error(
-                frame_path(gen0, "disparity", donor_frame),
-                f"size {donor.shape[1]}x{donor.shape[0]} differs from the frame it lends its "
-                f"holes to ({frame.stem}, {measured.shape[1]}x{measured.shape[0]})",
-            )
-        reduced = hide_donor_holes(measured, donor)
-        if not (reduced > 0).any():
-            raise DepthloopError(
-                f"{frame.stem}: the holes of donor frame {donor_frame.stem} cover every measured "
-                "pixel, nothing is left to fill from; change evaluate.donor_offset"
-            )
-        hidden_pixels += int(np.count_nonzero((measured > 0) & (reduced == 0)))
+        scored = scored_frame(prepared, gen0, final, frames, index, donor_offset, right)
+        measured, rgb = scored.measured, scored.rgb
+        hidden_pixels += int(np.count_nonzero((measured > 0) & (scored.reduced == 0)))
         measured_pixels += int(np.count_nonzero(measured > 0))
-        disparity, valid = decode_disparity(measured)
-        kinds = kind_map(disparity, valid, rgb)
-        like_holes = hide_like_kinds(
-            disparity, valid, rgb, np.random.default_rng([KIND_HIDING_SEED, index]), kinds=kinds
-        )
-        reduced_like = np.where(like_holes, np.uint16(0), measured)
-        kind_hidden_pixels += int(np.count_nonzero(like_holes))
-        target = (
-            measured if final is None else read_disparity(frame_path(final, "disparity", frame))
-        )
-        fills = {}
-        base = score_inputs(
-            prepared, frame, target=target, predicted=target, measured=measured, filled=measured
-        )
-        base = dataclasses.replace(base, kind_masks=kind_masks(kinds))
-        for name, method in methods.items():
-            confidence = None
-            if method.stored is not None:
-                filled = read_disparity(frame_path(method.stored, "disparity", frame))
-            elif method.confident_fill is not None:
-                filled, confidence = method.confident_fill(measured, rgb, right_rgb)
-            else:
-                filled = method.fill(measured, rgb, right_rgb)
-            check_measured_kept(name, frame, measured, filled)
-            if confidence is not None and base.ground_truth is not None:
-                scored = ~base.measured_valid & base.ground_truth_valid
-                error = decode_disparity(filled)[0][scored] - base.ground_truth[scored]
-                errors[name].append(np.abs(error))
-                confidences[name].append(confidence[scored])
-                error_frames[name].append(index)
-            predicted = filled if method.output is None else method.output(measured, rgb, right_rgb)
-            rows[name].append(score_frame(with_fill(base, predicted, filled)))
-            hidden_filled = method.fill(reduced, rgb, right_rgb)
-            check_measured_kept(name, frame, reduced, hidden_filled)
-            hidden_rows[name].append(score_frame(hidden_inputs(base, reduced, hidden_filled)))
-            like_filled = method.fill(reduced_like, rgb, right_rgb)
-            check_measured_kept(name, frame, reduced_like, like_filled)
-            kind_rows[name].append(score_frame(hidden_inputs(base, reduced_like, like_filled)))
-            fills[name] = filled
-            if index == panel_frame and not frame_panels:
-                panels[name] = method_panel(rgb, measured, base, name, filled)
+        kind_hidden_pixels += scored.kind_hidden
+        fills = {
+            name: score_method(name, method, frame, index, scored, rows[name])
+            for name, method in methods.items()
+        }
         if frame_panels:
-            panels[frame.stem] = all_methods_panel(rgb, measured, base, fills)
+            panels[frame.stem] = all_methods_panel(rgb, measured, scored.base, fills)
+        elif index == panel_frame:
+            for name, filled in fills.items():
+                panels[name] = method_panel(rgb, measured, scored.base, name, filled)
         if len(timing_inputs) < timing_frames:
-            timing_inputs.append((measured, rgb, right_rgb))
-
-    def scores(name: str, chosen: list[int]) -> dict[str, float]:
-        """``method_scores`` of method ``name`` on the frames ``chosen`` (indices)."""
-        kept = [k for k, index in enumerate(error_frames.get(name, [])) if index in chosen]
-        row = method_scores(
-            [rows[name][index] for index in chosen],
-            [hidden_rows[name][index] for index in chosen],
-            [errors[name][k] for k in kept],
-            [confidences[name][k] for k in kept],
-            [kind_rows[name][index] for index in chosen],
-        )
-        if final is None:
-            del row["accuracy"]  # no generation K on these frames: Eq. 3 has no target
-        return row
-
+            timing_inputs.append((measured, rgb, scored.right))
+    every, accuracy = list(range(count)), final is not None
     table = {}
     for name, method in methods.items():
-        row = {"kind": method.kind} | scores(name, list(range(count)))
+        row = {"kind": method.kind} | rows[name].scores(every, accuracy)
         table[name] = row | {"ms_per_frame": median_ms(method.fill, timing_inputs)}
     protocol = {
         "donor_offset": donor_offset,
@@ -463,14 +369,12 @@ def evaluate(
     metrics: dict = {"frames": count, "timing_frames": len(timing_inputs)} | table
     if group_by_city:
         cities = list(dict.fromkeys(frame.city for frame in frames))
-        metrics["groups"] = {
-            city: {"frames": sum(frame.city == city for frame in frames)}
-            | {
-                name: scores(name, [i for i, frame in enumerate(frames) if frame.city == city])
-                for name in methods
+        metrics["groups"] = {}
+        for city in cities:
+            chosen = [index for index, frame in enumerate(frames) if frame.city == city]
+            metrics["groups"][city] = {"frames": len(chosen)} | {
+                name: rows[name].scores(chosen, accuracy) for name in methods
             }
-            for city in cities
-        }
     return metrics | {"protocol": protocol}, panels
 
 
@@ -493,54 +397,6 @@ def method_scores(
         row |= sparsification(error, confidence)
         row |= calibration(error, scale_from_confidence(confidence))
     return row
-
-
-def method_panel(
-    rgb: np.ndarray, measured: np.ndarray, base: FrameInputs, name: str, filled: np.ndarray
-) -> np.ndarray:
-    """RGB | measured | the method's fill (| ground truth), coloured by the measured range."""
-    maps = {"measured": measured, name: filled}
-    if base.ground_truth is not None:
-        maps["ground truth"] = encode_disparity(base.ground_truth, base.ground_truth_valid)
-    return panel(rgb, maps, colour_range(measured))
-
-
-PANEL_COLUMNS = 4  # tiles per row of a frame's panel of every method
-PANEL_TILE_WIDTH = 480  # wider frames are drawn smaller (nearest), so a panel stays ~1 MB
-# panels are written once and kept in git: zlib's default level, not the fast one the fills'
-# maps are written at: about half the size, for a write that happens once
-PANEL_PNG_COMPRESSION = 6
-
-
-def all_methods_panel(
-    rgb: np.ndarray, measured: np.ndarray, base: FrameInputs, fills: dict[str, np.ndarray]
-) -> np.ndarray:
-    """RGB, measured, every method's fill and the ground truth of one frame, in rows of
-    PANEL_COLUMNS tiles at most PANEL_TILE_WIDTH wide, all coloured by the measured range."""
-    maps = {"measured": measured} | fills
-    if base.ground_truth is not None:
-        maps["ground truth"] = encode_disparity(base.ground_truth, base.ground_truth_valid)
-    height, width = measured.shape
-    if width > PANEL_TILE_WIDTH:
-        size = (PANEL_TILE_WIDTH, round(height * PANEL_TILE_WIDTH / width))
-        rgb = resize_rgb(rgb, *size)
-        maps = {name: resize_disparity(codes, *size) for name, codes in maps.items()}
-        measured = maps["measured"]
-    vmax = colour_range(measured)
-    tiles = [panel(rgb, {}, vmax)] + [
-        panel(rgb, {name: codes}, vmax)[:, rgb.shape[1] :] for name, codes in maps.items()
-    ]
-    blank = np.full_like(tiles[0], 255)
-    tiles += [blank] * (-len(tiles) % PANEL_COLUMNS)
-    rows = [np.hstack(tiles[i : i + PANEL_COLUMNS]) for i in range(0, len(tiles), PANEL_COLUMNS)]
-    return np.vstack(rows)
-
-
-def write_panels(panels_dir: Path, panels: dict[str, np.ndarray]) -> None:
-    """Write one ``{method}.png`` per method, all or none."""
-    with atomic_dir(panels_dir) as tmp:
-        for name, image in panels.items():
-            write_png(tmp / f"{name}.png", image, PANEL_PNG_COMPRESSION)
 
 
 # the bar chart of each set: one row per method, its kind and hole MAE (the ground-truth

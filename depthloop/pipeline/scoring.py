@@ -6,8 +6,17 @@ from pathlib import Path
 
 import numpy as np
 
+from depthloop.errors import file_error
 from depthloop.evaluation.metrics import FrameInputs
-from depthloop.io.cityscapes import Camera, Frame, decode_disparity, frame_path, read_disparity
+from depthloop.io.cityscapes import (
+    Camera,
+    Frame,
+    decode_disparity,
+    frame_path,
+    read_disparity,
+    read_rgb,
+)
+from depthloop.stereo.holes import RIGHT_VIEWS
 
 SCORED_SPLIT = "test"  # metrics are computed on held-out frames only
 # the paper's Table 2, a row per iteration plus the completion row, as plain `dvc metrics show`
@@ -62,3 +71,24 @@ def table_row(scores: dict, timing: dict[str, str] | None = None) -> dict:
     (row field -> scores field) where given."""
     row = {field: scores[field] for field in TABLE_FIELDS}
     return row | {field: scores[source] for field, source in (timing or {}).items()}
+
+
+def read_scored_frame(
+    prepared: Path, gen0: Path, frame: Frame, right: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Measured codes, RGB and (with ``right``) right RGB of one frame, checked to match in
+    size and to hold a measurement."""
+    path = frame_path(gen0, "disparity", frame)
+    measured = read_disparity(path)
+    views = ("leftImg8bit", RIGHT_VIEWS) if right else ("leftImg8bit",)
+    images = [read_rgb(frame_path(prepared, view, frame)) for view in views]
+    for image in images:
+        if image.shape[:2] != measured.shape:
+            raise file_error(
+                path,
+                f"size {measured.shape[1]}x{measured.shape[0]} does not match its RGB image "
+                f"({image.shape[1]}x{image.shape[0]})",
+            )
+    if not (measured > 0).any():
+        raise file_error(path, "has no measured pixel: no method has anything to fill from")
+    return measured, images[0], images[1] if right else None

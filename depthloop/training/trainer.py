@@ -150,6 +150,121 @@ def _load_resume(path: Path | None, key: str) -> dict | None:
     return state if isinstance(state, dict) and state.get("key") == key else None
 
 
+@dataclass
+class _Run:
+    """What the epochs of one ``train_model`` run share."""
+
+    model: nn.Module  # the module trained (SyncBatchNorm-converted on several GPUs)
+    net: nn.Module  # ``model``, or its DistributedDataParallel wrapper
+    objective: Objective
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LRScheduler | None
+    sampler: DistributedSampler
+    loader: DataLoader
+    val_loader: DataLoader
+    device: torch.device
+    config: TrainConfig
+    description: str
+    rank: int
+
+    @property
+    def use_cuda(self) -> bool:
+        return self.device.type == "cuda"
+
+    def autocast(self) -> torch.autocast:
+        return torch.autocast("cuda", dtype=torch.bfloat16, enabled=self.use_cuda)
+
+    def to_device(self, batch: dict) -> dict[str, torch.Tensor]:
+        """A batch's tensors on the device (channels-last input on a CPU)."""
+        moved = {
+            name: value.to(self.device, non_blocking=True)
+            for name, value in batch.items()
+            if isinstance(value, torch.Tensor)
+        }
+        if not self.use_cuda:
+            moved["x"] = moved["x"].contiguous(memory_format=torch.channels_last)
+        return moved
+
+
+def _loaders(
+    train_set: Dataset, val_set: Dataset, config: TrainConfig, rank: int, world: int, cuda: bool
+) -> tuple[DistributedSampler, DataLoader, DataLoader]:
+    """This rank's shuffled training batches (and their sampler) and its validation batches."""
+    if world > 1 and config.batch_size % world:
+        raise DepthloopError(
+            f"params.yaml: batch_size {config.batch_size} is not divisible by nproc {world}"
+        )
+    sampler: DistributedSampler[int] = DistributedSampler(
+        train_set, num_replicas=world, rank=rank, shuffle=True, seed=config.seed, drop_last=False
+    )
+    val_sampler: DistributedSampler[int] = DistributedSampler(
+        val_set, num_replicas=world, rank=rank, shuffle=False
+    )
+
+    def batches(dataset: Dataset, indices: DistributedSampler[int]) -> DataLoader:
+        """This rank's share of each batch of ``dataset``."""
+        return DataLoader(
+            dataset,
+            config.batch_size // world,
+            sampler=indices,
+            num_workers=config.num_workers,
+            pin_memory=cuda,
+            persistent_workers=config.num_workers > 0,  # no re-fork per epoch
+            # a dataset whose items hold several samples (GuidedDataset's crops) flattens them
+            collate_fn=getattr(dataset, "collate", None),
+        )
+
+    return sampler, batches(train_set, sampler), batches(val_set, val_sampler)
+
+
+def _train_epoch(run: _Run, epoch: int) -> tuple[list[float], list[float]]:
+    """One pass over this rank's training batches: each batch's loss, and the scores."""
+    config, description = run.config, run.description
+    run.sampler.set_epoch(epoch)
+    run.net.train()
+    losses: list[float] = []
+    scores: list[float] = []
+    bar = tqdm(
+        run.loader, desc=f"{description} epoch {epoch}/{config.epochs}", disable=run.rank != 0
+    )
+    for step, batch in enumerate(bar, 1):
+        batch = run.to_device(batch)
+        with run.autocast():
+            predicted = run.net(batch["x"])
+        loss = run.objective.loss(predicted, batch)
+        value = loss.item()
+        if not math.isfinite(value):
+            # a NaN model would be saved and silently fill nothing: stop before any output
+            raise DepthloopError(
+                f"{PARAMS_FILE}: {description} diverged, the loss is {value} at epoch "
+                f"{epoch}, batch {step} (lr {config.lr}); nothing was saved; lower the "
+                "learning rate"
+            )
+        run.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        run.optimizer.step()
+        if run.scheduler is not None:
+            run.scheduler.step()
+        losses.append(value)
+        scores += run.objective.scores(predicted, batch)
+        bar.set_postfix(loss=f"{value:.4f}")
+    return losses, scores
+
+
+def _validate(run: _Run) -> tuple[list[float], list[float]]:
+    """This rank's validation batches: each batch's loss, and the scores."""
+    run.net.eval()
+    losses: list[float] = []
+    scores: list[float] = []
+    with torch.no_grad(), run.autocast():
+        for batch in run.val_loader:
+            batch = run.to_device(batch)
+            predicted = run.net(batch["x"]).float()
+            losses.append(run.objective.loss(predicted, batch).item())
+            scores += run.objective.scores(predicted, batch)
+    return losses, scores
+
+
 def train_model(
     model: nn.Module,
     train_set: Dataset,
@@ -203,96 +318,20 @@ def train_model(
         log = [dict(zip(columns, row, strict=True)) for row in state["log"]]
         best = state.get("best")
     net = nn.parallel.DistributedDataParallel(model) if world > 1 else model
-    if world > 1 and config.batch_size % world:
-        raise DepthloopError(
-            f"params.yaml: batch_size {config.batch_size} is not divisible by nproc {world}"
-        )
-    sampler: DistributedSampler[int] = DistributedSampler(
-        train_set, num_replicas=world, rank=rank, shuffle=True, seed=config.seed, drop_last=False
-    )
-    val_sampler: DistributedSampler[int] = DistributedSampler(
-        val_set, num_replicas=world, rank=rank, shuffle=False
-    )
-
-    def batches(dataset: Dataset, indices: DistributedSampler[int]) -> DataLoader:
-        """This rank's share of each batch of ``dataset``."""
-        return DataLoader(
-            dataset,
-            config.batch_size // world,
-            sampler=indices,
-            num_workers=config.num_workers,
-            pin_memory=use_cuda,
-            persistent_workers=config.num_workers > 0,  # no re-fork per epoch
-            # a dataset whose items hold several samples (GuidedDataset's crops) flattens them
-            collate_fn=getattr(dataset, "collate", None),
-        )
-
-    loader = batches(train_set, sampler)
+    sampler, loader, val_loader = _loaders(train_set, val_set, config, rank, world, use_cuda)
     scheduler = learning_rate_schedule(config, optimizer, len(loader))
     if scheduler is not None and state is not None:
         scheduler.load_state_dict(state["scheduler"])
-    val_loader = batches(val_set, val_sampler)
-    autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=use_cuda)
-
-    def to_device(batch: dict) -> dict[str, torch.Tensor]:
-        moved = {
-            name: value.to(device, non_blocking=True)
-            for name, value in batch.items()
-            if isinstance(value, torch.Tensor)
-        }
-        if not use_cuda:
-            moved["x"] = moved["x"].contiguous(memory_format=torch.channels_last)
-        return moved
-
+    run = _Run(
+        *(model, net, objective, optimizer, scheduler, sampler, loader, val_loader, device),
+        *(config, description, rank),
+    )
     for epoch in range(len(log) + 1, config.epochs + 1):
-        sampler.set_epoch(epoch)
-        net.train()
-        losses: list[float] = []
-        scores: list[float] = []
-        bar = tqdm(loader, desc=f"{description} epoch {epoch}/{config.epochs}", disable=rank != 0)
-        for step, batch in enumerate(bar, 1):
-            batch = to_device(batch)
-            with autocast:
-                predicted = net(batch["x"])
-            loss = objective.loss(predicted, batch)
-            value = loss.item()
-            if not math.isfinite(value):
-                # a NaN model would be saved and silently fill nothing: stop before any output
-                raise DepthloopError(
-                    f"{PARAMS_FILE}: {description} diverged, the loss is {value} at epoch "
-                    f"{epoch}, batch {step} (lr {config.lr}); nothing was saved; lower the "
-                    "learning rate"
-                )
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            if scheduler is not None:
-                scheduler.step()
-            losses.append(value)
-            scores += objective.scores(predicted, batch)
-            bar.set_postfix(loss=f"{value:.4f}")
-        net.eval()
-        val_losses: list[float] = []
-        val_scores: list[float] = []
-        with torch.no_grad(), autocast:
-            for batch in val_loader:
-                batch = to_device(batch)
-                predicted = net(batch["x"]).float()
-                val_losses.append(objective.loss(predicted, batch).item())
-                val_scores += objective.scores(predicted, batch)
-        row = dict(
-            zip(
-                columns,
-                [
-                    epoch,
-                    _mean_across_ranks(losses, device),
-                    _mean_across_ranks(val_losses, device),
-                    _mean_across_ranks(scores, device),
-                    _mean_across_ranks(val_scores, device),
-                ],
-                strict=True,
-            )
-        )
+        losses, scores = _train_epoch(run, epoch)
+        val_losses, val_scores = _validate(run)
+        means = [_mean_across_ranks(values, device) for values in (losses, val_losses)]
+        means += [_mean_across_ranks(values, device) for values in (scores, val_scores)]
+        row = dict(zip(columns, [epoch, *means], strict=True))
         log.append(row)
         if keep_best and (best is None or row["val_loss"] < best["val_loss"]):
             weights = {name: value.detach().clone() for name, value in model.state_dict().items()}

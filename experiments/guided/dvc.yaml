@@ -117,6 +117,8 @@ stages:
       - depthloop/io/atomic.py
       - depthloop/io/guards.py
       - depthloop/io/temporaries.py
+      - depthloop/evaluation/method_panels.py
+      - depthloop/pipeline/methods.py
     params:
       - evaluate
       - completion.timing_frames
@@ -180,6 +182,8 @@ stages:
       - depthloop/io/atomic.py
       - depthloop/io/guards.py
       - depthloop/io/temporaries.py
+      - depthloop/evaluation/method_panels.py
+      - depthloop/pipeline/methods.py
     params:
       - evaluate
       - completion.timing_frames
@@ -243,6 +247,8 @@ stages:
       - depthloop/io/atomic.py
       - depthloop/io/guards.py
       - depthloop/io/temporaries.py
+      - depthloop/evaluation/method_panels.py
+      - depthloop/pipeline/methods.py
     params:
       - evaluate
       - completion.timing_frames

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from depthloop.data.dataset import FrameDataset, hide_donor_holes
+from depthloop.data.dataset import FrameDataset
+from depthloop.data.hiding import hide_donor_holes
 from depthloop.io.cityscapes import frame_path, read_disparity, read_frame_index
 
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 
+from depthloop.data.hiding import hide_donor_holes
 from depthloop.errors import DepthloopError
 from depthloop.fill.algorithm1 import fill_holes
 from depthloop.fill.classical import MAP_ALONE_FILLS, RGB_GUIDED_FILLS
@@ -36,16 +37,8 @@ from depthloop.network.checkpoint import (
     save_checkpoint,
 )
 from depthloop.network.unet import UNet
-from depthloop.pipeline.evaluate import (
-    KIND_PREFIX,
-    Method,
-    baseline_methods,
-    confident_methods,
-    evaluate,
-    hide_donor_holes,
-    network_methods,
-    protocol_agreement,
-)
+from depthloop.pipeline.evaluate import KIND_PREFIX, evaluate, protocol_agreement
+from depthloop.pipeline.methods import Method, baseline_methods, confident_methods, network_methods
 from stages import evaluate as evaluate_stage
 from stages import evaluate_guided as evaluate_guided_stage
 from tests.helpers import ROOT, output_bias, tiny_confidence_table
@@ -395,9 +388,13 @@ def test_the_learned_stage_scores_each_guided_filler_and_its_gate(tree, tmp_path
 
 
 def test_frame_panel_draws_every_method_at_most_tile_width_wide():
+    from depthloop.evaluation.method_panels import (
+        PANEL_COLUMNS,
+        PANEL_TILE_WIDTH,
+        all_methods_panel,
+    )
     from depthloop.evaluation.metrics import FrameInputs
     from depthloop.io.cityscapes import Camera
-    from depthloop.pipeline.evaluate import PANEL_COLUMNS, PANEL_TILE_WIDTH, all_methods_panel
 
     height, width = 120, 960
     disparity = np.full((height, width), 8.0, np.float32)
