@@ -487,30 +487,78 @@ def fill_tree(
     depth_format: str | None = None,
     calibration: str | Path | None = None,
 ) -> Report:
-    """Fill the holes of one disparity map (``rgb``, ``right``: its views) or of every frame
-    of a tree into ``output``, as ``depthloop fill`` does; the output keeps the input's
-    format and layout (docs/formats.md).
+    """Fill the holes of one disparity map or of every frame of a tree, as ``depthloop fill``.
 
-    Inputs: a Cityscapes tree (``leftImg8bit/``, ``disparity/``, ``rightImg8bit/``), a KITTI
-    tree (``image_2/``, ``image_3/``, ``disp_occ_0/`` or ``disp_noc_0/``, or ``maps``: the
-    folder of the user's maps), a Middlebury scene folder or a folder of them (``im0.png``,
-    ``im1.png``, ``disp0.pfm`` or ``maps``: the map file's name), told apart by their layout;
-    or one file: a Cityscapes PNG, a KITTI PNG (``format="kitti"``), a PFM or a ``.npy`` map,
-    told by its suffix or by ``format`` (``depthloop.io.formats.FORMAT_NAMES``).
-    ``depth``: also write each frame's metric depth there (a file for one map, a folder for a
-    tree, ``depth_format`` ``npy`` (float32 m) or ``png`` (uint16 mm)), from the frame's own
-    calibration (a tree's camera JSON, KITTI calib file or Middlebury calib.txt; one file's
-    ``calibration``).
+    The output keeps the input's format and layout (docs/formats.md); measured pixels stay
+    bit-exact. Every argument is checked, and every output guarded, before any work; the output
+    is written atomically: complete or not at all.
 
-    ``method`` is a classical fill or ``guided`` / ``completion`` / ``loop`` (the pipeline's
-    checkpoint); ``model`` any guided, completion or loop checkpoint; default ``stereo_background``
-    where INPUT has right views, else ``background``. ``confidence``: also write the per-pixel
-    confidence there (a classical fill's from ``confidence_table``, default
-    ``CONFIDENCE_TABLE``; the guided filler's calibrated by that table), the table at the
-    input's level (``depthloop.fill.level``: measured on up to ``LEVEL_FRAMES`` of its frames
-    with their left views, 1 without one) or at ``confidence_level`` where given (1: as
-    calibrated). ``gated``: a guided filler keeps the default fill's value wherever that table
-    expects it to err less (``depthloop.learned.gated``). Measured pixels stay bit-exact.
+    Args:
+        input: one map file (a Cityscapes uint16 PNG, a KITTI PNG with ``format="kitti"``, a
+            PFM or a ``.npy`` map of float32 px; told by its suffix or by ``format``), or a tree:
+            Cityscapes (``leftImg8bit/``, ``disparity/``, ``rightImg8bit/``), KITTI
+            (``image_2/``, ``image_3/``, ``disp_occ_0/`` or ``disp_noc_0/``) or Middlebury
+            scenes (``im0.png``, ``im1.png``, ``disp0.pfm``), told apart by their layout.
+        output: the filled map file for one map, or the root receiving the tree's layout.
+        method: a classical fill (``depthloop.fill.filler.CLASSICAL_FILLS``) or ``guided`` /
+            ``completion`` / ``loop`` (the checkpoint the pipeline writes); default
+            ``stereo_background`` where INPUT has right views, else ``background``.
+        model: any guided, completion or loop checkpoint (``method``, if given, names its kind).
+        loop_model: a loop checkpoint.
+        rgb, right: one map's left and right views (uint8 RGB PNGs of the map's size); a
+            tree has its own.
+        confidence: also write the per-pixel confidence there (uint16 PNG, 65535 = 1: a
+            measured pixel), a classical fill's from the expected-error table, a guided
+            filler's calibrated by it.
+        splits: a Cityscapes tree's splits (default: every split).
+        shard: ``"I/N"``: only frames I, I + N, ... of the tree's sorted frames.
+        cluster: a Dask scheduler address: the frames filled on its workers.
+        overwrite: replace an output depthloop wrote earlier.
+        device: a network's device, ``auto`` (CUDA when present), ``cpu`` or ``cuda``.
+        resize: how the paper's networks resize the map to their input, ``nearest`` or
+            ``linear``.
+        runtime: what runs the guided filler's network (``depthloop.fill.runtime.RUNTIMES``).
+        confidence_table: the expected-error table (default ``CONFIDENCE_TABLE``, the one
+            ``calibrate_confidence`` writes).
+        gated: a guided filler keeps the default fill's value wherever the table expects it
+            to err less (``depthloop.learned.gated``).
+        confidence_level: the level the table states its errors at (1: as calibrated);
+            default: measured on up to ``LEVEL_FRAMES`` of the input's frames with their left
+            views (``depthloop.fill.level``), 1 without one.
+        format: one file's format (``depthloop.io.formats.FORMAT_NAMES``), or a tree's, checked.
+        maps: a KITTI tree's folder of maps, or a Middlebury scene's map file name.
+        depth: also write each frame's metric depth there (a file for one map, a folder for
+            a tree), from the frame's own calibration.
+        depth_format: a tree's depth files, ``npy`` (float32 m, the default) or ``png``
+            (uint16 mm); one file's suffix says it.
+        calibration: one map's rig for ``depth`` (a Cityscapes camera JSON, a KITTI
+            ``calib_cam_to_cam.txt``, a Middlebury ``calib.txt``).
+
+    Returns:
+        The ``Report``: frames written, the filler's name, the output and a one-line summary.
+
+    Raises:
+        DepthloopError: a bad or conflicting option, a missing or unreadable input, checkpoint
+            or table, a view the filler needs and lacks, an output that may not be written;
+            each names the file, the problem and the fix, and nothing is written.
+
+    Example:
+        >>> import tempfile
+        >>> import numpy as np
+        >>> import depthloop
+        >>> valid = np.ones((4, 6), bool)
+        >>> valid[1, 2:4] = False  # a hole of two pixels between 8 px and 5 px
+        >>> disparity = np.tile(np.float32([8, 8, 0, 0, 5, 5]), (4, 1))
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     depthloop.write_png(f"{tmp}/map.png", depthloop.encode_disparity(disparity, valid))
+        ...     report = depthloop.fill_tree(f"{tmp}/map.png", f"{tmp}/filled.png")
+        ...     filled, filled_valid = depthloop.decode_disparity(
+        ...         depthloop.read_disparity(f"{tmp}/filled.png")
+        ...     )
+        >>> report.frames, report.method  # no right view: the best fill of the map alone
+        (1, 'background')
+        >>> bool(filled_valid.all()), filled[1].tolist()  # the far side fills the hole
+        (True, [8.0, 8.0, 5.0, 5.0, 5.0, 5.0])
     """
     request = fill_request(
         input,

@@ -1,5 +1,5 @@
-"""The filler of a name or a checkpoint, from plain values: what the command, the API, the
-evaluate stages and a cluster's workers build the same filler from.
+"""The filler of a name or a checkpoint, from plain values: what the command, the API,
+``measure`` and a cluster's workers build the same filler from (``FillerOptions``).
 
 ``load_filler`` rebuilds a network filler from its checkpoint (the paper's loop or completion
 network, or the learned guided filler, whose modules are imported only here and only when a

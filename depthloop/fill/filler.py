@@ -94,6 +94,17 @@ class Filler:
     returned), let a tree's next frame be prepared in another thread while this one runs the
     network. ``run`` always returns a ``FilledFrame``: its ``confidence`` is None unless
     ``gives_confidence``.
+
+    Example:
+        >>> import numpy as np
+        >>> import depthloop
+        >>> filler = depthloop.classical_filler("background")
+        >>> codes = depthloop.encode_disparity(np.float32([[8, 0, 0, 5]]), np.bool_([[1, 0, 0, 1]]))
+        >>> filler.name, filler.needs_rgb, filler.gives_confidence
+        ('background', False, False)
+        >>> filled = filler.finish(filler.start(codes))  # the two halves of fill(codes)
+        >>> depthloop.decode_disparity(filled.disparity)[0].tolist(), filled.confidence
+        ([[8.0, 5.0, 5.0, 5.0]], None)
     """
 
     name: str

@@ -17,13 +17,8 @@ import pytest
 import depthloop
 from tests.helpers import ROOT
 
-# the lead rewrites fill_tree (depthloop/command/fill.py) and writes its docstring
-LEAD_WRITES = {"fill_tree"}
-# names whose docstrings are not held here yet, with the reason
-NOT_CHECKED = {
-    **dict.fromkeys(LEAD_WRITES, "its docstring is the lead's, with the rewrite"),
-    "Filler": "the class is being changed by the lead; its docstring follows the change",
-}
+# names whose docstrings are not held here, with the reason
+NOT_CHECKED: dict[str, str] = {}
 FUNCTION_SECTIONS = ("Args:", "Returns:", "Raises:", "Example:")
 CLASS_SECTIONS = ("Example:",)
 OPTIONS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
