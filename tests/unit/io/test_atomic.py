@@ -3,8 +3,8 @@
 created parent), replace or keep an output that appeared meanwhile (the error names it), write
 ``MARKER`` when asked; ``atomic_dirs`` / ``atomic_files`` undo an earlier commit when a later one
 fails, also with the two-rename fallback where ``_exchange`` cannot swap; ``write_json`` writes
-strict JSON (NaN and inf as null). The sweep's rule and the joint commit of existing outputs are
-tests/unit/io/test_outputs.py's, the sweep's cases test_temporary_sweep.py's."""
+strict JSON (NaN and inf as null); outputs committed together are all new or all as they were.
+The sweep's rule and cases are test_temporary_sweep.py's."""
 
 from __future__ import annotations
 

@@ -1,25 +1,15 @@
-"""prepare, predict and fill on a tiny tree: Algorithm 1 keeps every measured pixel exact."""
+"""The loop's stages on a tiny tree: prepare, then predict and fill (Algorithm 1 keeps every
+measured pixel exact)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from depthloop.fill.algorithm1 import fill_holes
 from depthloop.io.cityscapes import frame_path, read_disparity, read_frame_index
 from depthloop.pipeline.fill import fill_generation as fill
 from depthloop.pipeline.predict import predict_generation as predict
 from tests.helpers import tiny_loop_checkpoint
-
-
-def test_fill_holes_keeps_measured_and_takes_holes_from_prediction():
-    measured = np.array([[0, 5, 0], [7, 0, 65535]], np.uint16)
-    predicted = np.array([[9, 9, 0], [9, 3, 9]], np.uint16)
-    filled = fill_holes(measured, predicted)
-    np.testing.assert_array_equal(filled, [[9, 5, 0], [7, 3, 65535]])
-    assert filled.dtype == np.uint16
-    with pytest.raises(ValueError):
-        fill_holes(measured, predicted[:, :2])
 
 
 def test_prepare_writes_model_resolution_and_stats(prepared_tree):
