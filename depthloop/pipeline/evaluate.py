@@ -285,8 +285,9 @@ def score_method(
     confidence = None
     if method.stored is not None:
         filled = read_disparity(frame_path(method.stored, "disparity", frame))
-    elif method.confident_fill is not None:
-        filled, confidence = method.confident_fill(measured, rgb, right)
+    elif method.confident is not None:
+        result = method.confident.fill(measured, rgb, right)
+        filled, confidence = result.disparity, result.confidence
     else:
         filled = method.fill(measured, rgb, right)
     check_measured_kept(name, frame, measured, filled)

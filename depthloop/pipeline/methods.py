@@ -30,8 +30,6 @@ from depthloop.pipeline.scoring import SCORED_SPLIT, read_scored_frame
 
 # (measured codes, RGB, right RGB or None) -> codes
 CodesFn = Callable[[np.ndarray, np.ndarray, np.ndarray | None], np.ndarray]
-# the same inputs -> (codes, per-pixel confidence)
-ConfidentFn = Callable[[np.ndarray, np.ndarray, np.ndarray | None], tuple[np.ndarray, np.ndarray]]
 # the kind of every method row: a classical fill, the paper's networks, or a learned fill of ours
 CLASSICAL, PAPER, LEARNED = "classical", "paper", "learned"
 
@@ -44,26 +42,15 @@ class Method:
     kind: str = CLASSICAL  # what it is: classical, paper (the reproduction) or learned (ours)
     output: CodesFn | None = None  # raw output, Eq. 3's P^; None: the fill itself
     stored: Path | None = None  # a generation on disk holding the ground-truth protocol's fill
-    # (codes, per-pixel confidence) in one pass, for a filler that gives a confidence
-    confident_fill: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
+    # the filler that gives the ground-truth protocol's fill with its per-pixel confidence,
+    # in one pass (None: the method gives no confidence)
+    confident: Filler | None = None
     needs_right: bool = False  # reads the right view (rightImg8bit/ of the prepared tree)
 
 
 def codes_fn(filler: Filler) -> CodesFn:
     """The filled codes of ``filler.fill``: what a method is timed on and scored by."""
     return lambda measured, rgb, right: filler.fill(measured, rgb, right).disparity
-
-
-def confident_fn(filler: Filler) -> ConfidentFn:
-    """(codes, confidence) of ``filler.fill``, for a filler that gives a confidence."""
-    assert filler.gives_confidence, f"{filler.name} gives no confidence"
-
-    def confident(measured, rgb, right):
-        filled = filler.fill(measured, rgb, right)
-        assert filled.confidence is not None
-        return filled.disparity, filled.confidence
-
-    return confident
 
 
 def tree_levels(
@@ -101,10 +88,8 @@ def baseline_methods(
             table = confidence_table
             if levels is not None and name in levels:
                 table = table.at_level(levels[name].level)
-            confident = confident_fn(classical_filler(name, table))
-        return Method(
-            fill=codes_fn(filler), confident_fill=confident, needs_right=filler.needs_right
-        )
+            confident = classical_filler(name, table)
+        return Method(fill=codes_fn(filler), confident=confident, needs_right=filler.needs_right)
 
     return {
         name: method(name)
@@ -140,12 +125,7 @@ def confident_methods(fillers: dict[str, Filler], kind: str = LEARNED) -> dict[s
     experiments/guided/dvc.yaml), scored on its fill and on how its confidence ranks and
     states its errors."""
 
-    def method(filler: Filler) -> Method:
-        confident = confident_fn(filler)
-        return Method(
-            kind=kind,
-            fill=lambda measured, rgb, right: confident(measured, rgb, right)[0],
-            confident_fill=confident,
-        )
-
-    return {name: method(filler) for name, filler in fillers.items()}
+    return {
+        name: Method(kind=kind, fill=codes_fn(filler), confident=filler)
+        for name, filler in fillers.items()
+    }
