@@ -117,12 +117,6 @@ def test_same_seed_same_bytes_other_seed_other_scene():
     assert not np.array_equal(first.gt_valid, other.gt_valid)
 
 
-def test_measure_rejects_bad_search_range():
-    image = np.zeros((*TINY[::-1], 3), np.uint8)
-    with pytest.raises(ValueError, match="multiple of 16"):
-        measure_disparity(image, image, 40, 5)
-
-
 def test_stage_writes_a_cityscapes_tree(tmp_path):
     width, height = TINY
     splits = {"train": 2, "test": 1}

@@ -12,13 +12,16 @@ from depthloop.accuracy import accuracy
 from depthloop.evaluation.metrics import (
     MAX_DEPTH_M,
     FrameInputs,
+    calibration,
     corrected_pixels,
     depth_errors,
     disparity_to_depth,
     score_frame,
     summarise,
 )
-from depthloop.io.cityscapes import Camera
+from depthloop.io.cityscapes import (
+    Camera,
+)
 
 CAMERA = Camera(baseline=0.2, fx=100.0, fy=100.0, u0=0.0, v0=0.0)  # B * fx = 20 m px
 
@@ -144,3 +147,11 @@ def test_summary_of_no_hole_and_all_hole_frames():
     assert summary["hole_mae_px"] == pytest.approx((1 + 4) / 2)
     with pytest.raises(ValueError):
         summarise([])
+
+
+def test_calibration_table():
+    errors = np.array([1.0, 2.0, 3.0, 4.0])
+    scores = calibration(errors, np.array([0.5, 1.0, 1.5, 2.0]))
+    assert scores["expected_error_px"] == pytest.approx(1.25)
+    assert scores["expected_over_mae"] == pytest.approx(0.5)
+    assert scores["spearman_b_error"] == pytest.approx(1.0)

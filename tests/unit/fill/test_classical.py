@@ -16,6 +16,7 @@ from depthloop.fill.classical import (
     fill_background,
     fill_ip_basic,
     fill_nearest,
+    fill_row_interpolation,
     ip_basic_steps,
     line_sides,
 )
@@ -270,3 +271,14 @@ def test_a_crop_too_short_for_a_pixel_is_widened(axis):
     assert np.array_equal(got, whole_frame_nearest(background, disparity, valid, axis))
     line = got[10] if axis == 1 else got[:, 10]
     assert line[-1] == 9 and line[0] == 5
+
+
+def test_column_background_and_row_interpolation_tables():
+    disparity = np.array([[4, 0, 0, 0, 8], [0, 0, 0, 0, 0], [2, 0, 0, 0, 6]], np.float32)
+    valid = disparity > 0
+    interpolated = fill_row_interpolation(disparity, valid)
+    np.testing.assert_allclose(interpolated[0], [4, 5, 6, 7, 8])
+    np.testing.assert_allclose(interpolated[2], [2, 3, 4, 5, 6])
+    columns = fill_background(disparity, valid, axis=0)
+    np.testing.assert_array_equal(columns[:, 0], [4, 2, 2])  # the farther of up and down
+    np.testing.assert_array_equal(columns[:, 4], [8, 6, 6])

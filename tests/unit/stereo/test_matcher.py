@@ -52,3 +52,9 @@ def test_bad_search_ranges_and_windows_are_refused(pair, search, window):
     for match in (measure_block_matching, measure_sgbm_8path):
         with pytest.raises(ValueError, match="max_disparity|block_size"):
             match(*pair, search, window)
+
+
+def test_measure_rejects_bad_search_range():
+    image = np.zeros((48, 96, 3), np.uint8)
+    with pytest.raises(ValueError, match="multiple of 16"):
+        measure_disparity(image, image, 40, 5)
