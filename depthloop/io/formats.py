@@ -230,10 +230,8 @@ def read_map(path: str | Path, format: str) -> MapFrame:
         ``filled(codes)`` the stored map with only its holes taken from filled codes.
 
     Raises:
-        DepthloopError: the file is missing or not a map of that format (the message names the
-            file and the fix).
-        KeyError: ``format`` is not one of ``FORMAT_NAMES`` (``file_format`` checks a
-            user's ``--format`` first).
+        DepthloopError: ``format`` is not one of ``FORMAT_NAMES``, or the file is missing or
+            not a map of that format (the message names the file and the fix).
 
     Example:
         >>> import tempfile
@@ -248,6 +246,8 @@ def read_map(path: str | Path, format: str) -> MapFrame:
         array([[641,   0]], dtype=uint16)
     """
     path = Path(path)
+    if format not in FORMATS:
+        raise file_error(path, f"no map format {format!r}; give one of {', '.join(FORMAT_NAMES)}")
     return MapFrame(format, FORMATS[format].read(path), path)
 
 

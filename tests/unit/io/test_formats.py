@@ -128,3 +128,8 @@ def test_depth_from_each_rig_and_its_encodings(tmp_path):
     codes = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
     assert codes.dtype == np.uint16 and codes.tolist() == [[1234, 0, 0]]  # mm; 0 none / too far
     assert decode_disparity(np.array([1], np.uint16))[1].all()
+
+
+def test_an_unknown_format_is_refused_by_name(tmp_path):
+    with pytest.raises(DepthloopError, match=r"map\.png: no map format 'tiff'; give one of"):
+        read_map(tmp_path / "map.png", "tiff")
