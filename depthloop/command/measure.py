@@ -175,56 +175,13 @@ def measure_tree(
     depth_suffix = (
         None if depth_path is None else depth_file_suffix(depth_path, folder, depth_format)
     )
-    options = FillerOptions(method)
-    if confidence_path is not None:
-        table = CONFIDENCE_TABLE if confidence_table is None else Path(confidence_table)
-        if not table.is_file():
-            raise file_error(
-                table,
-                "missing: --confidence reads the expected-error table calibrate_confidence "
-                "writes here; run dvc repro in the project, or pass --confidence-table PATH",
-            )
-        options = FillerOptions(method, device="cpu", expected=ExpectedErrors(table.resolve()))
-    elif confidence_table is not None:
-        raise file_error(Path(confidence_table), "given without --confidence; drop it")
+    options = _filler_options(method, confidence_path, confidence_table)
+    jobs, suffix = _measure_jobs(
+        left, right_view, output, format, splits, shard, depth_path, calibration_path, depth_suffix
+    )
+    sides = {"confidence": confidence_path, "raw": raw_path, "depth": depth_path}
     inputs = [left, right_view, calibration_path]
-    if folder:
-        if right_view is not None:
-            raise file_error(right_view, "LEFT is a tree of pairs; give no RIGHT")
-        if calibration_path is not None:
-            raise file_error(calibration_path, "a tree's frames have their own calibration")
-        jobs = input_jobs(left, splits, shard, False, True, True, "", None, depth_suffix)
-        if format is not None and format != jobs[0].format:
-            raise file_error(
-                left, f"this tree's maps are written as {jobs[0].format}; drop --format"
-            )
-        suffix = None
-    else:
-        if right_view is None:
-            raise file_error(left, "is one view; give LEFT RIGHT OUTPUT, or a tree of pairs")
-        for view in (left, right_view):
-            if not view.is_file():
-                raise file_error(view, "missing; give the pair's left and right PNG views")
-        refuse_tree_options(left, shard, None)
-        map_format = file_format(output, format) if format or output.suffix else None
-        if map_format is None:
-            raise file_error(output, "give the output map a suffix (.png, .pfm, .npy)")
-        suffix = FORMATS[map_format].suffix
-        if depth_path is not None and calibration_path is None:
-            raise file_error(left, "--depth: the pair's depth needs its rig; pass --calibration")
-        jobs = [Job(None, left, Path(), right_view, map_format, calibration_path, depth_path)]
-    if depth_path is not None:
-        check_calibrations(jobs)
-    check_output(output, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
-    for flag, side in (("confidence", confidence_path), ("raw", raw_path), ("depth", depth_path)):
-        if side is None:
-            continue
-        others = ((output, "OUTPUT"), (confidence_path, "--confidence"), (raw_path, "--raw"))
-        for other, name in others:
-            if other is not None and other is not side:
-                check_apart(side, other, flag, name)
-        side_suffix = depth_suffix if side is depth_path else suffix
-        check_output(side, inputs, overwrite=overwrite, folder=folder, suffix=side_suffix)
+    _check_outputs(output, sides, suffix, depth_suffix, inputs, overwrite, folder)
     start, finish = measure_parts(matcher, max_disparity, options)
     write_jobs(
         jobs,
@@ -252,3 +209,88 @@ def measure_tree(
         f"{method}, into {output}" + "".join(f", {extra}" for extra in extras)
     )
     return Report(len(jobs), method, output, summary)
+
+
+def _filler_options(
+    method: str, confidence: Path | None, confidence_table: str | Path | None
+) -> FillerOptions:
+    """The classical fill ``method``, with the expected-error table where ``--confidence`` is
+    written (refused where it is missing, or given without ``--confidence``)."""
+    if confidence is None:
+        if confidence_table is not None:
+            raise file_error(Path(confidence_table), "given without --confidence; drop it")
+        return FillerOptions(method)
+    table = CONFIDENCE_TABLE if confidence_table is None else Path(confidence_table)
+    if not table.is_file():
+        raise file_error(
+            table,
+            "missing: --confidence reads the expected-error table calibrate_confidence "
+            "writes here; run dvc repro in the project, or pass --confidence-table PATH",
+        )
+    return FillerOptions(method, device="cpu", expected=ExpectedErrors(table.resolve()))
+
+
+def _measure_jobs(
+    left: Path,
+    right: Path | None,
+    output: Path,
+    format: str | None,
+    splits: list[str] | None,
+    shard: str | None,
+    depth: Path | None,
+    calibration: Path | None,
+    depth_suffix: str | None,
+) -> tuple[list[Job], str | None]:
+    """The pairs to measure: a tree's (or its shard's) or the one pair's, and the suffix of
+    one pair's output map (None for a tree); refused where a view or a rig is missing."""
+    if left.is_dir():
+        if right is not None:
+            raise file_error(right, "LEFT is a tree of pairs; give no RIGHT")
+        if calibration is not None:
+            raise file_error(calibration, "a tree's frames have their own calibration")
+        jobs = input_jobs(left, splits, shard, False, True, True, "", None, depth_suffix)
+        if format is not None and format != jobs[0].format:
+            raise file_error(
+                left, f"this tree's maps are written as {jobs[0].format}; drop --format"
+            )
+        suffix = None
+    else:
+        if right is None:
+            raise file_error(left, "is one view; give LEFT RIGHT OUTPUT, or a tree of pairs")
+        for view in (left, right):
+            if not view.is_file():
+                raise file_error(view, "missing; give the pair's left and right PNG views")
+        refuse_tree_options(left, shard, None)
+        map_format = file_format(output, format) if format or output.suffix else None
+        if map_format is None:
+            raise file_error(output, "give the output map a suffix (.png, .pfm, .npy)")
+        suffix = FORMATS[map_format].suffix
+        if depth is not None and calibration is None:
+            raise file_error(left, "--depth: the pair's depth needs its rig; pass --calibration")
+        jobs = [Job(None, left, Path(), right, map_format, calibration, depth)]
+    if depth is not None:
+        check_calibrations(jobs)
+    return jobs, suffix
+
+
+def _check_outputs(
+    output: Path,
+    sides: dict[str, Path | None],
+    suffix: str | None,
+    depth_suffix: str | None,
+    inputs: list[Path | None],
+    overwrite: bool,
+    folder: bool,
+) -> None:
+    """Refuse, before any work, an output map, confidence, matcher's map or depth that may not
+    be written, or one inside another."""
+    check_output(output, inputs, overwrite=overwrite, folder=folder, suffix=suffix)
+    others = ((output, "OUTPUT"), (sides["confidence"], "--confidence"), (sides["raw"], "--raw"))
+    for flag, side in sides.items():
+        if side is None:
+            continue
+        for other, name in others:
+            if other is not None and other is not side:
+                check_apart(side, other, flag, name)
+        side_suffix = depth_suffix if flag == "depth" else suffix
+        check_output(side, inputs, overwrite=overwrite, folder=folder, suffix=side_suffix)
