@@ -92,12 +92,14 @@ def check_input(input: Path, kind: str, layouts: bool = True) -> None:
 def check_shared_arguments(
     splits: object, shard: object, device: object, overwrite: object = False
 ) -> None:
-    """The arguments ``fill_tree`` and ``predict_tree`` share with the command, checked as it
-    checks them (``depthloop.command.arguments``)."""
+    """The arguments ``fill_tree``, ``measure_tree`` and ``predict_tree`` share with the
+    command, checked as it checks them (``depthloop.command.arguments``); ``device`` None for a
+    command without one (measure)."""
     check_splits(splits)
     if shard is not None:
         parse_shard(shard)  # type: ignore[arg-type]  # a non-string is refused there, named
-    check_choice("--device", device, DEVICES)
+    if device is not None:
+        check_choice("--device", device, DEVICES)
     if not isinstance(overwrite, bool):
         raise DepthloopError(f"argument --overwrite: give True or False, got {overwrite!r}")
 

@@ -27,6 +27,7 @@ from depthloop.command.inputs import (
     Report,
     check_apart,
     check_calibrations,
+    check_shared_arguments,
     depth_file_suffix,
     input_jobs,
     refuse_tree_options,
@@ -168,6 +169,7 @@ def measure_tree(
         None if value is None else Path(value)
         for value in (right, raw, confidence, depth, calibration)
     )
+    check_shared_arguments(splits, shard, None, overwrite)
     check_matcher(matcher, max_disparity)
     if method not in CLASSICAL_FILLS:
         raise DepthloopError(f"--method {method}: measure fills with a classical fill")

@@ -10,6 +10,7 @@ import pytest
 from depthloop.command.export import export_checkpoint
 from depthloop.command.fill import fill_tree
 from depthloop.command.fillers import load_filler
+from depthloop.command.measure import measure_tree
 from depthloop.command.predict import predict_tree
 from depthloop.errors import DepthloopError
 from tests.helpers import run_cli, tiny_loop_checkpoint, write_tiny_tree
@@ -97,6 +98,17 @@ def test_predict_tree_refuses_what_the_command_refuses(tree, loop, tmp_path):
     ):
         with pytest.raises(DepthloopError, match=_literal(message)):
             predict_tree(tree, tmp_path / "out", loop, **kwargs)
+    assert not (tmp_path / "out").exists()
+
+
+def test_measure_tree_refuses_what_the_command_refuses(tree, tmp_path):
+    for kwargs, message in (
+        ({"shard": (0, 2)}, "--shard (0, 2): give I/N"),
+        ({"splits": "test"}, "argument --splits: give a list"),
+        ({"overwrite": "yes"}, "argument --overwrite: give True or False, got 'yes'"),
+    ):
+        with pytest.raises(DepthloopError, match=_literal(message)):
+            measure_tree(tree, None, tmp_path / "out", **kwargs)
     assert not (tmp_path / "out").exists()
 
 
