@@ -261,10 +261,11 @@ def load_confidence_table(path: str | Path) -> ConfidenceTable:
         >>> from pathlib import Path
         >>> import numpy as np
         >>> import depthloop
+        >>> from depthloop.fill.confidence import TABLE_VERSION
         >>> entry = {"two_sided": [[1.5]], "one_sided": [[3.0]], "remeasured": None,
         ...          "nearby_surface": None, "hidden_mae": 0.5}  # px, one bin each
-        >>> data = {"version": 4, "distance_edges": [], "gap_edges": [], "spread_edges": [],
-        ...         "fills": {"background": entry}}
+        >>> data = {"version": TABLE_VERSION, "fills": {"background": entry}}
+        >>> data |= {"distance_edges": [], "gap_edges": [], "spread_edges": []}
         >>> with tempfile.TemporaryDirectory() as tmp:
         ...     _ = Path(tmp, "confidence.json").write_text(json.dumps(data))
         ...     table = depthloop.load_confidence_table(Path(tmp, "confidence.json"))
